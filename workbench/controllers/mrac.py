@@ -1,0 +1,514 @@
+"""Model reference adaptive control on the pseudo discrete-time Bouc-Wen model (thesis §5.3).
+
+The plant is modelled by Eq. (5.10),
+
+    y(k) = α u_x(k) − β |u_x(k)| y(k−1) − γ u_x(k) |y(k−1)| + ϑ y(k−1),
+    u_x(k) = (u(k) − λ u(k−1)) / Δt                                   (Eqs. 5.7–5.8),
+
+with α, β, γ unknown. The controller estimates them by the normalised projection algorithm
+(5.16)–(5.24) and computes the command from the certainty-equivalence law (5.27)–(5.31).
+
+Readings of the thesis (each one a setting of :class:`MRACSettings`, see ERRATA.md):
+
+* **ERRATA 7** — (5.16) and (5.20) lost their absolute values in print. This module uses the
+  forms consistent with (5.10) and (5.14):
+  ŷ(k) = α̂ u_x(k) − β̂ |u_x(k)| y(k−1) − γ̂ u_x(k) |y(k−1)| + ϑ y(k−1)  (5.16),
+  ε(k) = ŷ(k) − y(k) = α̃ u_x − β̃ |u_x| y(k−1) − γ̃ u_x |y(k−1)|       (5.17, 5.20).
+  The adaptive laws (5.22)–(5.24) as printed already carry these absolute values, and
+  D²(k) = 1 + u_x² + 2 (u_x y(k−1))² (5.21) is exactly one plus the squared norm of the regressor
+  [u_x, −|u_x| y, −u_x |y|], so the Lyapunov bound (5.26) holds for these forms.
+* **ERRATA 6** — constants the thesis leaves open:
+
+  - ``alpha0`` (α₀ of Eq. 5.22b, lower bound on α̂): default 1e-4, robust to sensor noise;
+    1e-5 lets α̂ collapse and the command burst.
+  - ``a_m`` (reference-model pole of Eq. 5.11) and the reference input: the sinusoidal
+    reference y_d is turned into r(k) = y_d(k) − a_m y_d(k−1) (as in the proof of Theorem 1),
+    so that the reference model output equals y_d. Default ``a_m = 0.0``: with it the control
+    law (5.28) asks for ŷ(k) = y_d(k), the one-step (dead-beat) certainty-equivalence target;
+    any |a_m| < 1 is accepted and makes the error obey ε(k) = e(k) − a_m e(k−1).
+  - Γ (``gain``) for the §5.4 simulation, which the thesis does not print:
+    :func:`section_5_4_settings` uses Γ = 0.5 (any 0 < Γ < 2 is admissible, Lemma 1).
+  - ``recursion``: whether (5.22a)/(5.24a) continue from the projected estimates α̂(k−1),
+    γ̂(k−1) (``"projected"``, default: the §5.4 error converges and Lemma 1's proof needs it) or
+    from the unprojected α̂'(k−1), γ̂'(k−1) exactly as printed (``"printed"``; it can stall
+    for a long time while α̂' or γ̂' sit outside the projection set).
+* **ERRATA 8** — Table 5.1 prints a 0.005 s sampling time for y_d3 and y_d4; everything else in
+  chapter 5 uses 0.0005 s. :func:`table_5_1_settings` uses 0.0005 s by default and offers the
+  printed value with ``sampling="as_printed"``. The value enters the controller as the Δt of
+  Eq. (5.27).
+
+Indexing on the rig (``target``): in Eq. (5.10) y(k) is the output *after* u(k) is applied,
+i.e. the measurement a rig returns one period later. At controller call k the newest
+measurement is therefore the thesis's y(k−1), and the command u(k) decides the *next*
+measurement. With ``target="next"`` (default, ``preview = 1``) the law aims that next
+measurement at y_d(k+1) of the reference, so the trace compares y and y_d at the same instant;
+with ``target="current"`` (``preview = 0``) it aims at y_d(k), which adds a one-sample lag.
+
+Saturation: the command is clamped to the limits, and the u_x that the estimator sees is the
+one actually applied, (u_sat(k) − λ u(k−1)) / Δt, so the estimator never adapts on a command
+that the plant did not receive (anti-windup for the recursion (5.27)).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from importlib import resources
+
+import numpy as np
+from numba import njit
+
+from workbench.controllers.base import CommandLimits
+from workbench.validation import as_1d_finite, check_in_range, check_positive
+
+__all__ = [
+    "MRACController",
+    "MRACSettings",
+    "MRACState",
+    "mrac_replay",
+    "section_5_4_reference",
+    "section_5_4_settings",
+    "table_5_1",
+    "table_5_1_settings",
+]
+
+#: Table 5.1: λ and ϑ used in every MRAC experiment.
+TABLE_5_1_LAMBDA = 0.9995
+TABLE_5_1_VARTHETA = 0.9995
+#: §5.5: sampling time 0.0005 s (ERRATA 8 for y_d3, y_d4).
+THESIS_DT_S = 0.0005
+
+# State vector layout of the njit kernel.
+_S_ALPHA, _S_BETA, _S_GAMMA, _S_ALPHA_RAW, _S_GAMMA_RAW = 0, 1, 2, 3, 4
+_S_U_PREV, _S_UX_PREV, _S_Y_PREV, _S_YD_PREV, _S_EPS, _S_STARTED, _S_SAT = 5, 6, 7, 8, 9, 10, 11
+_N_STATE = 12
+# Parameter vector layout.
+_P_GAIN, _P_LAM, _P_VARTHETA, _P_DT, _P_ALPHA0, _P_AM, _P_PROJ, _P_UMIN, _P_UMAX = range(9)
+_N_PARAM = 9
+
+
+@dataclass(frozen=True)
+class MRACSettings:
+    """Settings of the MRAC law, Eqs. (5.11)–(5.31).
+
+    Parameters
+    ----------
+    theta_hat0 : tuple of float
+        Initial estimates (α̂(0), β̂(0), γ̂(0)); Table 5.1: (0.5, 0.5, −0.7). α̂ in µm·s/V,
+        β̂ in s/V, γ̂ in s/V (u_x is in V/s, y in µm).
+    gain : float
+        Adaptation gain Γ of Eqs. (5.22)–(5.24), 0 < Γ < 2 (Lemma 1); Table 5.1 for y_d1: 0.05.
+    lam : float
+        λ of Eqs. (5.7), (5.27), in (0, 1); Table 5.1: 0.9995.
+    vartheta : float
+        ϑ of Eqs. (5.10), (5.16), (5.28), in (0, 1); Table 5.1: 0.9995.
+    dt_s : float
+        Δt of Eq. (5.27) in s; §5.5: 0.0005 s (ERRATA 8).
+    alpha0 : float
+        α₀ of Eq. (5.22b), the lower bound on α̂ (ERRATA 6); default 1e-4.
+    a_m : float
+        Reference-model pole of Eq. (5.11), |a_m| < 1 (ERRATA 6); default 0.0.
+    recursion : {"projected", "printed"}
+        Whether (5.22a)/(5.24a) continue from the projected estimates (default) or from the
+        unprojected ones as printed (ERRATA 6).
+    target : {"next", "current"}
+        Which reference sample the command aims the next measurement at (module docstring).
+    """
+
+    theta_hat0: tuple[float, float, float] = (0.5, 0.5, -0.7)
+    gain: float = 0.05
+    lam: float = TABLE_5_1_LAMBDA
+    vartheta: float = TABLE_5_1_VARTHETA
+    dt_s: float = THESIS_DT_S
+    alpha0: float = 1e-4
+    a_m: float = 0.0
+    recursion: str = "projected"
+    target: str = "next"
+
+    def __post_init__(self) -> None:
+        th = as_1d_finite(self.theta_hat0, "theta_hat0")
+        if th.size != 3:
+            raise ValueError(f"theta_hat0: needs 3 values (alpha, beta, gamma), got {th.size}")
+        object.__setattr__(self, "theta_hat0", tuple(float(v) for v in th))
+        check_in_range(self.gain, "gain", 0.0, 2.0, lo_open=True, hi_open=True)
+        check_in_range(self.lam, "lam", 0.0, 1.0, lo_open=True, hi_open=True)
+        check_in_range(self.vartheta, "vartheta", 0.0, 1.0, lo_open=True, hi_open=True)
+        check_positive(self.dt_s, "dt_s")
+        check_positive(self.alpha0, "alpha0")
+        check_in_range(self.a_m, "a_m", -1.0, 1.0, lo_open=True, hi_open=True)
+        if self.recursion not in ("projected", "printed"):
+            raise ValueError(f"recursion: must be 'projected' or 'printed', got {self.recursion!r}")
+        if self.target not in ("next", "current"):
+            raise ValueError(f"target: must be 'next' or 'current', got {self.target!r}")
+
+    @property
+    def preview(self) -> int:
+        """Reference samples beyond y_d(k) that the law needs (1 for ``target="next"``)."""
+        return 1 if self.target == "next" else 0
+
+
+@dataclass(frozen=True)
+class MRACState:
+    """A snapshot of the controller state (estimates after the latest step)."""
+
+    alpha_hat: float
+    beta_hat: float
+    gamma_hat: float
+    alpha_hat_raw: float
+    gamma_hat_raw: float
+    u_prev_V: float
+    u_x_prev_V_per_s: float
+    y_prev_um: float
+    epsilon_um: float
+    started: bool
+
+
+def _param_vector(settings: MRACSettings, limits: CommandLimits) -> np.ndarray:
+    p = np.empty(_N_PARAM)
+    p[_P_GAIN] = settings.gain
+    p[_P_LAM] = settings.lam
+    p[_P_VARTHETA] = settings.vartheta
+    p[_P_DT] = settings.dt_s
+    p[_P_ALPHA0] = settings.alpha0
+    p[_P_AM] = settings.a_m
+    p[_P_PROJ] = 1.0 if settings.recursion == "projected" else 0.0
+    p[_P_UMIN] = limits.u_min_V
+    p[_P_UMAX] = limits.u_max_V
+    return p
+
+
+def _initial_state(settings: MRACSettings) -> np.ndarray:
+    s = np.zeros(_N_STATE)
+    a0, b0, g0 = settings.theta_hat0
+    s[_S_ALPHA_RAW] = a0
+    s[_S_GAMMA_RAW] = g0
+    # The initial estimates are passed through the projections (5.22b), (5.24b) so that
+    # (5.29) holds from the first step.
+    s[_S_ALPHA] = a0 if a0 > settings.alpha0 else settings.alpha0
+    s[_S_BETA] = b0
+    s[_S_GAMMA] = g0 if g0 < -abs(b0) else -abs(b0)
+    return s
+
+
+@njit(cache=True)
+def _mrac_step(s, p, y, yd_next, yd_now):  # pragma: no cover - compiled
+    """One MRAC step, Eqs. (5.16)–(5.31); updates ``s`` in place and returns u (V).
+
+    ``y`` is the newest measurement (the thesis's y(k−1)), ``yd_next`` the reference the next
+    measurement should reach (y_d(k)) and ``yd_now`` the one before it (y_d(k−1)).
+    """
+    gain = p[0]
+    lam = p[1]
+    vartheta = p[2]
+    dt = p[3]
+    alpha0 = p[4]
+    a_m = p[5]
+    projected = p[6] > 0.5
+    u_min = p[7]
+    u_max = p[8]
+
+    alpha = s[0]
+    beta = s[1]
+    gamma = s[2]
+    if s[10] > 0.5:
+        ux1 = s[6]
+        y2 = s[7]
+        # Eqs. (5.16)-(5.17) with the absolute values of (5.10) (ERRATA 7).
+        eps = alpha * ux1 - beta * abs(ux1) * y2 - gamma * ux1 * abs(y2) + vartheta * y2 - y
+        d2 = 1.0 + ux1 * ux1 + 2.0 * (ux1 * y2) * (ux1 * y2)  # Eq. (5.21)
+        g = gain * eps / d2
+        base_a = alpha if projected else s[3]
+        a_raw = abs(base_a - g * ux1)  # Eq. (5.22a)
+        alpha = a_raw if a_raw > alpha0 else alpha0  # Eq. (5.22b)
+        beta = beta + g * abs(ux1) * y2  # Eq. (5.23)
+        base_g = gamma if projected else s[4]
+        g_raw = base_g + g * ux1 * abs(y2)  # Eq. (5.24a)
+        gamma = g_raw if g_raw < -abs(beta) else -abs(beta)  # Eq. (5.24b)
+        s[0] = alpha
+        s[1] = beta
+        s[2] = gamma
+        s[3] = a_raw
+        s[4] = g_raw
+        s[9] = eps
+    # Reference input r(k) = y_d(k) - a_m y_d(k-1) (ERRATA 6), control law (5.28)-(5.31).
+    r = yd_next - a_m * yd_now
+    num = r - (vartheta - a_m) * y
+    if num >= 0.0:
+        den = alpha - beta * y - gamma * abs(y)  # Eq. (5.30)
+    else:
+        den = alpha + beta * y - gamma * abs(y)  # Eq. (5.31)
+    ux = num / den
+    u_prev = s[5]
+    u = lam * u_prev + ux * dt  # Eq. (5.27)
+    sat = 0.0
+    if u > u_max:
+        u = u_max
+        sat = 1.0
+    elif u < u_min:
+        u = u_min
+        sat = 1.0
+    if sat > 0.5:
+        ux = (u - lam * u_prev) / dt  # the u_x the plant actually receives
+    s[5] = u
+    s[6] = ux
+    s[7] = y
+    s[8] = yd_next
+    s[10] = 1.0
+    s[11] = sat
+    return u
+
+
+@njit(cache=True)
+def _mrac_replay(s, p, y, yd, preview):  # pragma: no cover - compiled
+    n = y.shape[0]
+    nd = yd.shape[0]
+    u = np.empty(n)
+    diag = np.empty((n, 5))
+    for k in range(n):
+        if preview == 1:
+            yd_next = yd[k + 1] if k + 1 < nd else yd[nd - 1]
+            yd_now = yd[k]
+        else:
+            yd_next = yd[k]
+            yd_now = s[8] if s[10] > 0.5 else yd[k]
+        u[k] = _mrac_step(s, p, y[k], yd_next, yd_now)
+        diag[k, 0] = s[0]
+        diag[k, 1] = s[1]
+        diag[k, 2] = s[2]
+        diag[k, 3] = s[9]
+        diag[k, 4] = s[6]
+    return u, diag
+
+
+class MRACController:
+    """MRAC on the pseudo discrete-time Bouc-Wen model, Eqs. (5.16)–(5.31).
+
+    Parameters
+    ----------
+    settings : MRACSettings, optional
+        Law settings; default Table 5.1 for y_d1 with the ERRATA 6 defaults.
+    limits : CommandLimits, optional
+        Command limits in V relative to the 30 V driver offset (default [−30, 120] V).
+
+    Notes
+    -----
+    ``diagnostics`` holds ``est_alpha``, ``est_beta``, ``est_gamma`` (α̂, β̂, γ̂ after the
+    update of this step, Eqs. 5.22–5.24), ``epsilon`` (ε in µm, Eq. 5.17, of the previous
+    step's prediction), ``u_x`` (V/s, the applied u_x of Eq. 5.27) and ``saturated`` (1.0 if
+    the command was clamped).
+    """
+
+    def __init__(
+        self, settings: MRACSettings | None = None, limits: CommandLimits | None = None
+    ) -> None:
+        self.settings = settings if settings is not None else MRACSettings()
+        if not isinstance(self.settings, MRACSettings):
+            raise ValueError("settings: must be an MRACSettings")
+        self.limits = limits if limits is not None else CommandLimits()
+        if not isinstance(self.limits, CommandLimits):
+            raise ValueError("limits: must be a CommandLimits")
+        self.name = "mrac"
+        self.preview = self.settings.preview
+        self._p = _param_vector(self.settings, self.limits)
+        self._s = _initial_state(self.settings)
+
+    def reset(self) -> None:
+        """Return to the initial estimates θ̂(0) and zero command history."""
+        self._s[:] = _initial_state(self.settings)
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """Compute u(k) in V (relative to the driver offset) from the newest measurement.
+
+        Parameters
+        ----------
+        y_um : float
+            Newest measured displacement in µm (the thesis's y(k−1) in Eq. 5.28).
+        yd_preview_um : ndarray
+            Reference preview in µm; ``[0]`` is y_d(k), ``[1]`` y_d(k+1) (needed when
+            ``preview == 1``).
+        k : int
+            Sample index (unused by the law; kept for the protocol).
+        """
+        y = float(y_um)
+        if not math.isfinite(y):
+            raise ValueError(f"y_um: must be finite, got {y}")
+        s = self._s
+        if self.preview == 1:
+            if len(yd_preview_um) < 2:
+                raise ValueError("yd_preview_um: needs 2 samples (y_d(k), y_d(k+1))")
+            yd_next = float(yd_preview_um[1])
+            yd_now = float(yd_preview_um[0])
+        else:
+            yd_next = float(yd_preview_um[0])
+            yd_now = s[_S_YD_PREV] if s[_S_STARTED] > 0.5 else yd_next
+        return _mrac_step(s, self._p, y, yd_next, yd_now)
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """Per-step intermediates: estimates, ε (µm), applied u_x (V/s), saturation flag."""
+        s = self._s
+        return {
+            "est_alpha": float(s[_S_ALPHA]),
+            "est_beta": float(s[_S_BETA]),
+            "est_gamma": float(s[_S_GAMMA]),
+            "epsilon": float(s[_S_EPS]),
+            "u_x": float(s[_S_UX_PREV]),
+            "saturated": float(s[_S_SAT]),
+        }
+
+    @property
+    def state(self) -> MRACState:
+        """A copy of the current state."""
+        s = self._s
+        return MRACState(
+            alpha_hat=float(s[_S_ALPHA]),
+            beta_hat=float(s[_S_BETA]),
+            gamma_hat=float(s[_S_GAMMA]),
+            alpha_hat_raw=float(s[_S_ALPHA_RAW]),
+            gamma_hat_raw=float(s[_S_GAMMA_RAW]),
+            u_prev_V=float(s[_S_U_PREV]),
+            u_x_prev_V_per_s=float(s[_S_UX_PREV]),
+            y_prev_um=float(s[_S_Y_PREV]),
+            epsilon_um=float(s[_S_EPS]),
+            started=bool(s[_S_STARTED] > 0.5),
+        )
+
+
+def mrac_replay(
+    settings: MRACSettings,
+    y_um: np.ndarray,
+    yd_um: np.ndarray,
+    limits: CommandLimits | None = None,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Whole-sequence form of :class:`MRACController`: replay the law on a measured sequence.
+
+    Feeding the measurements ``y_um[k]`` that a closed loop produced gives exactly the commands
+    that the per-step controller issued (same kernel, Eqs. 5.16–5.31).
+
+    Parameters
+    ----------
+    settings : MRACSettings
+        Law settings.
+    y_um : ndarray, shape (n,)
+        Measurement passed at each call k, µm.
+    yd_um : ndarray, shape (m,)
+        Reference y_d in µm, m ≥ n; padded with its last value beyond its end.
+    limits : CommandLimits, optional
+        Command limits (default [−30, 120] V).
+
+    Returns
+    -------
+    u_V : ndarray, shape (n,)
+        Commands, V relative to the offset.
+    diagnostics : dict of ndarray
+        ``est_alpha``, ``est_beta``, ``est_gamma``, ``epsilon``, ``u_x`` per step.
+    """
+    if not isinstance(settings, MRACSettings):
+        raise ValueError("settings: must be an MRACSettings")
+    lim = limits if limits is not None else CommandLimits()
+    y = as_1d_finite(y_um, "y_um")
+    yd = as_1d_finite(yd_um, "yd_um")
+    if yd.size < y.size:
+        raise ValueError(f"yd_um: needs at least {y.size} samples, got {yd.size}")
+    s = _initial_state(settings)
+    u, diag = _mrac_replay(s, _param_vector(settings, lim), y, yd, settings.preview)
+    names = ("est_alpha", "est_beta", "est_gamma", "epsilon", "u_x")
+    return u, {n: diag[:, i].copy() for i, n in enumerate(names)}
+
+
+# --------------------------------------------------------------------------------------------
+# Table 5.1 and the §5.4 simulation settings
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Table51Row:
+    reference: str
+    theta_hat0: tuple[float, float, float]
+    dt_s_as_printed: float
+    gain: float
+    lam: float
+    vartheta: float
+    extra: dict = field(default_factory=dict)
+
+
+def table_5_1() -> dict[str, _Table51Row]:
+    """Table 5.1 as transcribed in ``workbench/reference/table_5_1_mrac_settings.csv``."""
+    text = (
+        resources.files("workbench.reference")
+        .joinpath("table_5_1_mrac_settings.csv")
+        .read_text(encoding="utf-8")
+    )
+    rows = {}
+    for rec in csv.DictReader(text.splitlines()):
+        rows[rec["reference"]] = _Table51Row(
+            reference=rec["reference"],
+            theta_hat0=(
+                float(rec["alpha_hat_0"]),
+                float(rec["beta_hat_0"]),
+                float(rec["gamma_hat_0"]),
+            ),
+            dt_s_as_printed=float(rec["sampling_time_s_as_printed"]),
+            gain=float(rec["adaptive_gain"]),
+            lam=float(rec["lambda"]),
+            vartheta=float(rec["vartheta"]),
+        )
+    return rows
+
+
+def table_5_1_settings(reference: str, *, sampling: str = "corrected", **overrides) -> MRACSettings:
+    """MRAC settings of Table 5.1 for ``reference`` in {"yd1", "yd2", "yd3", "yd4"}.
+
+    Parameters
+    ----------
+    reference : str
+        Reference name.
+    sampling : {"corrected", "as_printed"}
+        ``"corrected"`` (default) uses Δt = 0.0005 s for every reference (§5.5 text, ERRATA 8);
+        ``"as_printed"`` uses the table's 0.005 s for y_d3 and y_d4.
+    **overrides
+        Any other :class:`MRACSettings` field (``alpha0``, ``a_m``, ``recursion``, ``target``).
+    """
+    rows = table_5_1()
+    if reference not in rows:
+        raise ValueError(f"reference: must be one of {sorted(rows)}, got {reference!r}")
+    if sampling not in ("corrected", "as_printed"):
+        raise ValueError(f"sampling: must be 'corrected' or 'as_printed', got {sampling!r}")
+    row = rows[reference]
+    dt = THESIS_DT_S if sampling == "corrected" else row.dt_s_as_printed
+    kw = dict(theta_hat0=row.theta_hat0, gain=row.gain, lam=row.lam, vartheta=row.vartheta, dt_s=dt)
+    kw.update(overrides)
+    return MRACSettings(**kw)
+
+
+#: §5.4 simulation: true plant parameters of Eq. (5.10).
+SECTION_5_4_PLANT = {
+    "alpha": 0.007,
+    "beta": 0.001,
+    "gamma": -0.0015,
+    "lam": 0.9995,
+    "vartheta": 0.9995,
+}
+#: §5.4 simulation: initial output y(0) in µm and the reference amplitude / normalised frequency.
+SECTION_5_4_Y0_UM = 1.2
+SECTION_5_4_AMPLITUDE_UM = 4.0
+SECTION_5_4_CYCLES_PER_SAMPLE = 0.001
+
+
+def section_5_4_settings(**overrides) -> MRACSettings:
+    """Settings of the §5.4 simulation: θ̂(0) = (0.5, 0.5, −0.55), λ = ϑ = 0.9995.
+
+    Γ is not printed (ERRATA 6); the default here is Γ = 0.5. Δt = 0.001 s, the sampling
+    period for which y_d(k) = 4 sin(2π·0.001·k) is a 1 Hz sine (Δt only scales u against u_x;
+    the closed loop in u_x does not depend on it).
+    """
+    kw = dict(theta_hat0=(0.5, 0.5, -0.55), gain=0.5, lam=0.9995, vartheta=0.9995, dt_s=0.001)
+    kw.update(overrides)
+    return MRACSettings(**kw)
+
+
+def section_5_4_reference(n: int) -> np.ndarray:
+    """y_d(k) = 4 sin(2π·0.001·k) µm for k = 0..n−1 (§5.4)."""
+    k = np.arange(n, dtype=np.float64)
+    return SECTION_5_4_AMPLITUDE_UM * np.sin(2.0 * np.pi * SECTION_5_4_CYCLES_PER_SAMPLE * k)
