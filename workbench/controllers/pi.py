@@ -1,0 +1,187 @@
+"""Discrete PI control (thesis §3.3-3.4) with conditional-integration anti-windup.
+
+Control law (ERRATA 4: ``K_i`` multiplies the sampling period)
+
+    e(k) = y_d(k) - y(k)
+    u(k) = K_p e(k) + K_i T_s Σ_{i=0..k} e(i),
+
+with ``K_p = 0.926`` and ``K_i = 1819`` 1/s (§3.4, Ziegler-Nichols and trial and error) and
+``T_s = 0.0005`` s. ``K_i T_s ≈ 0.91``; on the Table 3.1 model (``a2 = -0.01666``) the closed
+loop then has spectral radius ≈ 0.973 (stable).
+
+``discretisation="per_sample"`` applies ``K_i`` to the raw sum, ``u = K_p e + K_i Σ e``, the
+literal reading of the printed gains. It exists **only** to demonstrate ERRATA 4: that loop has
+a closed-loop pole near ``z = -45`` on the Table 3.1 model and diverges (with the voltage
+limits it bangs between them).
+
+Anti-windup: **conditional integration** (clamping). The error is added to the sum only if the
+resulting unsaturated command lies inside the limits, or if adding it moves the command back
+towards the inside (the integral term's increment has the opposite sign to the violated limit).
+``anti_windup="none"`` integrates unconditionally (for comparison).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from workbench.controllers.base import CommandLimits
+from workbench.validation import check_finite_scalar, check_positive
+
+DISCRETISATIONS = ("ts", "per_sample")
+ANTI_WINDUP_MODES = ("conditional", "none")
+
+#: Thesis §3.4 gains and the chapter 2-5 sampling period.
+KP_THESIS = 0.926
+KI_THESIS_PER_S = 1819.0
+TS_THESIS_S = 0.0005
+
+
+@dataclass(frozen=True)
+class PIParams:
+    """Parameters of the discrete PI controller of §3.4.
+
+    Attributes
+    ----------
+    kp : float
+        Proportional gain ``K_p`` in V/µm (§3.4: 0.926).
+    ki : float
+        Integral gain ``K_i`` in V/(µm·s) (§3.4: 1819).
+    ts_s : float
+        Sampling period ``T_s`` in s (§3.4: 0.0005).
+    discretisation : {"ts", "per_sample"}
+        ``"ts"``: integral term ``K_i T_s Σe`` (ERRATA 4, default). ``"per_sample"``: ``K_i Σe``,
+        the literal reading that diverges; for demonstrating ERRATA 4 only.
+    anti_windup : {"conditional", "none"}
+        Conditional integration at the command limits (default) or none.
+    limits : CommandLimits
+        Command limits in V relative to the 30 V driver offset (default [-30, 120] V).
+    """
+
+    kp: float = KP_THESIS
+    ki: float = KI_THESIS_PER_S
+    ts_s: float = TS_THESIS_S
+    discretisation: str = "ts"
+    anti_windup: str = "conditional"
+    limits: CommandLimits = field(default_factory=CommandLimits)
+
+    def __post_init__(self) -> None:
+        check_finite_scalar(self.kp, "kp")
+        check_finite_scalar(self.ki, "ki")
+        check_positive(self.ts_s, "ts_s")
+        if self.discretisation not in DISCRETISATIONS:
+            raise ValueError(
+                f"discretisation: must be one of {DISCRETISATIONS}, got {self.discretisation!r}"
+            )
+        if self.anti_windup not in ANTI_WINDUP_MODES:
+            raise ValueError(
+                f"anti_windup: must be one of {ANTI_WINDUP_MODES}, got {self.anti_windup!r}"
+            )
+        if not isinstance(self.limits, CommandLimits):
+            raise ValueError(f"limits: must be a CommandLimits, got {self.limits!r}")
+
+    @property
+    def ki_discrete(self) -> float:
+        """Gain on the error sum: ``K_i T_s`` ("ts") or ``K_i`` ("per_sample"), in V/µm."""
+        return self.ki * self.ts_s if self.discretisation == "ts" else self.ki
+
+
+class PIController:
+    """Discrete PI controller ``u = K_p e + K_i T_s Σe`` (§3.4, ERRATA 4), saturated.
+
+    Parameters
+    ----------
+    params : PIParams, optional
+        Defaults: ``K_p = 0.926``, ``K_i = 1819`` 1/s, ``T_s = 0.0005`` s, conditional
+        integration.
+    """
+
+    name = "pi"
+    preview = 0
+
+    def __init__(self, params: PIParams | None = None) -> None:
+        self.params = params if params is not None else PIParams()
+        p = self.params
+        self._kp = float(p.kp)
+        self._kis = float(p.ki_discrete)
+        self._cond = p.anti_windup == "conditional"
+        self._u_min = p.limits.u_min_V
+        self._u_max = p.limits.u_max_V
+        self.reset()
+
+    def reset(self) -> None:
+        """Zero the error sum."""
+        self._sum = 0.0
+        self._e = 0.0
+        self._u_unsat = 0.0
+        self._sat = 0.0
+        self._held = 0.0
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """Return ``u(k)`` in V from ``y(k)`` (µm) and ``y_d(k) = yd_preview_um[0]`` (µm)."""
+        e = float(yd_preview_um[0]) - float(y_um)
+        if not math.isfinite(e):
+            if not math.isfinite(float(y_um)):
+                raise ValueError(f"y_um: must be finite, got {y_um}")
+            raise ValueError("yd_preview_um: must be finite")
+        kp = self._kp
+        kis = self._kis
+        s_new = self._sum + e
+        u_unsat = kp * e + kis * s_new
+        held = 0.0
+        if self._cond:
+            di = kis * e  # change of the integral term if we integrate
+            if (u_unsat > self._u_max and di > 0.0) or (u_unsat < self._u_min and di < 0.0):
+                s_new = self._sum
+                u_unsat = kp * e + kis * s_new
+                held = 1.0
+        self._sum = s_new
+        u = u_unsat
+        sat = 0.0
+        if u > self._u_max:
+            u = self._u_max
+            sat = 1.0
+        elif u < self._u_min:
+            u = self._u_min
+            sat = -1.0
+        if not math.isfinite(u_unsat):
+            # The per-sample reading can overflow the sum with anti_windup="none".
+            u = self._u_max if u_unsat > 0 else self._u_min
+        self._e = e
+        self._u_unsat = u_unsat
+        self._sat = sat
+        self._held = held
+        return u
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """``e_um`` error, ``sum_e_um`` error sum, ``u_i_V`` integral term, ``u_unsat_V``,
+        ``saturated`` (+1/-1/0) and ``integration_held`` (1 when anti-windup held the sum)."""
+        return {
+            "e_um": self._e,
+            "sum_e_um": self._sum,
+            "u_i_V": self._kis * self._sum,
+            "u_unsat_V": self._u_unsat,
+            "saturated": self._sat,
+            "integration_held": self._held,
+        }
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for trace metadata."""
+        p = self.params
+        return {
+            "controller": self.name,
+            "kp": float(p.kp),
+            "ki": float(p.ki),
+            "ts_s": float(p.ts_s),
+            "discretisation": p.discretisation,
+            "anti_windup": p.anti_windup,
+            "u_min_V": p.limits.u_min_V,
+            "u_max_V": p.limits.u_max_V,
+        }
+
+
+__all__ = ["PIController", "PIParams", "DISCRETISATIONS", "ANTI_WINDUP_MODES"]
