@@ -1,0 +1,353 @@
+"""The closed loop: one controller on one rig over one reference, with per-step timing.
+
+:func:`run_trial` advances the rig and the controller one sample per iteration (ARCHITECTURE:
+the step interface)::
+
+    y(0) = rig.reset(seed)
+    for k = 0 .. n-1:
+        u(k) = controller.step(y(k), [y_d(k), ..., y_d(k+preview)], k)   # timed
+        y(k+1) = rig.step(clip(u(k)))
+
+Row k of the trace holds the measurement y(k) the controller saw, the reference y_d(k), the
+error e(k) = y_d(k) − y(k) (the thesis's sign convention for the tracking error in the
+figures, state convention of CONTRACTS.md), the command u(k) and what the rig applied.
+``compute_ns`` is measured with :func:`time.perf_counter_ns` around ``controller.step`` only,
+the quantity the thesis reports as computation time (§4.4, Fig. 5.8).
+
+A trial never raises because the loop misbehaved: a non-finite or out-of-bound output, a
+non-finite command, a command held at the voltage limits for longer than
+``stop_on_saturation_s``, or an exception from the controller or the rig ends it early with
+``status`` "diverged" (the loop went unstable) or "failed" (something raised) and a ``reason``.
+The command handed to the rig never leaves the limits.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from workbench.controllers.base import CommandLimits
+from workbench.validation import check_int, check_positive
+
+__all__ = ["TRACE_UNITS", "TrialResult", "command_limits_of", "run_trial"]
+
+#: Units of the fixed trace columns (``est_*`` columns carry the controller's own units).
+TRACE_UNITS = {
+    "k": "sample",
+    "t_s": "s",
+    "yd_um": "um",
+    "y_um": "um",
+    "e_um": "um",
+    "u_V": "V (relative to the driver offset)",
+    "v_abs_V": "V (absolute, applied)",
+    "clipped": "bool",
+    "compute_ns": "ns",
+}
+
+#: |y| beyond this bound (µm) counts as divergence: the actuator's range is ≥ 83 µm
+#: (Table 1.1), so a larger measured displacement means the loop has left the physical range.
+DEFAULT_Y_BOUND_UM = 200.0
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Outcome of :func:`run_trial`.
+
+    Attributes
+    ----------
+    trace : pandas.DataFrame
+        One row per completed step: ``k, t_s, yd_um, y_um, e_um, u_V, v_abs_V, clipped,
+        compute_ns`` and one ``est_<name>`` column per controller diagnostic.
+    status : str
+        "ok" (ran to the end), "diverged" (output or command left the admissible set) or
+        "failed" (the controller or the rig raised).
+    reason : str
+        Empty when ``status == "ok"``, else what stopped the trial and at which sample.
+    controller : str
+        ``controller.name``.
+    reference : str
+        ``reference.name``.
+    n_planned : int
+        Samples in the reference.
+    wall_s : float
+        Wall-clock duration of the loop, s.
+    info : dict
+        ``rig`` (``rig.describe()`` if available), ``seed``, ``limits_V``, ``dt_s``,
+        ``last_y_um`` (the measurement after the final step, or the offending one).
+    """
+
+    trace: pd.DataFrame
+    status: str
+    reason: str
+    controller: str
+    reference: str
+    n_planned: int
+    wall_s: float
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> bool:
+        """True when the trial ran to the end."""
+        return self.status == "ok"
+
+    @property
+    def n_steps(self) -> int:
+        """Completed steps (rows of the trace)."""
+        return len(self.trace)
+
+
+def command_limits_of(rig: Any) -> CommandLimits:
+    """Controller-side command limits implied by ``rig.limits`` (absolute limits − offset).
+
+    Falls back to the default [−30, 120] V (absolute [0, 150] V, offset 30 V, §2.4) when the
+    rig does not expose its limits.
+    """
+    lim = getattr(rig, "limits", None)
+    if lim is None:
+        return CommandLimits()
+    # Accept a CommandLimits, or an absolute-limits object with an offset.
+    if isinstance(lim, CommandLimits):
+        return lim
+    for lo_name, hi_name in (("v_min_V", "v_max_V"), ("min_V", "max_V"), ("lo_V", "hi_V")):
+        lo = getattr(lim, lo_name, None)
+        hi = getattr(lim, hi_name, None)
+        if lo is not None and hi is not None:
+            off = getattr(lim, "offset_V", 30.0)
+            return CommandLimits(float(lo) - float(off), float(hi) - float(off))
+    u_lo = getattr(lim, "u_min_V", None)
+    u_hi = getattr(lim, "u_max_V", None)
+    if u_lo is not None and u_hi is not None:
+        return CommandLimits(float(u_lo), float(u_hi))
+    return CommandLimits()
+
+
+def _diag_column(key: str) -> str:
+    return key if key.startswith("est_") else f"est_{key}"
+
+
+def run_trial(
+    rig: Any,
+    controller: Any,
+    reference: Any,
+    *,
+    seed: int | None = 0,
+    stop_on_saturation_s: float = 0.5,
+    y_bound_um: float = DEFAULT_Y_BOUND_UM,
+    limits: CommandLimits | None = None,
+    record_diagnostics: bool = True,
+) -> TrialResult:
+    """Close the loop of ``controller`` around ``rig`` over the ``reference`` signal.
+
+    Parameters
+    ----------
+    rig : Rig
+        Object with ``reset(seed) -> y_um``, ``step(u_V) -> y_um``, ``last_step`` (with
+        ``v_abs_V`` and ``clipped``) and optionally ``dt_s``, ``limits``, ``describe()``.
+    controller : Controller
+        Object with ``name``, ``preview``, ``reset()``, ``step(y_um, yd_preview_um, k)`` and
+        ``diagnostics`` (workbench.controllers.base).
+    reference : Signal
+        Reference y_d in µm (``t_s``, ``values``, ``name``); its sampling period must match
+        ``rig.dt_s`` when the rig exposes one.
+    seed : int or None, optional
+        Passed to ``rig.reset`` (sensor noise); default 0.
+    stop_on_saturation_s : float, optional
+        Stop as "diverged" once the command has sat at a voltage limit (or the rig reported
+        clipping) for this long without a break, s; default 0.5 s (1000 samples at 0.5 ms).
+    y_bound_um : float, optional
+        Stop as "diverged" when |y| exceeds this, µm; default 200 µm (twice the actuator's
+        ≥ 83 µm range, Table 1.1).
+    limits : CommandLimits, optional
+        Command limits relative to the offset; default from ``rig.limits``, else [−30, 120] V.
+    record_diagnostics : bool, optional
+        Record ``controller.diagnostics`` as ``est_*`` columns (default True).
+
+    Returns
+    -------
+    TrialResult
+    """
+    for name, obj, attrs in (
+        ("rig", rig, ("reset", "step")),
+        ("controller", controller, ("reset", "step")),
+    ):
+        for a in attrs:
+            if not callable(getattr(obj, a, None)):
+                raise ValueError(f"{name}: has no callable {a}()")
+    try:
+        t_ref = np.asarray(reference.t_s, dtype=np.float64)
+        yd = np.asarray(reference.values, dtype=np.float64)
+    except AttributeError:
+        raise ValueError("reference: must be a Signal with t_s and values") from None
+    if yd.ndim != 1 or yd.size < 1 or t_ref.shape != yd.shape:
+        raise ValueError("reference: t_s and values must be 1-D arrays of the same length")
+    if not np.all(np.isfinite(yd)):
+        raise ValueError("reference: values must be finite")
+    stop_on_saturation_s = check_positive(stop_on_saturation_s, "stop_on_saturation_s")
+    y_bound_um = check_positive(y_bound_um, "y_bound_um")
+    preview = check_int(getattr(controller, "preview", 0), "controller.preview", minimum=0)
+    lim = limits if limits is not None else command_limits_of(rig)
+    if not isinstance(lim, CommandLimits):
+        raise ValueError("limits: must be a CommandLimits")
+
+    n = yd.size
+    dt_ref = float(t_ref[1] - t_ref[0]) if n > 1 else float(getattr(rig, "dt_s", 0.0005))
+    dt_rig = getattr(rig, "dt_s", None)
+    if dt_rig is not None and n > 1 and not math.isclose(float(dt_rig), dt_ref, rel_tol=1e-6):
+        raise ValueError(
+            f"reference: sampling period {dt_ref} s does not match rig.dt_s = {dt_rig} s"
+        )
+    dt = float(dt_rig) if dt_rig is not None else dt_ref
+    n_sat_max = max(1, int(round(stop_on_saturation_s / dt)))
+    ref_name = str(getattr(reference, "name", "reference"))
+    ctrl_name = str(getattr(controller, "name", type(controller).__name__))
+
+    yd_pad = np.concatenate([yd, np.full(preview, yd[-1])]) if preview else yd
+    y_arr = np.empty(n)
+    u_arr = np.empty(n)
+    v_arr = np.empty(n)
+    clip_arr = np.zeros(n, dtype=bool)
+    cns_arr = np.empty(n, dtype=np.int64)
+    diag: dict[str, np.ndarray] = {}
+
+    u_lo, u_hi = lim.u_min_V, lim.u_max_V
+    status, reason = "ok", ""
+    perf = time.perf_counter_ns
+    isfinite = math.isfinite
+    ctrl_step = controller.step
+    sat_run = 0
+    done = 0
+    y = math.nan
+    t_wall0 = time.perf_counter()
+    try:
+        y = float(rig.reset(seed))
+        controller.reset()
+    except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
+        status, reason = "failed", f"reset raised {type(exc).__name__}: {exc}"
+        n = 0
+    rig_step = rig.step
+    for k in range(n):
+        if not isfinite(y):
+            status, reason = "diverged", f"non-finite output y = {y} at k = {k}"
+            break
+        if abs(y) > y_bound_um:
+            status, reason = "diverged", f"|y| = {abs(y):.4g} um > {y_bound_um} um at k = {k}"
+            break
+        window = yd_pad[k : k + preview + 1]
+        try:
+            t0 = perf()
+            u = ctrl_step(y, window, k)
+            t1 = perf()
+            u = float(u)
+        except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
+            status, reason = "failed", f"controller raised {type(exc).__name__}: {exc} at k = {k}"
+            break
+        if not isfinite(u):
+            status, reason = "diverged", f"non-finite command u = {u} V at k = {k}"
+            break
+        at_limit = False
+        if u >= u_hi:
+            u, at_limit = u_hi, True
+        elif u <= u_lo:
+            u, at_limit = u_lo, True
+        try:
+            y_next = float(rig_step(u))
+        except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
+            status, reason = "failed", f"rig raised {type(exc).__name__}: {exc} at k = {k}"
+            break
+        rec = getattr(rig, "last_step", None)
+        if rec is not None:
+            v_abs = float(getattr(rec, "v_abs_V", math.nan))
+            rig_clipped = bool(getattr(rec, "clipped", False))
+        else:
+            v_abs, rig_clipped = math.nan, False
+        y_arr[k] = y
+        u_arr[k] = u
+        v_arr[k] = v_abs
+        clip_arr[k] = rig_clipped
+        cns_arr[k] = t1 - t0
+        if record_diagnostics:
+            try:
+                items = controller.diagnostics.items()
+            except AttributeError:
+                items = ()
+            for key, val in items:
+                col = diag.get(key)
+                if col is None:
+                    col = np.full(n, math.nan)
+                    diag[key] = col
+                try:
+                    col[k] = float(val)
+                except (TypeError, ValueError):
+                    pass
+        done = k + 1
+        y = y_next
+        sat_run = sat_run + 1 if (at_limit or rig_clipped) else 0
+        if sat_run >= n_sat_max:
+            status = "diverged"
+            reason = (
+                f"command held at the voltage limits for {sat_run} samples "
+                f"({sat_run * dt:.3g} s) up to k = {k}"
+            )
+            break
+    wall_s = time.perf_counter() - t_wall0
+
+    yd_used = yd[:done]
+    y_used = y_arr[:done]
+    data: dict[str, np.ndarray] = {
+        "k": np.arange(done, dtype=np.int64),
+        "t_s": t_ref[:done].copy(),
+        "yd_um": yd_used.copy(),
+        "y_um": y_used.copy(),
+        "e_um": yd_used - y_used,
+        "u_V": u_arr[:done].copy(),
+        "v_abs_V": v_arr[:done].copy(),
+        "clipped": clip_arr[:done].copy(),
+        "compute_ns": cns_arr[:done].copy(),
+    }
+    units = dict(TRACE_UNITS)
+    for key, col in diag.items():
+        cname = _diag_column(key)
+        if cname in data:
+            continue
+        data[cname] = col[:done].copy()
+        units[cname] = "controller diagnostic"
+    trace = pd.DataFrame(data)
+    describe = getattr(rig, "describe", None)
+    try:
+        rig_info = describe() if callable(describe) else {}
+    except Exception as exc:  # noqa: BLE001
+        rig_info = {"describe_error": f"{type(exc).__name__}: {exc}"}
+    info = {
+        "rig": rig_info,
+        "seed": seed,
+        "limits_V": (u_lo, u_hi),
+        "dt_s": dt,
+        "last_y_um": y,
+        "stop_on_saturation_s": stop_on_saturation_s,
+        "y_bound_um": y_bound_um,
+    }
+    trace.attrs.update(
+        {
+            "units": units,
+            "controller": ctrl_name,
+            "reference": ref_name,
+            "status": status,
+            "reason": reason,
+            "dt_s": dt,
+        }
+    )
+    return TrialResult(
+        trace=trace,
+        status=status,
+        reason=reason,
+        controller=ctrl_name,
+        reference=ref_name,
+        n_planned=int(yd.size),
+        wall_s=wall_s,
+        info=info,
+    )
