@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from importlib import resources
 
 import numpy as np
@@ -357,6 +357,24 @@ class MRACController:
             "saturated": float(s[_S_SAT]),
         }
 
+    def describe(self) -> dict:
+        """Settings for trace metadata."""
+        st = self.settings
+        return {
+            "controller": self.name,
+            "theta_hat0": list(st.theta_hat0),
+            "gain": st.gain,
+            "lam": st.lam,
+            "vartheta": st.vartheta,
+            "dt_s": st.dt_s,
+            "alpha0": st.alpha0,
+            "a_m": st.a_m,
+            "recursion": st.recursion,
+            "target": st.target,
+            "u_min_V": self.limits.u_min_V,
+            "u_max_V": self.limits.u_max_V,
+        }
+
     @property
     def state(self) -> MRACState:
         """A copy of the current state."""
@@ -423,17 +441,18 @@ def mrac_replay(
 
 
 @dataclass(frozen=True)
-class _Table51Row:
+class Table51Row:
+    """One column of Table 5.1 (as printed)."""
+
     reference: str
     theta_hat0: tuple[float, float, float]
     dt_s_as_printed: float
     gain: float
     lam: float
     vartheta: float
-    extra: dict = field(default_factory=dict)
 
 
-def table_5_1() -> dict[str, _Table51Row]:
+def table_5_1() -> dict[str, Table51Row]:
     """Table 5.1 as transcribed in ``workbench/reference/table_5_1_mrac_settings.csv``."""
     text = (
         resources.files("workbench.reference")
@@ -442,7 +461,7 @@ def table_5_1() -> dict[str, _Table51Row]:
     )
     rows = {}
     for rec in csv.DictReader(text.splitlines()):
-        rows[rec["reference"]] = _Table51Row(
+        rows[rec["reference"]] = Table51Row(
             reference=rec["reference"],
             theta_hat0=(
                 float(rec["alpha_hat_0"]),
