@@ -32,10 +32,8 @@ automation (minimise the free-run simulation error, starting from least squares)
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -55,11 +53,7 @@ __all__ = [
     "fit_arx_ls",
     "validate_arx",
     "refine_output_error",
-    "TABLE_3_1_CSV",
 ]
-
-#: The shipped transcription of Table 3.1.
-TABLE_3_1_CSV = Path(__file__).resolve().parent.parent / "reference" / "table_3_1_arx.csv"
 
 #: Default sampling period of the ARX identification (§3.2: 0.0005 s).
 DT_ARX_S = 0.0005
@@ -156,7 +150,8 @@ class ARXModel:
 
     @classmethod
     def table_3_1(cls, a2_sign: int = -1, dt_s: float = DT_ARX_S) -> ARXModel:
-        """The thesis's identified model, Table 3.1, read from the shipped CSV.
+        """The thesis's identified model, Table 3.1, read from the shipped CSV
+        (``workbench.reference.load_table("table_3_1_arx")``).
 
         Parameters
         ----------
@@ -169,8 +164,10 @@ class ARXModel:
         """
         if isinstance(a2_sign, bool) or a2_sign not in (-1, 1):
             raise ValueError(f"a2_sign: must be -1 or +1, got {a2_sign!r}")
-        with open(TABLE_3_1_CSV, newline="") as fh:
-            vals = {row["parameter"]: float(row["value"]) for row in csv.DictReader(fh)}
+        from workbench.reference import load_table
+
+        df = load_table("table_3_1_arx")
+        vals = dict(zip(df["parameter"], df["value"].astype(float), strict=True))
         a2 = a2_sign * abs(vals["a2"])
         src = (
             f"thesis Table 3.1 with a2 = {a2:+.5f} (a2_sign={a2_sign:+d}; "
