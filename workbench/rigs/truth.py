@@ -1,0 +1,228 @@
+"""The truth model of the simulated PFT-1110 bench: one numba kernel for every sample.
+
+The simulator is deliberately *not* the controllers' own model (Table 2.1's PI model or
+Table 3.1's ARX model). Per sampling period the kernel does, in this order:
+
+1. **DAQ output** (§1.6, 16-bit): command u (relative to the 30 V offset, §2.4) -> absolute
+   drive clipped to [0, 150] V (Table 1.1), optional slew limit, DAC quantisation
+   (:func:`workbench.rigs.limits.limit_drive`); held for the period (zero-order hold).
+2. ``n_sub`` sub-steps of length h = dt / n_sub, each:
+
+   a. **driver**: piezo voltage v_p follows the DAC through the driver output resistance
+      R_out and the stack capacitance C = 10.8 µF (Table 1.1): first-order lag, time
+      constant R_out·C, exact for the held DAC value.
+   b. **hysteresis** (rate independent, generalised Prandtl-Ishlinskii, not Table 2.1):
+      z = a0·v_p + Σ μ_i F_{r_i}[v_p] with play operators (Eq. 1.8) on the *absolute*
+      voltage, thresholds and weights from a smooth density; then a saturating envelope
+      x_h = X_sat·tanh((z + c)/X_sat) (Kuhnen's modified PI), which makes the loop
+      asymmetric (a classical PI loop is point-symmetric) and bends the stroke over 0-150 V.
+   c. **creep** (optional): c = Σ c_j, each c_j a slow first-order term following κ_j·z with
+      time constant T_j; a few decades of T_j approximate log-type creep.
+   d. **mechanics**: second-order stage at the resonance f_n (Table 1.1, 5 kHz) with damping
+      ratio ζ, driven by x_h, discretised exactly for x_h held over the sub-step (ZOH
+      matrix exponential, so a step response is the analytic one at the sub-step instants).
+   e. **sensor** (Table 1.2, DC-1 kHz): first-order low-pass of the position, exact ZOH.
+
+3. **ADC** (§1.6, 16-bit): sensor reading + Gaussian noise (seeded, supplied by the caller),
+   quantised to the ADC step, minus the zero taken at reset (the sensor is zeroed at the
+   offset voltage, docs/CONTRACTS.md).
+
+The per-step and the whole-sequence forms of :class:`workbench.rigs.sim.SimulatedBench` call
+:func:`run_truth` with n = 1 and n = len(u): the same code, bitwise identical results.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.linalg import expm
+
+from workbench.hysteresis.play import play_update
+from workbench.rigs.limits import limit_drive
+
+# ----------------------------------------------------------------- state-vector layout
+S_VDAC = 0  # DAC output (applied absolute drive), V
+S_VP = 1  # piezo voltage after the driver RC lag, V
+S_X = 2  # stage position (absolute, from the 0 V virgin rest), um
+S_XD = 3  # stage velocity, um/s
+S_S = 4  # sensor filter state, um
+S_ZERO = 5  # quantised sensor reading taken at reset, um
+S_K = 6  # samples done since reset
+S_XH = 7  # last quasi-static (hysteresis+creep+envelope) displacement, um
+N_FIXED = 8  # creep states c_j follow, then play states w_i
+
+# ----------------------------------------------------------------- parameter-vector layout
+P_OFFSET = 0
+P_VMIN = 1
+P_VMAX = 2
+P_MAXDV = 3  # slew limit per period, V (<= 0: off)
+P_DACLSB = 4  # V (<= 0: off)
+P_NSUB = 5
+P_EDRV = 6  # exp(-h / (R C)); 0 = ideal driver
+P_A0 = 7  # um/V
+P_XSAT = 8  # um (<= 0: no envelope)
+P_M00 = 9
+P_M01 = 10
+P_M10 = 11
+P_M11 = 12
+P_G0 = 13
+P_G1 = 14
+P_ES = 15  # exp(-h 2 pi f_s); 0 = sensor filter bypassed
+P_ADCLSB = 16  # um (<= 0: off)
+P_NOISE = 17  # um RMS
+N_PARAMS = 18
+
+
+def mech_zoh(resonance_Hz: float, zeta: float, h_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH discretisation of x'' + 2ζω x' + ω² x = ω² x_h over one sub-step.
+
+    Parameters
+    ----------
+    resonance_Hz : float
+        Undamped natural frequency f_n, Hz (Table 1.1: 5 ± 3 kHz). ``inf`` bypasses the
+        mechanics (x = x_h).
+    zeta : float
+        Damping ratio (assumption, see hw/pft1110-sim.toml).
+    h_s : float
+        Sub-step, s.
+
+    Returns
+    -------
+    Phi : ndarray (2, 2)
+        State transition for [x, x'] (µm, µm/s).
+    Gamma : ndarray (2,)
+        Input vector for x_h held over the sub-step.
+    """
+    if not math.isfinite(resonance_Hz):
+        return np.zeros((2, 2)), np.array([1.0, 0.0])
+    w = 2.0 * math.pi * resonance_Hz
+    a = np.array([[0.0, 1.0], [-(w**2), -2.0 * zeta * w]])
+    b = np.array([0.0, w**2])
+    m = np.zeros((3, 3))
+    m[:2, :2] = a * h_s
+    m[:2, 2] = b * h_s
+    e = expm(m)
+    return e[:2, :2].copy(), e[:2, 2].copy()
+
+
+def analytic_step(t_s: np.ndarray, resonance_Hz: float, zeta: float) -> np.ndarray:
+    """Analytic unit-step response of the underdamped second-order stage (0 <= ζ < 1)."""
+    w = 2.0 * math.pi * resonance_Hz
+    wd = w * math.sqrt(1.0 - zeta**2)
+    t = np.asarray(t_s, dtype=float)
+    return 1.0 - np.exp(-zeta * w * t) * (
+        np.cos(wd * t) + zeta / math.sqrt(1.0 - zeta**2) * np.sin(wd * t)
+    )
+
+
+@njit(cache=True)
+def _quasi_static(vp, p, thr, wts, ck, ce, st, n_creep, first):
+    """Hysteresis (+creep) and envelope for piezo voltage vp; updates play/creep states."""
+    z = p[P_A0] * vp
+    base = N_FIXED + n_creep
+    for i in range(thr.shape[0]):
+        w = play_update(vp, thr[i], st[base + i])
+        st[base + i] = w
+        z += wts[i] * w
+    c = 0.0
+    for j in range(n_creep):
+        target = ck[j] * z
+        if first:
+            cj = target
+        else:
+            cj = target + (st[N_FIXED + j] - target) * ce[j]
+        st[N_FIXED + j] = cj
+        c += cj
+    zc = z + c
+    xs = p[P_XSAT]
+    if xs > 0.0:
+        return xs * math.tanh(zc / xs)
+    return zc
+
+
+@njit(cache=True)
+def init_state(st, p, thr, wts, ck, ce, v_rest):
+    """Rest state at absolute drive ``v_rest`` reached quasi-statically from virgin 0 V."""
+    n_creep = ck.shape[0]
+    for i in range(st.shape[0]):
+        st[i] = 0.0
+    st[S_VDAC] = v_rest
+    st[S_VP] = v_rest
+    xh = _quasi_static(v_rest, p, thr, wts, ck, ce, st, n_creep, True)
+    st[S_XH] = xh
+    st[S_X] = xh
+    st[S_XD] = 0.0
+    st[S_S] = xh
+    q = p[P_ADCLSB]
+    if q > 0.0:
+        st[S_ZERO] = math.floor(xh / q + 0.5) * q
+    else:
+        st[S_ZERO] = xh
+    st[S_K] = 0.0
+    return st[S_S] - st[S_ZERO]
+
+
+@njit(cache=True)
+def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
+    """Advance the bench len(u) sampling periods (the only per-sample physics code).
+
+    Parameters
+    ----------
+    st : ndarray
+        State vector (layout ``S_*`` then creep then play states), updated in place.
+    p : ndarray
+        Parameter vector (layout ``P_*``).
+    thr, wts : ndarray
+        Play thresholds (V, absolute drive) and weights (µm/V).
+    ck, ce : ndarray
+        Creep gains κ_j (-) and per-sub-step decay factors exp(-h/T_j).
+    u : ndarray
+        Commands relative to the driver offset, V (finite; checked by the caller).
+    noise : ndarray
+        Standard-normal draws, one per sample (scaled by the noise RMS here).
+    y_out, v_out, c_out : ndarray
+        Outputs: measured displacement µm, applied absolute drive V, clipped flags.
+    """
+    n_creep = ck.shape[0]
+    nsub = int(p[P_NSUB])
+    edrv = p[P_EDRV]
+    m00 = p[P_M00]
+    m01 = p[P_M01]
+    m10 = p[P_M10]
+    m11 = p[P_M11]
+    g0 = p[P_G0]
+    g1 = p[P_G1]
+    es = p[P_ES]
+    q = p[P_ADCLSB]
+    sigma = p[P_NOISE]
+    for k in range(u.shape[0]):
+        v, clipped = limit_drive(
+            u[k], st[S_VDAC], p[P_OFFSET], p[P_VMIN], p[P_VMAX], p[P_MAXDV], p[P_DACLSB]
+        )
+        st[S_VDAC] = v
+        vp = st[S_VP]
+        x = st[S_X]
+        xd = st[S_XD]
+        s = st[S_S]
+        xh = st[S_XH]
+        for _ in range(nsub):
+            vp = v + (vp - v) * edrv
+            xh = _quasi_static(vp, p, thr, wts, ck, ce, st, n_creep, False)
+            xn = m00 * x + m01 * xd + g0 * xh
+            xd = m10 * x + m11 * xd + g1 * xh
+            x = xn
+            s = x + (s - x) * es
+        st[S_VP] = vp
+        st[S_X] = x
+        st[S_XD] = xd
+        st[S_S] = s
+        st[S_XH] = xh
+        st[S_K] += 1.0
+        r = s + sigma * noise[k]
+        if q > 0.0:
+            r = math.floor(r / q + 0.5) * q
+        y_out[k] = r - st[S_ZERO]
+        v_out[k] = v
+        c_out[k] = clipped
