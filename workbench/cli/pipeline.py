@@ -1,0 +1,335 @@
+"""``wb pipeline``, ``wb status``, ``wb clean``, ``wb sweep``, ``wb report``.
+
+Thin click wrappers around :mod:`workbench.pipeline`. Exit codes: 0 success, 1 a stage
+failed (bad input or an error inside a stage) or an input is missing, 2 usage or
+configuration error (unknown stage, bad ``--set``, broken TOML), 3 another run holds the
+lock, 130 interrupted. Errors print one line on stderr; ``--debug`` adds the traceback.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+import traceback
+from pathlib import Path
+
+import click
+
+DEFAULT_CONFIG = "pipelines/thesis.toml"
+
+EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_LOCKED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+def find_config(config: str | None) -> Path:
+    """``--config`` if given, else ``pipelines/thesis.toml`` here or in a parent directory."""
+    from workbench.pipeline import ConfigError
+
+    if config:
+        return Path(config)
+    env = os.environ.get("WB_CONFIG")
+    if env:
+        return Path(env)
+    here = Path.cwd().resolve()
+    for d in (here, *here.parents):
+        if (d / DEFAULT_CONFIG).is_file():
+            return d / DEFAULT_CONFIG
+    raise ConfigError(
+        f"config: no {DEFAULT_CONFIG} in {here} or its parents; pass --config FILE.toml"
+    )
+
+
+def _fail(message: str, code: int) -> None:
+    click.echo(f"error: {message}", err=True)
+    sys.exit(code)
+
+
+def handle_errors(fn):
+    """Turn engine errors into one-line messages and exit codes (tracebacks with --debug)."""
+
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from workbench.pipeline import PipelineError, StageError
+
+        debug = kwargs.get("debug", False) or os.environ.get("WB_DEBUG") == "1"
+        try:
+            return fn(*args, **kwargs)
+        except click.exceptions.Exit:
+            raise
+        except click.ClickException:
+            raise
+        except KeyboardInterrupt:
+            _fail(
+                "interrupted; completed stages are kept, nothing half-written is trusted",
+                EXIT_INTERRUPTED,
+            )
+        except PipelineError as exc:
+            if debug:
+                cause = exc.cause if isinstance(exc, StageError) else exc
+                traceback.print_exception(cause, file=sys.stderr)
+            hint = (
+                "" if debug or not isinstance(exc, StageError) else " (--debug for the traceback)"
+            )
+            _fail(f"{exc}{hint}", exc.exit_code)
+        except ValueError as exc:  # bad option values caught by the engine (jobs, executor)
+            if debug:
+                traceback.print_exc()
+            _fail(str(exc), EXIT_USAGE)
+
+    return wrapper
+
+
+def common_options(fn):
+    """--config, --set, --debug, --lock-timeout."""
+    fn = click.option("--debug", is_flag=True, help="Show full tracebacks on errors.")(fn)
+    fn = click.option(
+        "--lock-timeout",
+        type=float,
+        default=60.0,
+        show_default=True,
+        metavar="SECONDS",
+        help="If another run holds the pipeline's lock, wait this long, then give up (exit 3)."
+        " 0 refuses at once; negative waits forever.",
+    )(fn)
+    fn = click.option(
+        "--set",
+        "overrides",
+        multiple=True,
+        metavar="KEY=VALUE",
+        help="Override a parameter, e.g. --set trials.mrac.gamma=0.02 (STAGE.PARAM[.SUB]=VALUE,"
+        " STAGE.seed=N, pipeline.seed=N). The key must exist in the TOML; the value must have"
+        " its type. Repeatable.",
+    )(fn)
+    fn = click.option(
+        "--config",
+        "config",
+        type=click.Path(dir_okay=False),
+        default=None,
+        help=f"Pipeline declaration (default: {DEFAULT_CONFIG}, searched upwards; or $WB_CONFIG).",
+    )(fn)
+    return fn
+
+
+def executor_options(fn):
+    """--executor, --jobs, --scheduler, --quiet."""
+    fn = click.option("--quiet", "-q", is_flag=True, help="Print only the summary and errors.")(fn)
+    fn = click.option(
+        "--scheduler",
+        metavar="ADDRESS",
+        default=None,
+        help="Dask scheduler address (tcp://host:8786); implies --executor dask.",
+    )(fn)
+    fn = click.option(
+        "--jobs",
+        "-j",
+        type=click.IntRange(min=1),
+        default=None,
+        help="Worker processes for fan-out inside stages (default: all cores).",
+    )(fn)
+    fn = click.option(
+        "--executor",
+        type=click.Choice(["local", "dask", "serial"]),
+        default="local",
+        show_default=True,
+        help="Where stages fan out: local process pool, a Dask cluster (LocalCluster unless"
+        " --scheduler), or serially in this process. Results are identical.",
+    )(fn)
+    return fn
+
+
+def _make_executor(executor: str, jobs: int | None, scheduler: str | None):
+    from workbench.pipeline import make_executor
+
+    if scheduler and executor == "local":
+        executor = "dask"
+    if scheduler and executor != "dask":
+        raise click.UsageError("--scheduler needs --executor dask")
+    return make_executor(executor, jobs, scheduler)
+
+
+def _load(config, overrides):
+    from workbench.pipeline import load_pipeline
+
+    return load_pipeline(find_config(config), overrides)
+
+
+@click.command("pipeline")
+@click.argument("targets", nargs=-1, metavar="[all|STAGE]...")
+@click.option(
+    "--force",
+    "force",
+    multiple=True,
+    is_flag=False,
+    flag_value="all",
+    metavar="[STAGE]",
+    help="Re-run STAGE even if cached (alone: every stage in the run). Repeatable. Put"
+    " targets before it: `wb pipeline trials --force`.",
+)
+@executor_options
+@common_options
+@handle_errors
+def pipeline(
+    targets, force, executor, jobs, scheduler, quiet, config, overrides, lock_timeout, debug
+):
+    """Build the pipeline's artifacts, re-running only what changed.
+
+    TARGETS are stage names or `all` (the default). A stage re-runs only when its code (the
+    stage function's module and any declared `code` modules), its parameters or seed, an
+    input artifact, a declared dependency file, or one of its own outputs (missing or
+    edited) differs from what data/<pipeline>/wb.lock.json recorded; otherwise it is
+    `cached`. Each stage prints `ran (why)` or `cached` with its time.
+
+    \b
+    Examples:
+      wb pipeline all                       build everything
+      wb pipeline trials                    build trials and what it needs
+      wb pipeline all --force               rebuild everything
+      wb pipeline all --force trials        rebuild trials (and whatever then changes)
+      wb pipeline all --set trials.mrac.gamma=0.02 --jobs 4
+      wb pipeline all --executor dask --scheduler tcp://10.0.0.5:8786
+
+    \b
+    Exit codes: 0 ok; 1 a stage failed (one-line message; --debug for the traceback);
+    2 bad usage or configuration; 3 another run holds the lock; 130 interrupted.
+    """
+    from workbench.pipeline import Reporter, Runner
+
+    p = _load(config, overrides)
+    reporter = Reporter(quiet=quiet)
+    with _make_executor(executor, jobs, scheduler) as ex:
+        Runner(p, ex, reporter, lock_timeout).run(targets or ["all"], list(force))
+
+
+@click.command("status")
+@click.argument("targets", nargs=-1, metavar="[all|STAGE]...")
+@click.option("--check", is_flag=True, help="Exit with status 1 if anything is stale.")
+@common_options
+@handle_errors
+def status(targets, check, config, overrides, lock_timeout, debug):
+    """Show which stages are fresh and which are stale, and why (changes nothing)."""
+    from workbench.pipeline import Runner
+
+    p = _load(config, overrides)
+    rows = Runner(p).status(targets or ["all"])
+    width = max(len(r.name) for r in rows)
+    for r in rows:
+        state = "fresh" if r.fresh else f"stale ({'; '.join(r.reasons)})"
+        click.echo(f"  {r.name:<{width}}  {state}")
+    n_stale = sum(not r.fresh for r in rows)
+    click.echo(f"{len(rows) - n_stale} fresh, {n_stale} stale ({p.data_dir})")
+    if check and n_stale:
+        sys.exit(EXIT_FAILED)
+
+
+@click.command("clean")
+@click.argument("stages", nargs=-1, metavar="[STAGE]...")
+@common_options
+@handle_errors
+def clean(stages, config, overrides, lock_timeout, debug):
+    """Delete built artifacts, tracked report files and manifest entries.
+
+    Without STAGE, the whole store of the pipeline (data/<pipeline>/, sweeps included) and the
+    files the stages wrote. With STAGE names, only those stages (their readers become stale).
+    """
+    from workbench.pipeline import Reporter, clean_pipeline
+
+    p = _load(config, overrides)
+    removed = clean_pipeline(p, stages, Reporter(), lock_timeout)
+    click.echo(f"removed {len(removed)} file(s) from {p.name}")
+
+
+@click.command("sweep")
+@click.option(
+    "--grid",
+    "grid",
+    multiple=True,
+    required=True,
+    metavar="KEY=V1,V2,...",
+    help="Values of one parameter (keys as for --set), e.g. trials.mrac.gamma=0.01,0.02,0.05."
+    " Several --grid options form a Cartesian product.",
+)
+@click.option(
+    "--until",
+    default=None,
+    metavar="STAGE",
+    help="Last stage each variant runs (default: [sweep].until, else the producer of"
+    " the collected artifacts).",
+)
+@click.option(
+    "--collect",
+    multiple=True,
+    metavar="ARTIFACT",
+    help="Artifact(s) to concatenate across variants (default: [sweep].collect).",
+)
+@click.option(
+    "--csv",
+    "csv_path",
+    type=click.Path(dir_okay=False),
+    default=None,
+    help="Also write the (first) collected table as CSV.",
+)
+@executor_options
+@common_options
+@handle_errors
+def sweep(
+    grid,
+    until,
+    collect,
+    csv_path,
+    executor,
+    jobs,
+    scheduler,
+    quiet,
+    config,
+    overrides,
+    lock_timeout,
+    debug,
+):
+    """Run a parameter grid through the pipeline and stack the results in one table.
+
+    Each grid point is the declaration plus `--set KEY=VALUE` overrides, run up to --until
+    in its own store (data/<pipeline>/sweeps/<id>/); stages the grid does not touch are
+    built once and shared. The collected artifacts get one leading column per grid key and
+    are written to data/<pipeline>/sweeps/sweep-<id>/<artifact>.parquet.
+
+    \b
+    Example:
+      wb sweep --grid trials.mrac.gamma=0.01,0.02,0.05
+    """
+    import pandas as pd
+
+    from workbench.pipeline import Reporter, run_sweep
+
+    reporter = Reporter(quiet=quiet)
+    with _make_executor(executor, jobs, scheduler) as ex:
+        res = run_sweep(
+            find_config(config), grid, overrides, collect or None, until, ex, reporter, lock_timeout
+        )
+    with pd.option_context("display.width", 160, "display.max_columns", 30):
+        for name, table in res.tables.items():
+            click.echo(f"\n{name} ({len(res.variants)} variants) -> {res.paths[name]}")
+            click.echo(table.to_string(index=False))
+    if csv_path:
+        first = next(iter(res.tables.values()))
+        first.to_csv(csv_path, index=False)
+        click.echo(f"wrote {csv_path}")
+
+
+@click.command("report")
+@executor_options
+@common_options
+@handle_errors
+def report(executor, jobs, scheduler, quiet, config, overrides, lock_timeout, debug):
+    """Build only the report stage, from the artifacts already in the store.
+
+    Upstream stages are not re-run (a note says if they are stale); a missing or damaged
+    input is an error that names the stage to build. The report stage is
+    [pipeline].report_stage (default `report`).
+    """
+    from workbench.pipeline import ConfigError, Reporter, Runner
+
+    p = _load(config, overrides)
+    if p.report_stage not in p.stages:
+        raise ConfigError(f"report: the pipeline has no stage {p.report_stage!r}")
+    with _make_executor(executor, jobs, scheduler) as ex:
+        Runner(p, ex, Reporter(quiet=quiet), lock_timeout).run([p.report_stage], only=True)

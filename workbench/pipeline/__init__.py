@@ -1,0 +1,71 @@
+"""Staged pipeline engine: Parquet artifacts, content-hash caching, local and Dask fan-out.
+
+The engine knows nothing about piezo actuators: it runs stage functions named in a TOML
+declaration (``pipelines/*.toml``), each a pure function of named input artifacts and
+parameters::
+
+    def stage(inputs: dict[str, pd.DataFrame], params: dict, ctx: StageContext)
+        -> dict[str, pd.DataFrame]
+
+See ``docs/pipeline.md`` for the declaration format and the caching rules.
+"""
+
+from __future__ import annotations
+
+from .declaration import OutputSpec, Pipeline, StageSpec, load_pipeline, stage
+from .errors import ConfigError, LockTimeout, MissingInputError, PipelineError, StageError
+from .executors import (
+    DaskExecutor,
+    Executor,
+    LocalPoolExecutor,
+    SerialExecutor,
+    default_jobs,
+    make_executor,
+)
+from .progress import Reporter
+from .runner import (
+    Runner,
+    RunResult,
+    StageContext,
+    StageResult,
+    StageStatus,
+    artifact_path,
+    clean_pipeline,
+    load_artifact,
+    run_pipeline,
+)
+from .store import read_artifact, read_metadata
+from .sweep import SweepResult, run_sweep
+
+__all__ = [
+    "ConfigError",
+    "DaskExecutor",
+    "Executor",
+    "LocalPoolExecutor",
+    "LockTimeout",
+    "MissingInputError",
+    "OutputSpec",
+    "Pipeline",
+    "PipelineError",
+    "Reporter",
+    "RunResult",
+    "Runner",
+    "SerialExecutor",
+    "StageContext",
+    "StageError",
+    "StageResult",
+    "StageSpec",
+    "StageStatus",
+    "SweepResult",
+    "artifact_path",
+    "clean_pipeline",
+    "default_jobs",
+    "load_artifact",
+    "load_pipeline",
+    "make_executor",
+    "read_artifact",
+    "read_metadata",
+    "run_pipeline",
+    "run_sweep",
+    "stage",
+]

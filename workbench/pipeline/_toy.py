@@ -1,0 +1,97 @@
+"""TEST-ONLY toy stages for the engine's own tests and docs (not part of the thesis pipeline).
+
+They live in the installed package only so that worker processes (process pool, Dask) and
+``wb`` subprocesses can import them by name. ``tests/pipeline_toy/toy.toml`` wires them:
+
+    make -> raw -> square -> squared, timing -> summarize -> summary -> report -> files
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .declaration import stage
+
+
+@stage(inputs=[], outputs=["raw"], params=["n", "scale"])
+def make(inputs, params, ctx):
+    """Random samples ``y_um = scale * N(0, 1)`` on ``t_s = k * dt_s`` (seeded by ``ctx.seed``).
+
+    Optional params: ``sleep_s`` (sleep first, for interruption tests), ``started_flag`` (path
+    of a file to create once the stage has started), ``fail`` (raise ValueError).
+    """
+    n = params["n"]
+    if params.get("started_flag"):
+        Path(params["started_flag"]).write_text(str(os.getpid()))
+    if params.get("sleep_s", 0.0) > 0:
+        time.sleep(params["sleep_s"])
+    if params.get("fail", False) or n <= 0:
+        raise ValueError(f"n: must be positive, got {n}")
+    rng = ctx.rng()
+    dt_s = params.get("dt_s", 0.001)
+    df = pd.DataFrame(
+        {
+            "k": np.arange(n, dtype=np.int64),
+            "t_s": np.arange(n) * dt_s,
+            "y_um": params["scale"] * rng.standard_normal(n),
+        }
+    )
+    df.attrs["units"] = {"t_s": "s", "y_um": "um"}
+    df.attrs["meta"] = {"generator": "standard_normal"}
+    return {"raw": df}
+
+
+def square_chunk(item: tuple[int, np.ndarray, int]) -> tuple[int, np.ndarray, int]:
+    """Worker: ``(index, y, seed) -> (index, y**2 + tiny seeded noise, elapsed_ns)``."""
+    idx, y, seed = item
+    t0 = time.perf_counter_ns()
+    rng = np.random.default_rng([seed, idx])
+    out = y**2 + 1e-9 * rng.standard_normal(y.size)
+    return idx, out, time.perf_counter_ns() - t0
+
+
+def fail_chunk(item):
+    """Worker that rejects negative items (tests error propagation through executors)."""
+    if item < 0:
+        raise ValueError(f"item: must be non-negative, got {item}")
+    return item * 2
+
+
+@stage(inputs=["raw"], outputs=["squared", "timing"], params=["chunks"])
+def square(inputs, params, ctx):
+    """Square ``y_um`` chunk by chunk through ``ctx.map`` (fan-out), plus per-chunk timings."""
+    raw = inputs["raw"]
+    y = raw["y_um"].to_numpy()
+    pieces = np.array_split(y, params["chunks"])
+    results = ctx.map(square_chunk, [(i, p, ctx.seed) for i, p in enumerate(pieces)], "chunks")
+    sq = np.concatenate([r[1] for r in results])
+    df = pd.DataFrame({"k": raw["k"], "y2_um2": sq})
+    df.attrs["units"] = {"y2_um2": "um^2"}
+    timing = pd.DataFrame({"chunk": [r[0] for r in results], "compute_ns": [r[2] for r in results]})
+    return {"squared": df, "timing": timing}
+
+
+@stage(inputs=["squared"], outputs=["summary"])
+def summarize(inputs, params, ctx):
+    """One-row summary: mean and max of ``y2_um2``, times ``params['gain']`` if given."""
+    s = inputs["squared"]["y2_um2"] * params.get("gain", 1.0)
+    df = pd.DataFrame({"mean_um2": [float(s.mean())], "max_um2": [float(s.max())]})
+    df.attrs["units"] = {"mean_um2": "um^2", "max_um2": "um^2"}
+    return {"summary": df}
+
+
+@stage(inputs=["summary"], outputs=[])
+def report(inputs, params, ctx):
+    """Writes ``summary.md`` and ``data/summary.csv`` into ``ctx.output_dir`` (tracked files)."""
+    s = inputs["summary"]
+    (ctx.output_dir / "summary.md").write_text(
+        f"# Toy report\n\nmean = {s['mean_um2'].iloc[0]:.6g} um^2\n"
+    )
+    (ctx.output_dir / "data").mkdir()
+    s.to_csv(ctx.output_dir / "data" / "summary.csv", index=False)
+    return {}

@@ -1,0 +1,458 @@
+"""Load and check a pipeline declaration (TOML): stages, wiring by artifact name, params, seeds.
+
+See ``docs/pipeline.md`` for the format. Loading imports every stage function (by its
+``"module:function"`` reference) and checks it against the declaration, so wiring mistakes
+show at load time with the TOML path in the message, not halfway through a run.
+"""
+
+from __future__ import annotations
+
+import copy
+import inspect
+import tomllib
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from .config import apply_overrides
+from .errors import ConfigError
+from .hashing import import_object
+
+_STAGE_KEYS = {
+    "fn",
+    "inputs",
+    "outputs",
+    "params",
+    "seed",
+    "code",
+    "deps",
+    "files_dir",
+    "description",
+}
+_PIPELINE_KEYS = {"name", "seed", "data_dir", "code", "report_stage", "description"}
+_SWEEP_KEYS = {"collect", "until"}
+
+
+@dataclass(frozen=True)
+class OutputSpec:
+    """One declared output artifact.
+
+    Attributes
+    ----------
+    name : str
+        Artifact name, unique in the pipeline; downstream stages list it in ``inputs``.
+    deterministic : bool
+        False for artifacts that legitimately differ run to run (measured compute times):
+        determinism checks skip them; caching still works on their content hash.
+    """
+
+    name: str
+    deterministic: bool = True
+
+
+@dataclass(frozen=True)
+class StageSpec:
+    """One declared stage (``[stages.<name>]`` in the TOML)."""
+
+    name: str
+    fn_ref: str
+    inputs: tuple[str, ...]
+    outputs: tuple[OutputSpec, ...]
+    params: dict[str, Any]
+    seed: int | None
+    code: tuple[str, ...]
+    deps: tuple[str, ...]
+    files_dir: str | None
+    description: str = ""
+
+    @property
+    def module(self) -> str:
+        """Module holding the stage function (its source is part of the code hash)."""
+        return self.fn_ref.split(":")[0]
+
+    @property
+    def code_modules(self) -> tuple[str, ...]:
+        """Modules whose source is hashed: the function's module, then declared extras."""
+        return (self.module, *[m for m in self.code if m != self.module])
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return tuple(o.name for o in self.outputs)
+
+    def function(self) -> Callable:
+        """Import and return the stage function."""
+        return import_object(self.fn_ref)
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """``[sweep]``: which outputs a sweep concatenates, and the last stage it runs."""
+
+    collect: tuple[str, ...]
+    until: str | None = None
+
+
+@dataclass
+class Pipeline:
+    """A loaded, checked pipeline declaration.
+
+    Attributes
+    ----------
+    name : str
+        ``[pipeline].name``; artifacts go to ``<root>/data/<name>/`` unless ``data_dir`` is set.
+    path : Path
+        The TOML file.
+    root : Path
+        Project root: the nearest ancestor of the TOML holding ``pyproject.toml``, else the
+        TOML's directory. Relative paths (``data_dir``, ``deps``, ``files_dir``) are from here.
+    stages : dict[str, StageSpec]
+        In a topological order (declaration order where the wiring allows).
+    overrides : tuple[str, ...]
+        The ``--set key=value`` strings applied on top of the file.
+    """
+
+    name: str
+    path: Path
+    root: Path
+    data_dir: Path
+    seed: int
+    stages: dict[str, StageSpec]
+    sweep: SweepSpec | None
+    report_stage: str
+    raw: dict[str, Any]
+    overrides: tuple[str, ...] = ()
+    description: str = ""
+    producer: dict[str, str] = field(default_factory=dict)
+
+    def output_spec(self, artifact: str) -> OutputSpec:
+        stage = self.stages[self.producer[artifact]]
+        return next(o for o in stage.outputs if o.name == artifact)
+
+    def upstream(self, stage: str) -> list[str]:
+        """Stages whose outputs ``stage`` reads directly."""
+        return sorted({self.producer[a] for a in self.stages[stage].inputs})
+
+    def closure(self, targets: Iterable[str]) -> list[str]:
+        """``targets`` and everything they need, in run order."""
+        need: set[str] = set()
+        todo = list(targets)
+        while todo:
+            s = todo.pop()
+            if s in need:
+                continue
+            need.add(s)
+            todo.extend(self.upstream(s))
+        return [s for s in self.stages if s in need]
+
+    def downstream(self, stages: Iterable[str]) -> list[str]:
+        """``stages`` and everything that reads from them (transitively), in run order."""
+        hit = set(stages)
+        for name, spec in self.stages.items():
+            if any(self.producer[a] in hit for a in spec.inputs):
+                hit.add(name)
+        return [s for s in self.stages if s in hit]
+
+    def resolve_targets(self, targets: Iterable[str]) -> list[str]:
+        """Expand ``"all"`` and check stage names; returns the stages to consider, in order."""
+        targets = list(targets) or ["all"]
+        if "all" in targets:
+            return list(self.stages)
+        for t in targets:
+            if t not in self.stages:
+                raise ConfigError(
+                    f"stage: unknown stage {t!r} (stages: {', '.join(self.stages)}, or 'all')"
+                )
+        return self.closure(targets)
+
+
+def find_root(config_path: Path) -> Path:
+    """Nearest ancestor of ``config_path`` holding ``pyproject.toml``, else its directory."""
+    for d in config_path.resolve().parents:
+        if (d / "pyproject.toml").is_file():
+            return d
+    return config_path.resolve().parent
+
+
+def _str_list(value: Any, where: str) -> tuple[str, ...]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ConfigError(f"{where}: must be a list of strings, got {value!r}")
+    return tuple(value)
+
+
+def _outputs(value: Any, where: str) -> tuple[OutputSpec, ...]:
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: must be a list of names or {{name=..., ...}} tables")
+    out = []
+    for item in value:
+        if isinstance(item, str):
+            out.append(OutputSpec(item))
+        elif isinstance(item, dict):
+            unknown = set(item) - {"name", "deterministic"}
+            if unknown or not isinstance(item.get("name"), str):
+                raise ConfigError(
+                    f"{where}: each table needs name (str) and may have deterministic (bool);"
+                    f" got {item!r}"
+                )
+            det = item.get("deterministic", True)
+            if not isinstance(det, bool):
+                raise ConfigError(f"{where}: deterministic must be true or false, got {det!r}")
+            out.append(OutputSpec(item["name"], det))
+        else:
+            raise ConfigError(f"{where}: bad output entry {item!r}")
+    return tuple(out)
+
+
+def _check_function(fn: Any, spec: StageSpec, where: str) -> None:
+    """Check the stage function's signature (and its ``@stage`` declaration, if any)."""
+    if not callable(fn):
+        raise ConfigError(f"{where}.fn: {spec.fn_ref!r} is not callable")
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return
+    try:
+        sig.bind({}, {}, None)
+    except TypeError as exc:
+        raise ConfigError(
+            f"{where}.fn: {spec.fn_ref} must accept (inputs, params, ctx); its signature is"
+            f" {sig} ({exc})"
+        ) from None
+    declared = getattr(fn, "__wb_stage__", None)
+    if declared is None:
+        return
+    for kind, have in (
+        ("inputs", set(spec.inputs)),
+        ("outputs", set(spec.output_names)),
+    ):
+        want = declared.get(kind)
+        if want is not None and set(want) != have:
+            raise ConfigError(
+                f"{where}.{kind}: {spec.fn_ref} declares {kind} {sorted(want)}, the TOML"
+                f" wires {sorted(have)}"
+            )
+    want_params = declared.get("params")
+    if want_params is not None:
+        missing = [p for p in want_params if p not in spec.params]
+        if missing:
+            raise ConfigError(
+                f"{where}.params: {spec.fn_ref} needs parameter(s) {missing}; declared:"
+                f" {sorted(spec.params)}"
+            )
+
+
+def stage(
+    *,
+    inputs: Iterable[str] | None = None,
+    outputs: Iterable[str] | None = None,
+    params: Iterable[str] | None = None,
+) -> Callable[[Callable], Callable]:
+    """Optional decorator stating what a stage function reads, writes and needs.
+
+    When present, loading a pipeline checks the TOML wiring against it (inputs and outputs
+    as sets, params as required keys) and fails with a message naming the mismatch.
+
+    Examples
+    --------
+    >>> @stage(inputs=["raw"], outputs=["clean"], params=["cutoff_Hz"])
+    ... def clean(inputs, params, ctx):
+    ...     ...
+    """
+
+    def mark(fn: Callable) -> Callable:
+        fn.__wb_stage__ = {
+            "inputs": None if inputs is None else list(inputs),
+            "outputs": None if outputs is None else list(outputs),
+            "params": None if params is None else list(params),
+        }
+        return fn
+
+    return mark
+
+
+def _toposort(stages: dict[str, StageSpec], producer: dict[str, str], src: str) -> list[str]:
+    order: list[str] = []
+    state: dict[str, int] = {}
+
+    def visit(name: str, chain: list[str]) -> None:
+        if state.get(name) == 2:
+            return
+        if state.get(name) == 1:
+            cycle = " -> ".join([*chain[chain.index(name) :], name])
+            raise ConfigError(f"{src}: stages form a cycle: {cycle}")
+        state[name] = 1
+        for a in stages[name].inputs:
+            visit(producer[a], [*chain, name])
+        state[name] = 2
+        order.append(name)
+
+    for name in stages:
+        visit(name, [])
+    return order
+
+
+def parse_pipeline(
+    raw: dict[str, Any], path: Path, overrides: Iterable[str] = (), check_functions: bool = True
+) -> Pipeline:
+    """Build a :class:`Pipeline` from an already parsed TOML mapping (see :func:`load_pipeline`)."""
+    src = str(path)
+    overrides = tuple(overrides)
+    raw = apply_overrides(copy.deepcopy(raw), overrides)
+    head = raw.get("pipeline", {})
+    if not isinstance(head, dict):
+        raise ConfigError(f"{src}: [pipeline] must be a table")
+    unknown = set(raw) - {"pipeline", "stages", "sweep"}
+    if unknown:
+        raise ConfigError(f"{src}: unknown top-level table(s) {sorted(unknown)}")
+    unknown = set(head) - _PIPELINE_KEYS
+    if unknown:
+        raise ConfigError(f"{src}: [pipeline] unknown key(s) {sorted(unknown)}")
+    name = head.get("name", path.stem)
+    if not isinstance(name, str) or not name or "/" in name:
+        raise ConfigError(f"{src}: pipeline.name must be a non-empty string without '/'")
+    seed = head.get("seed", 0)
+    if not isinstance(seed, int) or isinstance(seed, bool):
+        raise ConfigError(f"{src}: pipeline.seed must be an integer, got {seed!r}")
+    common_code = _str_list(head.get("code", []), f"{src}: pipeline.code")
+    root = find_root(path)
+    data_dir = root / head.get("data_dir", f"data/{name}")
+
+    raw_stages = raw.get("stages")
+    if not isinstance(raw_stages, dict) or not raw_stages:
+        raise ConfigError(f"{src}: needs at least one [stages.<name>] table")
+    stages: dict[str, StageSpec] = {}
+    producer: dict[str, str] = {}
+    for sname, body in raw_stages.items():
+        where = f"{src}: stages.{sname}"
+        if not isinstance(body, dict):
+            raise ConfigError(f"{where}: must be a table")
+        unknown = set(body) - _STAGE_KEYS
+        if unknown:
+            raise ConfigError(
+                f"{where}: unknown key(s) {sorted(unknown)} (allowed: {sorted(_STAGE_KEYS)})"
+            )
+        if sname == "all":
+            raise ConfigError(f"{where}: 'all' is reserved")
+        fn_ref = body.get("fn")
+        if not isinstance(fn_ref, str):
+            raise ConfigError(f"{where}.fn: required, 'package.module:function'")
+        params = body.get("params", {})
+        if not isinstance(params, dict):
+            raise ConfigError(f"{where}.params: must be a table")
+        st_seed = body.get("seed", seed)
+        if not isinstance(st_seed, int) or isinstance(st_seed, bool):
+            raise ConfigError(f"{where}.seed: must be an integer, got {st_seed!r}")
+        files_dir = body.get("files_dir")
+        if files_dir is not None and not isinstance(files_dir, str):
+            raise ConfigError(f"{where}.files_dir: must be a string path")
+        spec = StageSpec(
+            name=sname,
+            fn_ref=fn_ref,
+            inputs=_str_list(body.get("inputs", []), f"{where}.inputs"),
+            outputs=_outputs(body.get("outputs", []), f"{where}.outputs"),
+            params=params,
+            seed=st_seed,
+            code=(*common_code, *_str_list(body.get("code", []), f"{where}.code")),
+            deps=_str_list(body.get("deps", []), f"{where}.deps"),
+            files_dir=files_dir,
+            description=str(body.get("description", "")),
+        )
+        if not spec.outputs and not spec.files_dir:
+            raise ConfigError(f"{where}: declares no outputs and no files_dir; nothing to build")
+        for o in spec.outputs:
+            if o.name in producer:
+                raise ConfigError(
+                    f"{where}.outputs: artifact {o.name!r} is already produced by stage"
+                    f" {producer[o.name]!r}"
+                )
+            producer[o.name] = sname
+        stages[sname] = spec
+    for sname, spec in stages.items():
+        for a in spec.inputs:
+            if a not in producer:
+                raise ConfigError(
+                    f"{src}: stages.{sname}.inputs: artifact {a!r} is not produced by any"
+                    f" stage (known: {', '.join(sorted(producer))})"
+                )
+        for d in spec.deps:
+            if not (root / d).is_file():
+                raise ConfigError(f"{src}: stages.{sname}.deps: file {d!r} not found under {root}")
+    order = _toposort(stages, producer, src)
+    stages = {n: stages[n] for n in order}
+
+    if check_functions:
+        for sname, spec in stages.items():
+            where = f"{src}: stages.{sname}"
+            try:
+                fn = spec.function()
+            except ValueError as exc:
+                raise ConfigError(f"{where}.{exc}") from None
+            _check_function(fn, spec, where)
+
+    sweep = None
+    if "sweep" in raw:
+        body = raw["sweep"]
+        if not isinstance(body, dict) or set(body) - _SWEEP_KEYS:
+            raise ConfigError(f"{src}: [sweep] allows only {sorted(_SWEEP_KEYS)}")
+        collect = _str_list(body.get("collect", []), f"{src}: sweep.collect")
+        for a in collect:
+            if a not in producer:
+                raise ConfigError(f"{src}: sweep.collect: unknown artifact {a!r}")
+        until = body.get("until")
+        if until is not None and until not in stages:
+            raise ConfigError(f"{src}: sweep.until: unknown stage {until!r}")
+        sweep = SweepSpec(collect, until)
+
+    report_stage = head.get("report_stage", "report")
+    return Pipeline(
+        name=name,
+        path=path,
+        root=root,
+        data_dir=data_dir,
+        seed=seed,
+        stages=stages,
+        sweep=sweep,
+        report_stage=report_stage,
+        raw=raw,
+        overrides=overrides,
+        description=str(head.get("description", "")),
+        producer=producer,
+    )
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file; errors become :class:`ConfigError` naming the file."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise ConfigError(f"config: file not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: invalid TOML ({exc})") from None
+
+
+def load_pipeline(path: str | Path, overrides: Iterable[str] = ()) -> Pipeline:
+    """Load, override (``--set`` strings) and check a pipeline declaration.
+
+    Parameters
+    ----------
+    path : str or Path
+        The TOML file, e.g. ``pipelines/thesis.toml``.
+    overrides : iterable of str
+        ``"stage.param.path=value"`` strings; see :func:`workbench.pipeline.config.apply_overrides`.
+
+    Returns
+    -------
+    Pipeline
+
+    Raises
+    ------
+    ConfigError
+        Bad TOML, unknown keys, broken wiring, a cycle, an unimportable stage function, a
+        signature that cannot take ``(inputs, params, ctx)``, or a bad override.
+    """
+    path = Path(path)
+    return parse_pipeline(read_toml(path), path, overrides)

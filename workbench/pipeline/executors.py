@@ -1,0 +1,216 @@
+"""Executors for fan-out inside a stage: serial, a local process pool, a Dask cluster.
+
+All three have one method that matters, ``map(fn, items) -> list``: results in the order of
+``items``, exceptions re-raised in the caller (the first failing item's, in item order).
+``fn`` must be a module-level function (picklable by reference) and items must be picklable.
+Results are identical across executors because each item is computed by the same pure
+function; only where it runs differs.
+
+A stage uses ``ctx.executor.map(run_one_case, cases)``; the pool or cluster is started on
+the first ``map`` call, so stages that do not fan out cost nothing.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from typing import Any
+
+ProgressFn = Callable[[int, int], None]
+
+
+def default_jobs() -> int:
+    """Number of usable cores (CPU affinity aware)."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # pragma: no cover - non-Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class Executor:
+    """Interface: ``map(fn, items, progress=None) -> list`` in order, and ``close()``."""
+
+    name = "base"
+    jobs = 1
+
+    def map(
+        self, fn: Callable[[Any], Any], items: Iterable[Any], progress: ProgressFn | None = None
+    ) -> list:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release workers (idempotent)."""
+
+    def describe(self) -> str:
+        return self.name
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class SerialExecutor(Executor):
+    """Run items one after another in this process."""
+
+    name = "serial"
+
+    def map(self, fn, items, progress=None):
+        items = list(items)
+        out = []
+        for i, item in enumerate(items):
+            out.append(fn(item))
+            if progress is not None:
+                progress(i + 1, len(items))
+        return out
+
+
+class LocalPoolExecutor(Executor):
+    """A ``concurrent.futures.ProcessPoolExecutor`` with ``jobs`` workers.
+
+    Workers start with the ``forkserver`` method (``spawn`` where unavailable): they import
+    ``fn``'s module afresh and inherit no threads or locks from the parent.
+    """
+
+    name = "local"
+
+    def __init__(self, jobs: int | None = None, start_method: str | None = None):
+        self.jobs = default_jobs() if jobs is None else int(jobs)
+        if self.jobs < 1:
+            raise ValueError(f"jobs: must be >= 1, got {jobs}")
+        methods = multiprocessing.get_all_start_methods()
+        self.start_method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _ensure(self) -> ProcessPoolExecutor:
+        if self._pool is None:
+            ctx = multiprocessing.get_context(self.start_method)
+            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+        return self._pool
+
+    def map(self, fn, items, progress=None):
+        items = list(items)
+        if not items:
+            return []
+        pool = self._ensure()
+        futures = [pool.submit(fn, item) for item in items]
+        return _collect(futures, progress, lambda f: f.result())
+
+    def close(self):
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+    def describe(self):
+        return f"local process pool ({self.jobs} workers)"
+
+
+def _collect(futures: list, progress: ProgressFn | None, result: Callable[[Any], Any]) -> list:
+    """Wait for futures, reporting progress; raise the first error in item order."""
+    total = len(futures)
+    pending = set(futures)
+    done_n = 0
+    while pending:
+        done, pending = wait(pending, return_when=FIRST_EXCEPTION, timeout=0.2)
+        done_n += len(done)
+        if progress is not None and done:
+            progress(done_n, total)
+        if any(f.exception() is not None for f in done):
+            for f in pending:
+                f.cancel()
+            break
+    for f in futures:  # first failure in item order, so the message is deterministic
+        if f.done() and not f.cancelled() and f.exception() is not None:
+            raise f.exception()
+    return [result(f) for f in futures]
+
+
+class DaskExecutor(Executor):
+    """Fan out over a Dask distributed cluster.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        Address of a running scheduler (``tcp://host:8786``). Without one, a
+        ``LocalCluster`` with ``jobs`` single-threaded worker processes is started on first use
+        and closed by :meth:`close`.
+    jobs : int, optional
+        Workers of the local cluster (default: all cores).
+    """
+
+    name = "dask"
+
+    def __init__(self, scheduler: str | None = None, jobs: int | None = None):
+        self.scheduler = scheduler
+        self.jobs = default_jobs() if jobs is None else int(jobs)
+        self._client = None
+        self._cluster = None
+
+    def _ensure(self):
+        if self._client is None:
+            try:
+                from distributed import Client, LocalCluster
+            except ImportError as exc:  # pragma: no cover - dask is a dev dependency
+                raise RuntimeError(
+                    "executor dask: needs dask[distributed] (pip install 'piezo-workbench[dask]')"
+                ) from exc
+            if self.scheduler:
+                self._client = Client(self.scheduler)
+            else:
+                self._cluster = LocalCluster(
+                    n_workers=self.jobs, threads_per_worker=1, dashboard_address=None
+                )
+                self._client = Client(self._cluster)
+        return self._client
+
+    def map(self, fn, items, progress=None):
+        items = list(items)
+        if not items:
+            return []
+        client = self._ensure()
+        futures = client.map(fn, items, pure=False)
+        total = len(futures)
+        try:
+            from distributed import as_completed
+
+            for n, _ in enumerate(as_completed(futures), start=1):
+                if progress is not None:
+                    progress(n, total)
+            return client.gather(futures, errors="raise")
+        finally:
+            client.cancel(futures)
+
+    def close(self):
+        if self._client is not None:
+            self._client.close()
+            self._client = None
+        if self._cluster is not None:
+            self._cluster.close()
+            self._cluster = None
+
+    def describe(self):
+        where = self.scheduler or f"LocalCluster ({self.jobs} workers)"
+        return f"dask ({where})"
+
+
+def make_executor(
+    kind: str = "local", jobs: int | None = None, scheduler: str | None = None
+) -> Executor:
+    """Build an executor by name: ``"serial"``, ``"local"`` (process pool) or ``"dask"``.
+
+    ``local`` with ``jobs == 1`` is serial (no pool to start).
+    """
+    if jobs is not None and jobs < 1:
+        raise ValueError(f"jobs: must be >= 1, got {jobs}")
+    if kind == "serial":
+        return SerialExecutor()
+    if kind == "local":
+        if jobs == 1:
+            return SerialExecutor()
+        return LocalPoolExecutor(jobs)
+    if kind == "dask":
+        return DaskExecutor(scheduler, jobs)
+    raise ValueError(f"executor: must be serial, local or dask, got {kind!r}")

@@ -1,0 +1,689 @@
+"""Run a pipeline: topological order, run-or-cache per stage, atomic commit, timings.
+
+A stage runs only when its code, its parameters (and seed), an input artifact, a declared
+dependency file, or one of its own outputs (missing or edited) differs from what the
+manifest recorded at its last successful build; otherwise it is ``cached``. Inputs are
+compared by content hash, so a re-run upstream stage that produces identical bytes does not
+make its readers run again.
+
+A stage's outputs are all converted and validated in memory first, then each is written
+atomically, then its tracked files are moved into place, and only then is the manifest
+updated. A failure or an interruption at any point leaves the previous state or a state the
+next run recognises as stale; never a half-written file it would trust.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import shutil
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .cache import ENGINE_VERSION, Decision, Manifest, StageKey, decide
+from .declaration import Pipeline, StageSpec
+from .errors import ConfigError, MissingInputError, StageError
+from .executors import Executor, SerialExecutor
+from .hashing import FileHashCache, hash_bytes, hash_code, hash_file, hash_params
+from .lock import RunLock
+from .progress import Reporter
+from .store import (
+    ArtifactStore,
+    atomic_move,
+    atomic_write_bytes,
+    frame_to_table,
+    read_artifact,
+    table_bytes,
+)
+
+NONDETERMINISTIC = "nondeterministic"
+
+
+def _package_version() -> str:
+    try:
+        from workbench import __version__
+
+        return __version__
+    except ImportError:  # pragma: no cover
+        return "unknown"
+
+
+@dataclass
+class StageContext:
+    """What a stage function gets besides its inputs and params.
+
+    Attributes
+    ----------
+    stage : str
+        The stage's name.
+    seed : int
+        The stage's seed (``seed`` in its TOML table, else ``[pipeline].seed``). Use
+        :meth:`rng` rather than global random state.
+    executor : Executor
+        For fan-out: ``ctx.map(fn, items)`` (or ``ctx.executor.map``). ``fn`` must be a
+        module-level function; results come back in item order.
+    output_dir : Path
+        An empty scratch directory for non-Parquet files (figures, Markdown, ``.rrd``). Files
+        left there when the stage returns are moved into the stage's ``files_dir`` and tracked
+        in the manifest (a missing or edited file makes the stage stale).
+    pipeline : str
+        Pipeline name.
+    root : Path
+        Project root (for resolving declared ``deps`` paths).
+    """
+
+    stage: str
+    seed: int
+    executor: Executor
+    output_dir: Path
+    pipeline: str
+    root: Path
+    reporter: Reporter | None = None
+
+    def rng(self, *extra: int) -> np.random.Generator:
+        """``numpy.random.default_rng([seed, *extra])``: independent streams per ``extra``."""
+        return np.random.default_rng([self.seed, *extra])
+
+    def progress(self, done: int, total: int, what: str = "items") -> None:
+        """Report fan-out progress (shown live on a TTY, silent otherwise)."""
+        if self.reporter is not None:
+            self.reporter.progress(done, total, what)
+
+    def map(self, fn: Callable[[Any], Any], items: Iterable[Any], what: str = "items") -> list:
+        """``executor.map`` with progress reporting; results in item order."""
+        return self.executor.map(fn, items, lambda d, t: self.progress(d, t, what))
+
+    def log(self, text: str) -> None:
+        """A note printed above the progress line."""
+        if self.reporter is not None:
+            self.reporter.message(f"[{self.stage}] {text}")
+
+
+@dataclass
+class StageResult:
+    """Outcome of one stage in a run."""
+
+    name: str
+    status: str  # "ran" | "cached" | "failed"
+    reasons: list[str] = field(default_factory=list)
+    seconds: float = 0.0
+    outputs: dict[str, Path] = field(default_factory=dict)
+
+    def describe(self) -> str:
+        if self.status == "cached":
+            return "cached" + (f" ({'; '.join(self.reasons)})" if self.reasons else "")
+        return f"{self.status} ({'; '.join(self.reasons)})"
+
+
+@dataclass
+class RunResult:
+    """Outcome of a run: per-stage results in order, total wall time."""
+
+    stages: list[StageResult]
+    seconds: float
+    artifacts: dict[str, Path] = field(default_factory=dict)
+
+    @property
+    def ran(self) -> list[str]:
+        return [s.name for s in self.stages if s.status == "ran"]
+
+    @property
+    def cached(self) -> list[str]:
+        return [s.name for s in self.stages if s.status == "cached"]
+
+    def __getitem__(self, stage: str) -> StageResult:
+        return next(s for s in self.stages if s.name == stage)
+
+
+@dataclass
+class StageStatus:
+    """``wb status`` line: fresh or stale, and why."""
+
+    name: str
+    fresh: bool
+    reasons: list[str]
+
+
+class Runner:
+    """Runs a :class:`~workbench.pipeline.declaration.Pipeline` against its artifact store.
+
+    Parameters
+    ----------
+    pipeline : Pipeline
+    executor : Executor, optional
+        Given to stages as ``ctx.executor`` (default serial). The caller closes it.
+    reporter : Reporter, optional
+        Where progress goes (default: stdout, live on a TTY).
+    lock_timeout_s : float
+        Wait this long for a concurrent run's lock (0 refuses at once, < 0 waits forever).
+    data_dir : Path, optional
+        Store location (default ``pipeline.data_dir``); sweeps use one per variant.
+    base : Runner, optional
+        A read-only store to reuse artifacts from when a stage's key matches there (sweeps:
+        variants share the stages their overrides do not touch).
+    files_root : Path, optional
+        Put every stage's tracked files under ``files_root/<stage>/`` instead of its
+        ``files_dir`` (sweep variants must not overwrite the main report).
+    use_lock : bool
+        Take the run lock (False when the caller already holds it).
+    """
+
+    def __init__(
+        self,
+        pipeline: Pipeline,
+        executor: Executor | None = None,
+        reporter: Reporter | None = None,
+        lock_timeout_s: float = 60.0,
+        data_dir: Path | None = None,
+        base: Runner | None = None,
+        files_root: Path | None = None,
+        use_lock: bool = True,
+    ):
+        self.pipeline = pipeline
+        self.executor = executor or SerialExecutor()
+        self.reporter = reporter or Reporter()
+        self.lock_timeout_s = lock_timeout_s
+        self.store = ArtifactStore(data_dir or pipeline.data_dir)
+        self.base = base
+        self.files_root = files_root
+        self.use_lock = use_lock
+        self.hashes = FileHashCache()
+        self._code: dict[str, str] = {}
+
+    # ------------------------------------------------------------------ helpers
+    def lock(self) -> RunLock:
+        """The run lock of this store."""
+        return RunLock(self.store.lock_path, self.lock_timeout_s, notify=self.reporter.message)
+
+    def _rel(self, path: Path) -> str:
+        try:
+            return os.path.relpath(path, self.pipeline.root)
+        except ValueError:  # pragma: no cover - different drive
+            return str(path)
+
+    def _abs(self, rel: str) -> Path:
+        return self.pipeline.root / rel
+
+    def files_dir(self, spec: StageSpec) -> Path | None:
+        """Where a stage's tracked files go (None: the stage has none)."""
+        if self.files_root is not None:
+            return self.files_root / spec.name
+        if spec.files_dir is None:
+            return None
+        return self.pipeline.root / spec.files_dir
+
+    def stage_key(self, spec: StageSpec, input_hashes: dict[str, str]) -> StageKey:
+        """Hashes of everything ``spec``'s result depends on."""
+        code = {}
+        for m in spec.code_modules:
+            if m not in self._code:
+                try:
+                    self._code.update(hash_code([m]))
+                except ValueError as exc:
+                    raise ConfigError(f"stages.{spec.name}.code: {exc}") from None
+            code[m] = self._code[m]
+        deps = {}
+        for d in spec.deps:
+            h = self.hashes.get(self.pipeline.root / d)
+            if h is None:
+                raise ConfigError(f"stages.{spec.name}.deps: file {d!r} not found")
+            deps[d] = h
+        missing = [a for a in spec.inputs if a not in input_hashes]
+        if missing:  # pragma: no cover - guarded by closure()
+            raise MissingInputError(f"stage '{spec.name}': inputs not available: {missing}")
+        return StageKey(
+            fn=spec.fn_ref,
+            code=code,
+            params=copy.deepcopy(spec.params),
+            seed=spec.seed,
+            params_hash=hash_params(spec.params, spec.seed),
+            inputs={a: input_hashes[a] for a in spec.inputs},
+            deps=deps,
+        )
+
+    def _decide(self, manifest: Manifest, spec: StageSpec, key: StageKey, force: bool) -> Decision:
+        outputs = {o.name: self.store.artifact_path(spec.name, o.name) for o in spec.outputs}
+        return decide(
+            manifest.stages.get(spec.name), key, outputs, self.pipeline.root, self.hashes, force
+        )
+
+    def _from_base(self, spec: StageSpec, key: StageKey) -> dict[str, Any] | None:
+        """The base store's entry for ``spec`` if it matches ``key`` and is intact."""
+        if self.base is None:
+            return None
+        entry = self.base._manifest.stages.get(spec.name)
+        if entry is None:
+            return None
+        outputs = {n: self._abs(o["path"]) for n, o in entry.get("outputs", {}).items()}
+        if set(outputs) != set(spec.output_names):
+            return None
+        d = decide(entry, key, outputs, self.pipeline.root, self.hashes)
+        return None if d.run or entry.get("files") else entry
+
+    # ------------------------------------------------------------------ status
+    def status(self, targets: Iterable[str] = ("all",)) -> list[StageStatus]:
+        """Which stages would run, and why (no lock, nothing written)."""
+        manifest = Manifest.load(self.store.manifest_path, self.pipeline.name)
+        order = self.pipeline.resolve_targets(targets)
+        hashes: dict[str, str] = {}
+        stale: set[str] = set()
+        out = []
+        for name in order:
+            spec = self.pipeline.stages[name]
+            entry = manifest.stages.get(name)
+            for a in spec.inputs:
+                h = manifest.output_hash(self.pipeline.producer[a], a)
+                hashes[a] = h if h is not None else "<not built>"
+            key = self.stage_key(spec, hashes)
+            d = self._decide(manifest, spec, key, False)
+            reasons = list(d.reasons)
+            up = [u for u in self.pipeline.upstream(name) if u in stale]
+            if up and entry is not None:
+                reasons = [r for r in reasons if not r.startswith("input changed")]
+                reasons.append(f"upstream will re-run: {', '.join(up)}")
+            if reasons:
+                stale.add(name)
+            out.append(StageStatus(name, not reasons, reasons))
+        return out
+
+    # ------------------------------------------------------------------ run
+    def run(
+        self,
+        targets: Iterable[str] = ("all",),
+        force: Iterable[str] | bool = (),
+        only: bool = False,
+    ) -> RunResult:
+        """Build ``targets`` (stage names or ``"all"``) and what they need.
+
+        Parameters
+        ----------
+        targets : iterable of str
+            Stages to bring up to date; their upstream stages are included.
+        force : iterable of str or bool
+            Stages to run even if cached (``True`` or ``"all"``: every stage considered).
+        only : bool
+            Run just ``targets`` from the artifacts already in the store; upstream stages are
+            neither checked for staleness nor run (used by ``wb report``). Missing or damaged
+            inputs raise :class:`MissingInputError`.
+
+        Returns
+        -------
+        RunResult
+
+        Raises
+        ------
+        StageError
+            A stage function raised; stages before it are committed, it and later ones are not.
+        ConfigError, MissingInputError, LockTimeout
+        """
+        targets = list(targets) or ["all"]
+        if only:
+            order = [
+                t
+                for t in self.pipeline.resolve_targets(targets)
+                if t in targets or "all" in targets
+            ]
+        else:
+            order = self.pipeline.resolve_targets(targets)
+        if force is True:
+            forced = set(order)
+        else:
+            forced = set(force or ())
+            if "all" in forced:
+                forced = set(order)
+            unknown = forced - set(self.pipeline.stages)
+            if unknown:
+                raise ConfigError(f"--force: unknown stage(s) {sorted(unknown)}")
+        lock = self.lock() if self.use_lock else None
+        if lock is not None:
+            lock.acquire()
+        try:
+            return self._run(order, forced, only)
+        finally:
+            if lock is not None:
+                lock.release()
+
+    def _run(self, order: list[str], forced: set[str], only: bool) -> RunResult:
+        t_run = time.perf_counter()
+        if self.use_lock:
+            self.store.tidy()
+        manifest = Manifest.load(self.store.manifest_path, self.pipeline.name)
+        self._manifest = manifest
+        if self.base is not None:
+            self.base._manifest = Manifest.load(self.base.store.manifest_path, self.pipeline.name)
+        if manifest.warning:
+            self.reporter.message(manifest.warning)
+        self.reporter.begin(self.pipeline.name, order, self.executor.describe())
+        hashes: dict[str, str] = {}
+        paths: dict[str, Path] = {}
+        if only:
+            self._load_cached_inputs(manifest, order, hashes, paths)
+        results: list[StageResult] = []
+        for name in order:
+            spec = self.pipeline.stages[name]
+            key = self.stage_key(spec, hashes)
+            decision = self._decide(manifest, spec, key, name in forced)
+            t0 = time.perf_counter()
+            if decision.run and name not in forced:
+                entry = self._from_base(spec, key)
+                if entry is not None:
+                    for a, o in entry["outputs"].items():
+                        paths[a] = self._abs(o["path"])
+                        hashes[a] = o["sha256"]
+                    res = StageResult(
+                        name,
+                        "cached",
+                        ["shared with base"],
+                        time.perf_counter() - t0,
+                        {a: paths[a] for a in spec.output_names},
+                    )
+                    results.append(res)
+                    self.reporter.stage_end(name, res.describe(), res.seconds)
+                    continue
+            if not decision.run:
+                entry = manifest.stages[name]
+                for a, o in entry["outputs"].items():
+                    paths[a] = self._abs(o["path"])
+                    hashes[a] = o["sha256"]
+                res = StageResult(
+                    name,
+                    "cached",
+                    [],
+                    time.perf_counter() - t0,
+                    {a: paths[a] for a in spec.output_names},
+                )
+                results.append(res)
+                self.reporter.stage_end(name, res.describe(), res.seconds)
+                continue
+            reason = "; ".join(decision.reasons)
+            self.reporter.stage_start(name, reason)
+            try:
+                entry = self._execute(spec, key, manifest.stages.get(name), paths)
+            except BaseException:
+                elapsed = time.perf_counter() - t0
+                self.reporter.stage_end(name, f"FAILED ({reason})", elapsed)
+                self.reporter.summary(
+                    sum(r.status == "ran" for r in results),
+                    sum(r.status == "cached" for r in results),
+                    time.perf_counter() - t_run,
+                    failed=name,
+                )
+                raise
+            manifest.stages[name] = entry
+            manifest.save()
+            for a, o in entry["outputs"].items():
+                paths[a] = self._abs(o["path"])
+                hashes[a] = o["sha256"]
+            res = StageResult(
+                name,
+                "ran",
+                decision.reasons,
+                entry["elapsed_s"],
+                {a: paths[a] for a in spec.output_names},
+            )
+            results.append(res)
+            self.reporter.stage_end(name, res.describe(), time.perf_counter() - t0)
+        total = time.perf_counter() - t_run
+        self.reporter.summary(
+            sum(r.status == "ran" for r in results),
+            sum(r.status == "cached" for r in results),
+            total,
+        )
+        return RunResult(results, total, dict(paths))
+
+    def _load_cached_inputs(
+        self, manifest: Manifest, order: list[str], hashes: dict[str, str], paths: dict[str, Path]
+    ) -> None:
+        """For ``only`` runs: take upstream artifacts from the manifest, verifying each file."""
+        needed = {a for s in order for a in self.pipeline.stages[s].inputs}
+        produced_here = {o for s in order for o in self.pipeline.stages[s].output_names}
+        for a in sorted(needed - produced_here):
+            stage = self.pipeline.producer[a]
+            entry = manifest.stages.get(stage, {}).get("outputs", {}).get(a)
+            if entry is None:
+                raise MissingInputError(
+                    f"input '{a}' (from stage '{stage}') has not been built;"
+                    f" run `wb pipeline {stage}`"
+                )
+            path = self._abs(entry["path"])
+            h = self.hashes.get(path)
+            if h != entry["sha256"]:
+                what = "missing" if h is None else "modified or corrupted"
+                raise MissingInputError(
+                    f"input '{a}' ({self._rel(path)}) is {what}; run `wb pipeline {stage}`"
+                )
+            hashes[a] = h
+            paths[a] = path
+        for st in self.status(order):
+            if st.name not in order and not st.fresh:
+                self.reporter.message(
+                    f"upstream stage '{st.name}' is stale ({'; '.join(st.reasons)}); using its"
+                    " cached artifacts"
+                )
+
+    def _execute(
+        self,
+        spec: StageSpec,
+        key: StageKey,
+        old_entry: dict[str, Any] | None,
+        paths: dict[str, Path],
+    ) -> dict[str, Any]:
+        """Run one stage and commit its outputs; returns its new manifest entry."""
+        fn = spec.function()
+        inputs = {}
+        for a in spec.inputs:
+            p = paths[a]
+            if self.hashes.get(p) != key.inputs[a]:
+                raise MissingInputError(f"input '{a}' ({self._rel(p)}) changed during the run")
+            inputs[a] = read_artifact(p)
+        staging = self.store.new_staging(spec.name)
+        try:
+            ctx = StageContext(
+                stage=spec.name,
+                seed=int(spec.seed if spec.seed is not None else self.pipeline.seed),
+                executor=self.executor,
+                output_dir=staging,
+                pipeline=self.pipeline.name,
+                root=self.pipeline.root,
+                reporter=self.reporter,
+            )
+            t0 = time.perf_counter()
+            try:
+                result = fn(inputs, copy.deepcopy(spec.params), ctx)
+            except (KeyboardInterrupt, SystemExit):
+                raise
+            except Exception as exc:
+                raise StageError(spec.name, exc) from exc
+            elapsed = time.perf_counter() - t0
+            blobs = self._serialise(spec, key, result)
+            files = sorted(p for p in staging.rglob("*") if p.is_file())
+            fdir = self.files_dir(spec)
+            if files and fdir is None:
+                raise StageError(
+                    spec.name,
+                    TypeError(
+                        f"wrote {len(files)} file(s) to ctx.output_dir but declares no files_dir"
+                    ),
+                )
+            # ---- commit: artifacts, then files, then (by the caller) the manifest
+            outputs: dict[str, Any] = {}
+            for o in spec.outputs:
+                data, rows, cols = blobs[o.name]
+                path = self.store.artifact_path(spec.name, o.name)
+                atomic_write_bytes(path, data)
+                outputs[o.name] = {
+                    "path": self._rel(path),
+                    "sha256": hash_bytes(data),
+                    "rows": rows,
+                    "columns": cols,
+                    "deterministic": o.deterministic,
+                }
+            tracked: dict[str, str] = {}
+            for f in files:
+                dst = fdir / f.relative_to(staging)
+                sha = hash_file(f)
+                atomic_move(f, dst)
+                tracked[self._rel(dst)] = sha
+            for rel in (old_entry or {}).get("files", {}):
+                if rel not in tracked:
+                    (self.pipeline.root / rel).unlink(missing_ok=True)
+        finally:
+            shutil.rmtree(staging, ignore_errors=True)
+        entry = key.as_dict()
+        entry.update(
+            outputs=outputs,
+            files=tracked,
+            elapsed_s=round(elapsed, 6),
+            built_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            package_version=_package_version(),
+            executor=self.executor.describe(),
+        )
+        return entry
+
+    def _serialise(self, spec: StageSpec, key: StageKey, result: Any) -> dict[str, tuple]:
+        """Validate a stage's return value and turn each output into Parquet bytes."""
+        if result is None:
+            result = {}
+        if not isinstance(result, dict):
+            raise StageError(
+                spec.name,
+                TypeError(f"must return a dict of DataFrames, returned {type(result).__name__}"),
+            )
+        want, got = set(spec.output_names), set(result)
+        if want != got:
+            parts = []
+            if want - got:
+                parts.append(f"missing {sorted(want - got)}")
+            if got - want:
+                parts.append(f"undeclared {sorted(got - want)}")
+            raise StageError(spec.name, TypeError(f"returned outputs {', '.join(parts)}"))
+        det_inputs = {
+            a: (h if self.pipeline.output_spec(a).deterministic else NONDETERMINISTIC)
+            for a, h in key.inputs.items()
+        }
+        blobs = {}
+        for o in spec.outputs:
+            df = result[o.name]
+            if not isinstance(df, pd.DataFrame):
+                raise StageError(
+                    spec.name,
+                    TypeError(f"output {o.name!r} must be a DataFrame, got {type(df).__name__}"),
+                )
+            meta = {
+                "pipeline": self.pipeline.name,
+                "stage": spec.name,
+                "artifact": o.name,
+                "fn": spec.fn_ref,
+                "params": spec.params,
+                "seed": spec.seed,
+                "inputs": det_inputs,
+                "deps": key.deps,
+                "code": key.code,
+                "package_version": _package_version(),
+                "engine": ENGINE_VERSION,
+                "deterministic": o.deterministic,
+            }
+            try:
+                table = frame_to_table(df, meta)
+                data = table_bytes(table)
+            except (TypeError, ValueError) as exc:
+                raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
+            except Exception as exc:  # pyarrow conversion errors
+                raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
+            blobs[o.name] = (data, int(len(df)), [str(c) for c in df.columns])
+        return blobs
+
+
+def run_pipeline(
+    pipeline: Pipeline,
+    targets: Iterable[str] = ("all",),
+    force: Iterable[str] | bool = (),
+    executor: Executor | None = None,
+    reporter: Reporter | None = None,
+    only: bool = False,
+    lock_timeout_s: float = 60.0,
+) -> RunResult:
+    """Convenience wrapper: ``Runner(pipeline, executor, reporter).run(targets, force, only)``."""
+    return Runner(pipeline, executor, reporter, lock_timeout_s).run(targets, force, only)
+
+
+def artifact_path(pipeline: Pipeline, artifact: str) -> Path:
+    """Where ``artifact`` of ``pipeline`` is stored (whether or not it exists yet)."""
+    if artifact not in pipeline.producer:
+        raise ConfigError(f"artifact: unknown artifact {artifact!r}")
+    return ArtifactStore(pipeline.data_dir).artifact_path(pipeline.producer[artifact], artifact)
+
+
+def load_artifact(pipeline: Pipeline, artifact: str) -> pd.DataFrame:
+    """Read an artifact of ``pipeline`` from its store (see :func:`store.read_artifact`)."""
+    path = artifact_path(pipeline, artifact)
+    if not path.is_file():
+        raise MissingInputError(f"artifact '{artifact}' not built yet ({path})")
+    return read_artifact(path)
+
+
+def clean_pipeline(
+    pipeline: Pipeline,
+    stages: Iterable[str] = (),
+    reporter: Reporter | None = None,
+    lock_timeout_s: float = 60.0,
+) -> list[str]:
+    """Delete built artifacts, tracked files and manifest entries (under the run lock).
+
+    Parameters
+    ----------
+    stages : iterable of str
+        Stages to clean; empty means the whole store (including sweeps).
+
+    Returns
+    -------
+    list of str
+        Paths removed, relative to the project root.
+    """
+    reporter = reporter or Reporter()
+    runner = Runner(pipeline, reporter=reporter, lock_timeout_s=lock_timeout_s)
+    stages = list(stages)
+    for s in stages:
+        if s not in pipeline.stages:
+            raise ConfigError(f"stage: unknown stage {s!r} (stages: {', '.join(pipeline.stages)})")
+    removed: list[str] = []
+    with runner.lock():
+        manifest = Manifest.load(runner.store.manifest_path, pipeline.name)
+        names = stages or sorted(set(manifest.stages) | set(pipeline.stages))
+        for name in names:
+            entry = manifest.stages.pop(name, None) or {}
+            for rel in entry.get("files", {}):
+                p = pipeline.root / rel
+                if p.is_file():
+                    p.unlink()
+                    removed.append(rel)
+            for o in entry.get("outputs", {}).values():
+                p = pipeline.root / o["path"]
+                if p.is_file():
+                    p.unlink()
+                    removed.append(o["path"])
+            d = runner.store.data_dir / name
+            if d.is_dir():
+                for p in sorted(d.rglob("*"), reverse=True):
+                    if p.is_file():
+                        removed.append(runner._rel(p))
+                        p.unlink()
+                    else:
+                        p.rmdir()
+                d.rmdir()
+        if stages:
+            manifest.save()
+        else:
+            sweeps = runner.store.data_dir / "sweeps"
+            if sweeps.is_dir():
+                shutil.rmtree(sweeps)
+                removed.append(runner._rel(sweeps) + "/")
+            runner.store.manifest_path.unlink(missing_ok=True)
+            runner.store.tidy()
+    return sorted(set(removed))

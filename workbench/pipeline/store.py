@@ -1,0 +1,255 @@
+"""Artifact store: one Parquet file per stage output, written atomically and reproducibly.
+
+Layout under the pipeline's data directory (``data/<pipeline>/`` by default)::
+
+    <stage>/<artifact>.parquet     one file per declared output
+    wb.lock.json                   the manifest: what was built from what (see cache.py)
+    .run.lock                      the run lock (see lock.py)
+    .staging/                      per-run scratch space for non-Parquet files
+
+Each Parquet file's schema metadata holds, under the key ``b"workbench"``, canonical JSON
+with the stage name, artifact name, parameter values, seed, input hashes, code hashes,
+package version, column units and any ``df.attrs["meta"]`` the stage attached.
+
+Writes are atomic: a temporary file in the same directory, ``fsync``, ``os.replace``, then an
+``fsync`` of the directory. A crash leaves either the old file or the new one, plus at worst a
+``.*.tmp-*`` file that nothing reads and the next run deletes.
+
+Writer options are fixed so that equal data give byte-identical files: no timestamps, zstd
+level 3, dictionary encoding on, statistics on, format 2.6, sorted metadata keys, pandas
+``attrs`` stripped (they live in the ``workbench`` metadata instead), and the index written
+only when it is not the default ``RangeIndex``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from .hashing import canonical_json
+
+META_KEY = b"workbench"
+
+#: pyarrow.parquet.write_table options (fixed for byte-identical output).
+WRITE_OPTIONS: dict[str, Any] = {
+    "compression": "zstd",
+    "compression_level": 3,
+    "use_dictionary": True,
+    "write_statistics": True,
+    "version": "2.6",
+    "data_page_version": "1.0",
+    "store_schema": True,
+}
+
+
+def fsync_dir(path: str | os.PathLike) -> None:
+    """``fsync`` a directory so a rename in it is durable (no-op where unsupported)."""
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[Any], None]) -> None:
+    """Write ``path`` atomically: ``write(fileobj)`` into a temp file, fsync, rename.
+
+    Parameters
+    ----------
+    path : path-like
+        Final location. Its directory is created if needed.
+    write : callable
+        Called with a binary file object open on the temporary file. If it raises, the
+        temporary file is removed and ``path`` is untouched.
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    fsync_dir(path.parent)
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """:func:`atomic_write` of a bytes object."""
+    atomic_write(path, lambda f: f.write(data))
+
+
+def atomic_move(src: str | os.PathLike, dst: str | os.PathLike) -> None:
+    """Move a finished file into place atomically (copy to a temp file first across devices)."""
+    src, dst = Path(src), Path(dst)
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    with open(src, "rb") as f:
+        os.fsync(f.fileno())
+    try:
+        os.replace(src, dst)
+    except OSError:  # different filesystem: copy into a temp next to dst, then rename
+
+        def copy(f: Any) -> None:
+            with open(src, "rb") as s:
+                shutil.copyfileobj(s, f)
+
+        atomic_write(dst, copy)
+        os.unlink(src)
+        return
+    fsync_dir(dst.parent)
+
+
+def remove_temp_files(directory: str | os.PathLike) -> int:
+    """Delete leftover ``.*.tmp-*`` files below ``directory`` (from a crashed write)."""
+    n = 0
+    directory = Path(directory)
+    if not directory.is_dir():
+        return 0
+    for p in directory.rglob(".*.tmp-*"):
+        if p.is_file():
+            p.unlink(missing_ok=True)
+            n += 1
+    return n
+
+
+def _has_default_index(df: pd.DataFrame) -> bool:
+    idx = df.index
+    return (
+        isinstance(idx, pd.RangeIndex)
+        and idx.start == 0
+        and idx.step == 1
+        and idx.name is None
+        and idx.stop == len(df)
+    )
+
+
+def frame_to_table(df: pd.DataFrame, metadata: dict[str, Any]) -> pa.Table:
+    """Convert ``df`` to an Arrow table with the workbench metadata (sorted keys).
+
+    ``df.attrs["units"]`` (column -> unit) and ``df.attrs["meta"]`` (free dict) are merged into
+    ``metadata`` under ``"units"`` and ``"meta"``; other attrs are ignored.
+    """
+    if not isinstance(df, pd.DataFrame):
+        raise TypeError(f"artifact must be a pandas DataFrame, got {type(df).__name__}")
+    attrs = dict(df.attrs)
+    meta = dict(metadata)
+    units = attrs.get("units") or {}
+    if not isinstance(units, dict):
+        raise TypeError("df.attrs['units'] must be a dict column -> unit")
+    unknown = [c for c in units if c not in df.columns]
+    if unknown:
+        raise TypeError(f"df.attrs['units'] names columns not in the frame: {unknown}")
+    meta["units"] = {str(k): str(v) for k, v in units.items()}
+    meta["meta"] = attrs.get("meta") or {}
+    plain = df.copy(deep=False)
+    plain.attrs = {}
+    if any(not isinstance(c, str) for c in plain.columns):
+        raise TypeError("artifact column names must be strings")
+    table = pa.Table.from_pandas(plain, preserve_index=not _has_default_index(plain))
+    existing = dict(table.schema.metadata or {})
+    existing.pop(META_KEY, None)
+    existing[META_KEY] = canonical_json(meta).encode()
+    ordered = {k: existing[k] for k in sorted(existing)}
+    return table.replace_schema_metadata(ordered)
+
+
+def table_bytes(table: pa.Table) -> bytes:
+    """The Parquet file for ``table`` as bytes, with the fixed writer options."""
+    sink = pa.BufferOutputStream()
+    pq.write_table(table, sink, **WRITE_OPTIONS)
+    return sink.getvalue().to_pybytes()
+
+
+def write_frame(path: str | os.PathLike, df: pd.DataFrame, metadata: dict[str, Any]) -> bytes:
+    """Write ``df`` to Parquet at ``path`` atomically; returns the bytes written."""
+    data = table_bytes(frame_to_table(df, metadata))
+    atomic_write_bytes(path, data)
+    return data
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
+    """The ``workbench`` metadata dict of a Parquet artifact (``{}`` if it has none)."""
+    schema = pq.read_schema(path)
+    raw = (schema.metadata or {}).get(META_KEY)
+    return json.loads(raw) if raw else {}
+
+
+def read_artifact(path: str | os.PathLike) -> pd.DataFrame:
+    """Read a Parquet artifact; ``df.attrs`` gets ``units``, ``meta`` and ``workbench``.
+
+    Parameters
+    ----------
+    path : path-like
+        A file written by the store.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``attrs["units"]`` (column -> unit), ``attrs["meta"]`` (what the stage attached) and
+        ``attrs["workbench"]`` (the full provenance metadata).
+    """
+    table = pq.read_table(path)
+    raw = (table.schema.metadata or {}).get(META_KEY)
+    meta = json.loads(raw) if raw else {}
+    df = table.to_pandas()
+    df.attrs = {
+        "units": dict(meta.get("units", {})),
+        "meta": dict(meta.get("meta", {})),
+        "workbench": meta,
+    }
+    return df
+
+
+class ArtifactStore:
+    """Paths of a pipeline's artifacts and scratch space under one data directory."""
+
+    def __init__(self, data_dir: str | os.PathLike):
+        self.data_dir = Path(data_dir)
+
+    @property
+    def manifest_path(self) -> Path:
+        return self.data_dir / "wb.lock.json"
+
+    @property
+    def lock_path(self) -> Path:
+        return self.data_dir / ".run.lock"
+
+    @property
+    def staging_dir(self) -> Path:
+        return self.data_dir / ".staging"
+
+    def artifact_path(self, stage: str, artifact: str) -> Path:
+        """``<data_dir>/<stage>/<artifact>.parquet``."""
+        return self.data_dir / stage / f"{artifact}.parquet"
+
+    def new_staging(self, stage: str) -> Path:
+        """A fresh empty directory for a stage's non-Parquet files during one run."""
+        self.staging_dir.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f"{stage}-", dir=self.staging_dir))
+
+    def tidy(self) -> None:
+        """Remove leftovers of interrupted runs (temp files, staging dirs). Hold the run lock."""
+        remove_temp_files(self.data_dir)
+        if self.data_dir.is_dir():
+            for d in list(self.data_dir.rglob(".staging")):
+                shutil.rmtree(d, ignore_errors=True)
