@@ -623,6 +623,8 @@ def validate_arx(model: ARXModel, u: ArrayLike, y: ArrayLike) -> ARXValidation:
 
     The first ``model.n_warmup`` samples provide the initial conditions (past y and u); the
     metrics cover the rest. For a record that starts at rest this equals simulating from rest.
+    If the free run overflows (an unstable model), the simulation metrics are ``inf``
+    (``fit_percent = -inf``).
 
     Parameters
     ----------
@@ -644,15 +646,27 @@ def validate_arx(model: ARXModel, u: ArrayLike, y: ArrayLike) -> ARXValidation:
     y0 = y[n0 - model.na : n0]
     u0 = u[n0 - m : n0]
     ys, us = y[n0:], u[n0:]
-    y_sim = model.simulate(us, y0=y0, u0=u0)
-    y_pred = model.predict_one_step(us, ys, y0=y0, u0=u0)
+    with np.errstate(over="ignore", invalid="ignore"):
+        y_sim = model.simulate(us, y0=y0, u0=u0)
+        y_pred = model.predict_one_step(us, ys, y0=y0, u0=u0)
+        err = ys - y_sim
+        sim_ok = bool(np.all(np.isfinite(err)) and np.isfinite(err @ err))
+    if sim_ok:
+        sim_metrics = (
+            rmse(ys, y_sim),
+            fit_percent(ys, y_sim),
+            error_percent_of_range(ys, y_sim, "max"),
+            error_percent_of_range(ys, y_sim, "rms"),
+        )
+    else:  # an unstable model's free run overflows: report it as infinitely bad
+        sim_metrics = (math.inf, -math.inf, math.inf, math.inf)
     return ARXValidation(
         one_step_rmse_um=rmse(ys, y_pred),
-        sim_rmse_um=rmse(ys, y_sim),
-        fit_percent=fit_percent(ys, y_sim),
+        sim_rmse_um=sim_metrics[0],
+        fit_percent=sim_metrics[1],
         one_step_fit_percent=fit_percent(ys, y_pred),
-        sim_max_error_percent_range=error_percent_of_range(ys, y_sim, "max"),
-        sim_rms_error_percent_range=error_percent_of_range(ys, y_sim, "rms"),
+        sim_max_error_percent_range=sim_metrics[2],
+        sim_rms_error_percent_range=sim_metrics[3],
         n_warmup=n0,
         y_pred_um=np.concatenate([y[:n0], y_pred]),
         y_sim_um=np.concatenate([y[:n0], y_sim]),
