@@ -20,6 +20,13 @@ what "hold" gives; we keep "preview" as the default because it is what the print
 define and the workbench reproduces equations first, and report "hold" beside it as the
 reading that matches the thesis's numbers.
 
+Input vector N (new finding)
+----------------------------
+Eq. (4.12) prints ``N = [0, b1, 0]ᵀ``, which contradicts its own third state
+``u(k) = u(k-1) + Δu(k)`` and the general form (4.3). ``n_form="consistent"`` (default) uses
+``N = [0, b1, 1]ᵀ``; ``n_form="printed"`` keeps the typeset matrix. See
+:mod:`workbench.controllers.mpc_core`.
+
 Saturation
 ----------
 The state uses the *applied* command ``u(k-1)`` (after clipping), so the incremental form
@@ -35,7 +42,7 @@ from typing import Any
 import numpy as np
 
 from workbench.controllers.base import CommandLimits
-from workbench.controllers.mpc_core import build_prediction, mpc_gain, mpc_increment
+from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
 from workbench.validation import check_int, check_positive
 
 REFERENCE_MODES = ("preview", "hold")
@@ -81,13 +88,17 @@ def arx_coefficients(model: Any, name: str = "model") -> tuple[float, float, flo
     return a[0], a[1], b[0], b[1]
 
 
-def validate_horizon(n_p: int, rho: float, omega: float, reference: str) -> None:
-    """Check ``n_p >= 1``, ``rho >= 0``, ``omega > 0`` and the reference mode."""
+def validate_horizon(
+    n_p: int, rho: float, omega: float, reference: str, n_form: str = "consistent"
+) -> None:
+    """Check ``n_p >= 1``, ``rho >= 0``, ``omega > 0``, the reference mode and ``n_form``."""
     check_int(n_p, "n_p", minimum=1)
     check_positive(rho, "rho", allow_zero=True)
     check_positive(omega, "omega")
     if reference not in REFERENCE_MODES:
         raise ValueError(f"reference: must be one of {REFERENCE_MODES}, got {reference!r}")
+    if n_form not in N_FORMS:
+        raise ValueError(f"n_form: must be one of {tuple(N_FORMS)}, got {n_form!r}")
 
 
 @dataclass(frozen=True)
@@ -107,6 +118,10 @@ class MPCParams:
         Output weight ``ω`` of Eq. (4.1) (§4.2.2: 1), ``> 0``.
     reference : {"preview", "hold"}
         Reference vector ``Y_d`` of Eq. (4.14) (ERRATA 5; see the module docstring).
+    n_form : {"consistent", "printed"}
+        Input vector of Eq. (4.12): ``N = [0, b1, 1]ᵀ`` (default, consistent with (4.3) and
+        ``u(k) = u(k-1) + Δu(k)``) or ``[0, b1, 0]ᵀ`` as printed; see
+        :mod:`workbench.controllers.mpc_core`.
     limits : CommandLimits
         Command limits in V relative to the 30 V driver offset (default [-30, 120] V).
     """
@@ -116,10 +131,11 @@ class MPCParams:
     rho: float = 0.1
     omega: float = 1.0
     reference: str = "preview"
+    n_form: str = "consistent"
     limits: CommandLimits = field(default_factory=CommandLimits)
 
     def __post_init__(self) -> None:
-        validate_horizon(self.n_p, self.rho, self.omega, self.reference)
+        validate_horizon(self.n_p, self.rho, self.omega, self.reference, self.n_form)
         if not isinstance(self.limits, CommandLimits):
             raise ValueError(f"limits: must be a CommandLimits, got {self.limits!r}")
         if self.model is None:
@@ -155,7 +171,8 @@ class MPC:
         self._need = self.preview + 1
         self._H = np.zeros((p.n_p, p.n_p))
         self._F = np.zeros((p.n_p, 3))
-        build_prediction(self.a1, self.a2, self.b1, self.b2, p.n_p, self._H, self._F)
+        n3 = N_FORMS[p.n_form]
+        build_prediction(self.a1, self.a2, self.b1, self.b2, n3, p.n_p, self._H, self._F)
         self._K = np.zeros(p.n_p)
         self._Kx = np.zeros(3)
         ok = mpc_gain(
@@ -283,6 +300,7 @@ class MPC:
             "rho": float(p.rho),
             "omega": float(p.omega),
             "reference": p.reference,
+            "n_form": p.n_form,
             "u_min_V": p.limits.u_min_V,
             "u_max_V": p.limits.u_max_V,
         }

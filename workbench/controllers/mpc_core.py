@@ -7,7 +7,16 @@ The nominal model is the second-order ARX model (3.1)/(4.10)
 written in the incremental state-space form (4.11)-(4.12) with state
 ``x(k) = [x1(k), x2(k), x3(k)] = [y(k-1), y(k), u(k-1)]`` and input ``Δu(k) = u(k) - u(k-1)``:
 
-    M = [[0, 1, 0], [-a2, -a1, b1 + b2], [0, 0, 1]],  N = [0, b1, 0]^T,  Q = [0, 1, 0].
+    M = [[0, 1, 0], [-a2, -a1, b1 + b2], [0, 0, 1]],  N = [0, b1, n3]^T,  Q = [0, 1, 0].
+
+The input vector ``N`` (new finding, not in ERRATA): Eq. (4.12) prints ``N = [0, b1, 0]^T``,
+but the third state is ``x3(k+1) = u(k) = u(k-1) + Δu(k)`` (the line above (4.12)), and the
+general incremental form (4.3) has ``[B; I]`` there, so consistency needs ``n3 = 1``.
+With ``n3 = 0`` the predictor treats each ``Δu`` as a one-sample pulse whose effect on ``u``
+vanishes after one step, which is not the system the receding-horizon law then drives
+(``u(k) = u(k-1) + Δu(k)`` persists). ``n3 = 1`` ("consistent") is the default;
+``n3 = 0`` ("printed") reproduces (4.12)-(4.13) as typeset. Only with ``n3 = 1`` do the
+predictions ``F x + H ΔU`` equal running (4.10) forward.
 
 The predictions (4.5)-(4.7) over ``N_p`` steps are ``Ŷ = F x + H ΔU`` with (4.13)
 
@@ -24,7 +33,7 @@ Only ``Δu(k)`` is applied (receding horizon), so a step needs only the first ro
 
 Because ``G = ω HᵀH + ρ I`` is symmetric, ``K = ω H z`` with ``G z = e1``; ``z`` is found by a
 Cholesky factorisation of the ``N_p × N_p`` matrix ``G`` (positive definite when ``ρ > 0`` or
-``b1 ≠ 0``). Every function here is a numba ``@njit(cache=True)`` kernel that writes into
+``QN ≠ 0``). Every function here is a numba ``@njit(cache=True)`` kernel that writes into
 preallocated arrays, so the adaptive controller can rebuild the gain every sample without
 allocating (§4.3.2, §4.4).
 """
@@ -34,19 +43,24 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+#: Third entry of N for each reading of Eq. (4.12) (see the module docstring).
+N_FORMS = {"consistent": 1.0, "printed": 0.0}
+
 #: Relative pivot threshold below which the Cholesky factorisation of ``G`` is declared
 #: singular (the gain is then not updated; see :func:`mpc_gain`).
 PIVOT_RTOL = 1e-12
 
 
 @njit(cache=True)
-def build_prediction(a1, a2, b1, b2, n_p, H, F):  # pragma: no cover - numba
+def build_prediction(a1, a2, b1, b2, n3, n_p, H, F):  # pragma: no cover - numba
     """Fill ``H`` (``n_p × n_p``) and ``F`` (``n_p × 3``) of Eq. (4.13) for the model (4.12).
 
     Parameters
     ----------
     a1, a2, b1, b2 : float
         ARX coefficients of Eq. (4.10) (``a`` dimensionless, ``b`` in µm/V).
+    n3 : float
+        Third entry of ``N`` (1 "consistent", 0 "printed"; :data:`N_FORMS`).
     n_p : int
         Prediction horizon ``N_p`` (≥ 1).
     H : ndarray, shape (>= n_p, >= n_p)
@@ -60,8 +74,8 @@ def build_prediction(a1, a2, b1, b2, n_p, H, F):  # pragma: no cover - numba
     r2 = 0.0
     bsum = b1 + b2
     for j in range(n_p):
-        # h_j = Q M^j N = r1 * b1 (N = [0, b1, 0]).
-        h = r1 * b1
+        # h_j = Q M^j N = r1 * b1 + r2 * n3 (N = [0, b1, n3]).
+        h = r1 * b1 + r2 * n3
         for i in range(n_p - j):
             H[i + j, i] = h
         # r <- r M  (M = [[0, 1, 0], [-a2, -a1, b1 + b2], [0, 0, 1]]).
@@ -147,7 +161,22 @@ def mpc_gain(H, F, n_p, rho, omega, G, z, K, Kx):  # pragma: no cover - numba
         for m in range(i + 1, n_p):
             s -= G[m, i] * z[m]
         z[i] = s / G[i, i]
-    # K = omega H z  (row e1^T G^-1 omega H^T, transposed), Kx = F^T K.
+    # K = omega H z  (row e1^T G^-1 omega H^T, transposed), Kx = F^T K. First check that
+    # every entry is finite so that a failure leaves K and Kx untouched.
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    for j in range(n_p):
+        s = 0.0
+        for i in range(j + 1):
+            s += H[j, i] * z[i]
+        if not np.isfinite(s):
+            return False
+        c0 += F[j, 0] * s
+        c1 += F[j, 1] * s
+        c2 += F[j, 2] * s
+    if not (np.isfinite(c0) and np.isfinite(c1) and np.isfinite(c2)):
+        return False
     k0 = 0.0
     k1 = 0.0
     k2 = 0.0
@@ -156,8 +185,6 @@ def mpc_gain(H, F, n_p, rho, omega, G, z, K, Kx):  # pragma: no cover - numba
         for i in range(j + 1):
             s += H[j, i] * z[i]
         s *= omega
-        if not np.isfinite(s):
-            return False
         K[j] = s
         k0 += F[j, 0] * s
         k1 += F[j, 1] * s
@@ -189,7 +216,7 @@ def mpc_increment(K, Kx, yd, n_p, hold, x0, x1, x2):  # pragma: no cover - numba
 
 
 def prediction_matrices(
-    a1: float, a2: float, b1: float, b2: float, n_p: int
+    a1: float, a2: float, b1: float, b2: float, n_p: int, n_form: str = "consistent"
 ) -> tuple[np.ndarray, np.ndarray]:
     """Return ``(H, F)`` of Eq. (4.13) as new arrays (convenience wrapper, not for hot loops).
 
@@ -199,13 +226,17 @@ def prediction_matrices(
         ARX coefficients of Eq. (4.10).
     n_p : int
         Prediction horizon ``N_p`` (≥ 1).
+    n_form : {"consistent", "printed"}
+        Reading of ``N`` in Eq. (4.12) (module docstring).
 
     Returns
     -------
     H : ndarray, shape (n_p, n_p)
     F : ndarray, shape (n_p, 3)
     """
+    if n_form not in N_FORMS:
+        raise ValueError(f"n_form: must be one of {tuple(N_FORMS)}, got {n_form!r}")
     H = np.zeros((n_p, n_p))
     F = np.zeros((n_p, 3))
-    build_prediction(float(a1), float(a2), float(b1), float(b2), int(n_p), H, F)
+    build_prediction(float(a1), float(a2), float(b1), float(b2), N_FORMS[n_form], int(n_p), H, F)
     return H, F

@@ -99,7 +99,7 @@ class PIController:
         integration.
     """
 
-    name = "pi"
+    name = "pi_control"
     preview = 0
 
     def __init__(self, params: PIParams | None = None) -> None:

@@ -1,0 +1,198 @@
+"""Open-loop feedforward by the inverse Prandtl-Ishlinskii model (thesis §2.3, Eq. 2.1).
+
+    u(k) = Â y_d(k) + Σ_{i=1..N} μ̂(r̂_i) F_{r̂_i}[y_d](k)                      (2.1)
+
+The inverse model ``(r̂, μ̂, Â)`` is itself a PI model (play operators on the reference), so
+the command is produced by :class:`workbench.hysteresis.pi_model.PIStepper` running on the
+inverse parameters. Two sources for the inverse (ERRATA 1):
+
+- ``table="computed"`` (default): Eqs. (2.2)-(2.4) applied to a forward :class:`PIModel`
+  (default Table 2.1, or an identified one) by :func:`workbench.hysteresis.inverse.inverse_pi`.
+  Composed with the forward model this is the identity to rounding error.
+- ``table="printed"``: the thesis's Table 2.2 as printed, with the weight sign a setting
+  (default negative, ERRATA 1), from
+  :func:`workbench.hysteresis.inverse.thesis_table_2_2_as_printed`. It does not follow from
+  Table 2.1 by (2.2)-(2.4); on the Table 2.1 model it misses by about 10-15 % at 1 Hz.
+
+The controller ignores the measured ``y`` for control (open loop) but reports the tracking
+error in :attr:`FeedforwardInversePI.diagnostics`.
+
+Timing (``target``): Eq. (2.1) maps ``y_d(k)`` to ``u(k)`` (``target="current"``, default,
+``preview = 0``). On a rig whose ``step(u(k))`` returns ``y(k+1)`` this lags the reference by
+one sample (≈ 2π f T_s of the amplitude: 0.3 % at 1 Hz, 9 % at 30 Hz).
+``target="next"`` (``preview = 1``) feeds ``y_d(k+1)`` instead, which removes that lag.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from workbench.controllers.base import CommandLimits
+from workbench.validation import as_1d_finite
+
+TABLE_SOURCES = ("computed", "printed")
+TARGETS = ("current", "next")
+
+
+@dataclass(frozen=True)
+class FeedforwardParams:
+    """Parameters of the inverse-PI feedforward of §2.3.
+
+    Attributes
+    ----------
+    model : PIModel or None
+        Forward PI model (Eq. 1.10) to invert by Eqs. (2.2)-(2.4). ``None`` means Table 2.1.
+        Must be ``None`` when ``table="printed"`` (Table 2.2 belongs to Table 2.1).
+    table : {"computed", "printed"}
+        Source of the inverse table (ERRATA 1); see the module docstring.
+    printed_sign : {-1, 1}
+        Sign of the printed Table 2.2 weights when ``table="printed"`` (ERRATA 1: the thesis
+        must have used them negative; default -1).
+    target : {"current", "next"}
+        Feed ``y_d(k)`` (Eq. 2.1 literally) or ``y_d(k+1)`` to the inverse.
+    limits : CommandLimits
+        Command limits in V relative to the 30 V driver offset (default [-30, 120] V).
+    """
+
+    model: Any = None
+    table: str = "computed"
+    printed_sign: int = -1
+    target: str = "current"
+    limits: CommandLimits = field(default_factory=CommandLimits)
+
+    def __post_init__(self) -> None:
+        if self.table not in TABLE_SOURCES:
+            raise ValueError(f"table: must be one of {TABLE_SOURCES}, got {self.table!r}")
+        if self.printed_sign not in (-1, 1) or isinstance(self.printed_sign, bool):
+            raise ValueError(f"printed_sign: must be -1 or 1, got {self.printed_sign!r}")
+        if self.target not in TARGETS:
+            raise ValueError(f"target: must be one of {TARGETS}, got {self.target!r}")
+        if not isinstance(self.limits, CommandLimits):
+            raise ValueError(f"limits: must be a CommandLimits, got {self.limits!r}")
+        from workbench.hysteresis.pi_model import PIModel
+
+        if self.table == "printed":
+            if self.model is not None:
+                raise ValueError(
+                    "model: the printed Table 2.2 is the thesis's inverse of Table 2.1; "
+                    "pass model=None with table='printed'"
+                )
+        elif self.model is None:
+            object.__setattr__(self, "model", PIModel.table_2_1())
+        elif not isinstance(self.model, PIModel):
+            raise ValueError(f"model: must be a PIModel, got {type(self.model).__name__}")
+
+    def inverse_model(self) -> Any:
+        """The inverse PI model ``(r̂, μ̂, Â)`` used by Eq. (2.1), as a :class:`PIModel`."""
+        from workbench.hysteresis.inverse import inverse_pi, thesis_table_2_2_as_printed
+
+        if self.table == "printed":
+            return thesis_table_2_2_as_printed(sign=self.printed_sign)
+        return inverse_pi(self.model)
+
+
+class FeedforwardInversePI:
+    """Inverse-PI feedforward controller, Eq. (2.1), saturated to the command limits.
+
+    Parameters
+    ----------
+    params : FeedforwardParams, optional
+        Default: computed inverse of Table 2.1, ``target="current"``.
+    """
+
+    name = "feedforward_inverse_pi"
+
+    def __init__(self, params: FeedforwardParams | None = None) -> None:
+        from workbench.hysteresis.pi_model import PIStepper
+
+        self.params = params if params is not None else FeedforwardParams()
+        p = self.params
+        self.inverse = p.inverse_model()
+        self._stepper = PIStepper(self.inverse)
+        self._idx = 1 if p.target == "next" else 0
+        self.preview = self._idx
+        self._u_min = p.limits.u_min_V
+        self._u_max = p.limits.u_max_V
+        self.reset()
+
+    def reset(self) -> None:
+        """Return the inverse operators to the zero (demagnetised) state."""
+        self._stepper.reset()
+        self._u_unsat = 0.0
+        self._sat = 0.0
+        self._e = math.nan
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """Return ``u(k)`` in V from the reference (µm); ``y_um`` is only reported."""
+        yd = float(yd_preview_um[self._idx])
+        if not math.isfinite(yd):
+            raise ValueError("yd_preview_um: must be finite")
+        u = self._stepper.step(yd)
+        self._u_unsat = u
+        self._e = float(yd_preview_um[0]) - float(y_um)
+        sat = 0.0
+        if u > self._u_max:
+            u = self._u_max
+            sat = 1.0
+        elif u < self._u_min:
+            u = self._u_min
+            sat = -1.0
+        self._sat = sat
+        return u
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """``u_unsat_V`` inverse-model output, ``saturated`` (+1/-1/0), ``e_um`` measured
+        tracking error ``y_d(k) - y(k)`` (not used for control)."""
+        return {"u_unsat_V": self._u_unsat, "saturated": self._sat, "e_um": self._e}
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for trace metadata (inverse table included)."""
+        p = self.params
+        return {
+            "controller": self.name,
+            "table": p.table,
+            "printed_sign": p.printed_sign if p.table == "printed" else None,
+            "target": p.target,
+            "A_hat": float(self.inverse.A),
+            "r_hat": [float(v) for v in self.inverse.thresholds],
+            "mu_hat": [float(v) for v in self.inverse.weights],
+            "u_min_V": p.limits.u_min_V,
+            "u_max_V": p.limits.u_max_V,
+        }
+
+
+def feedforward_command(yd_um: ArrayLike, params: FeedforwardParams | None = None) -> np.ndarray:
+    """Whole-sequence form of Eq. (2.1): the saturated command for a reference sequence.
+
+    Equals the per-step :class:`FeedforwardInversePI` with ``target="current"`` exactly
+    (same kernel operations, from the zero state). With ``target="next"`` the reference is
+    shifted one sample ahead (the last value repeated), as the trial loop pads the preview.
+
+    Parameters
+    ----------
+    yd_um : array_like, shape (n,)
+        Reference ``y_d(k)`` in µm.
+    params : FeedforwardParams, optional
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        ``u(k)`` in V relative to the driver offset.
+    """
+    from workbench.hysteresis.pi_model import pi_output
+
+    p = params if params is not None else FeedforwardParams()
+    yd = as_1d_finite(yd_um, "yd_um")
+    if p.target == "next":
+        yd = np.concatenate((yd[1:], yd[-1:]))
+    u = pi_output(p.inverse_model(), yd)
+    return np.clip(u, p.limits.u_min_V, p.limits.u_max_V)
+
+
+__all__ = ["FeedforwardInversePI", "FeedforwardParams", "feedforward_command", "TABLE_SOURCES"]
