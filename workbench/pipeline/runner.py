@@ -164,9 +164,10 @@ class Runner:
         Wait this long for a concurrent run's lock (0 refuses at once, < 0 waits forever).
     data_dir : Path, optional
         Store location (default ``pipeline.data_dir``); sweeps use one per variant.
-    base : Runner, optional
-        A read-only store to reuse artifacts from when a stage's key matches there (sweeps:
-        variants share the stages their overrides do not touch).
+    base : Runner or list of Runner, optional
+        Read-only stores to reuse artifacts from when a stage's key matches there (sweeps:
+        variants share what their overrides do not touch, with the main store and with each
+        other). A match is reported as ``cached (shared with <store>)``.
     files_root : Path, optional
         Put every stage's tracked files under ``files_root/<stage>/`` instead of its
         ``files_dir`` (sweep variants must not overwrite the main report).
@@ -181,7 +182,7 @@ class Runner:
         reporter: Reporter | None = None,
         lock_timeout_s: float = 60.0,
         data_dir: Path | None = None,
-        base: Runner | None = None,
+        base: Runner | list[Runner] | None = None,
         files_root: Path | None = None,
         use_lock: bool = True,
     ):
@@ -190,7 +191,7 @@ class Runner:
         self.reporter = reporter or Reporter()
         self.lock_timeout_s = lock_timeout_s
         self.store = ArtifactStore(data_dir or pipeline.data_dir)
-        self.base = base
+        self.bases = [] if base is None else ([base] if isinstance(base, Runner) else list(base))
         self.files_root = files_root
         self.use_lock = use_lock
         self.hashes = FileHashCache()
@@ -253,18 +254,19 @@ class Runner:
             manifest.stages.get(spec.name), key, outputs, self.pipeline.root, self.hashes, force
         )
 
-    def _from_base(self, spec: StageSpec, key: StageKey) -> dict[str, Any] | None:
-        """The base store's entry for ``spec`` if it matches ``key`` and is intact."""
-        if self.base is None:
-            return None
-        entry = self.base._manifest.stages.get(spec.name)
-        if entry is None:
-            return None
-        outputs = {n: self._abs(o["path"]) for n, o in entry.get("outputs", {}).items()}
-        if set(outputs) != set(spec.output_names):
-            return None
-        d = decide(entry, key, outputs, self.pipeline.root, self.hashes)
-        return None if d.run or entry.get("files") else entry
+    def _from_base(self, spec: StageSpec, key: StageKey) -> tuple[dict[str, Any], str] | None:
+        """(entry, store label) from the first base store whose entry matches ``key``."""
+        for base in self.bases:
+            entry = base._manifest.stages.get(spec.name)
+            if entry is None or entry.get("files"):
+                continue
+            outputs = {n: self._abs(o["path"]) for n, o in entry.get("outputs", {}).items()}
+            if set(outputs) != set(spec.output_names):
+                continue
+            d = decide(entry, key, outputs, self.pipeline.root, self.hashes)
+            if not d.run:
+                return entry, self._rel(base.store.data_dir)
+        return None
 
     # ------------------------------------------------------------------ status
     def status(self, targets: Iterable[str] = ("all",)) -> list[StageStatus]:
@@ -355,8 +357,8 @@ class Runner:
             self.store.tidy()
         manifest = Manifest.load(self.store.manifest_path, self.pipeline.name)
         self._manifest = manifest
-        if self.base is not None:
-            self.base._manifest = Manifest.load(self.base.store.manifest_path, self.pipeline.name)
+        for base in self.bases:
+            base._manifest = Manifest.load(base.store.manifest_path, self.pipeline.name)
         if manifest.warning:
             self.reporter.message(manifest.warning)
         self.reporter.begin(self.pipeline.name, order, self.executor.describe())
@@ -371,15 +373,16 @@ class Runner:
             decision = self._decide(manifest, spec, key, name in forced)
             t0 = time.perf_counter()
             if decision.run and name not in forced:
-                entry = self._from_base(spec, key)
-                if entry is not None:
+                shared = self._from_base(spec, key)
+                if shared is not None:
+                    entry, label = shared
                     for a, o in entry["outputs"].items():
                         paths[a] = self._abs(o["path"])
                         hashes[a] = o["sha256"]
                     res = StageResult(
                         name,
                         "cached",
-                        ["shared with base"],
+                        [f"shared with {label}"],
                         time.perf_counter() - t0,
                         {a: paths[a] for a in spec.output_names},
                     )

@@ -138,10 +138,7 @@ def run_sweep(
             reporter.message(f"shared stages (main store): {', '.join(shared)}")
             base.use_lock = False
             base.run(shared)
-        else:  # still let variants look at the main store
-            from .cache import Manifest
-
-            base._manifest = Manifest.load(base.store.manifest_path, base_p.name)
+        done: list[Runner] = []
         for i, point in enumerate(points, start=1):
             sets = [f"{k}={_fmt(v)}" for k, v in point.items()]
             label = ", ".join(sets)
@@ -154,11 +151,12 @@ def run_sweep(
                 executor,
                 reporter,
                 data_dir=vdir,
-                base=base,
+                base=[base, *done],
                 files_root=vdir / "files",
                 use_lock=False,
             )
             result = runner.run([until])
+            done.append(runner)
             for a in collect:
                 df = read_artifact(result.artifacts[a])
                 units = df.attrs.get("units", {})
