@@ -48,12 +48,18 @@ def test_section_5_4_simulation_converges_and_stays_bounded():
     r = _closed_loop(section_5_4_settings(), plant, n, y0=1.2)
     # Error below 1e-3 over the second half (10 periods of the 1000-sample sine).
     assert np.max(np.abs(r["e"][n // 2 :])) < 1e-3
-    # All closed-loop signals bounded (Theorem 1): output within the reference's reach plus the
-    # initial offset, the command within a few volts, the estimates within their start box.
-    assert np.all(np.isfinite(r["y"])) and np.all(np.isfinite(r["u"]))
-    assert np.max(np.abs(r["y"])) < 4.0 + 1.2 + 1.0
-    assert np.max(np.abs(r["u"])) < 5.0
-    assert np.all(np.isfinite(r["est"])) and np.max(np.abs(r["est"])) <= 0.55 + 1e-12
+    # All closed-loop signals bounded (Theorem 1): finite, not growing (the second half stays
+    # within the first half's envelope) and within the reference's scale: |y| ≤ 4 µm + the
+    # initial 1.2 µm, |u| ≤ 1 V (α = 0.007 µm·s/V needs ≈ 0.45 V for 4 µm at Δt = 1 ms).
+    h = n // 2
+    for key in ("y", "u", "est"):
+        x = np.abs(r[key])
+        assert np.all(np.isfinite(x)), key
+        assert x[h:].max() <= x[:h].max() + 1e-12, key
+    assert np.max(np.abs(r["y"])) < 4.0 + 1.2
+    assert np.max(np.abs(r["u"])) < 1.0
+    # The estimates converge to the plant's parameters (persistently exciting sine).
+    np.testing.assert_allclose(r["est"][-1], [plant.alpha, plant.beta, plant.gamma], atol=1e-9)
     # Projections held at every step: α̂ ≥ α₀ (5.22b), γ̂ ≤ −|β̂| (5.24b).
     assert np.all(r["est"][:, 0] >= 1e-4)
     assert np.all(r["est"][:, 2] <= -np.abs(r["est"][:, 1]) + 1e-15)
@@ -76,7 +82,7 @@ def test_exact_parameters_give_dead_beat_tracking():
     # With θ̂(0) equal to the plant's parameters and a_m = 0, the law (5.28)-(5.31) solves
     # (5.15) exactly: the next output equals y_d(k+1) from the first step, and ε stays 0.
     plant = PseudoBoucWenParams.section_5_4()
-    st = section_5_4_settings(theta_hat0=(plant.alpha, plant.beta, plant.gamma))
+    st = section_5_4_settings(theta_hat0=(plant.alpha, plant.beta, plant.gamma), a_m=0.0)
     r = _closed_loop(st, plant, 3000, y0=1.2)
     assert np.max(np.abs(r["e"])) < 1e-12
     np.testing.assert_allclose(r["est"][-1], [plant.alpha, plant.beta, plant.gamma], atol=1e-15)
@@ -105,17 +111,18 @@ def test_replay_matches_per_step_exactly():
 
 
 def test_sign_split_and_positive_denominator():
-    # (5.28)-(5.31): u_x has the sign of r(k) − (ϑ − a_m) y(k−1), and the denominator is at
+    # (5.28)-(5.31): u_x has the sign of r(k) − (ϑ − a_m) y(k−1), r(k) = y_d(k) − a_m y_d(k−1),
+    # and the denominator is at
     # least α₀ (5.29) for any y when γ̂ ≤ −|β̂|. Drive the controller with random measurements.
     rng = np.random.default_rng(1)
-    st = MRACSettings(gain=0.3)
+    st = MRACSettings(gain=0.3, a_m=0.6)
     c = MRACController(st, WIDE)
     for k in range(2000):
         y = float(rng.uniform(-15, 15))
         yd = rng.uniform(-10, 10, size=2)
         c.step(y, yd, k)
         s = c.state
-        num = yd[1] - st.vartheta * y
+        num = yd[1] - st.a_m * yd[0] - (st.vartheta - st.a_m) * y  # r(k) − (ϑ − a_m) y(k−1)
         ux = c.diagnostics["u_x"]
         assert ux == 0.0 or math.copysign(1.0, ux) == math.copysign(1.0, num)
         sgn = 1.0 if num >= 0 else -1.0

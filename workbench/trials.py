@@ -71,7 +71,7 @@ class TrialResult:
     controller : str
         ``controller.name``.
     reference : str
-        ``reference.name``.
+        ``reference.label`` (e.g. "yd1"), else ``reference.name``.
     n_planned : int
         Samples in the reference.
     wall_s : float
@@ -203,7 +203,7 @@ def run_trial(
         )
     dt = float(dt_rig) if dt_rig is not None else dt_ref
     n_sat_max = max(1, int(round(stop_on_saturation_s / dt)))
-    ref_name = str(getattr(reference, "name", "reference"))
+    ref_name = str(getattr(reference, "label", "") or getattr(reference, "name", "reference"))
     ctrl_name = str(getattr(controller, "name", type(controller).__name__))
 
     yd_pad = np.concatenate([yd, np.full(preview, yd[-1])]) if preview else yd

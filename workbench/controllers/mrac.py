@@ -23,9 +23,12 @@ Readings of the thesis (each one a setting of :class:`MRACSettings`, see ERRATA.
     1e-5 lets α̂ collapse and the command burst.
   - ``a_m`` (reference-model pole of Eq. 5.11) and the reference input: the sinusoidal
     reference y_d is turned into r(k) = y_d(k) − a_m y_d(k−1) (as in the proof of Theorem 1),
-    so that the reference model output equals y_d. Default ``a_m = 0.0``: with it the control
-    law (5.28) asks for ŷ(k) = y_d(k), the one-step (dead-beat) certainty-equivalence target;
-    any |a_m| < 1 is accepted and makes the error obey ε(k) = e(k) − a_m e(k−1).
+    so that the reference model output equals y_d and the error obeys
+    ε(k) = e(k) − a_m e(k−1). Default ``a_m = 0.97``: the reference model then asks for error
+    dynamics no faster than the actuator's own dominant pole (z ≈ 0.972, τ ≈ 17.6 ms, of the
+    Table 3.1 ARX model with a₂ = −0.01666, ERRATA 2). ``a_m = 0`` is the dead-beat reading
+    (ŷ(k) = y_d(k) in one step); on a plant with that 17.6 ms lag it makes the loop burst
+    (docs/chapter6.md has the sensitivity to a_m on the simulated rig).
   - Γ (``gain``) for the §5.4 simulation, which the thesis does not print:
     :func:`section_5_4_settings` uses Γ = 0.5 (any 0 < Γ < 2 is admissible, Lemma 1).
   - ``recursion``: whether (5.22a)/(5.24a) continue from the projected estimates α̂(k−1),
@@ -36,6 +39,11 @@ Readings of the thesis (each one a setting of :class:`MRACSettings`, see ERRATA.
   chapter 5 uses 0.0005 s. :func:`table_5_1_settings` uses 0.0005 s by default and offers the
   printed value with ``sampling="as_printed"``. The value enters the controller as the Δt of
   Eq. (5.27).
+
+Note on Lemma 1: the projection (5.24b) moves γ̂ alone onto −|β̂|; it is not the orthogonal
+projection onto {γ ≤ −|β|}, so L(k) = α̃² + β̃² + γ̃² (5.25) can grow while it is active (in
+the §5.4 simulation with the default a_m, L rises from 0.79 to 2.4 before it converges to 0).
+The estimates stay bounded there; the monotone bound (5.26) holds only between projections.
 
 Indexing on the rig (``target``): in Eq. (5.10) y(k) is the output *after* u(k) is applied,
 i.e. the measurement a rig returns one period later. At controller call k the newest
@@ -76,6 +84,8 @@ __all__ = [
 #: Table 5.1: λ and ϑ used in every MRAC experiment.
 TABLE_5_1_LAMBDA = 0.9995
 TABLE_5_1_VARTHETA = 0.9995
+#: Default reference-model pole (ERRATA 6; module docstring).
+DEFAULT_A_M = 0.97
 #: §5.5: sampling time 0.0005 s (ERRATA 8 for y_d3, y_d4).
 THESIS_DT_S = 0.0005
 
@@ -108,7 +118,8 @@ class MRACSettings:
     alpha0 : float
         α₀ of Eq. (5.22b), the lower bound on α̂ (ERRATA 6); default 1e-4.
     a_m : float
-        Reference-model pole of Eq. (5.11), |a_m| < 1 (ERRATA 6); default 0.0.
+        Reference-model pole of Eq. (5.11), |a_m| < 1 (ERRATA 6); default 0.97 (module
+        docstring).
     recursion : {"projected", "printed"}
         Whether (5.22a)/(5.24a) continue from the projected estimates (default) or from the
         unprojected ones as printed (ERRATA 6).
@@ -122,7 +133,7 @@ class MRACSettings:
     vartheta: float = TABLE_5_1_VARTHETA
     dt_s: float = THESIS_DT_S
     alpha0: float = 1e-4
-    a_m: float = 0.0
+    a_m: float = DEFAULT_A_M
     recursion: str = "projected"
     target: str = "next"
 
