@@ -27,7 +27,20 @@ DEFAULT_RIG_FILE = Path(__file__).resolve().parents[2] / "hw" / "pft1110-sim.tom
 _THR = (0.0, 1.5, 3.0, 5.0, 7.5, 10.5, 14.0, 18.0, 23.0, 30.0, 40.0, 55.0)
 #: Weights, µm/V, from the density μ(r) ∝ exp(-r / 6 V), Σμ = 0.74 µm/V (calibrated so the
 #: §2.2 loop is 15 % wide with 1.2 µm/V, docs/acquisition.md).
-_WTS = (0.2141, 0.1667, 0.1298, 0.093, 0.0613, 0.0372, 0.0208, 0.0107, 0.0046, 0.0014, 0.0003, 0.0001)
+_WTS = (
+    0.2141,
+    0.1667,
+    0.1298,
+    0.093,
+    0.0613,
+    0.0372,
+    0.0208,
+    0.0107,
+    0.0046,
+    0.0014,
+    0.0003,
+    0.0001,
+)
 
 
 @dataclass(frozen=True)
@@ -104,7 +117,7 @@ class BenchParams:
         check_positive(self.driver_R_ohm, "driver_R_ohm", allow_zero=True)
         check_positive(self.capacitance_uF, "capacitance_uF")
         if not (self.resonance_Hz > 0):
-            raise ValueError(f"resonance_Hz: must be positive (inf = bypass), got {self.resonance_Hz}")
+            raise ValueError(f"resonance_Hz: must be > 0 (inf = bypass), got {self.resonance_Hz}")
         if not 0.0 <= self.damping_ratio < 1.0:
             raise ValueError(f"damping_ratio: must lie in [0, 1), got {self.damping_ratio}")
         check_positive(self.a0_um_per_V, "a0_um_per_V", allow_zero=True)
@@ -125,7 +138,7 @@ class BenchParams:
             check_positive(t, "creep_tau_s")
         if not (self.sensor_bandwidth_Hz > 0):
             raise ValueError(
-                f"sensor_bandwidth_Hz: must be positive (inf = bypass), got {self.sensor_bandwidth_Hz}"
+                f"sensor_bandwidth_Hz: must be > 0 (inf = bypass), got {self.sensor_bandwidth_Hz}"
             )
         check_positive(self.sensor_noise_um, "sensor_noise_um", allow_zero=True)
         check_positive(self.adc_lsb_um, "adc_lsb_um", allow_zero=True)
