@@ -11,8 +11,10 @@ loop then has spectral radius ≈ 0.973 (stable).
 
 ``discretisation="per_sample"`` applies ``K_i`` to the raw sum, ``u = K_p e + K_i Σ e``, the
 literal reading of the printed gains. It exists **only** to demonstrate ERRATA 4: that loop has
-a closed-loop pole near ``z = -45`` on the Table 3.1 model and diverges (with the voltage
-limits it bangs between them).
+a closed-loop pole near ``z = -45`` on the Table 3.1 model and diverges. Inside the voltage
+limits it cannot track either: with ``anti_windup="none"`` it bangs between the limits; with
+conditional integration every integration step would saturate, so the sum freezes and the
+loop sticks tens of µm from the reference (tests/test_controllers_pi.py).
 
 Anti-windup: **conditional integration** (clamping). The error is added to the sum only if the
 resulting unsaturated command lies inside the limits, or if adding it moves the command back
