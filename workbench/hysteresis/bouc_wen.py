@@ -322,10 +322,13 @@ def simulate_bouc_wen(
 
     Integration method: the input is taken piecewise linear between the samples, so du/dt is
     constant on each interval [t_k, t_{k+1}]; on each interval Eq. (5.2) is integrated with
-    classical fixed-step fourth-order Runge-Kutta using ``substeps`` equal steps. The
-    result is checked against an adaptive high-order reference (scipy DOP853, rtol 1e-12)
-    and, for n = 1, the closed-form solution in the tests (agreement ~1e-9 with the
-    default substeps for inputs sampled at 1 ms).
+    classical fixed-step fourth-order Runge-Kutta (RK4) using ``substeps`` equal steps. The
+    tests check it against an adaptive high-order reference (scipy DOP853, rtol 1e-12,
+    interval by interval) and, for n = 1, against the closed-form solution, to 1e-6.
+    Measured with the default 20 substeps at 1 ms sampling (3 V, 2 Hz input): max |z error|
+    about 6e-9 for n = 1 (limited by the kink of |z| at z = 0), 5e-11 for n = 1.5, 4e-12 for
+    n = 2. For 0 < n < 1 the right-hand side is not Lipschitz at z = 0 and the error is about
+    1e-6; raise ``substeps`` there.
 
     Parameters
     ----------
