@@ -353,7 +353,11 @@ def _col(df: pd.DataFrame, c: str) -> np.ndarray:
 
 def _new_figure(spec: FigureSpec, subtitle: str, nrows: int = 1, height: float = 4.2):
     fig, axes = plt.subplots(
-        nrows, 1, figsize=(10.0, height if nrows == 1 else 2.6 * nrows + 1.0), squeeze=False
+        nrows,
+        1,
+        figsize=(10.0, height if nrows == 1 else 2.6 * nrows + 1.0),
+        squeeze=False,
+        layout="constrained",
     )
     fig.suptitle(spec.title, fontsize=11.5, fontweight="bold")
     axes[0, 0].set_title(subtitle, fontsize=9, color="0.25")
@@ -367,7 +371,6 @@ def _finish(fig, ax_list, out_dir: Path, spec: FigureSpec, formats: tuple[str, .
         if handles:
             # Outside the axes, to the right: dense traces leave no free corner.
             ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8.5, frameon=False)
-    fig.tight_layout()
     paths = []
     for f in formats:
         p = out_dir / f"{spec.filename_stem}.{f}"
@@ -480,12 +483,18 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
         ax.set_ylabel("error e (µm)")
         return _finish(fig, [ax], out_dir, spec, formats)
     if kind == "tracking":
-        fig, (a1, a2) = _new_figure(spec, _trial_subtitle(spec, label), 2)
+        lo, hi = _steady_window(t, spec.reference)
+        zoom = (hi - lo) < 0.5 * (float(t[-1]) - float(t[0]))
+        fig, axes = _new_figure(spec, _trial_subtitle(spec, label), 2 if zoom else 1)
+        a1 = axes[0]
         yd, y = _col(df, "yd_um"), _col(df, "y_um")
         a1.plot(t, yd, color="0.35", lw=1.2, label="reference y_d")
         a1.plot(t, y, color="tab:blue", lw=0.8, ls="--", label="measured y")
         a1.set_ylabel("displacement (µm)")
-        lo, hi = _steady_window(t, spec.reference)
+        if not zoom:
+            a1.set_xlabel("time t (s)")
+            return _finish(fig, axes, out_dir, spec, formats)
+        a2 = axes[1]
         m = (t >= lo) & (t <= hi)
         a2.plot(t[m], yd[m], color="0.35", lw=1.4, label="reference y_d")
         a2.plot(t[m], y[m], color="tab:blue", lw=1.0, ls="--", label="measured y")
