@@ -152,3 +152,24 @@ def test_pi_output_and_stepper_validation():
         s.step(float("nan"))
     with pytest.raises(ValueError, match=r"^w0:"):
         PIStepper(m, w0=[1.0, 2.0])
+
+
+def test_frame_round_trip(tmp_path):
+    from workbench.hysteresis.inverse import inverse_table
+    from workbench.reference import load_table
+
+    m = PIModel.table_2_1()
+    assert PIModel.from_frame(m.to_frame()).allclose(m, rtol=0, atol=0)
+    inv_df = inverse_table(m)
+    path = tmp_path / "inverse.parquet"
+    inv_df.to_parquet(path)
+    import pandas as pd
+
+    back = pd.read_parquet(path)
+    inv = PIModel.from_frame(back, A=inv_df.attrs["A_hat"])
+    assert inv.allclose(PIModel.from_frame(inv_df), rtol=0, atol=0)
+    assert PIModel.from_frame(load_table("table_2_1_pi_model"), A=0.5).allclose(m)
+    with pytest.raises(ValueError, match=r"^A:"):
+        PIModel.from_frame(load_table("table_2_1_pi_model"))
+    with pytest.raises(ValueError, match=r"^df:"):
+        PIModel.from_frame(pd.DataFrame({"x": [1.0]}))

@@ -113,6 +113,36 @@ class PIModel:
         df.attrs["A"] = self.A
         return df
 
+    @classmethod
+    def from_frame(cls, df: pd.DataFrame, A: float | None = None) -> PIModel:
+        """Build a model from a table written by :meth:`to_frame` or ``inverse_table``.
+
+        Accepted column pairs: ``(r, mu)`` with ``attrs["A"]``, ``(r_hat, mu_hat)`` with
+        ``attrs["A_hat"]`` (an inverse table) or ``(threshold_r, weight_mu)`` (the shipped
+        Table 2.1 CSV, which has no A). ``A`` given here overrides the attrs.
+        """
+        if not isinstance(df, pd.DataFrame):
+            raise ValueError(f"df: must be a pandas DataFrame, got {type(df).__name__}")
+        for rc, mc, ak in (
+            ("r", "mu", "A"),
+            ("r_hat", "mu_hat", "A_hat"),
+            ("threshold_r", "weight_mu", None),
+        ):
+            if rc in df.columns and mc in df.columns:
+                if A is None:
+                    if ak is None or ak not in df.attrs:
+                        raise ValueError(f"A: not in df.attrs[{ak!r}]; pass A explicitly")
+                    A = df.attrs[ak]
+                return cls(
+                    thresholds=df[rc].to_numpy(dtype=np.float64),
+                    weights=df[mc].to_numpy(dtype=np.float64),
+                    A=A,
+                )
+        raise ValueError(
+            "df: needs columns (r, mu), (r_hat, mu_hat) or (threshold_r, weight_mu), "
+            f"got {list(df.columns)}"
+        )
+
     def allclose(self, other: PIModel, *, rtol: float = 1e-12, atol: float = 1e-12) -> bool:
         """True if both models have the same N and numerically equal parameters."""
         return (
