@@ -9,7 +9,8 @@ with the play-operator outputs from :func:`workbench.hysteresis.play.play_operat
 solvers:
 
 - ``method="nnls"``: ``min ||X x - y||`` subject to ``x >= 0`` (Eq. 1.9 asks p(r) >= 0;
-  A >= 0 too) by ``scipy.optimize.nnls``. Exact active-set solution; the recommended method.
+  A >= 0 too) by ``scipy.optimize.nnls`` (applied to the triangular factor of X = QR, which
+  has the same minimiser). Exact active-set solution; the recommended method.
 - ``method="lm"``: Levenberg-Marquardt (Appendix A, what MATLAB's curve-fitting toolbox used
   in §2.2) by ``scipy.optimize.least_squares(method="lm")``. LM is unconstrained, so
   non-negativity is handled by ``lm_nonnegative``:
@@ -180,8 +181,11 @@ def fit_pi(
 
     info: dict = {"rank": rank}
     if method == "nnls":
-        x, rnorm = scipy.optimize.nnls(X, yy)
-        info["rnorm"] = float(rnorm)
+        # ||X x - y||^2 = ||R x - Q^T y||^2 + const (economic QR): same minimiser, and the
+        # active-set iterations work on a (N+1)x(N+1) system instead of n x (N+1).
+        Q, Rm = np.linalg.qr(X)
+        x, _ = scipy.optimize.nnls(Rm, Q.T @ yy)
+        info["rnorm"] = float(np.linalg.norm(X @ x - yy))
     else:
         if x0 is None:
             s = X.sum(axis=1)
