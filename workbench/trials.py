@@ -23,6 +23,7 @@ The command handed to the rig never leaves the limits.
 
 from __future__ import annotations
 
+import gc
 import math
 import time
 from dataclasses import dataclass, field
@@ -140,6 +141,8 @@ def run_trial(
     y_bound_um: float = DEFAULT_Y_BOUND_UM,
     limits: CommandLimits | None = None,
     record_diagnostics: bool = True,
+    warmup_steps: int = 1,
+    disable_gc: bool = True,
 ) -> TrialResult:
     """Close the loop of ``controller`` around ``rig`` over the ``reference`` signal.
 
@@ -166,6 +169,14 @@ def run_trial(
         Command limits relative to the offset; default from ``rig.limits``, else [−30, 120] V.
     record_diagnostics : bool, optional
         Record ``controller.diagnostics`` as ``est_*`` columns (default True).
+    warmup_steps : int, optional
+        Controller steps run on the first measurement and reference window before the trial,
+        followed by ``controller.reset()`` (default 1). They absorb one-off costs (numba
+        compilation or cache loading, first allocations) that are not part of the per-step
+        computation time the thesis reports; the rig is not touched. 0 disables.
+    disable_gc : bool, optional
+        Suspend Python's cyclic garbage collector during the loop (default True) so that its
+        pauses do not land in ``compute_ns``; it is re-enabled afterwards.
 
     Returns
     -------
@@ -190,6 +201,7 @@ def run_trial(
     stop_on_saturation_s = check_positive(stop_on_saturation_s, "stop_on_saturation_s")
     y_bound_um = check_positive(y_bound_um, "y_bound_um")
     preview = check_int(getattr(controller, "preview", 0), "controller.preview", minimum=0)
+    warmup_steps = check_int(warmup_steps, "warmup_steps", minimum=0)
     lim = limits if limits is not None else command_limits_of(rig)
     if not isinstance(lim, CommandLimits):
         raise ValueError("limits: must be a CommandLimits")
@@ -226,74 +238,89 @@ def run_trial(
     try:
         y = float(rig.reset(seed))
         controller.reset()
+        if warmup_steps and math.isfinite(y):
+            w0 = yd_pad[: preview + 1]
+            for _ in range(warmup_steps):
+                ctrl_step(y, w0, 0)
+            controller.reset()
     except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
-        status, reason = "failed", f"reset raised {type(exc).__name__}: {exc}"
+        status, reason = "failed", f"reset or warm-up raised {type(exc).__name__}: {exc}"
         n = 0
+    gc_was_enabled = gc.isenabled()
+    if disable_gc:
+        gc.disable()
     rig_step = rig.step
-    for k in range(n):
-        if not isfinite(y):
-            status, reason = "diverged", f"non-finite output y = {y} at k = {k}"
-            break
-        if abs(y) > y_bound_um:
-            status, reason = "diverged", f"|y| = {abs(y):.4g} um > {y_bound_um} um at k = {k}"
-            break
-        window = yd_pad[k : k + preview + 1]
-        try:
-            t0 = perf()
-            u = ctrl_step(y, window, k)
-            t1 = perf()
-            u = float(u)
-        except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
-            status, reason = "failed", f"controller raised {type(exc).__name__}: {exc} at k = {k}"
-            break
-        if not isfinite(u):
-            status, reason = "diverged", f"non-finite command u = {u} V at k = {k}"
-            break
-        at_limit = False
-        if u >= u_hi:
-            u, at_limit = u_hi, True
-        elif u <= u_lo:
-            u, at_limit = u_lo, True
-        try:
-            y_next = float(rig_step(u))
-        except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
-            status, reason = "failed", f"rig raised {type(exc).__name__}: {exc} at k = {k}"
-            break
-        rec = getattr(rig, "last_step", None)
-        if rec is not None:
-            v_abs = float(getattr(rec, "v_abs_V", math.nan))
-            rig_clipped = bool(getattr(rec, "clipped", False))
-        else:
-            v_abs, rig_clipped = math.nan, False
-        y_arr[k] = y
-        u_arr[k] = u
-        v_arr[k] = v_abs
-        clip_arr[k] = rig_clipped
-        cns_arr[k] = t1 - t0
-        if record_diagnostics:
+    try:
+        for k in range(n):
+            if not isfinite(y):
+                status, reason = "diverged", f"non-finite output y = {y} at k = {k}"
+                break
+            if abs(y) > y_bound_um:
+                status, reason = "diverged", f"|y| = {abs(y):.4g} um > {y_bound_um} um at k = {k}"
+                break
+            window = yd_pad[k : k + preview + 1]
             try:
-                items = controller.diagnostics.items()
-            except AttributeError:
-                items = ()
-            for key, val in items:
-                col = diag.get(key)
-                if col is None:
-                    col = np.full(n, math.nan)
-                    diag[key] = col
+                t0 = perf()
+                u = ctrl_step(y, window, k)
+                t1 = perf()
+                u = float(u)
+            except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
+                status, reason = (
+                    "failed",
+                    f"controller raised {type(exc).__name__}: {exc} at k = {k}",
+                )
+                break
+            if not isfinite(u):
+                status, reason = "diverged", f"non-finite command u = {u} V at k = {k}"
+                break
+            at_limit = False
+            if u >= u_hi:
+                u, at_limit = u_hi, True
+            elif u <= u_lo:
+                u, at_limit = u_lo, True
+            try:
+                y_next = float(rig_step(u))
+            except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
+                status, reason = "failed", f"rig raised {type(exc).__name__}: {exc} at k = {k}"
+                break
+            rec = getattr(rig, "last_step", None)
+            if rec is not None:
+                v_abs = float(getattr(rec, "v_abs_V", math.nan))
+                rig_clipped = bool(getattr(rec, "clipped", False))
+            else:
+                v_abs, rig_clipped = math.nan, False
+            y_arr[k] = y
+            u_arr[k] = u
+            v_arr[k] = v_abs
+            clip_arr[k] = rig_clipped
+            cns_arr[k] = t1 - t0
+            if record_diagnostics:
                 try:
-                    col[k] = float(val)
-                except (TypeError, ValueError):
-                    pass
-        done = k + 1
-        y = y_next
-        sat_run = sat_run + 1 if (at_limit or rig_clipped) else 0
-        if sat_run >= n_sat_max:
-            status = "diverged"
-            reason = (
-                f"command held at the voltage limits for {sat_run} samples "
-                f"({sat_run * dt:.3g} s) up to k = {k}"
-            )
-            break
+                    items = controller.diagnostics.items()
+                except Exception:  # noqa: BLE001 - diagnostics are optional
+                    items = ()
+                for key, val in items:
+                    col = diag.get(key)
+                    if col is None:
+                        col = np.full(n, math.nan)
+                        diag[key] = col
+                    try:
+                        col[k] = float(val)
+                    except (TypeError, ValueError):
+                        pass
+            done = k + 1
+            y = y_next
+            sat_run = sat_run + 1 if (at_limit or rig_clipped) else 0
+            if sat_run >= n_sat_max:
+                status = "diverged"
+                reason = (
+                    f"command held at the voltage limits for {sat_run} samples "
+                    f"({sat_run * dt:.3g} s) up to k = {k}"
+                )
+                break
+    finally:
+        if disable_gc and gc_was_enabled:
+            gc.enable()
     wall_s = time.perf_counter() - t_wall0
 
     yd_used = yd[:done]
