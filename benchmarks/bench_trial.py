@@ -1,0 +1,78 @@
+"""Speed of the closed loop: a 10 s trial on the simulated rig, and MRAC's per-step cost.
+
+Targets (task brief):
+
+* a 10 s trial (20 000 samples at 0.5 ms) of ``SimulatedBench`` + AMPC with N_p = 5 in at
+  most 0.5 s wall time;
+* MRAC per-step compute time (``compute_ns`` around ``controller.step``) median ≤ 10 µs.
+
+Run::
+
+    python benchmarks/bench_trial.py [--repeats 7]
+
+Prints medians over the repeats and the ratio measured / target (< 1 meets the target).
+The first, untimed repeat absorbs numba compilation / cache loading.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+from workbench.campaign import make_controller
+from workbench.rigs.sim import SimulatedBench
+from workbench.signals import reference
+from workbench.trials import run_trial
+
+TRIAL_TARGET_S = 0.5
+MRAC_STEP_TARGET_NS = 10_000.0
+
+
+def _trial(variant: str, ref: str) -> tuple[float, float, np.ndarray, str]:
+    rig = SimulatedBench.from_toml()
+    ctrl = make_controller(variant, ref)
+    sig = reference(ref, dt_s=rig.dt_s, duration_s=10.0)
+    t0 = time.perf_counter()
+    res = run_trial(rig, ctrl, sig)
+    wall = time.perf_counter() - t0
+    c = res.trace["compute_ns"].to_numpy()
+    return wall, float(c.sum()) / 1e9, c, res.status
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=7)
+    args = ap.parse_args()
+
+    _trial("ampc_np5", "yd1")  # warm-up: numba caches
+    _trial("mrac", "yd1")
+
+    walls, ctrl_s = [], []
+    for _ in range(args.repeats):
+        w, cs, _, status = _trial("ampc_np5", "yd1")
+        walls.append(w)
+        ctrl_s.append(cs)
+    med = statistics.median(walls)
+    print(f"10 s trial, SimulatedBench + AMPC N_p=5 on yd1 ({args.repeats} repeats, {status}):")
+    print(f"  wall median {med:.3f} s  (min {min(walls):.3f}, max {max(walls):.3f})")
+    print(f"  of which controller.step {statistics.median(ctrl_s):.3f} s")
+    print(f"  target {TRIAL_TARGET_S} s -> ratio {med / TRIAL_TARGET_S:.2f}")
+
+    meds, p99s, walls_m = [], [], []
+    for _ in range(args.repeats):
+        w, _, c, status = _trial("mrac", "yd1")
+        meds.append(float(np.median(c)))
+        p99s.append(float(np.percentile(c, 99)))
+        walls_m.append(w)
+    mmed = statistics.median(meds)
+    print(f"MRAC per-step compute_ns over a 10 s yd1 trial ({args.repeats} repeats, {status}):")
+    print(f"  median {mmed:.0f} ns, p99 {statistics.median(p99s):.0f} ns")
+    print(f"  target median {MRAC_STEP_TARGET_NS:.0f} ns -> ratio {mmed / MRAC_STEP_TARGET_NS:.3f}")
+    print(f"  trial wall median {statistics.median(walls_m):.3f} s")
+
+
+if __name__ == "__main__":
+    main()
