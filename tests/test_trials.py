@@ -261,3 +261,29 @@ def test_run_case_in_process_returns_trace_with_case_metadata():
     assert m["status"] == "ok" and m["n_steps"] == 400
     assert trace.attrs["case"]["controller"] == "mpc"
     assert m["thesis_row"] == "mpc"
+
+
+FEEDFORWARD_ON_DEFAULT_RIG = (
+    "the Table 2.1 inverse misses the default rig's hysteresis (rig gain ≈ 1.15 µm/V and "
+    "asymmetric vs Table 2.1's ≈ 0.86 µm/V): ≈ 53 % at 1 Hz; reported to the lead, rig not tuned"
+)
+
+
+@pytest.mark.parametrize(
+    "variant",
+    [
+        pytest.param(
+            "feedforward", marks=pytest.mark.xfail(reason=FEEDFORWARD_ON_DEFAULT_RIG, strict=False)
+        ),
+        "pi",
+        "mpc",
+        "ampc_np3",
+        "ampc_np5",
+        "mrac",
+    ],
+)
+def test_each_controller_tracks_yd1_on_default_rig(variant):
+    # 10 s on y_d1 (1 Hz, 10 µm), steady state t ≥ 5 s: max error under 20 % of the amplitude.
+    _, m = run_case(CampaignCase(variant, "yd1"))
+    assert m["status"] == "ok", m["reason"]
+    assert m["max_ss_error_percent"] < 20.0
