@@ -538,6 +538,10 @@ class Runner:
                     (self.pipeline.root / rel).unlink(missing_ok=True)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
+            try:
+                staging.parent.rmdir()  # .staging, if no other stage's scratch is in it
+            except OSError:
+                pass
         entry = key.as_dict()
         entry.update(
             outputs=outputs,

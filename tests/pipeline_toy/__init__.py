@@ -1,0 +1,1 @@
+"""Test-only helpers for the pipeline engine tests (toy project in a temporary directory)."""

@@ -1,0 +1,90 @@
+"""Executors: a real process pool and a real Dask LocalCluster give what serial gives."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pipeline_toy.project import ToyProject
+
+from workbench.pipeline import (
+    DaskExecutor,
+    LocalPoolExecutor,
+    SerialExecutor,
+    StageError,
+    make_executor,
+)
+from workbench.pipeline._toy import fail_chunk, square_chunk
+
+ITEMS = [(i, np.linspace(-1.0, 1.0, 50 + i), 3) for i in range(9)]
+
+
+def _values(results):
+    return [(i, out.tobytes()) for i, out, _ns in results]
+
+
+def test_process_pool_map_equals_serial_in_order():
+    serial = SerialExecutor().map(square_chunk, ITEMS)
+    seen = []
+    with LocalPoolExecutor(2) as pool:
+        pooled = pool.map(square_chunk, ITEMS, progress=lambda d, t: seen.append((d, t)))
+        assert pool.map(square_chunk, []) == []
+    assert _values(pooled) == _values(serial)
+    assert [r[0] for r in pooled] == list(range(9))
+    assert seen and seen[-1] == (9, 9)
+
+
+def test_process_pool_reraises_worker_value_error():
+    with LocalPoolExecutor(2) as pool:
+        assert pool.map(fail_chunk, [1, 2, 3]) == [2, 4, 6]
+        with pytest.raises(ValueError, match="item: must be non-negative, got -1"):
+            pool.map(fail_chunk, [1, -1, 2, -5])
+
+
+def test_make_executor_choices():
+    assert isinstance(make_executor("local", 1), SerialExecutor)
+    assert isinstance(make_executor("serial"), SerialExecutor)
+    assert make_executor("local", 3).jobs == 3
+    with pytest.raises(ValueError, match="executor: must be"):
+        make_executor("cloud")
+    with pytest.raises(ValueError, match="jobs: must be >= 1"):
+        make_executor("local", 0)
+
+
+def test_pipeline_artifacts_identical_under_serial_pool_and_dask(tmp_path):
+    from distributed import LocalCluster
+
+    ser = ToyProject(tmp_path / "serial")
+    ser.run(executor=SerialExecutor())
+    ref = ser.parquet_bytes()
+
+    pool = ToyProject(tmp_path / "pool")
+    with LocalPoolExecutor(2) as ex:
+        res, _ = pool.run(executor=ex)
+    assert res.ran == ["make", "square", "summarize", "report"]
+
+    with LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+    ) as cluster:
+        dask = ToyProject(tmp_path / "dask")
+        with DaskExecutor(cluster.scheduler_address) as ex:
+            dask.run(executor=ex)
+            # the Dask executor re-raises a stage's worker error as the stage's failure
+            with pytest.raises(ValueError, match="item: must be non-negative"):
+                ex.map(fail_chunk, [0, -1])
+            assert ex.map(fail_chunk, [4, 5]) == [8, 10]
+
+    for other in (pool.parquet_bytes(), dask.parquet_bytes()):
+        assert set(other) == set(ref)
+        for name in ref:
+            if name != "square/timing.parquet":  # measured compute times differ by design
+                assert other[name] == ref[name], name
+
+
+def test_stage_error_under_pool_keeps_upstream_and_writes_nothing(tmp_path):
+    proj = ToyProject(tmp_path / "p")
+    proj.raw["stages"]["square"]["params"]["chunks"] = 0  # np.array_split: ValueError
+    proj.save()
+    with LocalPoolExecutor(2) as ex, pytest.raises(StageError, match="stage 'square' failed"):
+        proj.run(executor=ex)
+    assert not proj.artifact("square", "squared").exists()
+    assert proj.artifact("make", "raw").exists()

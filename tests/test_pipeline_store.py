@@ -1,0 +1,133 @@
+"""Artifact store: atomic writes, metadata, byte-identical Parquet across cold runs."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+from pipeline_toy.project import ToyProject
+
+from workbench.pipeline import StageError, read_artifact, read_metadata
+from workbench.pipeline.store import atomic_write, frame_to_table, write_frame
+
+
+class Boom(RuntimeError):
+    pass
+
+
+def test_crash_inside_atomic_write_keeps_previous_file_and_no_temp(tmp_path):
+    path = tmp_path / "a" / "x.parquet"
+    df = pd.DataFrame({"t_s": [0.0, 1.0]})
+    write_frame(path, df, {"stage": "s"})
+    good = path.read_bytes()
+
+    def half_then_crash(f):
+        f.write(good[:10])
+        raise Boom("disk on fire")
+
+    with pytest.raises(Boom):
+        atomic_write(path, half_then_crash)
+    assert path.read_bytes() == good
+    assert sorted(p.name for p in path.parent.iterdir()) == ["x.parquet"]
+
+
+def test_failed_output_conversion_writes_nothing_and_keeps_manifest(tmp_path, monkeypatch):
+    proj = ToyProject(tmp_path / "p")
+    proj.run()
+    before = proj.parquet_bytes()
+    manifest = (proj.data / "wb.lock.json").read_bytes()
+    # a stage whose second output cannot be converted: the first must not be written either
+    mod = tmp_path / "mods"
+    mod.mkdir()
+    (mod / "badout_mod.py").write_text(
+        "import pandas as pd\n"
+        "def square(inputs, params, ctx):\n"
+        "    return {'squared': pd.DataFrame({'k': [1]}),\n"
+        "            'timing': pd.DataFrame({'x': [object()]})}\n"
+    )
+    monkeypatch.syspath_prepend(str(mod))
+    proj.raw["stages"]["square"]["fn"] = "badout_mod:square"
+    proj.save()
+    with pytest.raises(StageError, match="stage 'square' failed.*output 'timing'"):
+        proj.run()
+    assert proj.parquet_bytes() == before
+    assert (proj.data / "wb.lock.json").read_bytes() == manifest
+    assert not list(proj.data.rglob(".*.tmp-*"))
+
+
+def test_leftover_temp_files_are_ignored_and_removed(tmp_path):
+    proj = ToyProject(tmp_path / "p")
+    proj.run()
+    junk = proj.data / "make" / ".raw.parquet.tmp-abc123"
+    junk.write_bytes(b"half a parquet file")
+    (proj.data / ".staging" / "report-x").mkdir(parents=True)
+    res = proj.run()[0]
+    assert res.ran == []
+    assert not junk.exists() and not (proj.data / ".staging").exists()
+
+
+def test_metadata_records_provenance_and_units(tmp_path):
+    proj = ToyProject(tmp_path / "p")
+    proj.run()
+    path = proj.artifact("make", "raw")
+    meta = read_metadata(path)
+    assert meta["stage"] == "make" and meta["artifact"] == "raw" and meta["pipeline"] == "toy"
+    assert meta["params"]["n"] == 2000 and meta["seed"] == 7
+    assert meta["units"] == {"t_s": "s", "y_um": "um"}
+    assert meta["meta"] == {"generator": "standard_normal"}
+    assert (
+        set(meta["code"]) == {"workbench.pipeline._toy"}
+        and len(meta["code"]["workbench.pipeline._toy"]) == 64
+    )
+    assert meta["package_version"]
+    down = read_metadata(proj.artifact("summarize", "summary"))
+    manifest = json.loads((proj.data / "wb.lock.json").read_text())
+    assert down["inputs"] == {
+        "squared": manifest["stages"]["square"]["outputs"]["squared"]["sha256"]
+    }
+    schema_keys = list(pq.read_schema(path).metadata)
+    assert schema_keys == sorted(schema_keys)
+    df = read_artifact(path)
+    assert df.attrs["units"]["y_um"] == "um" and list(df.columns) == ["k", "t_s", "y_um"]
+    assert isinstance(df.index, pd.RangeIndex)
+
+
+def test_meaningful_index_is_kept_and_default_index_dropped():
+    df = pd.DataFrame({"y_um": [1.0, 2.0]}, index=pd.Index(["a", "b"], name="case"))
+    t = frame_to_table(df, {})
+    assert "case" in t.column_names
+    t2 = frame_to_table(pd.DataFrame({"y_um": [1.0, 2.0]}), {})
+    assert t2.column_names == ["y_um"]
+    bad = pd.DataFrame({"y_um": [1.0]})
+    bad.attrs["units"] = {"nope": "m"}
+    with pytest.raises(TypeError, match="units.*nope"):
+        frame_to_table(bad, {})
+
+
+def test_two_cold_runs_are_byte_identical_for_deterministic_artifacts(tmp_path):
+    a = ToyProject(tmp_path / "a")
+    b = ToyProject(tmp_path / "b")
+    a.run()
+    b.run()
+    ba, bb = a.parquet_bytes(), b.parquet_bytes()
+    assert (
+        set(ba)
+        == set(bb)
+        == {
+            "make/raw.parquet",
+            "square/squared.parquet",
+            "square/timing.parquet",
+            "summarize/summary.parquet",
+        }
+    )
+    for name in ba:
+        if name != "square/timing.parquet":  # declared deterministic = false
+            assert ba[name] == bb[name], name
+    # same data written twice by the store gives the same bytes (no timestamps)
+    df = pd.DataFrame({"x": np.arange(5.0)})
+    write_frame(tmp_path / "1.parquet", df, {"b": 1, "a": 2})
+    write_frame(tmp_path / "2.parquet", df, {"a": 2, "b": 1})
+    assert (tmp_path / "1.parquet").read_bytes() == (tmp_path / "2.parquet").read_bytes()
