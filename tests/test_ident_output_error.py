@@ -85,3 +85,13 @@ def test_oe_bad_input():
         refine_output_error(m, u, y, max_pole_radius=1.5)
     with pytest.raises(ValueError, match="^y"):
         refine_output_error(m, u[:5], y[:5])
+    with pytest.raises(ValueError, match="^method"):
+        refine_output_error(m, u, y, method="nelder-mead")
+
+
+def test_oe_lm_and_trf_agree(oe_data):
+    """Both least_squares methods reach the same minimum (the problem is smooth and the
+    parametrisation unconstrained); agreement to well within a standard error."""
+    _, u, y, ls, oe = oe_data
+    trf = refine_output_error(ls.model, u, y, method="trf")
+    assert np.all(np.abs(trf.theta - oe.theta) < 1e-3 * oe.theta_std)

@@ -723,14 +723,15 @@ def refine_output_error(
     y: ArrayLike,
     *,
     max_pole_radius: float = 0.9999,
-    max_nfev: int = 200,
+    max_nfev: int = 1000,
     tol: float = 1e-12,
+    method: str = "lm",
 ) -> ARXFit:
     """Refine an ARX model by minimising the free-run simulation error (output error).
 
     ERRATA 3: Table 3.1 was "manually refined" after least squares; this is the honest
     automation. Minimises ``sum_k (y(k) - y_sim(k; a, b))^2`` over ``k >= n_warmup`` with
-    ``scipy.optimize.least_squares`` (trust-region reflective, analytic Jacobian), starting
+    ``scipy.optimize.least_squares`` (Levenberg-Marquardt by default, analytic Jacobian), starting
     from ``model`` (normally the LS estimate). Orders and ``nk`` are kept.
 
     Stability: the denominator is parametrised by reflection coefficients
@@ -752,9 +753,13 @@ def refine_output_error(
     max_pole_radius : float
         Bound R on the pole radius, in (0, 1]. Default 0.9999.
     max_nfev : int
-        Maximum residual evaluations.
+        Maximum residual evaluations (default 1000; on the §3.2 sinusoidal excitation, where
+        the fast pole-zero pair is weakly identifiable, convergence takes ~200-300).
     tol : float
         ``ftol = xtol = gtol`` of ``least_squares``.
+    method : {"lm", "trf"}
+        ``least_squares`` method. Default ``"lm"`` (MINPACK Levenberg-Marquardt): the
+        parametrisation is unconstrained, and it is several times faster than ``"trf"`` here.
 
     Returns
     -------
@@ -770,6 +775,8 @@ def refine_output_error(
         raise ValueError(f"max_pole_radius: must lie in (0, 1], got {R}")
     max_nfev = check_int(max_nfev, "max_nfev", minimum=1)
     tol = check_positive(tol, "tol")
+    if method not in ("lm", "trf"):
+        raise ValueError(f"method: must be 'lm' or 'trf', got {method!r}")
     na, nb, nk = model.na, model.nb, model.nk
     n0 = model.n_warmup
     p = na + nb
@@ -834,7 +841,7 @@ def refine_output_error(
         resid,
         x0,
         jac=jac,
-        method="trf",
+        method=method,
         x_scale="jac",
         ftol=tol,
         xtol=tol,
@@ -870,6 +877,7 @@ def refine_output_error(
         initial=model,
         initial_validation=initial_validation,
         info={
+            "converged": bool(sol.status > 0),
             "status": int(sol.status),
             "message": str(sol.message),
             "nfev": int(sol.nfev),
