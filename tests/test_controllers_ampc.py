@@ -240,3 +240,21 @@ def test_bad_step_inputs_raise():
         ctrl.step(math.inf, np.zeros(4), 0)
     with pytest.raises(ValueError, match=r"^yd_preview_um:"):
         ctrl.step(0.0, np.array([0.0, 0.0, math.nan, 0.0]), 0)
+
+
+@pytest.mark.parametrize("n_p", [3, 5])
+def test_tracks_y_d1_on_default_rig(n_p):
+    """Closed loop on the default simulated bench (hw/pft1110-sim.toml) via run_trial: max
+    steady-state error under 20 % of the amplitude (§4.3.2.1 reports 0.4 % at 1 Hz); the
+    estimates are recorded as est_* trace columns."""
+    from workbench.metrics import trial_metrics
+    from workbench.rigs.sim import SimulatedBench
+    from workbench.signals import reference, reference_amplitude_um
+    from workbench.trials import run_trial
+
+    res = run_trial(SimulatedBench.from_toml(), AMPC(AMPCParams(n_p=n_p)), reference("yd1"))
+    assert res.status == "ok", res.reason
+    for col in ("est_a1", "est_a2", "est_b1", "est_b2", "est_pred_err_um"):
+        assert col in res.trace.columns
+    m = trial_metrics(res.trace, reference_amplitude_um("yd1"))
+    assert m["max_ss_error_percent"] < 20.0

@@ -178,3 +178,48 @@ def test_bad_step_inputs_raise():
         ctrl.step(0.0, np.array([math.nan]), 0)
     with pytest.raises(ValueError, match=r"^yd_um:"):
         feedforward_command([0.0, math.inf])
+
+
+def _rig_feedforward_error(params):
+    from workbench.metrics import trial_metrics
+    from workbench.rigs.sim import SimulatedBench
+    from workbench.signals import reference_amplitude_um
+    from workbench.trials import run_trial
+
+    res = run_trial(SimulatedBench.from_toml(), FeedforwardInversePI(params), reference("yd1"))
+    assert res.status == "ok", res.reason
+    return trial_metrics(res.trace, reference_amplitude_um("yd1"))["max_ss_error_percent"]
+
+
+def _rig_identified_pi_model():
+    """PI model identified on the default rig from the §2.2 excitation (NNLS, r = 1..16 V)."""
+    from workbench.ident.pi_fit import fit_pi
+    from workbench.rigs.acquire import acquire
+    from workbench.rigs.sim import SimulatedBench
+    from workbench.signals import pi_identification_excitation
+
+    df, _ = acquire(SimulatedBench.from_toml(), pi_identification_excitation())
+    u = df["u_V"].to_numpy()
+    y = df["y_um"].to_numpy()
+    # acquire() reads y(k) before u(k) acts: y(k+1) answers u(k).
+    return fit_pi(u[:-1], y[1:], np.arange(1.0, 17.0)).model
+
+
+def test_on_default_rig_identified_inverse_beats_table_2_1():
+    """On the default simulated bench the rig is not the Table 2.1 model, so the inverse of a
+    PI model identified on the rig (§2.2 procedure) tracks y_d1 better than the inverse of
+    Table 2.1 (measured: about 26 % vs 53 % max steady-state error)."""
+    e_table = _rig_feedforward_error(FeedforwardParams())
+    e_ident = _rig_feedforward_error(FeedforwardParams(model=_rig_identified_pi_model()))
+    assert e_ident < e_table
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="open: on hw/pft1110-sim.toml the identified-inverse feedforward misses y_d1 by "
+    "about 26 % (a +2 µm creep/asymmetry offset and 1.8 deg driver lag), above the 20 % "
+    "target (Table 6.1: 10 %); reported to the lead",
+)
+def test_tracks_y_d1_on_default_rig_under_20_percent():
+    e_ident = _rig_feedforward_error(FeedforwardParams(model=_rig_identified_pi_model()))
+    assert e_ident < 20.0

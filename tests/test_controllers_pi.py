@@ -176,3 +176,17 @@ def test_bad_step_inputs_raise():
         ctrl.step(math.nan, np.array([0.0]), 0)
     with pytest.raises(ValueError, match=r"^yd_preview_um:"):
         ctrl.step(0.0, np.array([math.inf]), 0)
+
+
+def test_tracks_y_d1_on_default_rig():
+    """Closed loop on the default simulated bench (hw/pft1110-sim.toml) via run_trial: max
+    steady-state error under 20 % of the amplitude (Table 6.1 reports 1 % for PI at 1 Hz)."""
+    from workbench.metrics import trial_metrics
+    from workbench.rigs.sim import SimulatedBench
+    from workbench.signals import reference, reference_amplitude_um
+    from workbench.trials import run_trial
+
+    res = run_trial(SimulatedBench.from_toml(), PIController(), reference("yd1"))
+    assert res.status == "ok", res.reason
+    m = trial_metrics(res.trace, reference_amplitude_um("yd1"))
+    assert m["max_ss_error_percent"] < 20.0
