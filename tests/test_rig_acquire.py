@@ -1,0 +1,122 @@
+"""Acquisition of the §2.2/§3.2 excitations on the simulated bench, and the CLI command."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pyarrow.parquet as pq
+import pytest
+from click.testing import CliRunner
+
+from workbench.cli import main
+from workbench.pipeline.store import read_artifact
+from workbench.rigs.acquire import acquire, hold_factor
+from workbench.rigs.sim import BenchParams, SimulatedBench
+from workbench.signals import Signal, arx_identification_excitation, pi_identification_excitation
+
+
+class _SteppedOnly:
+    """A rig without the whole-sequence form (forces the per-step path of acquire)."""
+
+    def __init__(self, bench):
+        self._b = bench
+        self.dt_s = bench.dt_s
+        self.limits = bench.limits
+
+    def reset(self, seed=None):
+        return self._b.reset(seed)
+
+    def step(self, u):
+        return self._b.step(u)
+
+    @property
+    def last_step(self):
+        return self._b.last_step
+
+    def close(self):
+        self._b.close()
+
+    def describe(self):
+        return self._b.describe()
+
+
+def test_acquire_frame_columns_alignment_and_metadata():
+    sig = pi_identification_excitation(duration_s=2.0)  # 1 ms on a 0.5 ms rig: hold 2
+    df, meta = acquire(SimulatedBench(), sig, seed=3)
+    assert list(df.columns) == ["t_s", "u_V", "v_abs_V", "y_um", "clipped"]
+    assert len(df) == len(sig) and meta["hold"] == 2 and meta["seed"] == 3
+    assert meta["rig"]["rig"] == "SimulatedBench"
+    assert df["y_um"].iloc[0] == SimulatedBench().reset(3)  # y(0) is the reset reading
+    np.testing.assert_allclose(df["v_abs_V"], df["u_V"] + 30.0, atol=150 / 65535)
+    # the whole-sequence path and the per-step path give identical frames
+    df2, _ = acquire(_SteppedOnly(SimulatedBench()), sig, seed=3)
+    pd.testing.assert_frame_equal(df, df2, check_exact=True)
+
+
+def test_hold_factor_refuses_non_multiples():
+    assert hold_factor(0.001, 0.0005) == 2
+    with pytest.raises(ValueError, match="^signal"):
+        hold_factor(0.0007, 0.0005)
+
+
+def test_acquire_refuses_non_voltage_signal():
+    sig = Signal("yd", np.arange(10) * 5e-4, np.zeros(10), "um")
+    with pytest.raises(ValueError, match="^signal"):
+        acquire(SimulatedBench(), sig)
+
+
+def test_pi_fit_on_rig_data_has_thesis_pattern_and_few_percent_error():
+    """§2.2: fit the 16-threshold PI model (r = 1..16 V) to the rig's identification data."""
+    from workbench.ident.pi_fit import fit_pi
+
+    df, _ = acquire(SimulatedBench(), pi_identification_excitation(), seed=0)
+    fit = fit_pi(df["u_V"].to_numpy(), df["y_um"].to_numpy(), np.arange(1.0, 17.0))
+    total = fit.A + fit.weights.sum()
+    # Table 2.1's pattern: A ~ 0.5, a large weight at the smallest threshold, most of the rest
+    # near zero, a large weight high up (r >= 11 V): 1.62 µm/V in total there.
+    assert 0.2 < fit.A < 0.8
+    assert fit.weights[0] == fit.weights[:8].max() and fit.weights[0] > 0.2
+    assert fit.weights[10:].max() > 0.3
+    assert np.sum(fit.weights < 0.01) >= 8
+    assert 1.2 < total < 2.2
+    assert fit.rms_error_percent < 5.0  # a few % of the output range
+
+
+def test_arx_ls_on_rig_data_is_stable_with_gain_near_thesis():
+    """§3.2 / ERRATA 2-3: LS finds a stable model with DC gain in the 1.2 µm/V range."""
+    from workbench.ident.arx import fit_arx_ls
+
+    df, _ = acquire(SimulatedBench(), arx_identification_excitation(), seed=0)
+    fit = fit_arx_ls(df["u_V"].to_numpy(), df["y_um"].to_numpy())
+    assert fit.model.is_stable
+    assert 1.0 < fit.model.dc_gain < 1.6
+    assert fit.validation.fit_percent > 70.0
+
+
+def test_cli_acquire_writes_parquet_with_metadata(tmp_path):
+    out = tmp_path / "arx.parquet"
+    res = CliRunner().invoke(main, ["acquire", "--signal", "arx", "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    df = read_artifact(out)
+    assert len(df) == len(arx_identification_excitation())
+    assert df.attrs["workbench"]["rig"]["name"] == "pft1110-sim"
+    assert df.attrs["units"]["y_um"] == "um"
+    assert b"workbench" in pq.read_schema(out).metadata
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_cli_acquire_bad_rig_file(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[rig]\nnot_a_key = { value = 1, unit = '-', source = 'x' }\n")
+    out = tmp_path / "o.parquet"
+    res = CliRunner().invoke(
+        main, ["acquire", "--rig", str(bad), "--signal", "pi", "--out", str(out)]
+    )
+    assert res.exit_code != 0
+    assert "unknown key" in res.output and "Traceback" not in res.output
+    assert not out.exists()
+
+
+def test_rig_file_dt_override_keeps_other_parameters():
+    p = BenchParams().replace(dt_s=0.001)
+    assert p.n_sub == 50 and p.substep_s == pytest.approx(2e-5)
