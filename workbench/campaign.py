@@ -44,6 +44,8 @@ __all__ = [
     "REFERENCES",
     "CampaignCase",
     "compute_time_table",
+    "frame_markdown",
+    "mrac_sensitivity_cases",
     "default_rig",
     "make_controller",
     "run_campaign",
@@ -482,3 +484,83 @@ def table_6_1_markdown(table: pd.DataFrame, digits: int = 2) -> str:
             cells.append(f"{txt} ({extra}{rtxt})")
         lines.append(f"| {variant} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+#: MRAC settings the thesis leaves open (ERRATA 6, 8), varied one at a time around the
+#: defaults for the sensitivity table of docs/chapter6.md.
+MRAC_SENSITIVITY: dict[str, dict] = {
+    "default": {},
+    "a_m=0": {"a_m": 0.0},
+    "a_m=0.9": {"a_m": 0.9},
+    "a_m=0.99": {"a_m": 0.99},
+    "alpha0=1e-5": {"alpha0": 1e-5},
+    "alpha0=1e-3": {"alpha0": 1e-3},
+    "recursion=printed": {"recursion": "printed"},
+    "target=current": {"target": "current"},
+    "sampling=as_printed": {"sampling": "as_printed"},
+}
+
+
+def mrac_sensitivity_cases(*, duration_s: float = 10.0, seed: int = 0) -> list[CampaignCase]:
+    """MRAC on every reference for each entry of :data:`MRAC_SENSITIVITY` (labelled cases)."""
+    return [
+        CampaignCase("mrac", r, duration_s=duration_s, seed=seed, options=dict(o), label=lab)
+        for lab, o in MRAC_SENSITIVITY.items()
+        for r in REFERENCES
+    ]
+
+
+def main(argv: Sequence[str] | None = None) -> None:
+    """``python -m workbench.campaign``: run the campaign and print the Markdown tables."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description="Run the Table 6.1 campaign on the default rig.")
+    ap.add_argument("--duration", type=float, default=10.0, help="trial length, s")
+    ap.add_argument("--workers", type=int, default=None, help="process-pool size")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--mrac-sensitivity", action="store_true", help="also vary MRAC's settings")
+    ap.add_argument("--csv", default=None, help="write the metrics table to this CSV file")
+    args = ap.parse_args(argv)
+
+    cases = thesis_campaign(duration_s=args.duration, seed=args.seed)
+    _, m = run_campaign(cases, max_workers=args.workers)
+    print("## Max steady-state error, % of 10 µm: measured (thesis Table 6.1, ×ratio)\n")
+    print(table_6_1_markdown(table_6_1(m)))
+    cols = ["case_id", "status", "max_ss_error_percent", "rms_ss_error_um", "settling_s"]
+    cols += ["transient_s", "reason"]
+    print("\n## Per case\n")
+    print(frame_markdown(m[cols]))
+    ct = compute_time_table(m)
+    print("\n## Compute time per step (µs)\n")
+    print(frame_markdown(ct))
+    if args.mrac_sensitivity:
+        _, ms = run_campaign(
+            mrac_sensitivity_cases(duration_s=args.duration, seed=args.seed),
+            max_workers=args.workers,
+        )
+        ms["setting"] = ms["case_id"].str.split("-", n=2).str[2]
+        piv = ms.pivot(index="setting", columns="reference", values="max_ss_error_percent")
+        piv = piv.reindex(list(MRAC_SENSITIVITY))
+        print("\n## MRAC sensitivity: max steady-state error, %\n")
+        print(frame_markdown(piv.reset_index()))
+        m = pd.concat([m, ms], ignore_index=True)
+    if args.csv:
+        m.to_csv(args.csv, index=False)
+
+
+def frame_markdown(df: pd.DataFrame, digits: int = 3) -> str:
+    """A DataFrame as a Markdown table, floats with ``digits`` significant digits."""
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, float | np.floating):
+            return "nan" if not np.isfinite(v) else f"{v:.{digits}g}"
+        return str(v).replace("|", "/")
+
+    head = "| " + " | ".join(str(c) for c in df.columns) + " |"
+    sep = "|" + "---|" * len(df.columns)
+    body = ["| " + " | ".join(fmt(v) for v in row) + " |" for row in df.itertuples(index=False)]
+    return "\n".join([head, sep, *body])
+
+
+if __name__ == "__main__":
+    main()
