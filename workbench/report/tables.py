@@ -11,6 +11,7 @@ Thesis values come from the CSV transcriptions in :mod:`workbench.reference`.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -107,7 +108,12 @@ def parse_markdown_table(text: str) -> pd.DataFrame:
             break  # the first table ends at its first non-table line
     if len(rows) < 2:
         raise ValueError("text: contains no Markdown table")
-    split = [[c.strip() for c in r.strip("|").split("|")] for r in rows]
+
+    def cells(r: str) -> list[str]:
+        inner = r[1:-1] if r.endswith("|") and not r.endswith("\\|") else r[1:]
+        return [c.strip().replace("\\|", "|") for c in re.split(r"(?<!\\)\|", inner)]
+
+    split = [cells(r) for r in rows]
     header, body = split[0], [r for r in split[2:]]
     return pd.DataFrame(body, columns=header)
 
@@ -541,8 +547,6 @@ def parse_table_6_1_markdown(text: str) -> pd.DataFrame:
 
     Used by tests to check that the published numbers are the input metrics.
     """
-    import re
-
     wide = parse_markdown_table(text)
     recs = []
     for _, row in wide.iterrows():

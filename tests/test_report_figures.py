@@ -1,0 +1,217 @@
+"""Thesis figures from synthetic artifacts: registry completeness, valid files, titles.
+
+The synthetic data follow docs/CONTRACTS.md: a sine reference, an output with lag, and a
+hysteresis loop from a play-operator sum written here (test only).
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import matplotlib.image as mpimg
+import numpy as np
+import pandas as pd
+import pytest
+
+from workbench.report.figures import (
+    CONTROLLER_LABELS,
+    FIGURES,
+    KIND_COLUMNS,
+    figure_spec,
+    pi_identification_figures,
+    registry_frame,
+    write_figures,
+)
+
+THESIS = Path("/work/shared/thesis/thesis.txt")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: Thesis figures that are diagrams or photographs, not data (list of figures).
+NON_DATA = {f"1.{i}" for i in range(1, 15)} | {"2.5", "3.3", "4.1"}
+FREQ = {"yd1": 1.0, "yd2": 10.0, "yd3": 30.0}
+
+
+def _play(u: np.ndarray, r: float) -> np.ndarray:
+    w = np.empty_like(u)
+    prev = 0.0
+    for i, x in enumerate(u):
+        prev = max(x - r, min(x + r, prev))
+        w[i] = prev
+    return w
+
+
+def make_ident(n: int = 1500, dt_s: float = 0.001) -> pd.DataFrame:
+    k = np.arange(n)
+    t = k * dt_s
+    # §2.2 excitation: decaying 1 Hz sine around +1.1 V.
+    u = 20 * (-0.06 * t + 1.1) * np.sin(2 * np.pi * t + 3 * np.pi / 2) + 1.1
+    y = 0.5 * u + 0.3 * _play(u, 1.0) + 0.2 * _play(u, 6.0) + 0.4 * _play(u, 12.0)
+    ym = 0.52 * u + 0.28 * _play(u, 1.0) + 0.2 * _play(u, 6.0) + 0.39 * _play(u, 12.0)
+    return pd.DataFrame({"t_s": t, "u_V": u, "y_um": y, "y_model_um": ym})
+
+
+def make_trace(ref: str, n: int = 2000, est: tuple[str, ...] = ()) -> pd.DataFrame:
+    k = np.arange(n)
+    t = k * 0.0005
+    f = FREQ.get(ref)
+
+    def yd_of(tt):
+        if f is not None:
+            return 10 * np.sin(2 * np.pi * f * tt)
+        return 10 / 3 * sum(np.sin(2 * np.pi * fi * tt) for fi in (1.0, 5.0, 10.0))
+
+    yd = yd_of(t)
+    y = yd_of(t - 0.002)
+    d = {
+        "k": k,
+        "t_s": t,
+        "yd_um": yd,
+        "y_um": y,
+        "e_um": yd - y,
+        "u_V": y / 1.2,
+        "v_abs_V": y / 1.2 + 30,
+        "clipped": np.zeros(n, dtype=bool),
+        "compute_ns": np.full(n, 3000.0) + 100 * np.sin(k),
+    }
+    for i, e in enumerate(est):
+        d[f"est_{e}"] = 0.5 * np.exp(-t / (i + 1))
+    return pd.DataFrame(d)
+
+
+def assert_valid_png(path: Path) -> None:
+    assert path.is_file(), path
+    with path.open("rb") as fh:
+        assert fh.read(8) == PNG_SIGNATURE, path
+    img = mpimg.imread(path)
+    assert img.ndim == 3 and img.shape[0] > 100 and img.shape[1] > 100
+    assert float(img[..., :3].std()) > 0.01  # not a blank canvas
+
+
+def _thesis_figure_numbers() -> set[str]:
+    text = THESIS.read_text(encoding="utf-8")
+    start = text.index("List of Figures")
+    end = text.index("List of Tables")
+    return set(re.findall(r"^Fig\. (\d+\.\d+)", text[start:end], flags=re.M))
+
+
+@pytest.mark.skipif(not THESIS.is_file(), reason="thesis text not available")
+def test_registry_covers_every_data_figure_of_the_thesis():
+    listed = _thesis_figure_numbers()
+    assert len(listed) == 95  # Figs. 1.1-1.14, 2.1-2.13, 3.1-3.11, 4.1-4.37, 5.1-5.20
+    ours = {s.number for s in FIGURES}
+    assert ours == listed - NON_DATA
+    assert len(FIGURES) == 78
+
+
+def test_registry_follows_thesis_numbering():
+    assert figure_spec("2.10").kind == "input" and figure_spec("2.10").reference == "yd3"
+    assert figure_spec("3.11").kind == "tracking" and figure_spec("3.11").reference == "yd4"
+    # AMPC N_p = 3: five per reference starting at 4.10; N_p = 5: two per reference from 4.30.
+    kinds = [figure_spec(f"4.{n}").kind for n in range(15, 20)]
+    assert kinds == ["input", "estimates", "tracking", "error", "compute"]
+    assert all(figure_spec(f"4.{n}").reference == "yd2" for n in range(15, 20))
+    assert figure_spec("4.36").controller == "ampc_np5" and figure_spec("4.36").kind == "error"
+    assert figure_spec("4.37").kind == "compute" and figure_spec("4.37").reference == "yd4"
+    # MRAC: 5.8 is the compute time (1 Hz); 10 Hz starts at 5.9.
+    assert figure_spec("5.8").kind == "compute"
+    assert [figure_spec(f"5.{n}").kind for n in (9, 10, 11, 12)] == [
+        "input",
+        "estimates",
+        "tracking",
+        "error",
+    ]
+    assert figure_spec("5.2").source == "ident:pi"
+    df = registry_frame()
+    assert df.file_stem.is_unique and df.number.is_unique
+    assert set(df.kind) <= set(KIND_COLUMNS)
+    assert set(df.controller.dropna()) <= set(CONTROLLER_LABELS)
+
+
+def _one_per_kind() -> dict[str, str]:
+    seen: dict[str, str] = {}
+    for s in FIGURES:
+        seen.setdefault(s.kind, s.number)
+    return seen
+
+
+def test_one_figure_of_every_kind_is_a_valid_png(tmp_path):
+    numbers = set(_one_per_kind().values())
+    specs = [s for s in FIGURES if s.number in numbers]
+    trials = {}
+    for s in specs:
+        if s.source == "trial":
+            est = ("a1", "a2", "b1", "b2") if s.controller.startswith("ampc") else ()
+            trials[(s.controller, s.reference)] = make_trace(s.reference, est=est)
+    u = np.linspace(0, 1, 500)
+    sims = {
+        "bouc_wen_loop": pd.DataFrame({"u": np.sin(2 * np.pi * 2 * u), "y": np.cos(u)}),
+        "mrac_sim": make_trace("yd1", 600),
+    }
+    ident = {"pi": make_ident(), "arx": make_ident(dt_s=0.0005)}
+    rep = write_figures(tmp_path, trials=trials, identification=ident, simulations=sims)
+    written = {w.spec.number: w for w in rep.written}
+    assert numbers <= set(written)
+    for n in numbers:
+        (p,) = written[n].paths
+        assert p.name == f"{figure_spec(n).filename_stem}.png"
+        assert_valid_png(p)
+
+
+def test_missing_data_is_reported_not_drawn(tmp_path):
+    rep = write_figures(tmp_path, trials={("mpc", "yd1"): make_trace("yd1", 400)})
+    assert {w.spec.number for w in rep.written} == {"4.2", "4.3"}
+    missing = {s.number: why for s, why in rep.missing}
+    assert len(missing) == 76
+    assert missing["4.4"] == "no trial (mpc, yd2)"
+    assert missing["2.1"] == "no identification['pi']"
+    with pytest.raises(ValueError, match="^trials: Fig. 2.6 needs data"):
+        write_figures(tmp_path, trials={}, families=["feedforward"], skip_missing=False)
+
+
+def test_family_function_returns_paths_and_pdf_on_request(tmp_path):
+    paths = pi_identification_figures(
+        tmp_path, identification={"pi": make_ident(600)}, formats=("png", "pdf")
+    )
+    assert len(paths) == 8  # Figs. 2.1-2.4, two formats each
+    for p in paths:
+        if p.suffix == ".png":
+            assert_valid_png(p)
+        else:
+            assert p.read_bytes()[:5] == b"%PDF-"
+    assert sorted(p.stem for p in paths if p.suffix == ".png") == [
+        "fig_2_01",
+        "fig_2_02",
+        "fig_2_03",
+        "fig_2_04",
+    ]
+
+
+def test_controller_alias_maps_trial_keys(tmp_path):
+    rep = write_figures(
+        tmp_path,
+        trials={"ampc5": {"yd1": make_trace("yd1", 300)}},
+        families=["ampc"],
+        controller_alias={"ampc_np5": "ampc5"},
+    )
+    assert {w.spec.number for w in rep.written} == {"4.30", "4.31"}
+
+
+def test_bad_inputs_raise_named_errors(tmp_path):
+    bad = make_trace("yd1", 100).drop(columns=["u_V"])
+    with pytest.raises(ValueError, match=r"^trial \(Fig. 4.2\): missing columns \['u_V'\]"):
+        write_figures(tmp_path, trials={("mpc", "yd1"): bad})
+    with pytest.raises(ValueError, match="^formats:"):
+        write_figures(tmp_path, formats="jpg")
+    with pytest.raises(ValueError, match="^families:"):
+        write_figures(tmp_path, families=["nope"])
+    with pytest.raises(ValueError, match="^number:"):
+        figure_spec("2.5")  # a block diagram, not data
+    no_est = make_trace("yd1", 100)
+    with pytest.raises(ValueError, match="no est_\\* columns"):
+        write_figures(tmp_path, trials={("mrac", "yd1"): no_est}, families=["mrac"])
+
+
+def test_titles_carry_the_thesis_number():
+    for s in FIGURES:
+        assert s.title.startswith(f"Fig. {s.number} — ")
+        assert "$" not in s.caption  # plain text, also used in the index

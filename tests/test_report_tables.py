@@ -1,0 +1,168 @@
+"""Report tables: the published numbers are the input numbers; thesis values are the CSVs."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from workbench.reference import TABLE_2_1_A, load_table
+from workbench.report.tables import (
+    TABLE_6_1_COLUMNS,
+    TABLE_6_1_ROWS,
+    compute_time_table,
+    markdown_table,
+    parse_markdown_table,
+    parse_table_6_1_markdown,
+    table_2_1,
+    table_2_2,
+    table_3_1,
+    table_5_1,
+    table_6_1,
+)
+
+CONTROLLERS = ("feedforward", "pi", "mpc", "ampc", "ampc_np5", "mrac")
+REFS = ("yd1", "yd2", "yd3", "yd4")
+
+
+def _metrics(seed: int = 3) -> pd.DataFrame:
+    rng = np.random.default_rng(seed)
+    rows = []
+    for c in CONTROLLERS:
+        for r in REFS:
+            rows.append(
+                {
+                    "controller": c,
+                    "reference": r,
+                    # Irrational-looking values, so rounding would show.
+                    "max_error_percent": float(rng.uniform(0.05, 25.0)),
+                    "compute_mean_ns": float(rng.uniform(800, 9000)),
+                    "status": "ok",
+                }
+            )
+    df = pd.DataFrame(rows)
+    df.loc[(df.controller == "pi") & (df.reference == "yd3"), "status"] = "diverged"
+    return df
+
+
+def test_table_6_1_csv_equals_input_metrics_exactly(tmp_path):
+    m = _metrics()
+    out = table_6_1(m, tmp_path)
+    back = pd.read_csv(out.csv_path)
+    merged = m.merge(back, on=["controller", "reference"], validate="one_to_one")
+    assert len(merged) == len(m) == 24
+    # Written with %.17g: float64 round-trips exactly.
+    np.testing.assert_array_equal(merged.max_error_percent, merged.ours_percent)
+    thesis = load_table("table_6_1_max_error_percent").set_index("controller")
+    for rec in merged.to_dict("records"):
+        row = TABLE_6_1_ROWS.get(rec["controller"])
+        if row is None:  # ampc_np5: no thesis row
+            assert np.isnan(rec["thesis_percent"]) and np.isnan(rec["ratio_ours_to_thesis"])
+            continue
+        th = float(thesis.loc[row, TABLE_6_1_COLUMNS[rec["reference"]]])
+        assert rec["thesis_percent"] == th
+        assert rec["ratio_ours_to_thesis"] == pytest.approx(rec["ours_percent"] / th, rel=1e-12)
+    assert set(back.loc[back.status != "ok", "controller"]) == {"pi"}
+
+
+def test_table_6_1_markdown_shows_the_input_numbers(tmp_path):
+    m = _metrics(seed=11)
+    out = table_6_1(m, tmp_path, decimals=2)
+    parsed = parse_table_6_1_markdown(out.md_path.read_text(encoding="utf-8"))
+    merged = m.merge(parsed, on=["controller", "reference"], validate="one_to_one")
+    assert len(merged) == 24
+    # Printed with 2 decimals: off by at most half a unit in the last place.
+    assert np.all(np.abs(merged.ours - merged.max_error_percent) <= 0.005 + 1e-12)
+    np.testing.assert_array_equal(merged.ours, np.round(merged.max_error_percent, 2))
+    thesis = load_table("table_6_1_max_error_percent").set_index("controller")
+    for rec in merged.to_dict("records"):
+        row = TABLE_6_1_ROWS.get(rec["controller"])
+        if row is not None:
+            assert rec["thesis"] == thesis.loc[row, TABLE_6_1_COLUMNS[rec["reference"]]]
+    text = out.md_path.read_text(encoding="utf-8")
+    assert "[diverged]" in text
+    # ERRATA 9: the text's differing values are shown beside the table's.
+    assert "text 8" in text and "text 2" in text
+
+
+def test_table_6_1_rejects_bad_metrics(tmp_path):
+    m = _metrics()
+    with pytest.raises(ValueError, match="^metrics: missing columns"):
+        table_6_1(m.drop(columns=["max_error_percent"]), tmp_path)
+    with pytest.raises(ValueError, match="^metrics: duplicate"):
+        table_6_1(pd.concat([m, m.iloc[:1]]), tmp_path)
+
+
+def test_table_2_1_beside_thesis(tmp_path):
+    ours = load_table("table_2_1_pi_model")
+    ours["weight_mu"] = ours["weight_mu"] * 1.25
+    ours.attrs["A"] = 0.47
+    out = table_2_1(ours, tmp_path, label="lm")
+    back = pd.read_csv(out.csv_path)
+    ops = back[back.i != "A"]
+    np.testing.assert_array_equal(ops.weight_mu_lm.to_numpy(), ours.weight_mu.to_numpy())
+    thesis_mu = load_table("table_2_1_pi_model").weight_mu.to_numpy()
+    np.testing.assert_allclose(ops.weight_difference, thesis_mu * 0.25, rtol=1e-12)
+    a = back[back.i == "A"].iloc[0]
+    assert a.weight_mu_lm == 0.47 and a.weight_mu_thesis == TABLE_2_1_A
+    with pytest.raises(ValueError, match="^A:"):
+        table_2_1(load_table("table_2_1_pi_model"), tmp_path)
+
+
+def test_table_2_2_computed_beside_printed(tmp_path):
+    printed = load_table("table_2_2_inverse_pi_as_printed")
+    inv = pd.DataFrame(
+        {"i": printed.i, "r_hat": printed.threshold_r_hat * 2, "mu_hat": -printed.weight_mu_hat}
+    )
+    inv.attrs["A_hat"] = 2.0
+    out = table_2_2(inv, tmp_path)
+    back = pd.read_csv(out.csv_path)
+    rows = back[back.i != "A_hat"]
+    np.testing.assert_array_equal(rows.r_hat_eq.to_numpy(), inv.r_hat.to_numpy())
+    np.testing.assert_array_equal(rows.mu_hat_thesis.to_numpy(), printed.weight_mu_hat.to_numpy())
+    assert "ERRATA 1" in out.md_path.read_text(encoding="utf-8")
+
+
+def test_table_3_1_dc_gains_match_errata_2(tmp_path):
+    out = table_3_1({"least_squares": {"b1": 0.03, "b2": 0.01, "a1": -0.9, "a2": -0.05}}, tmp_path)
+    back = pd.read_csv(out.csv_path).set_index("parameter")
+    # ERRATA 2: DC gain 0.55 µm/V with a2 = +0.01666, 1.19 µm/V with a2 = -0.01666.
+    assert back.loc["dc_gain_um_per_V", "thesis_as_printed"] == pytest.approx(0.5485, abs=5e-4)
+    assert back.loc["dc_gain_um_per_V", "thesis_a2_sec_4_2_2"] == pytest.approx(1.1912, abs=5e-4)
+    assert back.loc["dc_gain_um_per_V", "least_squares"] == pytest.approx(0.04 / 0.05, rel=1e-12)
+    assert back.loc["a2", "least_squares"] == -0.05
+    with pytest.raises(ValueError, match="^identified: method 'x' lacks"):
+        table_3_1({"x": {"b1": 1.0}}, tmp_path)
+
+
+def test_table_5_1_flags_errata(tmp_path):
+    s = load_table("table_5_1_mrac_settings").rename(
+        columns={"sampling_time_s_as_printed": "sampling_time_s"}
+    )
+    s["sampling_time_s"] = 0.0005
+    s["alpha_0"] = 1e-4
+    out = table_5_1(s, tmp_path)
+    f = out.frame
+    st = f[f.setting == "sampling_time_s"].set_index("reference")
+    assert st.loc["yd3", "thesis"] == 0.005 and st.loc["yd3", "ours"] == 0.0005
+    assert "ERRATA 8" in st.loc["yd3", "note"] and st.loc["yd1", "note"] == ""
+    assert (f[f.setting == "alpha_0"].note.str.contains("ERRATA 6")).all()
+    gain = f[f.setting == "adaptive_gain"].set_index("reference")
+    assert gain.loc["yd2", "ours"] == gain.loc["yd2", "thesis"] == 0.015
+
+
+def test_compute_time_table_units(tmp_path):
+    m = _metrics()
+    out = compute_time_table(m, tmp_path)
+    f = out.frame.set_index(["controller", "reference"])
+    src = m.set_index(["controller", "reference"])
+    np.testing.assert_allclose(f.mean_us, src.compute_mean_ns / 1000.0, rtol=1e-12)
+    assert f.loc[("ampc", "yd1"), "thesis_mean_us"] == pytest.approx(364.4, rel=1e-12)
+
+
+def test_markdown_round_trip():
+    df = pd.DataFrame({"a": ["x|y", "z"], "b": [1.23456, np.nan]})
+    md = markdown_table(df, decimals=2)
+    back = parse_markdown_table(md + "\n\nnot a table\n| other | table |\n")
+    assert list(back.columns) == ["a", "b"]
+    assert back.b.tolist() == ["1.23", "—"]
