@@ -31,6 +31,15 @@ Otherwise the controller keeps the last accepted model and gain and sets ``degen
 the diagnostics (``n_degenerate`` counts such samples). If the RLS update itself produces a
 non-finite ``θ̂`` or ``P`` (overflow on wild data) that update is discarded (``θ̂``, ``P``
 keep their previous values). The RLS keeps running on every other sample.
+
+Observed behaviour with the thesis settings (tests/test_controllers_ampc.py): starting from
+``θ̂(0) = 0.2`` each, ``b̂1`` dips below zero for a few tens of samples early on (around
+k ≈ 13-37 on the Table 3.1 plant), and the guard holds the previous gain there. With
+``P0 = 0.1 I`` the RLS acts as ridge regression towards ``θ̂(0)`` with weight 10, so on the
+slow plant (pole 0.972, ``y(k-1) ≈ y(k-2)``) the estimates stay far from the plant's
+parameters for seconds even under white-noise excitation, while the one-step prediction and
+the tracking are good; a large ``P0`` (e.g. 1e6) converges to the plant under persistent
+excitation. (§4.3.1: "the convergence of θ̂(k) to θ is not proven or claimed".)
 """
 
 from __future__ import annotations
