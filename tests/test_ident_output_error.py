@@ -30,6 +30,7 @@ def test_oe_reduces_simulation_error_and_reaches_noise_floor(oe_data):
     assert oe.initial == ls.model
     assert oe.sim_rmse_before_um == pytest.approx(ls.validation.sim_rmse_um, rel=1e-12)
     assert oe.sim_rmse_after_um < oe.sim_rmse_before_um
+    assert oe.info["converged"] and not oe.info["pole_at_bound"]
     # it minimises the simulation error, so it can do no worse than the true plant itself
     true_rmse = validate_arx(plant, u, y).sim_rmse_um
     assert oe.sim_rmse_after_um <= true_rmse * (1 + 1e-9)

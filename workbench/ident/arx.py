@@ -376,7 +376,7 @@ class ARXModel:
 # ----------------------------------------------------------------------------------------------
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ARXValidation:
     """How well an ARX model reproduces a record (thesis Fig. 3.2 compares the simulation).
 
@@ -425,7 +425,7 @@ class ARXValidation:
         }
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ARXFit:
     """Result of :func:`fit_arx_ls` or :func:`refine_output_error`.
 
@@ -738,7 +738,8 @@ def refine_output_error(
     ``kappa_m = tanh(rho_m)`` of ``a_i / R^i`` (``R = max_pole_radius``), so every iterate has
     all poles strictly inside ``|z| < R`` - the optimiser cannot leave the stable set. If the
     starting model has poles at or beyond R they are first moved radially to 0.999 R
-    (``info["initial_projected"]``).
+    (``info["initial_projected"]``). ``info["pole_at_bound"]`` says whether the result sits on
+    the bound (on hysteretic/creeping data a pole is pulled towards z = 1, ERRATA 3).
 
     With an output-error plant ``y = B/A u + e`` (white e) this is the prediction-error
     estimate for that structure: consistent, with covariance about ``sigma2 (S^T S)^-1``
@@ -864,6 +865,7 @@ def refine_output_error(
     _, s, vt = np.linalg.svd(S_theta, full_matrices=False)
     cov = sigma2 * (vt.T / s**2) @ vt
     cov = 0.5 * (cov + cov.T)
+    max_abs_pole = float(np.max(np.abs(new.poles))) if na else 0.0
     return ARXFit(
         model=new,
         validation=validate_arx(new, u, y),
@@ -884,6 +886,8 @@ def refine_output_error(
             "cost": float(sol.cost),
             "max_pole_radius": R,
             "initial_projected": bool(projected),
-            "max_abs_pole": float(np.max(np.abs(new.poles))) if na else 0.0,
+            "max_abs_pole": max_abs_pole,
+            # the stability bound is active: the data pull a pole towards |z| = R
+            "pole_at_bound": bool(max_abs_pole > R * (1.0 - 1e-6)),
         },
     )

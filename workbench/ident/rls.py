@@ -240,7 +240,7 @@ class RLS:
         return ARXModel.from_theta(self._theta, na, nb, nk, dt_s=dt_s, source="RLS estimate")
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class RLSRun:
     """Whole-sequence RLS result (:func:`rls_run`).
 
