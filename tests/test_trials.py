@@ -287,3 +287,19 @@ def test_each_controller_tracks_yd1_on_default_rig(variant):
     _, m = run_case(CampaignCase(variant, "yd1"))
     assert m["status"] == "ok", m["reason"]
     assert m["max_ss_error_percent"] < 20.0
+
+
+def test_trace_attrs_are_json_ready_with_model_options():
+    # The pipeline passes identified models in options; the trace metadata must still
+    # serialise (Parquet schema metadata is JSON).
+    import json
+
+    from workbench.hysteresis.pi_model import PIModel
+
+    case = CampaignCase(
+        "feedforward", "yd1", duration_s=0.05, options={"model": PIModel.table_2_1()}
+    )
+    trace, m = run_case(case)
+    assert m["status"] == "ok"
+    text = json.dumps(trace.attrs)
+    assert "PIModel" in text and trace.attrs["case"]["controller"] == "feedforward"

@@ -164,13 +164,29 @@ class CampaignCase:
         return f"{base}-{self.label}" if self.label else base
 
     def to_dict(self) -> dict:
-        """Plain dict (JSON-ready) of the case."""
+        """Plain dict of the case (``options`` may hold model objects; see :meth:`to_json_dict`)."""
         return asdict(self)
+
+    def to_json_dict(self) -> dict:
+        """Like :meth:`to_dict` with non-JSON option values (e.g. a PIModel) as their repr."""
+        d = asdict(self)
+        d["options"] = {k: _json_value(v) for k, v in self.options.items()}
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> CampaignCase:
         """Inverse of :meth:`to_dict`."""
         return cls(**d)
+
+
+def _json_value(v: Any) -> Any:
+    if v is None or isinstance(v, bool | int | float | str):
+        return v
+    if isinstance(v, list | tuple):
+        return [_json_value(x) for x in v]
+    if isinstance(v, dict):
+        return {str(k): _json_value(x) for k, x in v.items()}
+    return repr(v)
 
 
 def thesis_campaign(
@@ -301,7 +317,7 @@ def run_case(
         row.update(status="failed", reason=f"setup raised {type(exc).__name__}: {exc}")
         row.update(n_steps=0, wall_s=time.perf_counter() - t0)
         trace = pd.DataFrame()
-        trace.attrs.update(case=case.to_dict(), status="failed", reason=row["reason"])
+        trace.attrs.update(case=case.to_json_dict(), status="failed", reason=row["reason"])
         return trace, row
     try:
         res = run_trial(
@@ -311,7 +327,7 @@ def run_case(
         row.update(status="failed", reason=f"run_trial raised {type(exc).__name__}: {exc}")
         row.update(n_steps=0, wall_s=time.perf_counter() - t0)
         trace = pd.DataFrame()
-        trace.attrs.update(case=case.to_dict(), status="failed", reason=row["reason"])
+        trace.attrs.update(case=case.to_json_dict(), status="failed", reason=row["reason"])
         return trace, row
     finally:
         close = getattr(rig, "close", None)
@@ -330,7 +346,7 @@ def run_case(
     )
     row.update(m)
     trace = res.trace
-    trace.attrs["case"] = case.to_dict()
+    trace.attrs["case"] = case.to_json_dict()
     describe = getattr(ctrl, "describe", None)
     if callable(describe):
         try:
