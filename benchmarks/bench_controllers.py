@@ -3,7 +3,8 @@
 Each controller runs in closed loop on the Table 3.1 ARX plant (a2 = -0.01666, ERRATA 2), or
 with ``--rig`` on the default simulated bench (``hw/pft1110-sim.toml``), and every call to
 ``controller.step`` is timed with :func:`time.perf_counter_ns` (the plant is outside the timed
-region). Numba kernels are compiled (or loaded from cache) and warmed up before timing.
+region). Numba kernels are compiled (or loaded from cache) and warmed up before timing, and the garbage
+collector is off in the timed loop (as in :func:`workbench.trials.run_trial`).
 Prints median, p99, mean and max per controller, with the thesis's mean AMPC computation times
 (§4.4: 0.3644 ms for N_p = 3 at 1 Hz, 0.3794 ms for N_p = 5) beside ours.
 
@@ -18,6 +19,8 @@ Run::
 from __future__ import annotations
 
 import argparse
+import gc
+import os
 import time
 
 import numpy as np
@@ -83,13 +86,19 @@ def time_controller(ctrl, plant, yd: np.ndarray) -> np.ndarray:
     out = np.empty(yd.size, dtype=np.int64)
     perf = time.perf_counter_ns
     step = ctrl.step
-    for k in range(yd.size):
-        window = pad[k : k + npv]
-        t0 = perf()
-        u = step(y, window, k)
-        t1 = perf()
-        out[k] = t1 - t0
-        y = plant.step(u)
+    gc_was_enabled = gc.isenabled()
+    gc.disable()  # as workbench.trials.run_trial does while timing
+    try:
+        for k in range(yd.size):
+            window = pad[k : k + npv]
+            t0 = perf()
+            u = step(y, window, k)
+            t1 = perf()
+            out[k] = t1 - t0
+            y = plant.step(u)
+    finally:
+        if gc_was_enabled:
+            gc.enable()
     return out
 
 
@@ -120,6 +129,8 @@ def main() -> None:
 
     print(f"plant: {plant_name}; reference {args.reference}; {yd.size} timed steps each")
     print(f"timer overhead (empty region): median {np.median(empty):.0f} ns")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"cpus {os.cpu_count()}, 1-min load average {load:.2f} (max spikes are preemption)")
     hdr = (
         f"{'controller':26s} {'median µs':>10s} {'p99 µs':>8s} {'mean µs':>8s} "
         f"{'max µs':>8s}  {'thesis mean':>11s}  {'ratio':>6s}  target"
