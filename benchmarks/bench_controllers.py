@@ -3,8 +3,8 @@
 Each controller runs in closed loop on the Table 3.1 ARX plant (a2 = -0.01666, ERRATA 2), or
 with ``--rig`` on the default simulated bench (``hw/pft1110-sim.toml``), and every call to
 ``controller.step`` is timed with :func:`time.perf_counter_ns` (the plant is outside the timed
-region). Numba kernels are compiled (or loaded from cache) and warmed up before timing, and the garbage
-collector is off in the timed loop (as in :func:`workbench.trials.run_trial`).
+region). Numba kernels are compiled (or loaded from cache) and warmed up before timing, and
+the garbage collector is off in the timed loop (as in :func:`workbench.trials.run_trial`).
 Prints median, p99, mean and max per controller, with the thesis's mean AMPC computation times
 (§4.4: 0.3644 ms for N_p = 3 at 1 Hz, 0.3794 ms for N_p = 5) beside ours.
 
