@@ -176,6 +176,8 @@ def test_bad_step_inputs_raise():
     ctrl = FeedforwardInversePI()
     with pytest.raises(ValueError, match=r"^yd_preview_um:"):
         ctrl.step(0.0, np.array([math.nan]), 0)
+    with pytest.raises(ValueError, match=r"^yd_preview_um:"):
+        FeedforwardInversePI(FeedforwardParams(target="next")).step(0.0, np.array([1.0]), 0)
     with pytest.raises(ValueError, match=r"^yd_um:"):
         feedforward_command([0.0, math.inf])
 

@@ -176,6 +176,8 @@ def test_bad_step_inputs_raise():
         ctrl.step(math.nan, np.array([0.0]), 0)
     with pytest.raises(ValueError, match=r"^yd_preview_um:"):
         ctrl.step(0.0, np.array([math.inf]), 0)
+    with pytest.raises(ValueError, match=r"^yd_preview_um:"):
+        ctrl.step(0.0, np.array([]), 0)
 
 
 def test_tracks_y_d1_on_default_rig():

@@ -129,7 +129,12 @@ class FeedforwardInversePI:
 
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """Return ``u(k)`` in V from the reference (µm); ``y_um`` is only reported."""
-        yd = float(yd_preview_um[self._idx])
+        try:
+            yd = float(yd_preview_um[self._idx])
+        except (IndexError, TypeError):
+            raise ValueError(
+                f"yd_preview_um: needs {self._idx + 1} samples (preview={self.preview})"
+            ) from None
         if not math.isfinite(yd):
             raise ValueError("yd_preview_um: must be finite")
         u = self._stepper.step(yd)

@@ -124,7 +124,10 @@ class PIController:
 
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """Return ``u(k)`` in V from ``y(k)`` (µm) and ``y_d(k) = yd_preview_um[0]`` (µm)."""
-        e = float(yd_preview_um[0]) - float(y_um)
+        try:
+            e = float(yd_preview_um[0]) - float(y_um)
+        except (IndexError, TypeError):
+            raise ValueError("yd_preview_um: needs at least 1 sample (y_d(k))") from None
         if not math.isfinite(e):
             if not math.isfinite(float(y_um)):
                 raise ValueError(f"y_um: must be finite, got {y_um}")
