@@ -272,6 +272,7 @@ def _case_row(case: CampaignCase) -> dict:
         "controller": case.controller,
         "reference": case.reference,
         "thesis_row": CONTROLLER_VARIANTS[case.controller],
+        "label": case.label,
         "seed": case.seed,
         "duration_s_planned": case.duration_s,
         "options": repr(case.options) if case.options else "",
@@ -514,6 +515,8 @@ MRAC_SENSITIVITY: dict[str, dict] = {
     "recursion=printed": {"recursion": "printed"},
     "target=current": {"target": "current"},
     "sampling=as_printed": {"sampling": "as_printed"},
+    "dt_s=1": {"dt_s": 1.0},
+    "dt_s=1, a_m=0": {"dt_s": 1.0, "a_m": 0.0},
 }
 
 
@@ -554,7 +557,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             mrac_sensitivity_cases(duration_s=args.duration, seed=args.seed),
             max_workers=args.workers,
         )
-        ms["setting"] = ms["case_id"].str.split("-", n=2).str[2]
+        ms["setting"] = ms["label"]
         piv = ms.pivot(index="setting", columns="reference", values="max_ss_error_percent")
         piv = piv.reindex(list(MRAC_SENSITIVITY))
         print("\n## MRAC sensitivity: max steady-state error, %\n")

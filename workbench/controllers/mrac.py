@@ -35,6 +35,11 @@ Readings of the thesis (each one a setting of :class:`MRACSettings`, see ERRATA.
     γ̂(k−1) (``"projected"``, default: the §5.4 error converges and Lemma 1's proof needs it) or
     from the unprojected α̂'(k−1), γ̂'(k−1) exactly as printed (``"printed"``; it can stall
     for a long time while α̂' or γ̂' sit outside the projection set).
+* Δt of Eq. (5.27) (``dt_s``): the thesis defines u_x with the division by Δt (Eq. 5.8) and
+  Δt = 0.0005 s (§5.5), which is the default. Then α is in µm·s/V and of order
+  (plant gain)·Δt ≈ 6e-4 on a 1.2 µm/V actuator, three decades below Table 5.1's α̂(0) = 0.5.
+  ``dt_s = 1`` reads u_x as the per-sample difference u(k) − λ u(k−1) (α̂ in µm/V, the scale
+  of α̂(0) = 0.5); it is offered for comparison only (docs/chapter6.md, sensitivity table).
 * **ERRATA 8** — Table 5.1 prints a 0.005 s sampling time for y_d3 and y_d4; everything else in
   chapter 5 uses 0.0005 s. :func:`table_5_1_settings` uses 0.0005 s by default and offers the
   printed value with ``sampling="as_printed"``. The value enters the controller as the Δt of
