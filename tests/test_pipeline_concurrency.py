@@ -41,10 +41,11 @@ def slow_run(proj, flag, sleep_s, *extra):
 
 
 def test_second_run_refuses_clearly_then_waits_and_succeeds(proj):
-    flag = proj.root / "started"
-    first = slow_run(proj, flag, 2.5)
+    flag, release = proj.root / "started", proj.root / "release"
+    first = slow_run(proj, flag, 60, "--set", f"make.release_flag={release}")
+    waiter = None
     try:
-        wait_for(flag)
+        wait_for(flag)  # the first run holds the lock and sits inside the make stage
         refused = proj.wb(
             "pipeline", "--config", "toy.toml", "--executor", "serial", "--lock-timeout", "0.3"
         )
@@ -61,20 +62,33 @@ def test_second_run_refuses_clearly_then_waits_and_succeeds(proj):
             "--executor",
             "serial",
             "--set",
-            "make.sleep_s=2.5",
+            "make.sleep_s=60",
             "--set",
             f"make.started_flag={flag}",
+            "--set",
+            f"make.release_flag={release}",
             "--lock-timeout",
             "60",
+            background=True,
         )
-        assert waiter.returncode == 0, waiter.stderr
-        assert f"note: waiting for another wb run (pid {first.pid}" in waiter.stdout
-        # the first run finished, so the waiter (same params) found everything cached
-        assert "0 ran, 4 cached" in waiter.stdout
-    finally:
+        line = waiter.stdout.readline()  # click.echo flushes: this is the first thing it says
+        assert line.startswith(f"note: waiting for another wb run (pid {first.pid}"), line
+        assert "(up to 60 s)" in line
+        assert waiter.poll() is None  # still waiting
+        release.write_text("go")
         out, err = first.communicate(timeout=60)
-    assert first.returncode == 0, err
-    assert "4 ran" in out
+        assert first.returncode == 0, err
+        assert "4 ran" in out
+        rest, werr = waiter.communicate(timeout=60)
+        assert waiter.returncode == 0, werr
+        # the first run finished, so the waiter (same params) found everything cached
+        assert "0 ran, 4 cached" in rest
+    finally:
+        release.write_text("go")
+        for p in (first, waiter):
+            if p is not None and p.poll() is None:
+                p.kill()
+                p.communicate()
 
 
 def test_kill_9_mid_stage_then_clean_rerun(proj):

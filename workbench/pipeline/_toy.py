@@ -23,12 +23,17 @@ def make(inputs, params, ctx):
     """Random samples ``y_um = scale * N(0, 1)`` on ``t_s = k * dt_s`` (seeded by ``ctx.seed``).
 
     Optional params: ``sleep_s`` (sleep first, for interruption tests), ``started_flag`` (path
-    of a file to create once the stage has started), ``fail`` (raise ValueError).
+    of a file to create once the stage has started), ``release_flag`` (with it, sleep only
+    until that file exists, at most ``sleep_s``), ``fail`` (raise ValueError).
     """
     n = params["n"]
     if params.get("started_flag"):
         Path(params["started_flag"]).write_text(str(os.getpid()))
-    if params.get("sleep_s", 0.0) > 0:
+    if params.get("release_flag"):  # hold until the test creates this file (at most sleep_s)
+        t_end = time.monotonic() + params.get("sleep_s", 0.0)
+        while not Path(params["release_flag"]).exists() and time.monotonic() < t_end:
+            time.sleep(0.02)
+    elif params.get("sleep_s", 0.0) > 0:
         time.sleep(params["sleep_s"])
     if params.get("fail", False) or n <= 0:
         raise ValueError(f"n: must be positive, got {n}")
