@@ -215,3 +215,13 @@ def test_titles_carry_the_thesis_number():
     for s in FIGURES:
         assert s.title.startswith(f"Fig. {s.number} — ")
         assert "$" not in s.caption  # plain text, also used in the index
+
+
+def test_estimates_figure_skips_all_nan_columns(tmp_path):
+    df = make_trace("yd1", 300, est=("alpha", "beta", "gamma", "a1"))
+    df["est_a1"] = np.nan
+    rep = write_figures(tmp_path, trials={("mrac", "yd1"): df}, families=["mrac"])
+    fig5 = next(w for w in rep.written if w.spec.number == "5.5")
+    img = mpimg.imread(fig5.paths[0])
+    # One panel per estimate: 2.6 in per panel + 1 in, at 120 dpi -> 3 panels, not 4.
+    assert img.shape[0] == round((2.6 * 3 + 1.0) * 120)

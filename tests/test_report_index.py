@@ -16,6 +16,7 @@ from workbench.report.index import (
     Claim,
     claims_from_table_6_1,
     resolve_recording,
+    trials_from_artifacts,
     write_index,
     write_report,
 )
@@ -67,10 +68,10 @@ def _metrics() -> pd.DataFrame:
     # Chosen so that the verdicts are known: mpc yd1 within x2 of 3 %, mrac yd1 far above 0.2 %.
     return pd.DataFrame(
         [
-            {"controller": "mpc", "reference": "yd1", "max_error_percent": 3.7182818},
-            {"controller": "mpc", "reference": "yd2", "max_error_percent": 1.1},
-            {"controller": "mrac", "reference": "yd1", "max_error_percent": 2.5},
-            {"controller": "mrac", "reference": "yd2", "max_error_percent": 0.9},
+            {"controller": "mpc", "reference": "yd1", "max_ss_error_percent": 3.7182818},
+            {"controller": "mpc", "reference": "yd2", "max_ss_error_percent": 1.1},
+            {"controller": "mrac", "reference": "yd1", "max_ss_error_percent": 2.5},
+            {"controller": "mrac", "reference": "yd2", "max_ss_error_percent": 0.9},
         ]
     )
 
@@ -164,10 +165,10 @@ def test_report_table_6_1_equals_metrics(report):
     t61 = next(t for t in out.tables if t.number == "6.1")
     parsed = parse_table_6_1_markdown(t61.md_path.read_text(encoding="utf-8"))
     m = _metrics().merge(parsed, on=["controller", "reference"], validate="one_to_one")
-    np.testing.assert_array_equal(m.ours, np.round(m.max_error_percent, 2))
+    np.testing.assert_array_equal(m.ours, np.round(m.max_ss_error_percent, 2))
     csv = pd.read_csv(run_dir / "tables" / "table_6_1.csv")
     m2 = _metrics().merge(csv, on=["controller", "reference"], validate="one_to_one")
-    np.testing.assert_array_equal(m2.ours_percent, m2.max_error_percent)
+    np.testing.assert_array_equal(m2.ours_percent, m2.max_ss_error_percent)
 
 
 def test_report_recording_holds_the_trials(report):
@@ -201,10 +202,10 @@ def test_wb_view_resolves_and_explains(report, tmp_path):
 def test_claims_from_table_6_1_verdict_bands(tmp_path):
     m = pd.DataFrame(
         [
-            {"controller": "pi", "reference": "yd1", "max_error_percent": 1.9},  # thesis 1
-            {"controller": "pi", "reference": "yd2", "max_error_percent": 2.9},  # thesis 6
-            {"controller": "pi", "reference": "yd3", "max_error_percent": 41.0},  # thesis 20
-            {"controller": "ampc_np5", "reference": "yd1", "max_error_percent": 1.0},
+            {"controller": "pi", "reference": "yd1", "max_ss_error_percent": 1.9},  # thesis 1
+            {"controller": "pi", "reference": "yd2", "max_ss_error_percent": 2.9},  # thesis 6
+            {"controller": "pi", "reference": "yd3", "max_ss_error_percent": 41.0},  # thesis 20
+            {"controller": "mpc_hold", "reference": "yd1", "max_ss_error_percent": 1.0},
         ]
     )
     frame = table_6_1(m, tmp_path).frame
@@ -226,3 +227,35 @@ def test_write_index_validates(tmp_path):
     md, html = write_index(tmp_path, parameters={}, claims=[])
     assert "No claims were given" in md.read_text(encoding="utf-8")
     assert "No claims were given" in html.read_text(encoding="utf-8")
+
+
+def test_trials_from_artifacts_splits_the_long_trace():
+    a = _trace(1.0, 30, est=("alpha",))
+    b = _trace(10.0, 20)
+    b["est_alpha"] = np.nan  # the artifact carries every controller's est_* columns
+    c = _trace(1.0, 10, est=("alpha",))
+    parts = []
+    for case, ctrl, ref, df in (("c1", "mrac", "yd1", a), ("c2", "pi", "yd2", b),
+                                ("c3", "mrac", "yd1", c)):  # fmt: skip
+        df = df.drop(columns=["compute_ns"]).iloc[::-1]  # out of order on purpose
+        parts.append(df.assign(case_id=case, controller=ctrl, reference=ref))
+    traces = pd.concat(parts, ignore_index=True)
+    times = pd.concat(
+        [
+            pd.DataFrame({"case_id": cid, "k": np.arange(n), "compute_ns": np.arange(n) * 10.0})
+            for cid, n in (("c1", 30), ("c2", 20), ("c3", 10))
+        ]
+    )
+    status = pd.DataFrame({"case_id": ["c1", "c2", "c3"], "label": ["", "", "gain x2"]})
+    out = trials_from_artifacts(traces, compute_times=times, trial_status=status)
+    assert set(out) == {("mrac", "yd1"), ("pi", "yd2")}
+    m = out[("mrac", "yd1")]
+    assert len(m) == 30 and (np.diff(m.k) == 1).all()
+    np.testing.assert_array_equal(m.compute_ns, np.arange(30) * 10.0)
+    np.testing.assert_array_equal(m.y_um, a.y_um)
+    assert "est_alpha" in m.columns and "est_alpha" not in out[("pi", "yd2")].columns
+    assert "case_id" not in m.columns
+    extra = trials_from_artifacts(traces, trial_status=status, label="gain x2")
+    assert set(extra) == {("mrac", "yd1")} and len(extra[("mrac", "yd1")]) == 10
+    with pytest.raises(ValueError, match=r"^traces: two cases for \(mrac, yd1\)"):
+        trials_from_artifacts(traces)

@@ -21,7 +21,8 @@ from workbench.report.tables import (
     table_6_1,
 )
 
-CONTROLLERS = ("feedforward", "pi", "mpc", "ampc", "ampc_np5", "mrac")
+#: The campaign variants (workbench.campaign) plus one with no thesis row.
+CONTROLLERS = ("feedforward", "pi", "mpc", "ampc_np3", "ampc_np5", "mrac", "mpc_hold")
 REFS = ("yd1", "yd2", "yd3", "yd4")
 
 
@@ -35,7 +36,7 @@ def _metrics(seed: int = 3) -> pd.DataFrame:
                     "controller": c,
                     "reference": r,
                     # Irrational-looking values, so rounding would show.
-                    "max_error_percent": float(rng.uniform(0.05, 25.0)),
+                    "max_ss_error_percent": float(rng.uniform(0.05, 25.0)),
                     "compute_mean_ns": float(rng.uniform(800, 9000)),
                     "status": "ok",
                 }
@@ -50,13 +51,13 @@ def test_table_6_1_csv_equals_input_metrics_exactly(tmp_path):
     out = table_6_1(m, tmp_path)
     back = pd.read_csv(out.csv_path)
     merged = m.merge(back, on=["controller", "reference"], validate="one_to_one")
-    assert len(merged) == len(m) == 24
+    assert len(merged) == len(m) == 28
     # Written with %.17g: float64 round-trips exactly.
-    np.testing.assert_array_equal(merged.max_error_percent, merged.ours_percent)
+    np.testing.assert_array_equal(merged.max_ss_error_percent, merged.ours_percent)
     thesis = load_table("table_6_1_max_error_percent").set_index("controller")
     for rec in merged.to_dict("records"):
         row = TABLE_6_1_ROWS.get(rec["controller"])
-        if row is None:  # ampc_np5: no thesis row
+        if row is None:  # mpc_hold: no thesis row
             assert np.isnan(rec["thesis_percent"]) and np.isnan(rec["ratio_ours_to_thesis"])
             continue
         th = float(thesis.loc[row, TABLE_6_1_COLUMNS[rec["reference"]]])
@@ -70,10 +71,10 @@ def test_table_6_1_markdown_shows_the_input_numbers(tmp_path):
     out = table_6_1(m, tmp_path, decimals=2)
     parsed = parse_table_6_1_markdown(out.md_path.read_text(encoding="utf-8"))
     merged = m.merge(parsed, on=["controller", "reference"], validate="one_to_one")
-    assert len(merged) == 24
+    assert len(merged) == 28
     # Printed with 2 decimals: off by at most half a unit in the last place.
-    assert np.all(np.abs(merged.ours - merged.max_error_percent) <= 0.005 + 1e-12)
-    np.testing.assert_array_equal(merged.ours, np.round(merged.max_error_percent, 2))
+    assert np.all(np.abs(merged.ours - merged.max_ss_error_percent) <= 0.005 + 1e-12)
+    np.testing.assert_array_equal(merged.ours, np.round(merged.max_ss_error_percent, 2))
     thesis = load_table("table_6_1_max_error_percent").set_index("controller")
     for rec in merged.to_dict("records"):
         row = TABLE_6_1_ROWS.get(rec["controller"])
@@ -88,7 +89,7 @@ def test_table_6_1_markdown_shows_the_input_numbers(tmp_path):
 def test_table_6_1_rejects_bad_metrics(tmp_path):
     m = _metrics()
     with pytest.raises(ValueError, match="^metrics: missing columns"):
-        table_6_1(m.drop(columns=["max_error_percent"]), tmp_path)
+        table_6_1(m.drop(columns=["max_ss_error_percent"]), tmp_path)
     with pytest.raises(ValueError, match="^metrics: duplicate"):
         table_6_1(pd.concat([m, m.iloc[:1]]), tmp_path)
 
@@ -157,7 +158,7 @@ def test_compute_time_table_units(tmp_path):
     f = out.frame.set_index(["controller", "reference"])
     src = m.set_index(["controller", "reference"])
     np.testing.assert_allclose(f.mean_us, src.compute_mean_ns / 1000.0, rtol=1e-12)
-    assert f.loc[("ampc", "yd1"), "thesis_mean_us"] == pytest.approx(364.4, rel=1e-12)
+    assert f.loc[("ampc_np3", "yd1"), "thesis_mean_us"] == pytest.approx(364.4, rel=1e-12)
 
 
 def test_markdown_round_trip():

@@ -76,7 +76,7 @@ def _chunks(path):
 def test_build_recording_round_trip(tmp_path):
     trials = {
         ("mpc", "yd1"): _trace(1200, 1.0),
-        ("ampc", "yd2"): _trace(900, 10.0, est=("a1", "a2", "b1", "b2")),
+        ("ampc_np3", "yd2"): _trace(900, 10.0, est=("a1", "a2", "b1", "b2")),
     }
     ident = {"pi": _ident(700)}
     path = build_recording(tmp_path / "rec.rrd", trials, ident, parameters={"rig": "sim"})
@@ -90,9 +90,9 @@ def test_build_recording_round_trip(tmp_path):
     rows = _chunks(path)
     for ch in ("yd_um", "y_um", "e_um", "u_V", "v_abs_V", "clipped", "compute_us"):
         assert rows[f"trials/mpc/yd1/{ch}"] == 1200
-        assert rows[f"trials/ampc/yd2/{ch}"] == 900
+        assert rows[f"trials/ampc_np3/yd2/{ch}"] == 900
     for est in ("a1", "a2", "b1", "b2"):
-        assert rows[f"trials/ampc/yd2/est/{est}"] == 900
+        assert rows[f"trials/ampc_np3/yd2/est/{est}"] == 900
     assert not any(p.startswith("trials/mpc/yd1/est") for p in rows)
     for ch in ("u_V", "y_measured_um", "y_model_um", "error_um"):
         assert rows[f"identification/pi/{ch}"] == 700
@@ -240,3 +240,11 @@ def test_connect_address_forms(given, url):
 def test_connect_address_rejects(bad):
     with pytest.raises(ValueError, match="^address:"):
         _normalise_address(bad)
+
+
+def test_all_nan_estimates_of_other_controllers_are_skipped(tmp_path):
+    df = _trace(30, 1.0, est=("alpha", "a1"))
+    df["est_a1"] = np.nan  # an AMPC estimate column in an MRAC trace of the long artifact
+    path = build_recording(tmp_path / "skip.rrd", {("mrac", "yd1"): df}, {})
+    rows = _chunks(path)
+    assert "trials/mrac/yd1/est/alpha" in rows and "trials/mrac/yd1/est/a1" not in rows

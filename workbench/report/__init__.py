@@ -27,6 +27,7 @@ _LAZY = {
     "write_index": "index",
     "write_report": "index",
     "resolve_recording": "index",
+    "trials_from_artifacts": "index",
 }
 
 __all__ = sorted(_LAZY)

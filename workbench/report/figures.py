@@ -44,7 +44,7 @@ CONTROLLER_LABELS: dict[str, str] = {
     "feedforward": "feedforward (inverse PI)",
     "pi": "PI control",
     "mpc": "MPC (N_p = 3)",
-    "ampc": "AMPC (N_p = 3)",
+    "ampc_np3": "AMPC (N_p = 3)",
     "ampc_np5": "AMPC (N_p = 5)",
     "mrac": "MRAC",
 }
@@ -226,7 +226,7 @@ def _build_registry() -> tuple[FigureSpec, ...]:
                     "it shows the tracking error, which is what is plotted."
                 )
             add(f"4.{base + j}", kind, "trial", "ampc",
-                f"{what_} {am} (3 predictive steps)", "ampc", r, note)  # fmt: skip
+                f"{what_} {am} (3 predictive steps)", "ampc_np3", r, note)  # fmt: skip
         add(f"4.{30 + 2 * i}", "error", "trial", "ampc",
             f"Tracking error for {am} (5 predictive steps)", "ampc_np5", r)  # fmt: skip
         add(f"4.{31 + 2 * i}", "compute", "trial", "ampc",
@@ -503,7 +503,10 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
         a2.set_xlabel("time t (s)")
         return _finish(fig, [a1, a2], out_dir, spec, formats)
     if kind == "estimates":
-        est = [c for c in df.columns if str(c).startswith("est_")]
+        # The trials artifact has every controller's est_* columns, NaN where not estimated.
+        est = [
+            c for c in df.columns if str(c).startswith("est_") and np.isfinite(_col(df, c)).any()
+        ]
         if not est:
             raise ValueError(f"trial (Fig. {spec.number}): no est_* columns to plot")
         fig, axes = _new_figure(spec, _trial_subtitle(spec, label), len(est))

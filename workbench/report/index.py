@@ -147,7 +147,7 @@ def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[C
                 note=note,
             )
         )
-    main = frame[frame.controller.isin(["feedforward", "pi", "mpc", "ampc", "mrac"])]
+    main = frame[frame.controller.isin(["feedforward", "pi", "mpc", "ampc_np3", "mrac"])]
     for ref, g in main.groupby("reference", sort=True):
         if "mrac" not in set(g.controller) or len(g) < 2:
             continue
@@ -512,6 +512,76 @@ def write_index(
     return md, ht
 
 
+# ------------------------------------------------------------------ artifacts -> inputs
+def trials_from_artifacts(
+    traces: pd.DataFrame,
+    *,
+    compute_times: pd.DataFrame | None = None,
+    trial_status: pd.DataFrame | None = None,
+    label: str = "",
+) -> dict[tuple[str, str], pd.DataFrame]:
+    """Split the trials stage's long ``traces`` artifact into one trace per trial.
+
+    Parameters
+    ----------
+    traces : pandas.DataFrame
+        Every sample of every case: ``case_id, controller, reference`` plus the trace columns
+        (docs/CONTRACTS.md); ``est_*`` NaN where a controller has no such estimate.
+    compute_times : pandas.DataFrame, optional
+        ``case_id, k, compute_ns`` (kept apart because it is not deterministic); merged back
+        on ``(case_id, k)``.
+    trial_status : pandas.DataFrame, optional
+        ``case_id, label, ...``; with it only cases whose ``label`` equals ``label`` are kept
+        (``""`` = the main campaign, not the sensitivity extras).
+    label : str
+        Which labelled cases to keep (needs ``trial_status``).
+
+    Returns
+    -------
+    dict
+        ``{(controller, reference): trace}``, each sorted by ``k``, without the case columns
+        and without ``est_*`` columns that are NaN throughout.
+    """
+    if not isinstance(traces, pd.DataFrame):
+        raise ValueError("traces: must be a pandas DataFrame")
+    need = ["case_id", "controller", "reference", "t_s"]
+    missing = [c for c in need if c not in traces.columns]
+    if missing:
+        raise ValueError(f"traces: missing columns {missing}")
+    keep = None
+    if trial_status is not None:
+        for c in ("case_id", "label"):
+            if c not in trial_status.columns:
+                raise ValueError(f"trial_status: missing column {c!r}")
+        keep = set(trial_status.loc[trial_status["label"].fillna("") == label, "case_id"])
+    if compute_times is not None:
+        for c in ("case_id", "k", "compute_ns"):
+            if c not in compute_times.columns:
+                raise ValueError(f"compute_times: missing column {c!r}")
+    out: dict[tuple[str, str], pd.DataFrame] = {}
+    for case_id, tr in traces.groupby("case_id", sort=False):
+        if keep is not None and case_id not in keep:
+            continue
+        df = tr.sort_values("k") if "k" in tr.columns else tr
+        c, r = str(df["controller"].iloc[0]), str(df["reference"].iloc[0])
+        if (c, r) in out:
+            raise ValueError(
+                f"traces: two cases for ({c}, {r}); pass trial_status to keep one label"
+            )
+        df = df.drop(columns=["case_id", "controller", "reference"]).reset_index(drop=True)
+        if compute_times is not None and "compute_ns" not in df.columns:
+            ct = compute_times[compute_times["case_id"] == case_id][["k", "compute_ns"]]
+            df = df.merge(ct, on="k", how="left", validate="one_to_one")
+        dead = [
+            col
+            for col in df.columns
+            if str(col).startswith("est_")
+            and not np.isfinite(np.asarray(df[col], dtype=np.float64)).any()
+        ]
+        out[(c, r)] = df.drop(columns=dead)
+    return out
+
+
 # ------------------------------------------------------------------ one call
 @dataclass(frozen=True)
 class ReportOutput:
@@ -537,7 +607,7 @@ def write_report(
     arx: Mapping[str, Mapping[str, float]] | pd.DataFrame | None = None,
     mrac_settings: pd.DataFrame | None = None,
     metrics: pd.DataFrame | None = None,
-    metrics_value_column: str = "max_error_percent",
+    metrics_value_column: str = "max_ss_error_percent",
     parameters: Mapping[str, Any] | None = None,
     claims: Iterable[Claim | Mapping[str, Any]] = (),
     table_6_1_claims: bool = True,
@@ -667,6 +737,7 @@ __all__ = [
     "render_html",
     "render_markdown",
     "resolve_recording",
+    "trials_from_artifacts",
     "write_index",
     "write_report",
 ]

@@ -26,7 +26,10 @@ TABLE_6_1_ROWS: dict[str, str] = {
     "feedforward": "feedforward_inverse_pi",
     "pi": "pi_control",
     "mpc": "mpc",
-    "ampc": "ampc",
+    "ampc_np3": "ampc",
+    # §4.4: "the tracking errors in both 3 predictive steps and 5 predictive steps are almost
+    # the same", so N_p = 5 is compared with the same row.
+    "ampc_np5": "ampc",
     "mrac": "mrac",
 }
 #: Reference name -> Table 6.1 column.
@@ -40,10 +43,10 @@ TABLE_6_1_COLUMNS: dict[str, str] = {
 #: (``other_reported_figures.csv``; ERRATA 9).
 TEXT_VALUES_PERCENT: dict[tuple[str, str], tuple[float, str]] = {
     ("mpc", "yd3"): (8.0, "§4.4"),
-    ("ampc", "yd1"): (0.4, "§4.3.2.1"),
-    ("ampc", "yd2"): (2.0, "§4.3.2.1"),
-    ("ampc", "yd3"): (8.0, "§4.3.2.1"),
-    ("ampc", "yd4"): (0.8, "§4.3.2.1"),
+    ("ampc_np3", "yd1"): (0.4, "§4.3.2.1"),
+    ("ampc_np3", "yd2"): (2.0, "§4.3.2.1"),
+    ("ampc_np3", "yd3"): (8.0, "§4.3.2.1"),
+    ("ampc_np3", "yd4"): (0.8, "§4.3.2.1"),
 }
 
 
@@ -425,7 +428,7 @@ def table_6_1(
     metrics: pd.DataFrame,
     out_dir: str | Path,
     *,
-    value_column: str = "max_error_percent",
+    value_column: str = "max_ss_error_percent",
     controller_rows: Mapping[str, str] | None = None,
     decimals: int = 2,
 ) -> TableOutput:
@@ -434,12 +437,14 @@ def table_6_1(
     Parameters
     ----------
     metrics : pandas.DataFrame
-        Long format, one row per trial: ``controller`` (registry key: ``feedforward, pi, mpc,
-        ampc, mrac``; others such as ``ampc_np5`` are listed without a thesis value),
+        Long format, one row per trial: ``controller`` (campaign variant: ``feedforward, pi,
+        mpc, ampc_np3, ampc_np5, mrac``; other variants are listed without a thesis value),
         ``reference`` (``yd1..yd4``) and ``value_column`` [% of the reference amplitude];
-        optional ``status`` (``"ok"``/``"diverged"``).
+        optional ``status`` (``"ok"``/``"diverged"``). The ``case_metrics`` artifact (filtered
+        to ``label == ""``) or the ``table_6_1`` artifact (``value_column="measured_percent"``)
+        of the metrics stage both fit.
     value_column : str
-        Column holding the max steady-state error in percent.
+        Column holding the max steady-state error in percent (``workbench.metrics`` name).
     controller_rows : mapping, optional
         Controller key -> Table 6.1 row name, default :data:`TABLE_6_1_ROWS`.
     decimals : int
@@ -456,7 +461,10 @@ def table_6_1(
     rows_map = dict(TABLE_6_1_ROWS if controller_rows is None else controller_rows)
     thesis = load_table("table_6_1_max_error_percent").set_index("controller")
     if metrics.duplicated(["controller", "reference"]).any():
-        raise ValueError("metrics: duplicate (controller, reference) rows")
+        raise ValueError(
+            "metrics: duplicate (controller, reference) rows; pass one row per trial "
+            "(e.g. the main campaign only: label == '')"
+        )
     recs = []
     for rec in metrics.to_dict("records"):
         c, r = str(rec["controller"]), str(rec["reference"])
@@ -570,42 +578,60 @@ def compute_time_table(
     metrics: pd.DataFrame,
     out_dir: str | Path,
     *,
-    mean_column: str = "compute_mean_ns",
+    mean_column: str | None = None,
 ) -> TableOutput:
     """Mean controller compute time per trial beside the times quoted in §4.4 (AMPC).
 
-    ``metrics``: long format with ``controller``, ``reference`` and ``mean_column`` [ns];
-    optional ``compute_median_ns``, ``compute_p99_ns``, ``compute_max_ns``,
-    ``deadline_misses``.
+    Parameters
+    ----------
+    metrics : pandas.DataFrame
+        Long format with ``controller``, ``reference`` and either ``compute_mean_ns`` [ns]
+        (``workbench.metrics`` per-case metrics; optional ``compute_median_ns``,
+        ``compute_p99_ns``, ``compute_max_ns``, ``deadline_misses``) or ``mean_us`` [µs] (the
+        metrics stage's ``compute_time`` artifact; optional ``median_us``, ``p99_us``,
+        ``max_us``).
+    mean_column : str, optional
+        Force the mean column; its unit is read from the suffix ``_ns`` or ``_us``.
     """
-    _require(metrics, ("controller", "reference", mean_column), "metrics")
+    if not isinstance(metrics, pd.DataFrame):
+        raise ValueError("metrics: must be a pandas DataFrame")
+    col = mean_column or ("compute_mean_ns" if "compute_mean_ns" in metrics.columns else "mean_us")
+    if not (col.endswith("_ns") or col.endswith("_us")):
+        raise ValueError(f"mean_column: must end in _ns or _us, got {col!r}")
+    _require(metrics, ("controller", "reference", col), "metrics")
+    scale = 1e-3 if col.endswith("_ns") else 1.0
     other = load_table("other_reported_figures").set_index("quantity")
     quoted = {
-        ("ampc", "yd1"): "ampc_np3_mean_compute_time_1hz",
-        ("ampc", "yd2"): "ampc_np3_mean_compute_time_10hz",
-        ("ampc", "yd3"): "ampc_np3_mean_compute_time_30hz",
+        ("ampc_np3", "yd1"): "ampc_np3_mean_compute_time_1hz",
+        ("ampc_np3", "yd2"): "ampc_np3_mean_compute_time_10hz",
+        ("ampc_np3", "yd3"): "ampc_np3_mean_compute_time_30hz",
+        # §4.4 gives one N_p = 5 mean "at 1 Hz, 10 Hz and 30 Hz".
+        ("ampc_np5", "yd1"): "ampc_np5_mean_compute_time",
+        ("ampc_np5", "yd2"): "ampc_np5_mean_compute_time",
+        ("ampc_np5", "yd3"): "ampc_np5_mean_compute_time",
     }
-    extra = [
-        c
-        for c in ("compute_median_ns", "compute_p99_ns", "compute_max_ns", "deadline_misses")
-        if c in metrics.columns
-    ]
+    extra_ns = ("compute_median_ns", "compute_p99_ns", "compute_max_ns")
+    extra_us = ("median_us", "p99_us", "max_us")
+    extra = [c for c in (*extra_ns, *extra_us, "deadline_misses") if c in metrics.columns]
     recs = []
     for rec in metrics.to_dict("records"):
         c, r = str(rec["controller"]), str(rec["reference"])
         q = quoted.get((c, r))
-        if c == "ampc_np5":
-            q = "ampc_np5_mean_compute_time"
         th_ms = float(other.loc[q, "value"]) if q in other.index else np.nan
+        mean_us = float(rec[col]) * scale
         d = {
             "controller": c,
             "reference": r,
-            "mean_us": float(rec[mean_column]) / 1000.0,
+            "mean_us": mean_us,
             "thesis_mean_us": th_ms * 1000.0,
+            "ratio_mean": mean_us / (th_ms * 1000.0) if np.isfinite(th_ms) else np.nan,
         }
         for k in extra:
             v = float(rec[k])
-            d[k.replace("_ns", "_us")] = v / 1000.0 if k.endswith("_ns") else v
+            if k.endswith("_ns"):
+                d[k.removeprefix("compute_").replace("_ns", "_us")] = v / 1000.0
+            else:
+                d[k] = v
         recs.append(d)
     frame = pd.DataFrame(recs)
     notes = (

@@ -232,7 +232,8 @@ class RerunSink:
         trace_df : pandas.DataFrame
             A trial trace (docs/CONTRACTS.md): ``t_s`` [s], ``yd_um``, ``y_um``, ``e_um`` [µm],
             ``u_V`` [V rel. offset], optional ``v_abs_V`` [V], ``clipped`` [bool],
-            ``compute_ns`` [ns, logged as µs] and ``est_*`` columns.
+            ``compute_ns`` [ns, logged as µs] and ``est_*`` columns (an ``est_*`` column that
+            is NaN throughout is skipped: the trials artifact carries every controller's).
 
         Returns
         -------
@@ -263,10 +264,11 @@ class RerunSink:
         est_cols = [c for c in trace_df.columns if str(c).startswith("est_")]
         for i, col in enumerate(est_cols):
             short = _check_part(str(col)[4:], "trace_df estimate column")
+            values = _column(trace_df, col, "trace_df")
+            if not np.isfinite(values).any():
+                continue  # another controller's estimate (NaN throughout in the artifact)
             colour = _EST_COLOURS[i % len(_EST_COLOURS)]
-            self._send_series(
-                f"{base}/est/{short}", t, _column(trace_df, col, "trace_df"), short, colour
-            )
+            self._send_series(f"{base}/est/{short}", t, values, short, colour)
             logged[f"{base}/est/{short}"] = t.size
         self._trials[(controller, reference)] = list(logged)
         return logged
