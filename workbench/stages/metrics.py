@@ -1,0 +1,89 @@
+"""Stage 5, metrics: the Table 6.1 analogue and the §4.4 computation-time comparison."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from workbench.campaign import compute_time_table, table_6_1
+from workbench.metrics import trial_metrics
+from workbench.signals import reference_amplitude_um
+from workbench.stages._frames import require_columns, with_units
+
+#: Deterministic metrics (from the traces alone); compute-time figures go elsewhere.
+ERROR_COLUMNS = ("max_ss_error_um", "max_ss_error_percent", "rms_error_um", "settling_time_s")
+
+
+def _per_case(
+    traces: pd.DataFrame, times: pd.DataFrame, status: pd.DataFrame, params: dict
+) -> pd.DataFrame:
+    rows = []
+    dt_s = float(traces.attrs.get("meta", {}).get("dt_s", 0.0005))
+    for case_id, tr in traces.groupby("case_id", sort=False):
+        st = status[status["case_id"] == case_id].iloc[0]
+        tm = times[times["case_id"] == case_id]
+        trace = tr.reset_index(drop=True).copy()
+        trace["compute_ns"] = tm["compute_ns"].to_numpy()
+        trace.attrs["dt_s"] = dt_s
+        amp = reference_amplitude_um(st["reference"])
+        m = trial_metrics(trace, amp, float(params["steady_state_start_s"]))
+        rows.append(
+            {
+                "case_id": case_id,
+                "controller": st["controller"],
+                "reference": st["reference"],
+                "label": st["label"],
+                "status": st["status"],
+                "reason": st["reason"],
+                "amplitude_um": amp,
+            }
+            | m
+        )
+    return pd.DataFrame(rows)
+
+
+def metrics(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
+    """Max steady-state error as % of the reference amplitude (Table 6.1; the steady-state
+    window starts at ``steady_state_start_s``), RMS error and settling time per case, and the
+    per-step compute-time statistics (§4.4) against the 0.5 ms sample period.
+    """
+    traces, times, status = inputs["traces"], inputs["compute_times"], inputs["trial_status"]
+    require_columns(traces, "traces", ["case_id", "t_s", "e_um"])
+    per_case = _per_case(traces, times, status, params)
+    main = per_case[per_case["label"] == ""]
+    t61 = table_6_1(main)
+    with_units(
+        t61,
+        {"measured_percent": "%", "thesis_percent": "%", "ratio": "-", "thesis_text_percent": "%"},
+        steady_state_start_s=float(params["steady_state_start_s"]),
+    )
+    timing_cols = [
+        c for c in per_case.columns if c.startswith("compute_") or c == "deadline_misses"
+    ]
+    errors = per_case[[c for c in per_case.columns if c not in timing_cols]]
+    with_units(
+        errors,
+        {
+            "max_ss_error_um": "um",
+            "max_ss_error_percent": "%",
+            "rms_error_um": "um",
+            "settling_time_s": "s",
+            "amplitude_um": "um",
+        },
+    )
+    ct = compute_time_table(main)
+    with_units(
+        ct,
+        {
+            "mean_us": "us",
+            "median_us": "us",
+            "p99_us": "us",
+            "max_us": "us",
+            "thesis_mean_us": "us",
+            "ratio_mean": "-",
+        },
+    )
+    return {
+        "table_6_1": t61,
+        "case_metrics": errors.reset_index(drop=True),
+        "compute_time": ct.reset_index(drop=True),
+    }

@@ -1,0 +1,167 @@
+"""Stage 4, trials: every controller on every reference on the rig (Table 6.1 campaign)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from workbench.campaign import CampaignCase, run_case
+from workbench.ident.arx import ARXModel
+from workbench.stages._frames import require_columns, with_units
+from workbench.stages.invert import pi_model_from_frame
+
+#: Columns of the deterministic trace artifact, with units (ARCHITECTURE: units in names).
+TRACE_UNITS = {
+    "k": "-",
+    "t_s": "s",
+    "yd_um": "um",
+    "y_um": "um",
+    "e_um": "um",
+    "u_V": "V",
+    "v_abs_V": "V",
+    "clipped": "-",
+}
+
+
+def _arx_from_table(table: pd.DataFrame, label: str) -> ARXModel:
+    require_columns(table, "arx_models", ["model", "a1", "a2", "b1", "b2"])
+    rows = table[table["model"] == label]
+    if rows.empty:
+        raise ValueError(f"trials.mpc_model: no ARX model {label!r} in arx_models")
+    r = rows.iloc[0]
+    return ARXModel(a=(float(r["a1"]), float(r["a2"])), b=(float(r["b1"]), float(r["b2"])))
+
+
+#: trials.mpc_model value -> row of the ``arx_models`` artifact.
+MPC_MODELS = {
+    "table_3_1": "thesis_table_3_1_a2_minus",
+    "least_squares": "least_squares",
+    "output_error": "output_error",
+}
+#: trials.feedforward_inverse value -> FeedforwardParams options.
+FEEDFORWARD_SOURCES = ("identified", "table_2_1", "printed")
+
+
+def _options(controller: str, params: dict, inputs: dict) -> dict:
+    """Controller options the pipeline sets (model sources), plus ``[trials.options.<c>]``."""
+    opts: dict = {}
+    if controller == "feedforward":
+        src = params["feedforward_inverse"]
+        if src not in FEEDFORWARD_SOURCES:
+            raise ValueError(f"trials.feedforward_inverse: must be one of {FEEDFORWARD_SOURCES}")
+        if src == "identified":
+            opts["model"] = pi_model_from_frame(inputs["pi_model"])
+        elif src == "printed":
+            opts["table"] = "printed"
+    if controller in ("mpc",):
+        label = params["mpc_model"]
+        if label not in MPC_MODELS:
+            raise ValueError(f"trials.mpc_model: must be one of {sorted(MPC_MODELS)}")
+        opts["model"] = _arx_from_table(inputs["arx_models"], MPC_MODELS[label])
+    opts.update(params.get("options", {}).get(controller, {}))
+    return opts
+
+
+def build_cases(inputs: dict, params: dict, rig_file: str) -> list[CampaignCase]:
+    """The campaign cases: ``controllers`` × ``references`` plus the ``extra`` cases."""
+    cases = [
+        CampaignCase(
+            c,
+            r,
+            duration_s=float(params["duration_s"]),
+            seed=int(params["seed"]),
+            rig_file=rig_file,
+            options=_options(c, params, inputs),
+            steady_state_start_s=float(params["steady_state_start_s"]),
+        )
+        for c in params["controllers"]
+        for r in params["references"]
+    ]
+    for extra in params.get("extra", []):
+        opts = _options(extra["controller"], params, inputs) | dict(extra.get("options", {}))
+        cases.append(
+            CampaignCase(
+                extra["controller"],
+                extra["reference"],
+                duration_s=float(params["duration_s"]),
+                seed=int(params["seed"]),
+                rig_file=rig_file,
+                options=opts,
+                label=extra["label"],
+                steady_state_start_s=float(params["steady_state_start_s"]),
+            )
+        )
+    return cases
+
+
+def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
+    """Worker: one case (module level so the process pool can pickle it)."""
+    trace, row = run_case(case)
+    return trace, row
+
+
+def _tidy(trace: pd.DataFrame, case: CampaignCase) -> pd.DataFrame:
+    df = trace.copy()
+    for col in df.columns:
+        if col.startswith("est_") and df[col].dtype == bool:
+            df[col] = df[col].astype(np.float64)
+    df.insert(0, "case_id", case.case_id)
+    df.insert(1, "controller", case.controller)
+    df.insert(2, "reference", case.reference)
+    return df
+
+
+def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
+    """Run the campaign through the executor and split the results.
+
+    Outputs: ``traces`` (every sample of every case; ``est_*`` columns NaN where a controller
+    has no such estimate), ``compute_times`` (the measured ``compute_ns`` per step: not
+    deterministic) and ``trial_status`` (one row per case: status and reason of a diverged or
+    failed trial, ARCHITECTURE: a diverging trial does not crash the run).
+    """
+    rig_file = Path(params["rig"])
+    if not rig_file.is_absolute():
+        rig_file = Path(ctx.root) / rig_file
+    cases = build_cases(inputs, params, str(rig_file))
+    results = ctx.map(_run, cases, what="trials")
+    traces, times, status = [], [], []
+    for case, (trace, row) in zip(cases, results, strict=True):
+        status.append(
+            {
+                "case_id": case.case_id,
+                "controller": case.controller,
+                "reference": case.reference,
+                "label": case.label,
+                "status": row["status"],
+                "reason": row.get("reason", "") or "",
+                "n_steps": int(row.get("n_steps", 0)),
+                "options": ", ".join(f"{k}={v!r}" for k, v in case.options.items() if k != "model"),
+            }
+        )
+        if trace.empty:
+            continue
+        traces.append(_tidy(trace.drop(columns=["compute_ns"]), case))
+        times.append(
+            pd.DataFrame(
+                {
+                    "case_id": case.case_id,
+                    "k": trace["k"].to_numpy(),
+                    "compute_ns": trace["compute_ns"].to_numpy(),
+                }
+            )
+        )
+    if not traces:
+        raise ValueError("trials: no case produced a trace")
+    units = TRACE_UNITS | {
+        c: "see controller" for t in traces for c in t.columns if c.startswith("est_")
+    }
+    out_traces = with_units(
+        pd.concat(traces, ignore_index=True),
+        units,
+        dt_s=float(traces[0]["t_s"].iloc[1] - traces[0]["t_s"].iloc[0]),
+    )
+    out_times = with_units(pd.concat(times, ignore_index=True), {"k": "-", "compute_ns": "ns"})
+    out_status = with_units(pd.DataFrame(status), {"n_steps": "-"})
+    return {"traces": out_traces, "compute_times": out_times, "trial_status": out_status}
