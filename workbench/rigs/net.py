@@ -247,7 +247,7 @@ class RigServer:
         self._j = 0
         self._t_next = math.inf
         self._pending: tuple[int, float] | None = None
-        self._last_reply_tick = 0
+        self._missed_since_reply = 0
         self._idle_ticks = 0
         self._safe_mode = False
 
@@ -256,7 +256,6 @@ class RigServer:
         self._t0 = time.perf_counter()
         self._j = 1
         self._t_next = self._t0 + self.dt_s
-        self._last_reply_tick = 0
         self._idle_ticks = 0
         self._safe_mode = False
 
@@ -276,7 +275,8 @@ class RigServer:
                 self._send(ERROR, seq, _error(E_RIG, f"rig: {exc}"))
                 self._advance()
                 return
-            ticks = self._j - self._last_reply_tick
+            ticks = 1 + self._missed_since_reply
+            self._missed_since_reply = 0
             status = 0
             if ticks > 1:
                 st.late_packets += 1
@@ -290,10 +290,10 @@ class RigServer:
             payload = STEP_ACK.pack(y, rec.u_cmd_V, rec.v_abs_V, ticks, status, 0)
             self._last_reply = payload
             self._last_step_seq = seq
-            self._last_reply_tick = self._j
             self._send(STEP | REPLY, seq, payload)
         else:
             st.missed_ticks += 1
+            self._missed_since_reply += 1
             self._idle_ticks += 1
             if self._idle_ticks == self.watchdog_periods:
                 st.watchdog_trips += 1
@@ -352,7 +352,9 @@ class RigServer:
                 return
             except OSError:
                 return
-            self._peer.addr = addr
+            if addr != self._peer.addr:  # a new client: a new sequence space
+                self._last_seq = None
+                self._peer.addr = addr
             self._handle(data)
 
     def _accept(self) -> None:
@@ -429,7 +431,10 @@ class RigServer:
         if mtype == STEP:
             self._on_step(seq, payload)
             return
-        self._track_seq(seq)
+        if mtype in (HELLO, RESET):
+            self._last_seq = seq  # a new session or trial: sequence tracking restarts here
+        else:
+            self._track_seq(seq)
         if mtype == HELLO:
             lim = self.rig.limits
             head = HELLO_ACK.pack(
@@ -565,8 +570,9 @@ class NetworkRig:
     Notes
     -----
     ``step(u)`` blocks until the server's next tick (real-time pacing), so a loop of steps
-    runs at the rig's sample rate. Client-side round-trip times are kept in
-    :attr:`rtt_ns` (one entry per step) for the benchmarks.
+    runs at the rig's sample rate. Since the last ``reset``, client-side round-trip times
+    are kept in :attr:`rtt_ns` and the periods each reply covered in :attr:`ticks` (1, or
+    more for a late command), one entry per step.
     """
 
     def __init__(
@@ -694,6 +700,8 @@ class NetworkRig:
         s = -1 if seed is None else check_int(seed, "seed", minimum=0)
         (y0,) = RESET_ACK.unpack(self._request(RESET, RESET_REQ.pack(s)))
         self._last = StepRecord(0.0, self.limits.offset_V, False, False)
+        self.rtt_ns.clear()
+        self.ticks.clear()
         return y0
 
     def step(self, u_V: float) -> float:
