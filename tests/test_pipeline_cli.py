@@ -154,3 +154,23 @@ def test_help_explains():
     assert r.exit_code == 0
     for word in ("--force", "--jobs", "--executor", "--scheduler", "--set", "cached", "Exit codes"):
         assert word in r.output
+
+
+def test_live_progress_on_tty_and_quiet_without(proj):
+    import io
+
+    from workbench.pipeline import Reporter, Runner, SerialExecutor
+
+    live = io.StringIO()
+    Runner(proj.pipeline(), SerialExecutor(), Reporter(stream=live, live=True)).run()
+    text = live.getvalue()
+    assert "\r" in text and "[square] [" in text and "8/8 chunks" in text
+    assert "square     ran (never built)" in text
+    plain = io.StringIO()
+    Runner(proj.pipeline(["square.chunks=4"]), SerialExecutor(), Reporter(stream=plain)).run()
+    assert "\r" not in plain.getvalue() and "4/4" not in plain.getvalue()  # StringIO: no TTY
+    assert "square     ran (params changed: chunks)" in plain.getvalue()
+    quiet = io.StringIO()
+    Runner(proj.pipeline(), SerialExecutor(), Reporter(stream=quiet, quiet=True)).run()
+    assert quiet.getvalue().strip().splitlines()[-1].startswith("3 ran, 1 cached")
+    assert len(quiet.getvalue().strip().splitlines()) == 1

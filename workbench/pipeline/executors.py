@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from typing import Any
@@ -88,7 +89,9 @@ class LocalPoolExecutor(Executor):
     def _ensure(self) -> ProcessPoolExecutor:
         if self._pool is None:
             ctx = multiprocessing.get_context(self.start_method)
-            self._pool = ProcessPoolExecutor(max_workers=self.jobs, mp_context=ctx)
+            self._pool = ProcessPoolExecutor(
+                max_workers=self.jobs, mp_context=ctx, initializer=_ignore_sigint
+            )
         return self._pool
 
     def map(self, fn, items, progress=None):
@@ -106,6 +109,11 @@ class LocalPoolExecutor(Executor):
 
     def describe(self):
         return f"local process pool ({self.jobs} workers)"
+
+
+def _ignore_sigint() -> None:
+    """Pool worker initialiser: Ctrl-C is handled by the parent, which shuts the pool down."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _collect(futures: list, progress: ProgressFn | None, result: Callable[[Any], Any]) -> list:
