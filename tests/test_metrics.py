@@ -7,6 +7,8 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from workbench.metrics import (
     compute_time_stats,
@@ -132,3 +134,36 @@ def test_validation_messages_name_the_argument():
         max_steady_state_error(np.zeros(3), np.ones(2, bool), 10.0)
     with pytest.raises(ValueError, match="^steady_state_last_s"):
         steady_state_mask(np.arange(3.0), steady_state_last_s=-1.0)
+
+
+@settings(max_examples=200, deadline=None)
+@given(
+    e=st.lists(st.floats(-5, 5, allow_nan=False), min_size=1, max_size=60),
+    band=st.floats(0.01, 4.0),
+)
+def test_settling_time_definition(e, band):
+    # Property: t* is the first sample of the final in-band stretch, or NaN if the last
+    # sample is out of band.
+    t = np.arange(len(e)) * DT
+    ea = np.asarray(e)
+    ts = settling_time(t, ea, band)
+    if abs(ea[-1]) > band:
+        assert math.isnan(ts)
+        return
+    i = int(round(ts / DT))
+    assert np.all(np.abs(ea[i:]) <= band)
+    assert i == 0 or abs(ea[i - 1]) > band
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    e=st.lists(st.floats(-5, 5, allow_nan=False), min_size=1, max_size=60),
+    scale=st.floats(0.1, 10.0),
+)
+def test_max_error_percent_scales_with_amplitude(e, scale):
+    ea = np.asarray(e)
+    mask = np.ones(ea.size, dtype=bool)
+    mx, pct = max_steady_state_error(ea, mask, 10.0)
+    mx2, pct2 = max_steady_state_error(scale * ea, mask, 10.0 * scale)
+    assert mx == np.max(np.abs(ea))
+    assert pct2 == pytest.approx(pct, rel=1e-12, abs=1e-12)
