@@ -124,6 +124,16 @@ class PIController:
 
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """Return ``u(k)`` in V from ``y(k)`` (µm) and ``y_d(k) = yd_preview_um[0]`` (µm)."""
+        return self.step_biased(y_um, yd_preview_um, k, 0.0)
+
+    def step_biased(self, y_um: float, yd_preview_um: np.ndarray, k: int, bias_V: float) -> float:
+        """PI step on top of a feedforward command ``bias_V``: returns ``bias_V + u_PI(k)``.
+
+        The anti-windup and the limits act on the total command, so a feedforward that
+        already uses most of the range leaves the integrator only what remains (thesis §6.3,
+        future work: feedforward combined with feedback; see
+        :mod:`workbench.controllers.ff_feedback`).
+        """
         try:
             e = float(yd_preview_um[0]) - float(y_um)
         except (IndexError, TypeError):
@@ -135,13 +145,13 @@ class PIController:
         kp = self._kp
         kis = self._kis
         s_new = self._sum + e
-        u_unsat = kp * e + kis * s_new
+        u_unsat = bias_V + kp * e + kis * s_new
         held = 0.0
         if self._cond:
             di = kis * e  # change of the integral term if we integrate
             if (u_unsat > self._u_max and di > 0.0) or (u_unsat < self._u_min and di < 0.0):
                 s_new = self._sum
-                u_unsat = kp * e + kis * s_new
+                u_unsat = bias_V + kp * e + kis * s_new
                 held = 1.0
         self._sum = s_new
         u = u_unsat

@@ -1,0 +1,86 @@
+"""Inverse-PI feedforward combined with PI feedback: the thesis's first future-work item.
+
+§2.5 and §6.3: "To improve the performance of PEAs, a combination of feedback control and
+feedforward compensation is desired" (Fig. 1.8, inverse feedforward based feedback control).
+This controller adds the thesis's two simplest pieces:
+
+    u(k) = u_ff(k) + K_p e(k) + K_i T_s Σ e(i),      u_ff(k) = PI⁻¹[y_d](k)   (Eq. 2.1)
+
+The feedforward linearises the hysteresis (Eqs. 2.1–2.4 on a PI model, by default the one
+identified on the rig), and the PI loop (§3.4 gains, ERRATA 4) removes what the inverse gets
+wrong: model mismatch, creep and drift. Anti-windup acts on the total command
+(:meth:`workbench.controllers.pi.PIController.step_biased`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from workbench.controllers.base import CommandLimits
+from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
+from workbench.controllers.pi import PIController, PIParams
+
+
+@dataclass(frozen=True)
+class FeedforwardFeedbackParams:
+    """Parameters: the feedforward's (:class:`FeedforwardParams`) and the PI's (:class:`PIParams`).
+
+    Both share ``limits`` (default [−30, 120] V relative to the 30 V offset); the feedforward's
+    own clipping is disabled so that only the total command is limited.
+    """
+
+    feedforward: FeedforwardParams = field(default_factory=FeedforwardParams)
+    feedback: PIParams = field(default_factory=PIParams)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.feedforward, FeedforwardParams):
+            raise ValueError("feedforward: must be a FeedforwardParams")
+        if not isinstance(self.feedback, PIParams):
+            raise ValueError("feedback: must be a PIParams")
+
+
+def _wide(p: FeedforwardParams) -> FeedforwardParams:
+    """The feedforward without its own limits (the sum is limited instead)."""
+    from dataclasses import replace
+
+    return replace(p, limits=CommandLimits(-1e12, 1e12))
+
+
+class FeedforwardFeedback:
+    """``reset`` / ``step`` / ``diagnostics`` controller: inverse-PI feedforward + PI feedback."""
+
+    name = "feedforward_plus_pi"
+
+    def __init__(self, params: FeedforwardFeedbackParams | None = None) -> None:
+        self.params = params if params is not None else FeedforwardFeedbackParams()
+        self._ff = FeedforwardInversePI(_wide(self.params.feedforward))
+        self._fb = PIController(self.params.feedback)
+        self.preview = max(int(self._ff.preview), int(self._fb.preview))
+        self._u_ff = 0.0
+
+    def reset(self) -> None:
+        """Reset both parts."""
+        self._ff.reset()
+        self._fb.reset()
+        self._u_ff = 0.0
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """Return ``u(k) = u_ff(k) + u_PI(k)`` in V, limited with anti-windup on the total."""
+        self._u_ff = float(self._ff.step(y_um, yd_preview_um, k))
+        return self._fb.step_biased(y_um, yd_preview_um, k, self._u_ff)
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """``u_ff_V`` (feedforward part) and the PI's diagnostics."""
+        return {"u_ff_V": self._u_ff} | self._fb.diagnostics
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for trace metadata."""
+        return {
+            "controller": self.name,
+            "feedforward": self._ff.describe(),
+            "feedback": self._fb.describe(),
+        }
