@@ -145,7 +145,7 @@ def test_one_figure_of_every_kind_is_a_valid_png(tmp_path):
     u = np.linspace(0, 1, 500)
     sims = {
         "bouc_wen_loop": pd.DataFrame({"u": np.sin(2 * np.pi * 2 * u), "y": np.cos(u)}),
-        "mrac_sim": make_trace("yd1", 600),
+        "mrac_simulation": make_trace("yd1", 600),
     }
     ident = {"pi": make_ident(), "arx": make_ident(dt_s=0.0005)}
     rep = write_figures(tmp_path, trials=trials, identification=ident, simulations=sims)
@@ -225,3 +225,19 @@ def test_estimates_figure_skips_all_nan_columns(tmp_path):
     img = mpimg.imread(fig5.paths[0])
     # One panel per estimate: 2.6 in per panel + 1 in, at 120 dpi -> 3 panels, not 4.
     assert img.shape[0] == round((2.6 * 3 + 1.0) * 120)
+
+
+def test_arx_comparison_draws_every_model_column(tmp_path):
+    """The identify stage's arx_fit_trace has y_<model>_um columns instead of y_model_um."""
+    df = make_ident(600, dt_s=0.0005).rename(columns={"y_model_um": "y_least_squares_um"})
+    df["y_output_error_um"] = df["y_um"] * 0.98
+    rep = write_figures(tmp_path, identification={"arx": df}, families=["arx_identification"])
+    assert {w.spec.number for w in rep.written} == {"3.1", "3.2"}
+    for w in rep.written:
+        assert_valid_png(w.paths[0])
+    with pytest.raises(ValueError, match=r"missing columns \['y_model_um'\]"):
+        write_figures(
+            tmp_path,
+            identification={"arx": df[["t_s", "u_V", "y_um"]]},
+            families=["arx_identification"],
+        )

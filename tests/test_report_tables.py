@@ -167,3 +167,57 @@ def test_markdown_round_trip():
     back = parse_markdown_table(md + "\n\nnot a table\n| other | table |\n")
     assert list(back.columns) == ["a", "b"]
     assert back.b.tolist() == ["1.23", "—"]
+
+
+def test_tables_accept_the_stage_artifact_shapes(tmp_path):
+    """Column names of the identify/invert stages' artifacts (workbench/stages)."""
+    # identify: pi_model with r_V, mu and attrs meta A_um_per_V.
+    pm = pd.DataFrame({"i": np.arange(1, 17), "r_V": np.arange(1.0, 17.0), "mu": np.full(16, 0.05)})
+    pm.attrs["meta"] = {"A_um_per_V": 0.61}
+    t21 = pd.read_csv(table_2_1(pm, tmp_path).csv_path)
+    assert t21[t21.i == "A"].weight_mu_identified.iloc[0] == 0.61
+    # identify: arx_models, one row per model; thesis_* rows are skipped.
+    arx = pd.DataFrame(
+        {
+            "model": ["least_squares", "output_error", "thesis_table_3_1_a2_minus"],
+            "a1": [-1.9, -0.95, -0.9549],
+            "a2": [0.9, -0.02, -0.01666],
+            "b1": [0.01, 0.026, 0.02623],
+            "b2": [-0.0099, 0.0076, 0.007647],
+        }
+    )
+    t31 = pd.read_csv(table_3_1(arx, tmp_path).csv_path).set_index("parameter")
+    assert list(t31.columns) == [
+        "thesis_as_printed",
+        "thesis_a2_sec_4_2_2",
+        "least_squares",
+        "output_error",
+    ]
+    assert t31.loc["a1", "output_error"] == -0.95
+    # invert: inverse_pi (r_hat_um, mu_hat_V_per_um) and inverse_table_2_2 (*_computed).
+    inv_pi = pd.DataFrame(
+        {"i": np.arange(1, 17), "r_hat_um": np.arange(16) * 1.1, "mu_hat_V_per_um": -0.01}
+    )
+    inv_pi.attrs["meta"] = {"A_hat_V_per_um": 1.0 / 0.61}
+    cmp = pd.DataFrame(
+        {
+            "i": np.arange(1, 17),
+            "r_hat_computed": np.arange(16) * 0.9,
+            "mu_hat_computed": -0.02,
+            "r_hat_printed": 0.0,
+        }
+    )
+    t22 = pd.read_csv(table_2_2(cmp, tmp_path, identified_inverse=inv_pi, A_hat=2.0).csv_path)
+    a = t22[t22.i == "A_hat"].iloc[0]
+    assert a.mu_hat_eq == 2.0 and a.mu_hat_identified == pytest.approx(1 / 0.61, rel=1e-12)
+    ops = t22[t22.i != "A_hat"]
+    np.testing.assert_array_equal(ops.r_hat_identified.to_numpy(), inv_pi.r_hat_um.to_numpy())
+    np.testing.assert_array_equal(ops.r_hat_eq.to_numpy(), cmp.r_hat_computed.to_numpy())
+    with pytest.raises(ValueError, match="^inverse:"):
+        table_2_2(None, tmp_path)
+    # metrics: the compute_time artifact in µs.
+    ct = pd.DataFrame(
+        {"controller": ["ampc_np5"], "reference": ["yd4"], "mean_us": [3.0], "p99_us": [5.0]}
+    )
+    f = compute_time_table(ct, tmp_path).frame
+    assert f.mean_us.iloc[0] == 3.0 and np.isnan(f.thesis_mean_us.iloc[0])

@@ -248,3 +248,22 @@ def test_all_nan_estimates_of_other_controllers_are_skipped(tmp_path):
     path = build_recording(tmp_path / "skip.rrd", {("mrac", "yd1"): df}, {})
     rows = _chunks(path)
     assert "trials/mrac/yd1/est/alpha" in rows and "trials/mrac/yd1/est/a1" not in rows
+
+
+def test_identification_with_several_models(tmp_path):
+    df = _ident(200).rename(columns={"y_model_um": "y_least_squares_um"})
+    df["y_output_error_um"] = df["y_um"] * 0.9
+    path = build_recording(tmp_path / "arx.rrd", {}, {"arx": df})
+    s = read_recording_summary(path)
+    for ent in (
+        "identification/arx/y_least_squares_um",
+        "identification/arx/y_output_error_um",
+        "identification/arx/error_least_squares_um",
+        "identification/arx/error_output_error_um",
+        "identification/arx/loop/least_squares",
+        "identification/arx/loop/output_error",
+        "identification/arx/loop/measured",
+    ):
+        assert s[ent] == 200, ent
+    _, e = read_recording_series(path, "identification/arx/error_output_error_um")
+    np.testing.assert_allclose(e, df.y_um * 0.1, rtol=0, atol=1e-12)

@@ -13,7 +13,7 @@ Inputs are DataFrames with the documented columns (docs/CONTRACTS.md):
 - identification frames (``identification["pi"]`` and ``["arx"]``): ``t_s``, ``u_V``,
   ``y_um`` (measured), ``y_model_um``;
 - simulations: ``simulations["bouc_wen_loop"]`` with ``u``/``y`` (or ``u_V``/``y_um``) for
-  Fig. 5.1; ``simulations["mrac_sim"]``, a trace with ``t_s, e_um, u_V`` for Fig. 5.3.
+  Fig. 5.1; ``simulations["mrac_simulation"]``, a trace with ``t_s, e_um, u_V`` for Fig. 5.3.
 
 Every figure is titled "Fig. N — <thesis caption>", with a subtitle saying what this run
 plots; axes carry units.
@@ -53,10 +53,11 @@ ZOOM_WINDOW_S: dict[str, float] = {"yd1": 2.0, "yd2": 0.3, "yd3": 0.1, "yd4": 1.
 
 #: Plot kinds and the columns each needs.
 KIND_COLUMNS: dict[str, tuple[str, ...]] = {
-    "ident_output": ("t_s", "y_um", "y_model_um"),
-    "ident_error": ("t_s", "y_um", "y_model_um"),
-    "ident_error_vs_input": ("u_V", "y_um", "y_model_um"),
-    "ident_loop": ("u_V", "y_um", "y_model_um"),
+    # ident kinds also need y_model_um or y_<model>_um columns (checked in the plotter)
+    "ident_output": ("t_s", "y_um"),
+    "ident_error": ("t_s", "y_um"),
+    "ident_error_vs_input": ("u_V", "y_um"),
+    "ident_loop": ("u_V", "y_um"),
     "ident_io": ("t_s", "u_V", "y_um"),
     "measured_loop": ("u_V", "y_um"),
     "model_loop": (),  # u/y or u_V/y_um, checked in the plotter
@@ -184,7 +185,7 @@ def _build_registry() -> tuple[FigureSpec, ...]:
     add(
         "5.3",
         "sim_error_input",
-        "sim:mrac_sim",
+        "sim:mrac_simulation",
         "bouc_wen",
         "Tracking error and input for simulation",
     )
@@ -398,32 +399,50 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
     kind = spec.kind
     _require(df, KIND_COLUMNS[kind], f"{spec.source} (Fig. {spec.number})")
     if kind in ("ident_output", "ident_error", "ident_error_vs_input", "ident_loop"):
+        from workbench.trace import model_columns  # rerun-free helper
+
+        models = model_columns(df)
+        if not models:
+            raise ValueError(
+                f"{spec.source} (Fig. {spec.number}): missing columns ['y_model_um'] "
+                "(or y_<model>_um)"
+            )
         what = "PI model" if spec.source == "ident:pi" else "identified ARX model"
+        if len(models) > 1:
+            what = "models " + ", ".join(m.replace("_", " ") for m in models)
         sub = f"this run: measured vs {what}" + (f", {label}" if label else "")
         fig, (ax,) = _new_figure(spec, sub)
-        y, ym = _col(df, "y_um"), _col(df, "y_model_um")
+        y = _col(df, "y_um")
+        single = len(models) == 1
+
+        def name(m: str) -> str:
+            return (
+                (what if m == "model" else m.replace("_", " ")) if single else m.replace("_", " ")
+            )
+
         if kind == "ident_output":
             t = _col(df, "t_s")
-            ax.plot(t, y, lw=1.3, label="measured output y")
-            ax.plot(t, ym, lw=1.0, ls="--", label=f"{what} output")
+            ax.plot(t, y, lw=1.3, color="tab:blue", label="measured output y")
+            for m, c in models.items():
+                ax.plot(t, _col(df, c), lw=1.0, ls="--", label=f"{name(m)} output")
             ax.set_xlabel("time t (s)")
             ax.set_ylabel("displacement y (µm)")
-        elif kind == "ident_error":
-            t = _col(df, "t_s")
-            ax.plot(t, y - ym, lw=0.9, color="tab:red", label="measured − model")
+        elif kind in ("ident_error", "ident_error_vs_input"):
+            x = _col(df, "t_s" if kind == "ident_error" else "u_V")
+            for m, c in models.items():
+                colour = "tab:red" if single else None
+                lab = "measured − model" if single else f"measured − {name(m)}"
+                ax.plot(x, y - _col(df, c), lw=0.8, color=colour, label=lab)
             ax.axhline(0.0, color="0.4", lw=0.7)
-            ax.set_xlabel("time t (s)")
-            ax.set_ylabel("error y − y_model (µm)")
-        elif kind == "ident_error_vs_input":
-            u = _col(df, "u_V")
-            ax.plot(u, y - ym, lw=0.8, color="tab:red", label="measured − model")
-            ax.axhline(0.0, color="0.4", lw=0.7)
-            ax.set_xlabel("input u (V, rel. 30 V offset)")
+            ax.set_xlabel(
+                "time t (s)" if kind == "ident_error" else "input u (V, rel. 30 V offset)"
+            )
             ax.set_ylabel("error y − y_model (µm)")
         else:
             u = _col(df, "u_V")
-            ax.plot(u, y, lw=1.4, label="measured")
-            ax.plot(u, ym, lw=1.0, ls="--", label=what)
+            ax.plot(u, y, lw=1.4, color="tab:blue", label="measured")
+            for m, c in models.items():
+                ax.plot(u, _col(df, c), lw=1.0, ls="--", label=name(m))
             ax.set_xlabel("input u (V, rel. 30 V offset)")
             ax.set_ylabel("displacement y (µm)")
         return _finish(fig, [ax], out_dir, spec, formats)
@@ -583,7 +602,7 @@ def write_figures(
     identification : mapping, optional
         ``{"pi": df, "arx": df}``, each with ``t_s, u_V, y_um, y_model_um``.
     simulations : mapping, optional
-        ``{"bouc_wen_loop": df (u, y), "mrac_sim": trace}`` for Figs. 5.1 and 5.3.
+        ``{"bouc_wen_loop": df (u, y), "mrac_simulation": trace}`` for Figs. 5.1 and 5.3.
     formats : str or sequence of str
         ``"png"`` (default), ``"pdf"``, ``"svg"`` or several.
     families : iterable of str, optional
@@ -601,7 +620,7 @@ def write_figures(
     FigureReport
         The written figures (with paths) and the missing ones (with the reason).
     """
-    from workbench.trace import normalise_trials  # lazy; does not import rerun
+    from workbench.trace import normalise_trials  # rerun-free helper
 
     fmts = _check_formats(formats)
     tr = normalise_trials(trials or {})

@@ -33,6 +33,7 @@ from workbench.report.tables import (
     table_5_1,
     table_6_1,
 )
+from workbench.trace import model_columns
 
 #: Default file name of a run's recording.
 RECORDING_NAME = "recording.rrd"
@@ -602,12 +603,15 @@ def write_report(
     identification: Mapping[str, pd.DataFrame] | None = None,
     simulations: Mapping[str, pd.DataFrame] | None = None,
     pi_model: pd.DataFrame | None = None,
+    pi_A: float | None = None,
     inverse: pd.DataFrame | None = None,
+    identified_inverse: pd.DataFrame | None = None,
     inverse_printed_recipe: pd.DataFrame | None = None,
     arx: Mapping[str, Mapping[str, float]] | pd.DataFrame | None = None,
     mrac_settings: pd.DataFrame | None = None,
     metrics: pd.DataFrame | None = None,
     metrics_value_column: str = "max_ss_error_percent",
+    compute_time: pd.DataFrame | None = None,
     parameters: Mapping[str, Any] | None = None,
     claims: Iterable[Claim | Mapping[str, Any]] = (),
     table_6_1_claims: bool = True,
@@ -625,14 +629,33 @@ def write_report(
 
     Parameters
     ----------
-    trials, identification, simulations
-        See :func:`workbench.report.figures.write_figures` (and
-        :func:`workbench.trace.rerun_sink.build_recording` for ``trials``/``identification``).
-    pi_model, inverse, inverse_printed_recipe, arx, mrac_settings, metrics
-        Inputs of :func:`~workbench.report.tables.table_2_1`, ``table_2_2``, ``table_3_1``,
-        ``table_5_1`` and ``table_6_1`` / ``compute_time_table`` (``metrics`` long format:
-        ``controller, reference, <metrics_value_column>`` [%], optional ``compute_mean_ns``,
-        ``status``).
+    trials : mapping, optional
+        ``{(controller, reference): trace}`` (:func:`trials_from_artifacts` builds it from the
+        trials stage's ``traces``, ``compute_times``, ``trial_status``).
+    identification : mapping, optional
+        ``{"pi": pi_fit_trace, "arx": arx_fit_trace}`` (``t_s, u_V, y_um`` and ``y_model_um``
+        or ``y_<model>_um`` columns).
+    simulations : mapping, optional
+        ``{"bouc_wen_loop": ..., "mrac_simulation": ...}`` (the simulate stage's outputs).
+    pi_model, pi_A
+        Table 2.1 (:func:`~workbench.report.tables.table_2_1`): the ``pi_model`` artifact and
+        A (µm/V) if its ``attrs`` do not carry it.
+    inverse, identified_inverse, inverse_printed_recipe
+        Table 2.2 (``table_2_2``): the inverse of Table 2.1 by the equations (the
+        ``inverse_table_2_2`` artifact fits), the inverse of the identified model
+        (``inverse_pi``), and the recipe that reproduces the print.
+    arx
+        Table 3.1 (``table_3_1``): the ``arx_models`` artifact or ``{method: params}``.
+    mrac_settings
+        Table 5.1 (``table_5_1``).
+    metrics
+        Table 6.1 (``table_6_1``): long format ``controller, reference,
+        <metrics_value_column>`` [%], optional ``status``, ``label``; with a ``label`` column
+        only the main campaign (``label == ""``) is tabulated. With ``compute_mean_ns`` it
+        also gives the compute-time table, unless ``compute_time`` is given.
+    compute_time
+        The metrics stage's ``compute_time`` artifact (``mean_us`` ...), for
+        ``compute_time_table``.
     parameters : mapping, optional
         Rig and run parameters for the index and the recording.
     claims : iterable
@@ -656,21 +679,36 @@ def write_report(
     tdir = rd / "tables"
     tables: list[TableOutput] = []
     if pi_model is not None:
-        tables.append(table_2_1(pi_model, tdir))
-    if inverse is not None:
-        tables.append(table_2_2(inverse, tdir, printed_recipe=inverse_printed_recipe))
+        tables.append(table_2_1(pi_model, tdir, A=pi_A))
+    if inverse is not None or identified_inverse is not None:
+        tables.append(
+            table_2_2(
+                inverse,
+                tdir,
+                identified_inverse=identified_inverse,
+                printed_recipe=inverse_printed_recipe,
+            )
+        )
     if arx is not None:
         tables.append(table_3_1(arx, tdir))
     if mrac_settings is not None:
         tables.append(table_5_1(mrac_settings, tdir))
     all_claims = [Claim.coerce(c) for c in claims]
     if metrics is not None:
-        t61 = table_6_1(metrics, tdir, value_column=metrics_value_column)
+        main = metrics
+        if "label" in metrics.columns:
+            main = metrics[metrics["label"].fillna("") == ""]
+        t61 = table_6_1(main, tdir, value_column=metrics_value_column)
         tables.append(t61)
         if table_6_1_claims:
             all_claims += claims_from_table_6_1(t61.frame, factor=agreement_factor)
-        if "compute_mean_ns" in metrics.columns:
-            tables.append(compute_time_table(metrics, tdir))
+        if compute_time is None and "compute_mean_ns" in main.columns:
+            tables.append(compute_time_table(main, tdir))
+    if compute_time is not None:
+        ct = compute_time
+        if "label" in ct.columns:
+            ct = ct[ct["label"].fillna("") == ""]
+        tables.append(compute_time_table(ct, tdir))
     rec_path: Path | None = None
     if recording:
         from workbench.trace.rerun_sink import build_recording
@@ -678,7 +716,7 @@ def write_report(
         ident_rec = {
             k: v
             for k, v in (identification or {}).items()
-            if {"t_s", "u_V", "y_um", "y_model_um"} <= set(v.columns)
+            if {"t_s", "u_V", "y_um"} <= set(v.columns) and model_columns(v)
         }
         rec_path = build_recording(
             rd / RECORDING_NAME,

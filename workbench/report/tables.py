@@ -178,9 +178,9 @@ def table_2_1(
     Parameters
     ----------
     pi_model : pandas.DataFrame
-        One row per play operator: ``threshold_r`` (or ``r``) [V] and ``weight_mu`` (or
-        ``mu``) [µm/V]; optional ``i``. The linear gain A [µm/V] is ``A`` or
-        ``pi_model.attrs["A"]``.
+        One row per play operator: ``threshold_r`` (or ``r_V``, ``r``) [V] and ``weight_mu``
+        (or ``mu``) [µm/V]; optional ``i`` (the identify stage's ``pi_model`` artifact fits).
+        The linear gain A [µm/V] is ``A``, ``attrs["A"]`` or ``attrs["meta"]["A_um_per_V"]``.
     out_dir : str or Path
         Output directory.
     A : float, optional
@@ -188,9 +188,11 @@ def table_2_1(
     label : str
         Column label for ours (e.g. ``"nnls"``, ``"lm"``).
     """
-    r_col = _pick(pi_model, ("threshold_r", "r"), "pi_model")
+    r_col = _pick(pi_model, ("threshold_r", "r_V", "r"), "pi_model")
     mu_col = _pick(pi_model, ("weight_mu", "mu"), "pi_model")
-    a = A if A is not None else pi_model.attrs.get("A")
+    a = A
+    if a is None:
+        a = pi_model.attrs.get("A", pi_model.attrs.get("meta", {}).get("A_um_per_V"))
     if a is None or not np.isfinite(float(a)):
         raise ValueError("A: give the identified A (argument or pi_model.attrs['A'])")
     thesis = load_table("table_2_1_pi_model")
@@ -238,10 +240,30 @@ def table_2_1(
 
 
 # ------------------------------------------------------------------ Table 2.2
+_R_HAT = ("r_hat", "r_hat_um", "r_hat_computed")
+_MU_HAT = ("mu_hat", "mu_hat_V_per_um", "mu_hat_computed")
+
+
+def _a_hat(df: pd.DataFrame) -> float:
+    for key in ("A_hat", "A_hat_V_per_um"):
+        if key in df.attrs:
+            return float(df.attrs[key])
+        if key in df.attrs.get("meta", {}):
+            return float(df.attrs["meta"][key])
+    return float("nan")
+
+
+def _inverse_columns(df: pd.DataFrame, name: str) -> tuple[np.ndarray, np.ndarray]:
+    r = _pick(df, _R_HAT, name)
+    m = _pick(df, _MU_HAT, name)
+    return df[r].to_numpy(dtype=float), df[m].to_numpy(dtype=float)
+
+
 def table_2_2(
-    inverse: pd.DataFrame,
+    inverse: pd.DataFrame | None,
     out_dir: str | Path,
     *,
+    identified_inverse: pd.DataFrame | None = None,
     printed_recipe: pd.DataFrame | None = None,
     A_hat: float | None = None,
 ) -> TableOutput:
@@ -249,52 +271,56 @@ def table_2_2(
 
     Parameters
     ----------
-    inverse : pandas.DataFrame
-        ``i, r_hat, mu_hat`` (``workbench.hysteresis.inverse.inverse_table``);
-        ``attrs["A_hat"]`` or ``A_hat`` gives Â.
+    inverse : pandas.DataFrame or None
+        The inverse of the *Table 2.1* model by Eqs. (2.2)-(2.4): 16 rows with ``r_hat`` [µm]
+        and ``mu_hat`` [V/µm] (also accepted: ``r_hat_um``/``mu_hat_V_per_um`` of the invert
+        stage's ``inverse_pi``, ``r_hat_computed``/``mu_hat_computed`` of its
+        ``inverse_table_2_2``). Â from ``A_hat`` or ``attrs`` (``A_hat`` or
+        ``meta.A_hat_V_per_um``).
+    identified_inverse : pandas.DataFrame, optional
+        The inverse of *our identified* PI model (the ``inverse_pi`` artifact), shown as
+        ``*_identified``.
     printed_recipe : pandas.DataFrame, optional
-        The calculation that reproduces the printed table (ERRATA 1), same columns; shown as
-        ``*_printed_recipe`` so that the reader sees it matches the print.
+        The calculation that reproduces the printed table (ERRATA 1), shown as
+        ``*_printed_recipe``.
     A_hat : float, optional
-        Â; overrides ``attrs``.
+        Â of ``inverse``; overrides ``attrs``.
     """
-    _require(inverse, ("r_hat", "mu_hat"), "inverse")
+    if inverse is None and identified_inverse is None:
+        raise ValueError("inverse: give the Table 2.1 inverse and/or identified_inverse")
     thesis = load_table("table_2_2_inverse_pi_as_printed").rename(
         columns={"threshold_r_hat": "r_hat_thesis", "weight_mu_hat": "mu_hat_thesis"}
     )
-    n = len(inverse)
-    i = inverse["i"].to_numpy() if "i" in inverse.columns else np.arange(1, n + 1)
-    frame = pd.DataFrame(
-        {
-            "i": i,
-            "r_hat_eq": inverse["r_hat"].to_numpy(dtype=float),
-            "mu_hat_eq": inverse["mu_hat"].to_numpy(dtype=float),
-        }
-    )
-    if printed_recipe is not None:
-        _require(printed_recipe, ("r_hat", "mu_hat"), "printed_recipe")
-        if len(printed_recipe) != n:
-            raise ValueError(f"printed_recipe: needs {n} rows like inverse")
-        frame["r_hat_printed_recipe"] = printed_recipe["r_hat"].to_numpy(dtype=float)
-        frame["mu_hat_printed_recipe"] = printed_recipe["mu_hat"].to_numpy(dtype=float)
+    frame = pd.DataFrame({"i": thesis["i"].to_numpy()})
+    a_row: dict[str, float] = {}
+    sources = [("eq", inverse, A_hat), ("identified", identified_inverse, None)]
+    sources.append(("printed_recipe", printed_recipe, None))
+    for tag, df, a_given in sources:
+        if df is None:
+            continue
+        name = {"eq": "inverse"}.get(tag, tag if tag != "identified" else "identified_inverse")
+        if not isinstance(df, pd.DataFrame) or len(df) == 0:
+            raise ValueError(f"{name}: must be a non-empty DataFrame")
+        r, m = _inverse_columns(df, name)
+        i = df["i"].to_numpy() if "i" in df.columns else np.arange(1, len(df) + 1)
+        part = pd.DataFrame({"i": i, f"r_hat_{tag}": r, f"mu_hat_{tag}": m})
+        frame = frame.merge(part, on="i", how="outer")
+        a_row[f"mu_hat_{tag}"] = float(a_given) if a_given is not None else _a_hat(df)
+        a_row[f"r_hat_{tag}"] = float("nan")
     frame = frame.merge(thesis, on="i", how="outer").sort_values("i").reset_index(drop=True)
-    a_hat = A_hat if A_hat is not None else inverse.attrs.get("A_hat")
-    extra: dict[str, list] = {c: [np.nan] for c in frame.columns}
+    extra: dict[str, list] = {c: [a_row.get(c, np.nan)] for c in frame.columns}
     extra["i"] = ["A_hat"]
-    extra["r_hat_eq"] = [np.nan]
-    extra["mu_hat_eq"] = [float(a_hat) if a_hat is not None else np.nan]
     extra["mu_hat_thesis"] = [TABLE_2_2_A_HAT]
-    if printed_recipe is not None:
-        pa = printed_recipe.attrs.get("A_hat")
-        extra["mu_hat_printed_recipe"] = [float(pa) if pa is not None else np.nan]
     frame = pd.concat([frame.astype({"i": object}), pd.DataFrame(extra)], ignore_index=True)
     notes = (
-        "'_eq' columns: the inverse by Eqs. (2.2)-(2.4), whose composition with the forward "
-        "model is the identity to rounding error. '_thesis': Table 2.2 as printed.",
+        "'_eq': the inverse of Table 2.1 by Eqs. (2.2)-(2.4), whose composition with the "
+        "forward model is the identity to rounding error; '_identified': the inverse of this "
+        "run's identified PI model by the same equations; '_thesis': Table 2.2 as printed. "
+        "r̂ in µm, μ̂ in V/µm.",
         "ERRATA 1: the printed table does not follow from Table 2.1 by Eqs. (2.2)-(2.4) "
         "(e.g. r̂₂ = 1.3209 by (2.2), printed 1.0011; μ̂₁ = −0.7818 by (2.4), printed +0.4762). "
-        "It matches a different calculation, shown as '_printed_recipe' when given.",
-        "The row 'A_hat' is Â = 1/A (Eq. 2.3).",
+        "It matches a different calculation ('_printed_recipe' when given).",
+        "The row 'A_hat' is Â = 1/A (Eq. 2.3), in V/µm.",
     )
     return write_table(
         frame,
@@ -318,10 +344,20 @@ def table_3_1(
     ----------
     identified : mapping or pandas.DataFrame
         ``{method: {"b1": .., "b2": .., "a1": .., "a2": ..}}`` (e.g. ``"least_squares"``,
-        ``"output_error"``), or a DataFrame with a ``parameter`` column and one column per
+        ``"output_error"``); or the identify stage's ``arx_models`` artifact (a ``model``
+        column and ``a1, a2, b1, b2``; its ``thesis_*`` rows are skipped, the thesis columns
+        come from Table 3.1); or a DataFrame with a ``parameter`` column and one column per
         method.
     """
-    if isinstance(identified, pd.DataFrame):
+    if isinstance(identified, pd.DataFrame) and "model" in identified.columns:
+        # The identify stage's ``arx_models`` artifact: one row per model.
+        _require(identified, ("model", "a1", "a2", "b1", "b2"), "identified")
+        methods = {
+            str(r["model"]): {k: float(r[k]) for k in ("b1", "b2", "a1", "a2")}
+            for r in identified.to_dict("records")
+            if not str(r["model"]).startswith("thesis_")  # the thesis columns come from the CSV
+        }
+    elif isinstance(identified, pd.DataFrame):
         _require(identified, ("parameter",), "identified")
         methods = {
             c: dict(zip(identified["parameter"], identified[c], strict=True))

@@ -25,7 +25,6 @@ the values as measured.
 
 from __future__ import annotations
 
-import re
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -34,6 +33,9 @@ import numpy as np
 import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
+
+from workbench.trace import PART_RE as _PART_RE
+from workbench.trace import model_columns, normalise_trials
 
 #: Application id of every recording the workbench writes.
 APPLICATION_ID = "piezo-workbench"
@@ -45,8 +47,6 @@ IDENT_ROOT = "identification"
 
 #: Columns a trial trace must have (docs/CONTRACTS.md, workbench.trials).
 TRIAL_REQUIRED = ("t_s", "yd_um", "y_um", "e_um", "u_V")
-#: Columns an identification frame must have: measured against model output.
-IDENT_REQUIRED = ("t_s", "u_V", "y_um", "y_model_um")
 
 # Series name, colour (RGB) per logged trial channel.
 _TRIAL_STYLE: dict[str, tuple[str, tuple[int, int, int]]] = {
@@ -74,7 +74,6 @@ _EST_COLOURS = [
     (227, 119, 194),
     (127, 127, 127),
 ]
-_PART_RE = re.compile(r"^[A-Za-z0-9_.\-]+$")
 
 
 def _check_part(value: str, name: str) -> str:
@@ -170,7 +169,7 @@ class RerunSink:
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
         self._flip = bool(flip_loop_y)
         self._trials: dict[tuple[str, str], list[str]] = {}
-        self._idents: list[str] = []
+        self._idents: dict[str, list[str]] = {}
         self._has_parameters = False
         self._closed = False
         self._sink_kind: str | None = None
@@ -281,7 +280,10 @@ class RerunSink:
         name : str
             e.g. ``"pi"`` (Figs. 2.1-2.4) or ``"arx"`` (Fig. 3.2).
         df_measured_vs_model : pandas.DataFrame
-            Columns ``t_s`` [s], ``u_V`` [V], ``y_um`` (measured) [µm], ``y_model_um`` [µm].
+            Columns ``t_s`` [s], ``u_V`` [V], ``y_um`` (measured) [µm] and the model output
+            ``y_model_um`` [µm], or several model outputs ``y_<model>_um`` (as in the identify
+            stage's ``arx_fit_trace``), each logged as ``y_<model>_um``, ``error_<model>_um``
+            and ``loop/<model>``.
 
         Returns
         -------
@@ -293,24 +295,35 @@ class RerunSink:
         df = df_measured_vs_model
         if not isinstance(df, pd.DataFrame):
             raise ValueError("df_measured_vs_model: must be a pandas DataFrame")
-        missing = [c for c in IDENT_REQUIRED if c not in df.columns]
+        missing = [c for c in ("t_s", "u_V", "y_um") if c not in df.columns]
         if missing:
             raise ValueError(f"df_measured_vs_model: missing columns {missing}")
+        models = model_columns(df)
+        if not models:
+            raise ValueError(
+                "df_measured_vs_model: missing columns ['y_model_um'] (or y_<model>_um)"
+            )
         t = _time_axis(df, "df_measured_vs_model")
         u = _column(df, "u_V", "df_measured_vs_model")
         y = _column(df, "y_um", "df_measured_vs_model")
-        ym = _column(df, "y_model_um", "df_measured_vs_model")
-        series = {"u_V": u, "y_measured_um": y, "y_model_um": ym, "error_um": y - ym}
         logged: dict[str, int] = {}
-        for key, values in series.items():
+        for key, values in (("u_V", u), ("y_measured_um", y)):
             label, colour = _IDENT_STYLE[key]
             self._send_series(f"{base}/{key}", t, values, label, colour)
             logged[f"{base}/{key}"] = t.size
+        loops = [("measured", y, (31, 119, 180))]
+        for i, (model, col) in enumerate(models.items()):
+            ym = _column(df, col, "df_measured_vs_model")
+            colour = _EST_COLOURS[(i + 1) % len(_EST_COLOURS)]
+            err = "error_um" if col == "y_model_um" else f"error_{model}_um"
+            err_colour = _IDENT_STYLE["error_um"][1] if len(models) == 1 else colour
+            self._send_series(f"{base}/{col}", t, ym, f"{model} y (µm)", colour)
+            self._send_series(f"{base}/{err}", t, y - ym, f"measured - {model} (µm)", err_colour)
+            logged[f"{base}/{col}"] = t.size
+            logged[f"{base}/{err}"] = t.size
+            loops.append((model, ym, colour))
         sign = -1.0 if self._flip else 1.0
-        for key, values, colour in (
-            ("measured", y, (31, 119, 180)),
-            ("model", ym, (255, 127, 14)),
-        ):
+        for key, values, colour in loops:
             ok = np.isfinite(u) & np.isfinite(values)
             pos = np.column_stack([u[ok], sign * values[ok]])
             self._rec.log(
@@ -319,7 +332,7 @@ class RerunSink:
                 static=True,
             )
             logged[f"{base}/loop/{key}"] = int(ok.sum())
-        self._idents.append(name)
+        self._idents[name] = list(logged)
         return logged
 
     def log_parameters(self, parameters: Mapping[str, Any]) -> None:
@@ -348,17 +361,22 @@ class RerunSink:
         tabs: list[Any] = []
         if self._idents:
             id_views = []
-            for name in self._idents:
+            for name, paths in self._idents.items():
                 o = ident_entity(name)
+                rel = [p[len(o) + 1 :] for p in paths]
+                outputs = [p for p in rel if p.startswith("y_")]
+                errors = [p for p in rel if p.startswith("error_")]
                 id_views.append(
                     rrb.Vertical(
                         rrb.TimeSeriesView(
                             origin=o,
-                            contents=["$origin/y_measured_um", "$origin/y_model_um"],
+                            contents=[f"$origin/{p}" for p in outputs],
                             name=f"{name}: measured vs model (µm)",
                         ),
                         rrb.TimeSeriesView(
-                            origin=o, contents=["$origin/error_um"], name=f"{name}: error (µm)"
+                            origin=o,
+                            contents=[f"$origin/{p}" for p in errors],
+                            name=f"{name}: error (µm)",
                         ),
                         rrb.TimeSeriesView(
                             origin=o, contents=["$origin/u_V"], name=f"{name}: input (V)"
@@ -437,31 +455,6 @@ class RerunSink:
     def logged_trials(self) -> list[tuple[str, str]]:
         """(controller, reference) pairs logged so far."""
         return list(self._trials)
-
-
-def normalise_trials(trials: Mapping) -> dict[tuple[str, str], pd.DataFrame]:
-    """Accept ``{(controller, reference): df}`` or ``{controller: {reference: df}}``."""
-    if not isinstance(trials, Mapping):
-        raise ValueError("trials: must be a mapping")
-    out: dict[tuple[str, str], pd.DataFrame] = {}
-    for key, val in trials.items():
-        if isinstance(key, tuple):
-            if len(key) != 2:
-                raise ValueError(f"trials: tuple keys must be (controller, reference), got {key}")
-            if not isinstance(val, pd.DataFrame):
-                raise ValueError(f"trials: value for {key} must be a DataFrame")
-            out[(str(key[0]), str(key[1]))] = val
-        elif isinstance(val, Mapping):
-            for ref, df in val.items():
-                if not isinstance(df, pd.DataFrame):
-                    raise ValueError(f"trials: value for ({key}, {ref}) must be a DataFrame")
-                out[(str(key), str(ref))] = df
-        else:
-            raise ValueError(
-                "trials: keys must be (controller, reference) tuples or controller names "
-                "mapping to {reference: DataFrame}"
-            )
-    return out
 
 
 def build_recording(
@@ -597,7 +590,6 @@ __all__ = [
     "TIMELINE",
     "RerunSink",
     "build_recording",
-    "normalise_trials",
     "open_viewer",
     "read_recording_series",
     "read_recording_summary",
