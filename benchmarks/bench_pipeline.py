@@ -71,14 +71,17 @@ def run_cli(args, tmp: Path) -> tuple[float, float, int]:
     for o in args.overrides:
         cmd += ["--set", o]
     try:
-        times = []
+        times, outs = [], []
         for _ in range(2):
             t0 = time.perf_counter()
-            subprocess.run(cmd, check=True, capture_output=True, text=True)
+            r = subprocess.run(cmd, check=True, capture_output=True, text=True)
             times.append(time.perf_counter() - t0)
+            outs.append(r.stdout.strip().splitlines()[-1])
     finally:
         copy.unlink(missing_ok=True)
-    return times[0], times[1], -1
+    if not outs[1].startswith("0 ran"):
+        print(f"warning: cached re-run said {outs[1]!r} (code edited meanwhile?)", file=sys.stderr)
+    return times[0], times[1], int(outs[0].split()[0])
 
 
 def _root(cfg: Path) -> Path:
@@ -106,10 +109,7 @@ def main() -> None:
             c, w, n = (run_cli if args.cli else run_api)(args, Path(tmp))
         cold.append(c)
         warm.append(w)
-        print(
-            f"repeat {i + 1}: cold {c:.3f} s, cached {w:.4f} s"
-            + (f" ({n} stages ran)" if n >= 0 else "")
-        )
+        print(f"repeat {i + 1}: cold {c:.3f} s, cached {w:.4f} s" + f" ({n} stages ran)")
     mc, mw = statistics.median(cold), statistics.median(warm)
     mode = "wb subprocess" if args.cli else "in-process Runner"
     print(f"config {args.config}, executor {args.executor}, jobs {args.jobs or 'all'}, {mode}")
