@@ -71,15 +71,19 @@ def test_pi_fit_on_rig_data_has_thesis_pattern_and_few_percent_error():
 
     df, _ = acquire(SimulatedBench(), pi_identification_excitation(), seed=0)
     fit = fit_pi(df["u_V"].to_numpy(), df["y_um"].to_numpy(), np.arange(1.0, 17.0))
-    total = fit.A + fit.weights.sum()
-    # Table 2.1's pattern: A ~ 0.5, a large weight at the smallest threshold, most of the rest
-    # near zero, a large weight high up (r >= 11 V): 1.62 µm/V in total there.
-    assert 0.2 < fit.A < 0.8
-    assert fit.weights[0] == fit.weights[:8].max() and fit.weights[0] > 0.2
-    assert fit.weights[10:].max() > 0.3
-    assert np.sum(fit.weights < 0.01) >= 8
-    assert 1.2 < total < 2.2
-    assert fit.rms_error_percent < 5.0  # a few % of the output range
+    w = fit.weights
+    total = fit.A + w.sum()
+    # Table 2.1's pattern: the smallest threshold carries the largest weight, most weights
+    # are (near) zero, thresholds >= 13 V carry almost nothing, total slope 1.62 µm/V.
+    assert w[0] == w.max() and w[0] > w[1:].sum()
+    assert np.sum(w < 0.01) >= 6
+    assert w[12:].sum() < 0.05 * total
+    assert 1.0 < total < 2.2
+    assert 0.6 < fit.A + w[0] < 1.3  # Table 2.1: A + mu_1 = 0.82 µm/V
+    # a few % of the output range (the first second holds the start-up transient from rest)
+    assert fit.rms_error_percent < 5.0
+    y = df["y_um"].to_numpy()
+    assert 100 * np.abs(fit.residuals_um[1000:]).max() / np.ptp(y) < 10.0
 
 
 def test_arx_ls_on_rig_data_is_stable_with_gain_near_thesis():

@@ -10,7 +10,14 @@ import pytest
 
 from workbench.rigs import truth as T
 from workbench.rigs.protocol import Rig
-from workbench.rigs.sim import DEFAULT_RIG_FILE, BenchParams, SimulatedBench, params_from_toml
+from workbench.rigs.sim import (
+    DEFAULT_RIG_FILE,
+    BenchParams,
+    SimulatedBench,
+    loop_width_percent,
+    params_from_toml,
+    stroke_um,
+)
 from workbench.signals import pi_identification_excitation
 
 #: Only the mechanics: ideal driver, no hysteresis/creep/envelope, sensor and ADC bypassed.
@@ -97,33 +104,17 @@ def test_driver_rc_lag_time_constant():
     np.testing.assert_allclose(y, 1.0 - np.exp(-t / tau), rtol=0, atol=1e-12)
 
 
-def _loop_width_percent(u, y, dt, t0=1.0, t1=2.0):
-    i0, i1 = int(round(t0 / dt)), int(round(t1 / dt))
-    uu, yy = u[i0 : i1 + 1], y[i0 : i1 + 1]
-    im = int(np.argmax(uu))
-    ua, ya = uu[: im + 1], yy[: im + 1]
-    ud, yd = uu[im:][::-1], yy[im:][::-1]
-    g = np.linspace(max(ua.min(), ud.min()), min(ua.max(), ud.max()), 400)
-    d = np.interp(g, ud, yd) - np.interp(g, ua, ya)
-    return 100 * d.max() / (yy.max() - yy.min()), (yy.max() - yy.min()) / (uu.max() - uu.min())
-
-
 def test_calibration_hysteresis_width_gain_and_stroke():
     """Table 1.1: hysteresis 15 +/- 3 %, stroke >= 83 µm; ~1.2 µm/V over ±22 V (Table 2.1)."""
     sig = pi_identification_excitation()
     b = SimulatedBench(BenchParams(dt_s=sig.dt_s))
     b.reset(0)
     y, rec = b.simulate(sig.values)
-    width, gain = _loop_width_percent(sig.values, y, sig.dt_s)
+    width, gain = loop_width_percent(sig.values, y, sig.dt_s)
     assert 12.0 <= width <= 18.0
     assert 1.1 <= gain <= 1.3
     assert not rec.clipped.any()
-    # stroke: quasi-static ramp 0 -> 150 V from the de-energised virgin state
-    q = SimulatedBench(BenchParams(driver_R_ohm=0.0, creep_gains=(), creep_tau_s=()))
-    T.init_state(q._state, q._p, q._thr, q._wts, q._ck, q._ce, 0.0)
-    x0 = q.position_um
-    q.simulate(np.linspace(-30.0, 120.0, 3000))
-    assert q.position_um - x0 >= 83.0
+    assert stroke_um() >= 83.0  # quasi-static 0 -> 150 V from the virgin state
 
 
 def test_truth_loop_is_asymmetric_unlike_a_classical_pi():

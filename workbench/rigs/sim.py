@@ -76,6 +76,10 @@ class BenchParams:
         Play thresholds (absolute drive) and weights of the truth PI part.
     envelope_xsat_um : float
         Saturation of the output envelope X_sat·tanh(z/X_sat), µm (0 = linear envelope).
+    rest_state : {"centred", "virgin"}
+        Hysteresis state at ``reset``: every play operator centred at the offset (as left by
+        a decaying sine about it; the PI model's w0 = 0, Eq. 1.7; default) or reached by a
+        quasi-static ramp from a virgin 0 V.
     creep_gains, creep_tau_s : tuple of float
         Creep terms κ_j (-) and time constants T_j (s); empty = no creep.
     sensor_bandwidth_Hz : float
@@ -101,6 +105,7 @@ class BenchParams:
     thresholds_V: tuple[float, ...] = _THR
     weights_um_per_V: tuple[float, ...] = _WTS
     envelope_xsat_um: float = 140.0
+    rest_state: str = "centred"
     creep_gains: tuple[float, ...] = (0.01, 0.01, 0.01)
     creep_tau_s: tuple[float, ...] = (0.05, 0.5, 5.0)
     sensor_bandwidth_Hz: float = 1000.0
@@ -130,6 +135,8 @@ class BenchParams:
         if np.any(wts < 0):
             raise ValueError("weights_um_per_V: must be non-negative")
         check_positive(self.envelope_xsat_um, "envelope_xsat_um", allow_zero=True)
+        if self.rest_state not in ("centred", "virgin"):
+            raise ValueError(f"rest_state: must be 'centred' or 'virgin', got {self.rest_state!r}")
         if len(self.creep_gains) != len(self.creep_tau_s):
             raise ValueError("creep_tau_s: must have one time constant per creep gain")
         for g in self.creep_gains:
@@ -343,7 +350,14 @@ class SimulatedBench:
         self.seed = seed
         self._noise = _NoiseStream(seed)
         T.init_state(
-            self._state, self._p, self._thr, self._wts, self._ck, self._ce, self.limits.offset_V
+            self._state,
+            self._p,
+            self._thr,
+            self._wts,
+            self._ck,
+            self._ce,
+            self.limits.offset_V,
+            self.params.rest_state == "centred",
         )
         self._last = StepRecord(0.0, self.limits.offset_V, False, False)
         n = self._noise.take(1)
@@ -462,3 +476,47 @@ class SimulatedBench:
     def position_um(self) -> float:
         """True stage position relative to the zeroed rest, µm (no sensor, no noise)."""
         return float(self._state[T.S_X] - self._state[T.S_ZERO])
+
+
+# ---------------------------------------------------------------------- calibration measures
+def loop_width_percent(
+    u_V: np.ndarray, y_um: np.ndarray, dt_s: float, t0_s: float = 1.0, t1_s: float = 2.0
+) -> tuple[float, float]:
+    """Hysteresis width and gain of one input cycle (Table 1.1's "hysteresis 15 ± 3 %").
+
+    Takes the samples in [t0_s, t1_s] (by default the second cycle of the §2.2 excitation,
+    minimum to minimum), splits them at the input maximum into the ascending and the
+    descending branch, and returns
+
+    - the largest vertical distance between the branches as % of the output range, and
+    - the output range over the input range, µm/V.
+    """
+    u = as_1d_finite(u_V, "u_V")
+    y = as_1d_finite(y_um, "y_um")
+    if u.shape != y.shape:
+        raise ValueError("y_um: must have the same length as u_V")
+    i0, i1 = int(round(t0_s / dt_s)), int(round(t1_s / dt_s))
+    if not 0 <= i0 < i1 < u.shape[0]:
+        raise ValueError(f"t1_s: window [{t0_s}, {t1_s}] s is outside the record")
+    uu, yy = u[i0 : i1 + 1], y[i0 : i1 + 1]
+    im = int(np.argmax(uu))
+    if im == 0 or im == uu.shape[0] - 1:
+        raise ValueError("u_V: the window must hold one rising and one falling half-cycle")
+    ua, ya = uu[: im + 1], yy[: im + 1]
+    ud, yd = uu[im:][::-1], yy[im:][::-1]
+    g = np.linspace(max(ua.min(), ud.min()), min(ua.max(), ud.max()), 400)
+    d = np.interp(g, ud, yd) - np.interp(g, ua, ya)
+    y_range = float(yy.max() - yy.min())
+    return 100.0 * float(d.max()) / y_range, y_range / float(uu.max() - uu.min())
+
+
+def stroke_um(params: BenchParams | None = None) -> float:
+    """Quasi-static stroke over 0-150 V from the de-energised virgin state, µm (Table 1.1:
+    ≥ 83 µm). Driver lag and creep are switched off; the ramp takes 3000 samples."""
+    p = params if params is not None else BenchParams()
+    q = SimulatedBench(p.replace(driver_R_ohm=0.0, creep_gains=(), creep_tau_s=()))
+    lim = p.limits
+    T.init_state(q._state, q._p, q._thr, q._wts, q._ck, q._ce, lim.v_min_V, False)
+    x0 = q.position_um
+    q.simulate(np.linspace(lim.u_min_V, lim.u_max_V, 3000))
+    return q.position_um - x0

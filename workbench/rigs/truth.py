@@ -143,11 +143,20 @@ def _quasi_static(vp, p, thr, wts, ck, ce, st, n_creep, first):
 
 
 @njit(cache=True)
-def init_state(st, p, thr, wts, ck, ce, v_rest):
-    """Rest state at absolute drive ``v_rest`` reached quasi-statically from virgin 0 V."""
+def init_state(st, p, thr, wts, ck, ce, v_rest, centred):
+    """Rest state at absolute drive ``v_rest``.
+
+    ``centred``: every play operator sits at the centre of its band (w_i = v_rest), the state
+    a decaying sine about the offset leaves behind (the PI model's w0 = 0 of Eq. 1.7);
+    otherwise the rest is reached by a quasi-static ramp from the de-energised virgin
+    state at 0 V (w_i = max(v_rest - r_i, 0)).
+    """
     n_creep = ck.shape[0]
     for i in range(st.shape[0]):
         st[i] = 0.0
+    if centred:
+        for i in range(thr.shape[0]):
+            st[N_FIXED + n_creep + i] = v_rest
     st[S_VDAC] = v_rest
     st[S_VP] = v_rest
     xh = _quasi_static(v_rest, p, thr, wts, ck, ce, st, n_creep, True)
