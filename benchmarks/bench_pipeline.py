@@ -25,7 +25,13 @@ import time
 import tomllib
 from pathlib import Path
 
-from workbench.pipeline import Reporter, Runner, load_pipeline, make_executor
+from workbench.pipeline import (
+    Reporter,
+    Runner,
+    check_determinism,
+    load_pipeline,
+    make_executor,
+)
 
 
 def run_api(args, tmp: Path) -> tuple[float, float, int]:
@@ -100,6 +106,11 @@ def main() -> None:
     ap.add_argument("--scheduler", default=None)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     ap.add_argument("--cli", action="store_true", help="time real `wb` subprocesses")
+    ap.add_argument(
+        "--check-determinism",
+        action="store_true",
+        help="also build twice from cold (serial, then the chosen executor) and compare bytes",
+    )
     args = ap.parse_args()
     if not Path(args.config).is_file():
         raise SystemExit(f"config not found: {args.config}")
@@ -116,6 +127,19 @@ def main() -> None:
     print(f"median cold   {mc:.3f} s")
     print(f"median cached {mw:.4f} s")
     print(f"cold / cached ratio {mc / mw:.1f}x")
+    if args.check_determinism:
+        p = load_pipeline(args.config, args.overrides)
+        execs = iter(
+            [
+                lambda: make_executor("serial"),
+                lambda: make_executor(args.executor, args.jobs, args.scheduler),
+            ]
+        )
+        rep = check_determinism(p, lambda: next(execs)())
+        print(
+            f"determinism: {len(rep.identical)} identical, {len(rep.differing)} differing"
+            f" {rep.differing}, {len(rep.skipped)} skipped (deterministic = false) {rep.skipped}"
+        )
 
 
 if __name__ == "__main__":

@@ -131,3 +131,14 @@ def test_two_cold_runs_are_byte_identical_for_deterministic_artifacts(tmp_path):
     write_frame(tmp_path / "1.parquet", df, {"b": 1, "a": 2})
     write_frame(tmp_path / "2.parquet", df, {"a": 2, "b": 1})
     assert (tmp_path / "1.parquet").read_bytes() == (tmp_path / "2.parquet").read_bytes()
+
+
+def test_check_determinism_serial_then_pool(tmp_path):
+    from workbench.pipeline import LocalPoolExecutor, SerialExecutor, check_determinism
+
+    proj = ToyProject(tmp_path / "p")
+    makers = iter([SerialExecutor, lambda: LocalPoolExecutor(2)])
+    rep = check_determinism(proj.pipeline(), lambda: next(makers)(), tmp_dir=tmp_path)
+    assert rep.ok, rep.differing
+    assert rep.identical == ["raw", "squared", "summary"] and rep.skipped == ["timing"]
+    assert not proj.data.exists()  # the project's own store is untouched

@@ -13,6 +13,7 @@ See ``docs/pipeline.md`` for the declaration format and the caching rules.
 from __future__ import annotations
 
 from .declaration import OutputSpec, Pipeline, StageSpec, load_pipeline, stage
+from .determinism import DeterminismReport, check_determinism
 from .errors import ConfigError, LockTimeout, MissingInputError, PipelineError, StageError
 from .executors import (
     DaskExecutor,
@@ -40,6 +41,7 @@ from .sweep import SweepResult, run_sweep
 __all__ = [
     "ConfigError",
     "DaskExecutor",
+    "DeterminismReport",
     "Executor",
     "LocalPoolExecutor",
     "LockTimeout",
@@ -58,6 +60,7 @@ __all__ = [
     "StageStatus",
     "SweepResult",
     "artifact_path",
+    "check_determinism",
     "clean_pipeline",
     "default_jobs",
     "load_artifact",

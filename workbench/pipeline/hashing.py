@@ -29,6 +29,8 @@ def _canonical(obj: Any) -> Any:
         return {"__float__": repr(obj)}
     if hasattr(obj, "isoformat"):  # TOML dates and times
         return {"__time__": obj.isoformat()}
+    if hasattr(obj, "tolist") and hasattr(obj, "dtype"):  # numpy scalars and arrays
+        return _canonical(obj.tolist())
     return obj
 
 

@@ -273,6 +273,7 @@ class Runner:
         """Which stages would run, and why (no lock, nothing written)."""
         manifest = Manifest.load(self.store.manifest_path, self.pipeline.name)
         order = self.pipeline.resolve_targets(targets)
+        self._code.clear()
         hashes: dict[str, str] = {}
         stale: set[str] = set()
         out = []
@@ -353,6 +354,7 @@ class Runner:
 
     def _run(self, order: list[str], forced: set[str], only: bool) -> RunResult:
         t_run = time.perf_counter()
+        self._code.clear()  # code may have been edited since this Runner's last run
         if self.use_lock:
             self.store.tidy()
         manifest = Manifest.load(self.store.manifest_path, self.pipeline.name)
