@@ -19,6 +19,7 @@ mpc        Table 3.1 ARX (a₂ = −0.01666, ERRATA 2), N_p = 3, ρ = 0.1, ω = 
 ampc_np3   RLS + MPC, θ̂(0) = 0.2, P = 0.1 I, N_p = 3, ρ = 0.1, §4.3.2
 ampc_np5   as ampc_np3 with N_p = 5, §4.3.2.2
 mrac       Table 5.1 per reference (Γ, θ̂(0), λ, ϑ; Δt = 0.0005 s, ERRATA 8), §5.5
+ff_pi      beyond the thesis (§6.3): feedforward (as above) + PI (as above)
 ========== ========================================================================
 """
 
@@ -71,7 +72,11 @@ CONTROLLER_VARIANTS: dict[str, str] = {
     "ampc_np3": "ampc",
     "ampc_np5": "ampc",
     "mrac": "mrac",
+    # Beyond the thesis (§6.3 future work): feedforward + PI feedback; no Table 6.1 row.
+    "ff_pi": "feedforward_plus_pi",
 }
+#: The six variants the thesis compares (Table 6.1 with AMPC at N_p = 3 and 5).
+THESIS_VARIANTS: tuple[str, ...] = tuple(v for v in CONTROLLER_VARIANTS if v != "ff_pi")
 
 #: Numbers the thesis's text gives beside Table 6.1 (ERRATA 9), percent:
 #: (variant, reference) -> (value, where).
@@ -210,7 +215,7 @@ def thesis_campaign(
     controllers, references : sequence of str, optional
         Subsets (default all six variants and all four references).
     """
-    ctrls = list(CONTROLLER_VARIANTS) if controllers is None else list(controllers)
+    ctrls = list(THESIS_VARIANTS) if controllers is None else list(controllers)
     refs = list(REFERENCES) if references is None else list(references)
     return [
         CampaignCase(c, r, duration_s=duration_s, seed=seed, rig_file=rig_file)
@@ -249,6 +254,16 @@ def make_controller(variant: str, reference: str, options: dict | None = None) -
         from workbench.controllers.mrac import MRACController, table_5_1_settings
 
         return MRACController(table_5_1_settings(reference, **opts))
+    if variant == "ff_pi":
+        from workbench.controllers.feedforward import FeedforwardParams
+        from workbench.controllers.ff_feedback import FeedforwardFeedback, FeedforwardFeedbackParams
+        from workbench.controllers.pi import PIParams
+
+        ff = {k: v for k, v in opts.items() if k in ("model", "table", "printed_sign", "target")}
+        fb = {k: v for k, v in opts.items() if k not in ff}
+        return FeedforwardFeedback(
+            FeedforwardFeedbackParams(FeedforwardParams(**ff), PIParams(**fb))
+        )
     raise ValueError(f"controller: must be one of {sorted(CONTROLLER_VARIANTS)}, got {variant!r}")
 
 

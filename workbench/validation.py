@@ -45,7 +45,8 @@ def check_positive(x: float, name: str, *, allow_zero: bool = False) -> float:
     """Return ``x`` as a float, or raise if it is not (strictly) positive."""
     val = check_finite_scalar(x, name)
     if val < 0 or (val == 0 and not allow_zero):
-        raise ValueError(f"{name}: must be {'non-negative' if allow_zero else 'positive'}, got {val}")
+        kind = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"{name}: must be {kind}, got {val}")
     return val
 
 

@@ -9,9 +9,6 @@ from workbench.metrics import trial_metrics
 from workbench.signals import reference_amplitude_um
 from workbench.stages._frames import require_columns, with_units
 
-#: Deterministic metrics (from the traces alone); compute-time figures go elsewhere.
-ERROR_COLUMNS = ("max_ss_error_um", "max_ss_error_percent", "rms_error_um", "settling_time_s")
-
 
 def _per_case(
     traces: pd.DataFrame, times: pd.DataFrame, status: pd.DataFrame, params: dict
@@ -66,7 +63,8 @@ def metrics(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             "max_ss_error_um": "um",
             "max_ss_error_percent": "%",
             "rms_error_um": "um",
-            "settling_time_s": "s",
+            "settling_s": "s",
+            "transient_s": "s",
             "amplitude_um": "um",
         },
     )

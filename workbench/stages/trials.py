@@ -47,7 +47,7 @@ FEEDFORWARD_SOURCES = ("identified", "table_2_1", "printed")
 def _options(controller: str, params: dict, inputs: dict) -> dict:
     """Controller options the pipeline sets (model sources), plus ``[trials.options.<c>]``."""
     opts: dict = {}
-    if controller == "feedforward":
+    if controller in ("feedforward", "ff_pi"):
         src = params["feedforward_inverse"]
         if src not in FEEDFORWARD_SOURCES:
             raise ValueError(f"trials.feedforward_inverse: must be one of {FEEDFORWARD_SOURCES}")
