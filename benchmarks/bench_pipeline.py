@@ -46,7 +46,8 @@ def run_api(args, tmp: Path) -> tuple[float, float, int]:
         warm = Runner(p, ex, **kw).run(["all"])
         t2 = time.perf_counter()
     if warm.ran:
-        print(f"warning: cached re-run still ran {warm.ran}", file=sys.stderr)
+        why = {s.name: s.reasons for s in warm.stages if s.status == "ran"}
+        print(f"warning: cached re-run still ran {why} (code edited meanwhile?)", file=sys.stderr)
     return t1 - t0, t2 - t1, len(cold.ran)
 
 

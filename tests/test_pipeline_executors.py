@@ -88,3 +88,32 @@ def test_stage_error_under_pool_keeps_upstream_and_writes_nothing(tmp_path):
         proj.run(executor=ex)
     assert not proj.artifact("square", "squared").exists()
     assert proj.artifact("make", "raw").exists()
+
+
+def test_cli_with_dask_scheduler_address(tmp_path):
+    from click.testing import CliRunner
+    from distributed import LocalCluster
+
+    from workbench.cli import main
+
+    ref = ToyProject(tmp_path / "ref")
+    ref.run(executor=SerialExecutor())
+    proj = ToyProject(tmp_path / "p")
+    with LocalCluster(
+        n_workers=1,
+        threads_per_worker=1,
+        processes=False,
+        protocol="tcp://",
+        dashboard_address=None,
+    ) as cluster:
+        addr = cluster.scheduler_address
+        assert addr.startswith("tcp://")
+        r = CliRunner().invoke(
+            main, ["pipeline", "--config", str(proj.config), "--scheduler", addr]
+        )
+    assert r.exit_code == 0, r.output
+    assert f"executor dask ({addr})" in r.output and "4 ran" in r.output
+    assert (
+        proj.parquet_bytes()["square/squared.parquet"]
+        == ref.parquet_bytes()["square/squared.parquet"]
+    )
