@@ -217,9 +217,10 @@ def test_titles_carry_the_thesis_number():
         assert "$" not in s.caption  # plain text, also used in the index
 
 
-def test_estimates_figure_skips_all_nan_columns(tmp_path):
-    df = make_trace("yd1", 300, est=("alpha", "beta", "gamma", "a1"))
-    df["est_a1"] = np.nan
+def test_estimates_figure_shows_only_live_parameter_estimates(tmp_path):
+    df = make_trace("yd1", 300, est=("alpha", "beta", "gamma", "a1", "epsilon", "u_x"))
+    df["est_a1"] = np.nan  # another controller's estimate in the long artifact
+    # est_epsilon, est_u_x: MRAC diagnostics, not parameter estimates (left to the recording)
     rep = write_figures(tmp_path, trials={("mrac", "yd1"): df}, families=["mrac"])
     fig5 = next(w for w in rep.written if w.spec.number == "5.5")
     img = mpimg.imread(fig5.paths[0])

@@ -165,7 +165,7 @@ def test_blueprint_lays_out_every_trial(tmp_path):
     trials = {
         ("pi", "yd1"): _trace(50, 1.0),
         ("pi", "yd2"): _trace(50, 10.0),
-        ("mrac", "yd1"): _trace(50, 1.0, est=("alpha", "beta", "gamma")),
+        ("mrac", "yd1"): _trace(50, 1.0, est=("alpha", "beta", "gamma", "epsilon")),
     }
     path = build_recording(tmp_path / "bp.rrd", trials, {"pi": _ident(40)})
     names = _blueprint_names(path)
@@ -175,6 +175,7 @@ def test_blueprint_lays_out_every_trial(tmp_path):
     assert names.count("command u (V rel. offset)") == 3
     assert names.count("compute time (µs)") == 3
     assert names.count("estimated parameters") == 1
+    assert names.count("controller diagnostics (est_*)") == 1
     assert sum("loop u (V) vs y (µm)" in n for n in names) == 1
     # Containers: a tab per controller, a tab per reference inside it.
     assert {"pi", "mrac", "identification"} <= set(names)

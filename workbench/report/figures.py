@@ -79,6 +79,19 @@ _EST_LABELS = {
     "b2": r"$\hat b_2$",
 }
 
+#: The parameter estimates of Figs. 4.11-4.26 (AMPC, ARX θ̂ of Eq. 4.10) and 5.5-5.18 (MRAC,
+#: Eq. 5.10); other ``est_*`` diagnostics (prediction error, u_x, saturation) are left to the
+#: rerun recording.
+ESTIMATED_PARAMETERS: tuple[str, ...] = ("a1", "a2", "b1", "b2", "alpha", "beta", "gamma")
+
+#: Legend names of the identify stage's model columns ``y_<model>_um`` (ERRATA 2, 3).
+_MODEL_LABELS = {
+    "least_squares": "ARX, least squares (Eq. 3.5)",
+    "output_error": "ARX, output-error refined (ERRATA 3)",
+    "thesis_table_3_1_a2_minus": "Table 3.1 with a₂ = −0.01666 (§4.2.2)",
+    "thesis_table_3_1_a2_plus": "Table 3.1 as printed, a₂ = +0.01666",
+}
+
 #: Units of the estimates: ARX (Eq. 3.2, y in µm, u in V) and pseudo Bouc-Wen (Eq. 5.10).
 _EST_UNITS = {
     "a1": "–",
@@ -409,16 +422,16 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
             )
         what = "PI model" if spec.source == "ident:pi" else "identified ARX model"
         if len(models) > 1:
-            what = "models " + ", ".join(m.replace("_", " ") for m in models)
+            what = f"{len(models)} models"
         sub = f"this run: measured vs {what}" + (f", {label}" if label else "")
         fig, (ax,) = _new_figure(spec, sub)
         y = _col(df, "y_um")
         single = len(models) == 1
 
         def name(m: str) -> str:
-            return (
-                (what if m == "model" else m.replace("_", " ")) if single else m.replace("_", " ")
-            )
+            if m == "model":
+                return what
+            return _MODEL_LABELS.get(m, m.replace("_", " "))
 
         if kind == "ident_output":
             t = _col(df, "t_s")
@@ -522,10 +535,13 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
         a2.set_xlabel("time t (s)")
         return _finish(fig, [a1, a2], out_dir, spec, formats)
     if kind == "estimates":
-        # The trials artifact has every controller's est_* columns, NaN where not estimated.
-        est = [
+        # est_* holds every per-step diagnostic; the figure shows the parameter estimates
+        # (ESTIMATED_PARAMETERS) and skips columns that are NaN throughout (the trials
+        # artifact carries every controller's est_* columns).
+        live = [
             c for c in df.columns if str(c).startswith("est_") and np.isfinite(_col(df, c)).any()
         ]
+        est = [c for c in live if str(c)[4:] in ESTIMATED_PARAMETERS] or live
         if not est:
             raise ValueError(f"trial (Fig. {spec.number}): no est_* columns to plot")
         fig, axes = _new_figure(spec, _trial_subtitle(spec, label), len(est))

@@ -148,7 +148,8 @@ def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[C
                 note=note,
             )
         )
-    main = frame[frame.controller.isin(["feedforward", "pi", "mpc", "ampc_np3", "mrac"])]
+    # Every controller the thesis tabulates (both AMPC horizons), not variants beyond it.
+    main = frame[np.isfinite(frame.thesis_percent.astype(float))]
     for ref, g in main.groupby("reference", sort=True):
         if "mrac" not in set(g.controller) or len(g) < 2:
             continue
@@ -330,6 +331,7 @@ def _table_rows(t: TableOutput) -> tuple[list[str], list[list[str]]]:
 def build_index_document(
     run_dir: Path,
     *,
+    run_name: str | None = None,
     title: str,
     parameters: Mapping[str, Any],
     claims: Sequence[Claim],
@@ -445,7 +447,7 @@ def build_index_document(
                 " is rebuilt from the Parquet artifacts; open it with:",
             ],
         )
-        doc.add("code", f"wb view {run_dir.name}")
+        doc.add("code", f"wb view {run_name or run_dir.name}")
     else:
         doc.add("p", "No recording was written for this run.")
     return doc
@@ -460,6 +462,7 @@ def write_index(
     tables: Sequence[TableOutput] = (),
     recording: str | Path | None = None,
     title: str | None = None,
+    run_name: str | None = None,
 ) -> tuple[Path, Path]:
     """Write ``index.md`` and ``index.html`` in ``run_dir``.
 
@@ -480,7 +483,10 @@ def write_index(
     recording : str or Path, optional
         The run's ``.rrd`` file.
     title : str, optional
-        Page title; default "Piezo workbench report — <run>".
+        Page title; default "Piezo workbench report — <run name>".
+    run_name : str, optional
+        The run's name (for the title and the ``wb view <run>`` hint); default the name of
+        ``run_dir`` (give it when writing into a scratch directory that is moved later).
 
     Returns
     -------
@@ -496,9 +502,11 @@ def write_index(
         if not isinstance(t, TableOutput):
             raise ValueError(f"tables: expected TableOutput items, got {type(t).__name__}")
     rec = Path(recording) if recording is not None else None
-    ttl = title or f"Piezo workbench report — {rd.name}"
+    name = run_name or rd.name
+    ttl = title or f"Piezo workbench report — {name}"
     doc = build_index_document(
         rd,
+        run_name=name,
         title=ttl,
         parameters=parameters or {},
         claims=cl,
@@ -620,6 +628,7 @@ def write_report(
     controller_alias: Mapping[str, str] | None = None,
     recording: bool = True,
     title: str | None = None,
+    run_name: str | None = None,
 ) -> ReportOutput:
     """Write the whole report of one run into ``run_dir`` (``reports/<run>``).
 
@@ -665,6 +674,9 @@ def write_report(
         Figure formats (``"png"``, ``"pdf"``, ``"svg"``).
     recording : bool
         Rebuild ``recording.rrd`` with :func:`workbench.trace.rerun_sink.build_recording`.
+    title, run_name : str, optional
+        See :func:`write_index`; links in the index are relative, so ``run_dir`` may be a
+        scratch directory (the pipeline's ``ctx.output_dir``) moved into place afterwards.
     """
     rd = Path(run_dir)
     rd.mkdir(parents=True, exist_ok=True)
@@ -732,6 +744,7 @@ def write_report(
         tables=tables,
         recording=rec_path,
         title=title,
+        run_name=run_name,
     )
     return ReportOutput(md, ht, fig, tuple(tables), rec_path, tuple(all_claims))
 

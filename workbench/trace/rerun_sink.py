@@ -45,6 +45,9 @@ TIMELINE = "t"
 TRIALS_ROOT = "trials"
 IDENT_ROOT = "identification"
 
+#: Estimates shown in the "estimated parameters" view (ARX θ̂ of AMPC, Eq. 4.10; α̂, β̂, γ̂ of
+#: MRAC, Eq. 5.10); the other ``est_*`` diagnostics get a view of their own.
+ESTIMATED_PARAMETERS = ("a1", "a2", "b1", "b2", "alpha", "beta", "gamma")
 #: Columns a trial trace must have (docs/CONTRACTS.md, workbench.trials).
 TRIAL_REQUIRED = ("t_s", "yd_um", "y_um", "e_um", "u_V")
 
@@ -411,10 +414,23 @@ class RerunSink:
                         origin=o, contents=["$origin/u_V"], name="command u (V rel. offset)"
                     ),
                 ]
-                if any("/est/" in p for p in paths):
+                est = [p[len(o) + 1 :] for p in paths if "/est/" in p]
+                params = [p for p in est if p.rsplit("/", 1)[-1] in ESTIMATED_PARAMETERS]
+                others = [p for p in est if p not in params]
+                if params:
                     views.append(
                         rrb.TimeSeriesView(
-                            origin=o, contents=["$origin/est/**"], name="estimated parameters"
+                            origin=o,
+                            contents=[f"$origin/{p}" for p in params],
+                            name="estimated parameters",
+                        )
+                    )
+                if others:
+                    views.append(
+                        rrb.TimeSeriesView(
+                            origin=o,
+                            contents=[f"$origin/{p}" for p in others],
+                            name="controller diagnostics (est_*)",
                         )
                     )
                 if any(p.endswith("/compute_us") for p in paths):
