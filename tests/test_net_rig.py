@@ -209,15 +209,17 @@ def test_whole_short_trial_over_the_network(udp_server):
         st = rig.server_stats()
     assert res.status == "ok", res.reason
     assert len(res.trace) == len(ref) and st["steps"] == len(ref)
-    local = run_trial(SimulatedBench(), PIController(), ref, seed=0)
-    tail = slice(len(ref) // 2, None)
-    e_net = np.abs(res.trace["e_um"].to_numpy()[tail]).max()
-    e_loc = np.abs(local.trace["e_um"].to_numpy()[tail]).max()
+    e_net = np.abs(res.trace["e_um"].to_numpy()[len(ref) // 2 :]).max()
     assert e_net < 1.0  # 10 % of the 10 µm amplitude
-    if all(k == 1 for k in rig.ticks):  # no late tick inside the loop: the same trace
+    # the trace is the in-process simulator's, replaying any late ticks the replies reported
+    u = res.trace["u_V"].to_numpy()
+    y0, y = _replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0)
+    y_net = res.trace["y_um"].to_numpy()
+    assert y_net[0] == y0
+    assert y_net[1:].tobytes() == y[:-1].tobytes()
+    if all(k == 1 for k in rig.ticks):  # no late tick: exactly the in-process trial
+        local = run_trial(SimulatedBench(), PIController(), ref, seed=0)
         np.testing.assert_array_equal(res.trace["y_um"], local.trace["y_um"])
-    else:
-        assert e_net == pytest.approx(e_loc, abs=0.5)
 
 
 def test_loopback_only():

@@ -43,10 +43,10 @@ def rig() -> None:
 def serve(rig_file, host, port, transport, watchdog_periods, duration, idle_exit) -> None:
     """Serve the rig on 127.0.0.1, paced in real time at its sample period."""
     from workbench.rigs.net import RigServer
-    from workbench.rigs.sim import DEFAULT_RIG_FILE, SimulatedBench
+    from workbench.rigs.sim import SimulatedBench
 
     try:
-        bench = SimulatedBench.from_toml(rig_file if rig_file is not None else DEFAULT_RIG_FILE)
+        bench = SimulatedBench.default(rig_file)
         server = RigServer(
             bench,
             host=host,

@@ -139,10 +139,10 @@ def acquire_from_rig_file(
     rig_file: str | Path | None, which: str, *, seed: int = 0
 ) -> tuple[pd.DataFrame, dict]:
     """Build the simulator from a rig file (default ``hw/pft1110-sim.toml``) and acquire."""
-    from workbench.rigs.sim import DEFAULT_RIG_FILE, SimulatedBench
+    from workbench.rigs.sim import SimulatedBench
 
     sig = excitation(which)
-    bench = SimulatedBench.from_toml(rig_file if rig_file is not None else DEFAULT_RIG_FILE)
+    bench = SimulatedBench.default(rig_file)
     return acquire(bench, sig, seed=seed)
 
 

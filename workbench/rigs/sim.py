@@ -343,6 +343,16 @@ class SimulatedBench:
         """Build a bench from a rig file (default ``hw/pft1110-sim.toml``)."""
         return cls(params_from_toml(path), source=str(path))
 
+    @classmethod
+    def default(cls, path: str | Path | None = None) -> SimulatedBench:
+        """The bench of ``path``; with None, the default rig file, or (when ``hw/`` is not
+        shipped, e.g. a non-editable install) the equal :class:`BenchParams` defaults."""
+        if path is not None:
+            return cls.from_toml(path)
+        if DEFAULT_RIG_FILE.is_file():
+            return cls.from_toml(DEFAULT_RIG_FILE)
+        return cls(BenchParams(), source="BenchParams defaults (= hw/pft1110-sim.toml)")
+
     # ------------------------------------------------------------------ Rig protocol
     def reset(self, seed: int | None = None) -> float:
         """Rest at the offset, zero the sensor, reseed the noise; return the first y, µm."""
