@@ -139,7 +139,7 @@ def main() -> None:
         rep = check_determinism(p, lambda: next(execs)())
         print(
             f"determinism: {len(rep.identical)} identical, {len(rep.differing)} differing"
-            f" {rep.differing}, {len(rep.skipped)} skipped (deterministic = false) {rep.skipped}"
+            f" {rep.details}, {len(rep.skipped)} skipped (deterministic = false) {rep.skipped}"
         )
 
 

@@ -8,15 +8,20 @@ artifact must come out byte-identical. Both builds go to temporary stores, so th
 from __future__ import annotations
 
 import io
+import json
 import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import pyarrow as pa
+import pyarrow.parquet as pq
+
 from .declaration import Pipeline
 from .executors import Executor, SerialExecutor
 from .progress import Reporter
 from .runner import Runner
+from .store import META_KEY
 
 
 @dataclass
@@ -26,6 +31,9 @@ class DeterminismReport:
     identical: list[str] = field(default_factory=list)
     differing: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
+    #: artifact -> why its bytes differ: "data in columns: ..." and/or "metadata: <keys>" (e.g. "code" when
+    #: the source was edited between the two builds)
+    details: dict[str, str] = field(default_factory=dict)
     log: str = ""
 
     @property
@@ -77,5 +85,25 @@ def check_determinism(
                 report.identical.append(name)
             else:
                 report.differing.append(name)
+                report.details[name] = _explain(built[0][name], built[1][name])
     report.log = log.getvalue()
     return report
+
+
+def _explain(a: bytes, b: bytes | None) -> str:
+    """Say whether two Parquet files differ in their data, their metadata, or both."""
+    if b is None:
+        return "missing in the second build"
+    ta, tb = (pq.read_table(pa.BufferReader(x)) for x in (a, b))
+    parts = []
+    if not ta.replace_schema_metadata(None).equals(tb.replace_schema_metadata(None)):
+        if ta.column_names == tb.column_names and ta.num_rows == tb.num_rows:
+            cols = [c for c in ta.column_names if not ta[c].equals(tb[c])]
+            parts.append(f"data in columns: {', '.join(cols)}")
+        else:
+            parts.append("data (columns or row count)")
+    ma, mb = (json.loads((t.schema.metadata or {}).get(META_KEY, b"{}")) for t in (ta, tb))
+    keys = sorted(k for k in set(ma) | set(mb) if ma.get(k) != mb.get(k))
+    if keys:
+        parts.append(f"metadata: {', '.join(keys)}")
+    return "; ".join(parts) or "encoding only"
