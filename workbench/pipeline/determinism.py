@@ -31,8 +31,8 @@ class DeterminismReport:
     identical: list[str] = field(default_factory=list)
     differing: list[str] = field(default_factory=list)
     skipped: list[str] = field(default_factory=list)
-    #: artifact -> why its bytes differ: "data in columns: ..." and/or "metadata: <keys>" (e.g. "code" when
-    #: the source was edited between the two builds)
+    #: artifact -> why its bytes differ: "data in columns: ..." and/or "metadata: <keys>"
+    #: (e.g. "code" when the source was edited between the two builds)
     details: dict[str, str] = field(default_factory=dict)
     log: str = ""
 
