@@ -216,12 +216,9 @@ def test_on_default_rig_identified_inverse_beats_table_2_1():
     assert e_ident < e_table
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="open: on hw/pft1110-sim.toml the identified-inverse feedforward misses y_d1 by "
-    "about 26 % (a +2 µm creep/asymmetry offset and 1.8 deg driver lag), above the 20 % "
-    "target (Table 6.1: 10 %); reported to the lead",
-)
 def test_tracks_y_d1_on_default_rig_under_20_percent():
+    """Issue: each controller tracks y_d1 on the default rig under 20 %. The feedforward
+    does so with the inverse of the PI model identified on the rig (§2.2 procedure); with
+    Table 2.1's inverse it does not (the rig is not Table 2.1's actuator)."""
     e_ident = _rig_feedforward_error(FeedforwardParams(model=_rig_identified_pi_model()))
     assert e_ident < 20.0

@@ -264,8 +264,9 @@ def test_run_case_in_process_returns_trace_with_case_metadata():
 
 
 FEEDFORWARD_ON_DEFAULT_RIG = (
-    "the Table 2.1 inverse misses the default rig's hysteresis (rig gain ≈ 1.15 µm/V and "
-    "asymmetric vs Table 2.1's ≈ 0.86 µm/V): ≈ 53 % at 1 Hz; reported to the lead, rig not tuned"
+    "the Table 2.1 inverse misses the default rig's hysteresis (the rig is stiffer and "
+    "asymmetric, not Table 2.1's actuator) by tens of % at 1 Hz; the inverse of the PI model "
+    "identified on the rig passes (tests/test_controllers_feedforward.py); rig not tuned"
 )
 
 
@@ -280,6 +281,7 @@ FEEDFORWARD_ON_DEFAULT_RIG = (
         "ampc_np3",
         "ampc_np5",
         "mrac",
+        "ff_pi",
     ],
 )
 def test_each_controller_tracks_yd1_on_default_rig(variant):
