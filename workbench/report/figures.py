@@ -92,6 +92,9 @@ _MODEL_LABELS = {
     "thesis_table_3_1_a2_plus": "Table 3.1 as printed, a₂ = +0.01666",
 }
 
+#: Colours of model outputs (measured data are always tab:blue).
+_MODEL_COLOURS = ("tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:olive")
+
 #: Units of the estimates: ARX (Eq. 3.2, y in µm, u in V) and pseudo Bouc-Wen (Eq. 5.10).
 _EST_UNITS = {
     "a1": "–",
@@ -384,7 +387,9 @@ def _finish(fig, ax_list, out_dir: Path, spec: FigureSpec, formats: tuple[str, .
         handles, _ = ax.get_legend_handles_labels()
         if handles:
             # Outside the axes, to the right: dense traces leave no free corner.
-            ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8.5, frameon=False)
+            # Further right when a secondary (%) axis holds the right-hand side.
+            x0 = 1.12 if getattr(ax, "_wb_percent_axis", False) else 1.01
+            ax.legend(loc="upper left", bbox_to_anchor=(x0, 1.0), fontsize=8.5, frameon=False)
     paths = []
     for f in formats:
         p = out_dir / f"{spec.filename_stem}.{f}"
@@ -399,6 +404,20 @@ def _trial_subtitle(spec: FigureSpec, label: str) -> str:
     r = REFERENCE_LABELS.get(spec.reference or "", spec.reference or "")
     s = f"this run: {c}, reference {spec.reference} ({r})"
     return f"{s}, {label}" if label else s
+
+
+def _percent_axis(ax, df: pd.DataFrame) -> None:
+    """Right-hand axis in % of the reference amplitude max|y_d| (Table 6.1's unit)."""
+    if "yd_um" not in df.columns:
+        return
+    amp = float(np.nanmax(np.abs(_col(df, "yd_um"))))
+    if not np.isfinite(amp) or amp <= 0:
+        return
+    sec = ax.secondary_yaxis(
+        "right", functions=(lambda e: 100.0 * e / amp, lambda p: p * amp / 100.0)
+    )
+    sec.set_ylabel(f"% of amplitude ({amp:.3g} µm)")
+    ax._wb_percent_axis = True
 
 
 def _steady_window(t: np.ndarray, reference: str | None) -> tuple[float, float]:
@@ -436,14 +455,14 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
         if kind == "ident_output":
             t = _col(df, "t_s")
             ax.plot(t, y, lw=1.3, color="tab:blue", label="measured output y")
-            for m, c in models.items():
-                ax.plot(t, _col(df, c), lw=1.0, ls="--", label=f"{name(m)} output")
+            for (m, c), col in zip(models.items(), _MODEL_COLOURS, strict=False):
+                ax.plot(t, _col(df, c), lw=1.0, ls="--", color=col, label=f"{name(m)} output")
             ax.set_xlabel("time t (s)")
             ax.set_ylabel("displacement y (µm)")
         elif kind in ("ident_error", "ident_error_vs_input"):
             x = _col(df, "t_s" if kind == "ident_error" else "u_V")
-            for m, c in models.items():
-                colour = "tab:red" if single else None
+            for (m, c), col in zip(models.items(), _MODEL_COLOURS, strict=False):
+                colour = "tab:red" if single else col
                 lab = "measured − model" if single else f"measured − {name(m)}"
                 ax.plot(x, y - _col(df, c), lw=0.8, color=colour, label=lab)
             ax.axhline(0.0, color="0.4", lw=0.7)
@@ -454,8 +473,8 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
         else:
             u = _col(df, "u_V")
             ax.plot(u, y, lw=1.4, color="tab:blue", label="measured")
-            for m, c in models.items():
-                ax.plot(u, _col(df, c), lw=1.0, ls="--", label=name(m))
+            for (m, c), col in zip(models.items(), _MODEL_COLOURS, strict=False):
+                ax.plot(u, _col(df, c), lw=1.0, ls="--", color=col, label=name(m))
             ax.set_xlabel("input u (V, rel. 30 V offset)")
             ax.set_ylabel("displacement y (µm)")
         return _finish(fig, [ax], out_dir, spec, formats)
@@ -492,6 +511,7 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
         a1.plot(t, _col(df, "e_um"), color="tab:red", lw=0.9, label="tracking error e")
         a1.axhline(0.0, color="0.4", lw=0.7)
         a1.set_ylabel("error e (µm)")
+        _percent_axis(a1, df)
         a2.plot(t, _col(df, "u_V"), color="tab:green", lw=0.9, label="controller input u")
         a2.set_ylabel("input u (V)")
         a2.set_xlabel("time t (s)")
@@ -513,6 +533,7 @@ def _plot(spec: FigureSpec, df: pd.DataFrame, out_dir: Path, formats, label: str
         ax.axhline(0.0, color="0.4", lw=0.7)
         ax.set_xlabel("time t (s)")
         ax.set_ylabel("error e (µm)")
+        _percent_axis(ax, df)
         return _finish(fig, [ax], out_dir, spec, formats)
     if kind == "tracking":
         lo, hi = _steady_window(t, spec.reference)
