@@ -259,3 +259,36 @@ def test_trials_from_artifacts_splits_the_long_trace():
     assert set(extra) == {("mrac", "yd1")} and len(extra[("mrac", "yd1")]) == 10
     with pytest.raises(ValueError, match=r"^traces: two cases for \(mrac, yd1\)"):
         trials_from_artifacts(traces)
+
+
+def test_html_is_well_formed_and_says_what_the_markdown_says(report):
+    from html.parser import HTMLParser
+
+    _, out = report
+    void = {"meta", "img", "br", "hr", "link", "input"}
+
+    class Checker(HTMLParser):
+        def __init__(self):
+            super().__init__()
+            self.stack: list[str] = []
+            self.text: list[str] = []
+
+        def handle_starttag(self, tag, attrs):
+            if tag not in void:
+                self.stack.append(tag)
+
+        def handle_endtag(self, tag):
+            assert self.stack and self.stack[-1] == tag, (tag, self.stack[-3:])
+            self.stack.pop()
+
+        def handle_data(self, data):
+            self.text.append(data)
+
+    c = Checker()
+    c.feed(out.index_html.read_text(encoding="utf-8"))
+    c.close()
+    assert c.stack == []
+    text = " ".join(c.text)
+    for claim in out.claims:
+        assert claim.claim in text and claim.verdict in text
+    assert text.count("Fig. ") >= len(out.figures.written)
