@@ -213,10 +213,10 @@ class Runner:
 
     def files_dir(self, spec: StageSpec) -> Path | None:
         """Where a stage's tracked files go (None: the stage has none)."""
-        if self.files_root is not None:
-            return self.files_root / spec.name
         if spec.files_dir is None:
             return None
+        if self.files_root is not None:
+            return self.files_root / spec.name
         return self.pipeline.root / spec.files_dir
 
     def stage_key(self, spec: StageSpec, input_hashes: dict[str, str]) -> StageKey:
@@ -394,7 +394,7 @@ class Runner:
             if not decision.run:
                 entry = manifest.stages[name]
                 for a, o in entry["outputs"].items():
-                    paths[a] = self._abs(o["path"])
+                    paths[a] = self.store.artifact_path(name, a)  # verified by decide()
                     hashes[a] = o["sha256"]
                 res = StageResult(
                     name,
