@@ -16,6 +16,13 @@ trace's ``t_s`` column):
     ``u_V``, ``y_measured_um``, ``y_model_um``, ``error_um`` (measured minus model) over time,
     and ``loop/measured``, ``loop/model``: the hysteresis loop as one static
     :class:`rerun.Points2D` batch of (u in V, y in µm) per series (Figs. 2.1-2.4, 3.2, 5.2).
+    A frame with several model outputs ``y_<model>_um`` (the ARX fits) gets
+    ``y_<model>_um``, ``error_<model>_um`` and ``loop/<model>`` per model.
+``run/parameters``
+    The run's rig and parameters as a Markdown table.
+
+Estimates in the ``est/`` group named in :data:`ESTIMATED_PARAMETERS` get the "estimated
+parameters" view; the other ``est_*`` diagnostics a "controller diagnostics" view.
 
 rerun's 2D view draws +y downwards (image convention) and 0.41.0 offers no y-up setting for
 2D views, so by default the loops are stored as (u, -y) so that they read like the thesis's
