@@ -6,6 +6,7 @@ No logic of its own: builds the rig from its file and runs :class:`workbench.rig
 from __future__ import annotations
 
 import json
+import signal
 import sys
 
 import click
@@ -64,6 +65,8 @@ def serve(rig_file, host, port, transport, watchdog_periods, duration, idle_exit
         f"(dt {bench.dt_s} s, watchdog {watchdog_periods} periods)"
     )
     sys.stdout.flush()
+    # SIGTERM ends the loop cleanly too, so the rig is left at its safe voltage
+    signal.signal(signal.SIGTERM, lambda *_: server.stop())
     try:
         stats = server.serve()
     except KeyboardInterrupt:
