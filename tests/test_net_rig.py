@@ -251,3 +251,13 @@ def test_client_times_out_when_no_server():
         assert time.perf_counter() - t0 < 1.0
     finally:
         s.close()
+
+
+def test_cli_serve_refuses_other_hosts():
+    from click.testing import CliRunner
+
+    from workbench.cli import main
+
+    res = CliRunner().invoke(main, ["rig", "serve", "--host", "0.0.0.0", "--duration", "1"])
+    assert res.exit_code != 0
+    assert "127.0.0.1 only" in res.output and "Traceback" not in res.output
