@@ -53,9 +53,7 @@ def metrics(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
         {"measured_percent": "%", "thesis_percent": "%", "ratio": "-", "thesis_text_percent": "%"},
         steady_state_start_s=float(params["steady_state_start_s"]),
     )
-    timing_cols = [
-        c for c in per_case.columns if c.startswith("compute_") or c == "deadline_misses"
-    ]
+    timing_cols = [c for c in per_case.columns if c.startswith(("compute_", "deadline_m"))]
     errors = per_case[[c for c in per_case.columns if c not in timing_cols]]
     with_units(
         errors,
