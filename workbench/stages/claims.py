@@ -108,7 +108,9 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
             claim="PI control is good at 1 Hz and poor at 30 Hz",
             thesis_value="1 % at 1 Hz, 20 % at 30 Hz",
             our_value=f"{pi1:.3g} % at 1 Hz, {pi3:.3g} % at 30 Hz",
-            verdict=_verdict(pi1 <= 2.0 and pi3 >= 10.0),
+            verdict=_verdict(pi1 <= 2.0 and pi3 >= 10.0)
+            if not (math.isnan(pi1) or math.isnan(pi3))
+            else "not run",
             where="§3.4, §6.1",
             note="rule: ≤ 2 % at 1 Hz and ≥ 10 % at 30 Hz. The rig's driver resistance was "
             "chosen with the §3.4 PI loop in view (hw/pft1110-sim.toml), so this row is not an "
@@ -117,6 +119,9 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
     )
     for c in ("mpc", "ampc_np3", "ampc_np5"):
         pairs = [(r, _cell(m, c, r, err), _cell(m, "pi", r, err)) for r in HIGH_FREQ]
+        pairs = [p for p in pairs if not (math.isnan(p[1]) or math.isnan(p[2]))]
+        if not pairs:
+            continue
         out.append(
             Claim(
                 claim=f"{c} beats PI at high frequency (10 Hz, 30 Hz)",
@@ -146,9 +151,11 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
             where="§5.6, §6.1",
         )
     )
-    tr = {
-        c: np.nanmax([_cell(m, c, r, "transient_s") for r in ("yd1", "yd4")]) for c in THESIS_ROWS
-    }
+    tr = {}
+    for c in (c for c in THESIS_ROWS if c in set(m["controller"])):
+        vals = [_cell(m, c, r, "transient_s") for r in ("yd1", "yd4")]
+        vals = [v for v in vals if not math.isnan(v)]
+        tr[c] = max(vals) if vals else math.nan
     slowest = max(tr, key=lambda c: -1.0 if math.isnan(tr[c]) else tr[c])
     out.append(
         Claim(

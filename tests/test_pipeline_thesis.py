@@ -1,0 +1,133 @@
+"""The real thesis pipeline (pipelines/thesis.toml) on a short configuration.
+
+Runs the real ``wb`` CLI in a scratch project (a copy of the pipeline declaration and the rig
+file), so the repository's data/ and reports/ are never touched.
+"""
+
+from __future__ import annotations
+
+import shutil
+import struct
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from workbench.cli import main
+from workbench.pipeline import LocalPoolExecutor, SerialExecutor, check_determinism, read_artifact
+from workbench.pipeline.declaration import load_pipeline
+
+ROOT = Path(__file__).resolve().parents[1]
+#: A short campaign: 2 s trials of three controllers on two references.
+SHORT = [
+    "trials.duration_s=2.0",
+    "trials.steady_state_start_s=1.0",
+    "metrics.steady_state_start_s=1.0",
+    'trials.controllers=["pi", "mpc", "mrac"]',
+    'trials.references=["yd1", "yd3"]',
+    "acquire.pi_duration_s=3.0",
+    "acquire.arx_duration_s=3.0",
+    "simulate.sec_5_4_samples=4000",
+]
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("thesis")
+    (root / "pipelines").mkdir()
+    (root / "hw").mkdir()
+    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
+    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "pft1110-sim.toml")
+    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
+    return root
+
+
+def _wb(project: Path, *args: str):
+    sets = [x for s in SHORT for x in ("--set", s)]
+    cfg = ["--config", str(project / "pipelines" / "thesis.toml")]
+    return CliRunner().invoke(main, [args[0], *cfg, *args[1:], *sets])
+
+
+@pytest.fixture(scope="module")
+def built(project: Path) -> Path:
+    r = _wb(project, "pipeline", "all", "--jobs", "2")
+    assert r.exit_code == 0, r.output
+    assert "7 ran, 0 cached" in r.output
+    return project
+
+
+def test_second_run_does_no_work(built: Path):
+    r = _wb(built, "pipeline", "all", "--jobs", "2")
+    assert r.exit_code == 0, r.output
+    assert "0 ran, 7 cached" in r.output
+
+
+def test_artifacts_carry_units_and_provenance(built: Path):
+    run = read_artifact(built / "data" / "thesis" / "acquire" / "pi_ident_run.parquet")
+    assert list(run.columns[:4]) == ["t_s", "u_V", "v_abs_V", "y_um"]
+    wb_meta = run.attrs["workbench"]
+    assert wb_meta["stage"] == "acquire" and wb_meta["units"]["y_um"] == "um"
+    assert wb_meta["meta"]["rig"]["params"]["capacitance_uF"] == 10.8
+    traces = read_artifact(built / "data" / "thesis" / "trials" / "traces.parquet")
+    assert set(traces["case_id"]) >= {"pi-yd1", "mpc-yd3", "mrac-yd1"}
+    assert traces.groupby("case_id").size().min() > 0
+
+
+def test_unstable_case_is_recorded_and_the_campaign_completes(built: Path):
+    status = read_artifact(built / "data" / "thesis" / "trials" / "trial_status.parquet")
+    bad = status[status["label"] == "unstable"].iloc[0]
+    assert bad["status"] == "diverged" and "voltage limits" in bad["reason"]
+    assert (status[status["label"] == ""]["status"] == "ok").all()
+    traces = read_artifact(built / "data" / "thesis" / "trials" / "traces.parquet")
+    u = traces[traces["case_id"] == bad["case_id"]]["u_V"]
+    assert u.max() <= 120.0 and u.min() >= -30.0
+
+
+def test_report_figures_exist_and_table_6_1_matches_the_metrics(built: Path):
+    run_dir = built / "reports" / "thesis"
+    index = (run_dir / "index.md").read_text(encoding="utf-8")
+    pngs = [
+        line.split("](")[1].split(")")[0] for line in index.splitlines() if "](figures/" in line
+    ]
+    assert pngs, "the index links no figure"
+    for rel in pngs:
+        data = (run_dir / rel).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n", rel
+        width, height = struct.unpack(">II", data[16:24])
+        assert width > 100 and height > 100, rel
+    ours = pd.read_csv(run_dir / "tables" / "table_6_1.csv")
+    metrics = read_artifact(built / "data" / "thesis" / "metrics" / "case_metrics.parquet")
+    main_cases = metrics[metrics["label"] == ""]
+    value_col = next(c for c in ours.columns if c.startswith("ours"))
+    for rec in main_cases.itertuples():
+        sel = ours[(ours["controller"] == rec.controller) & (ours["reference"] == rec.reference)]
+        assert len(sel) == 1
+        assert sel[value_col].iloc[0] == pytest.approx(rec.max_ss_error_percent, rel=1e-12)
+    assert (run_dir / "recording.rrd").stat().st_size > 0
+
+
+def test_two_cold_builds_are_byte_identical(project: Path):
+    # Serial build, then a 2-process build, both from cold in scratch stores; every
+    # deterministic Parquet artifact must come out byte-identical.
+    pipe = load_pipeline(project / "pipelines" / "thesis.toml", SHORT)
+    makers = iter([SerialExecutor, lambda: LocalPoolExecutor(2)])
+    rep = check_determinism(pipe, lambda: next(makers)(), targets=("metrics",))
+    assert rep.ok, rep.details
+    assert "traces" in rep.identical and "table_6_1" in rep.identical
+    assert set(rep.skipped) == {"compute_times", "compute_time"}
+
+
+def test_bad_override_is_one_clear_line(project: Path):
+    r = CliRunner().invoke(
+        main,
+        [
+            "pipeline",
+            "--config",
+            str(project / "pipelines" / "thesis.toml"),
+            "--set",
+            "trials.duration_s=ten",
+        ],
+    )
+    assert r.exit_code == 2
+    assert "trials.duration_s" in r.output and "Traceback" not in r.output
