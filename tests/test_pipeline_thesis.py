@@ -131,3 +131,84 @@ def test_bad_override_is_one_clear_line(project: Path):
     )
     assert r.exit_code == 2
     assert "trials.duration_s" in r.output and "Traceback" not in r.output
+
+
+def test_sweep_of_a_rig_and_a_controller_parameter_gives_one_table(built: Path, tmp_path):
+    # Issue 5: a grid of rig (sensor noise) and controller (MRAC's Γ) parameters through the
+    # same trials stage, collected into one metrics table.
+    csv = tmp_path / "sweep.csv"
+    r = _wb(
+        built,
+        "sweep",
+        "--grid",
+        "trials.sensor_noise_scale=0,1",
+        "--grid",
+        "trials.mrac_gain_scale=1,2",
+        "--jobs",
+        "2",
+        "--csv",
+        str(csv),
+    )
+    assert r.exit_code == 0, r.output
+    table = pd.read_csv(csv)
+    assert {"trials.sensor_noise_scale", "trials.mrac_gain_scale"} <= set(table.columns)
+    assert len(table) == 4 * 7  # 4 grid points x (3 controllers x 2 references + 1 extra)
+    pi = table[(table["case_id"] == "pi-yd1")].set_index(
+        ["trials.sensor_noise_scale", "trials.mrac_gain_scale"]
+    )
+    # Noise changes the PI trial; MRAC's gain does not.
+    assert pi.loc[(0, 1), "rms_error_um"] != pi.loc[(1, 1), "rms_error_um"]
+    assert pi.loc[(1, 1), "rms_error_um"] == pi.loc[(1, 2), "rms_error_um"]
+    mrac = table[(table["case_id"] == "mrac-yd1")].set_index(
+        ["trials.sensor_noise_scale", "trials.mrac_gain_scale"]
+    )
+    assert mrac.loc[(1, 1), "rms_error_um"] != mrac.loc[(1, 2), "rms_error_um"]
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_rerun_connect_streams_every_trial_live(built: Path, tmp_path):
+    # A real rerun process receiving on loopback and saving what it gets (`rerun --save`).
+    import signal
+    import subprocess
+    import time
+
+    from workbench.trace.rerun_sink import read_recording_summary
+
+    port = _free_port()
+    saved = tmp_path / "live.rrd"
+    receiver = subprocess.Popen(
+        ["rerun", "--port", str(port), "--save", str(saved)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        time.sleep(2.0)
+        r = _wb(
+            built,
+            "pipeline",
+            "trials",
+            "--force",
+            "trials",
+            "--jobs",
+            "2",
+            "--rerun-connect",
+            f"127.0.0.1:{port}",
+        )
+        assert r.exit_code == 0, r.output
+        time.sleep(1.0)
+    finally:
+        receiver.send_signal(signal.SIGINT)  # lets rerun finish the file
+        receiver.wait(timeout=20)
+    summary = read_recording_summary(saved)
+    steps = int(2.0 / 0.0005)
+    for c in ("pi", "mpc", "mrac"):
+        for ref in ("yd1", "yd3"):
+            assert summary[f"trials/{c}/{ref}/y_um"] == steps, (c, ref)
+    assert 0 < summary["trials/pi_unstable/yd1/y_um"] < steps

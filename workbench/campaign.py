@@ -122,6 +122,9 @@ class CampaignCase:
         Rig noise seed.
     rig_file : str or None
         Rig TOML file; ``None`` = the default simulated bench (``hw/pft1110-sim.toml``).
+    rig_overrides : dict
+        ``BenchParams`` fields to change from the rig file (sweeps of the rig, e.g.
+        ``{"sensor_noise_um": 0.01}``).
     options : dict
         Overrides of the controller's parameters (plain values), e.g. ``{"kp": 100.0}`` for
         "pi" or ``{"a_m": 0.0}`` for "mrac".
@@ -140,6 +143,7 @@ class CampaignCase:
     seed: int = 0
     rig_file: str | None = None
     options: dict = field(default_factory=dict)
+    rig_overrides: dict = field(default_factory=dict)
     stop_on_saturation_s: float = 0.5
     steady_state_start_s: float = DEFAULT_STEADY_STATE_START_S
     label: str = ""
@@ -161,6 +165,11 @@ class CampaignCase:
         if not isinstance(self.options, dict):
             raise ValueError(f"options: must be a dict, got {type(self.options).__name__}")
         object.__setattr__(self, "options", dict(self.options))
+        if not isinstance(self.rig_overrides, dict):
+            raise ValueError(
+                f"rig_overrides: must be a dict, got {type(self.rig_overrides).__name__}"
+            )
+        object.__setattr__(self, "rig_overrides", dict(self.rig_overrides))
 
     @property
     def case_id(self) -> str:
@@ -268,17 +277,19 @@ def make_controller(variant: str, reference: str, options: dict | None = None) -
 
 
 def default_rig(case: CampaignCase) -> Any:
-    """The rig of ``case``: ``SimulatedBench.from_toml(case.rig_file or hw/pft1110-sim.toml)``.
+    """The rig of ``case``: ``SimulatedBench.from_toml(case.rig_file or hw/pft1110-sim.toml)``
+    with ``case.rig_overrides`` (BenchParams fields, e.g. ``sensor_noise_um``) applied.
 
-    Falls back to ``SimulatedBench()`` (the same defaults) when the default file is absent.
+    Falls back to the ``BenchParams`` defaults (the same values) when the default file is
+    absent.
     """
-    from workbench.rigs.sim import DEFAULT_RIG_FILE, SimulatedBench
+    from workbench.rigs.sim import DEFAULT_RIG_FILE, BenchParams, SimulatedBench, params_from_toml
 
-    if case.rig_file is not None:
-        return SimulatedBench.from_toml(case.rig_file)
-    if Path(DEFAULT_RIG_FILE).exists():
-        return SimulatedBench.from_toml(DEFAULT_RIG_FILE)
-    return SimulatedBench()
+    path = case.rig_file if case.rig_file is not None else DEFAULT_RIG_FILE
+    params = params_from_toml(path) if Path(path).exists() else BenchParams()
+    if case.rig_overrides:
+        params = params.replace(**case.rig_overrides)
+    return SimulatedBench(params, source=str(path))
 
 
 def _case_row(case: CampaignCase) -> dict:

@@ -165,11 +165,30 @@ def _load(config, overrides):
     help="Re-run STAGE even if cached (alone: every stage in the run). Repeatable. Put"
     " targets before it: `wb pipeline trials --force`.",
 )
+@click.option(
+    "--rerun-connect",
+    "rerun_connect",
+    metavar="ADDRESS",
+    default=None,
+    help="Stream each trial's traces live to a running rerun viewer (host:port, default port"
+    " 9876) as the trials stage runs them. A view only: artifacts and caching are unchanged,"
+    " so a cached trials stage streams nothing (add `--force trials`).",
+)
 @executor_options
 @common_options
 @handle_errors
 def pipeline(
-    targets, force, executor, jobs, scheduler, quiet, config, overrides, lock_timeout, debug
+    targets,
+    force,
+    rerun_connect,
+    executor,
+    jobs,
+    scheduler,
+    quiet,
+    config,
+    overrides,
+    lock_timeout,
+    debug,
 ):
     """Build the pipeline's artifacts, re-running only what changed.
 
@@ -192,8 +211,12 @@ def pipeline(
     Exit codes: 0 ok; 1 a stage failed (one-line message; --debug for the traceback);
     2 bad usage or configuration; 3 another run holds the lock; 130 interrupted.
     """
+    import os
+
     from workbench.pipeline import Reporter, Runner
 
+    if rerun_connect:
+        os.environ["WB_RERUN_CONNECT"] = rerun_connect
     p = _load(config, overrides)
     reporter = Reporter(quiet=quiet)
     with _make_executor(executor, jobs, scheduler) as ex:

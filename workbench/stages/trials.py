@@ -2,15 +2,19 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from workbench.campaign import CampaignCase, run_case
+from workbench.controllers.mrac import table_5_1_settings
 from workbench.ident.arx import ARXModel
+from workbench.rigs.sim import params_from_toml
 from workbench.stages._frames import require_columns, with_units
 from workbench.stages.invert import pi_model_from_frame
+from workbench.validation import check_positive
 
 #: Columns of the deterministic trace artifact, with units (ARCHITECTURE: units in names).
 TRACE_UNITS = {
@@ -44,9 +48,12 @@ MPC_MODELS = {
 FEEDFORWARD_SOURCES = ("identified", "table_2_1", "printed")
 
 
-def _options(controller: str, params: dict, inputs: dict) -> dict:
-    """Controller options the pipeline sets (model sources), plus ``[trials.options.<c>]``."""
+def _options(controller: str, reference: str, params: dict, inputs: dict) -> dict:
+    """Controller options the pipeline sets (model sources, sweep scales)."""
     opts: dict = {}
+    if controller == "mrac" and float(params["mrac_gain_scale"]) != 1.0:
+        scale = check_positive(params["mrac_gain_scale"], "trials.mrac_gain_scale")
+        opts["gain"] = table_5_1_settings(reference).gain * scale
     if controller in ("feedforward", "ff_pi"):
         src = params["feedforward_inverse"]
         if src not in FEEDFORWARD_SOURCES:
@@ -60,39 +67,37 @@ def _options(controller: str, params: dict, inputs: dict) -> dict:
         if label not in MPC_MODELS:
             raise ValueError(f"trials.mpc_model: must be one of {sorted(MPC_MODELS)}")
         opts["model"] = _arx_from_table(inputs["arx_models"], MPC_MODELS[label])
-    opts.update(params.get("options", {}).get(controller, {}))
     return opts
+
+
+def _rig_overrides(params: dict, rig_file: str) -> dict:
+    """Rig changes for sweeps: ``sensor_noise_scale`` multiplies the rig file's noise."""
+    scale = check_positive(
+        params["sensor_noise_scale"], "trials.sensor_noise_scale", allow_zero=True
+    )
+    if scale == 1.0:
+        return {}
+    return {"sensor_noise_um": params_from_toml(rig_file).sensor_noise_um * scale}
 
 
 def build_cases(inputs: dict, params: dict, rig_file: str) -> list[CampaignCase]:
     """The campaign cases: ``controllers`` × ``references`` plus the ``extra`` cases."""
+    common = {
+        "duration_s": float(params["duration_s"]),
+        "seed": int(params["seed"]),
+        "rig_file": rig_file,
+        "rig_overrides": _rig_overrides(params, rig_file),
+        "steady_state_start_s": float(params["steady_state_start_s"]),
+    }
     cases = [
-        CampaignCase(
-            c,
-            r,
-            duration_s=float(params["duration_s"]),
-            seed=int(params["seed"]),
-            rig_file=rig_file,
-            options=_options(c, params, inputs),
-            steady_state_start_s=float(params["steady_state_start_s"]),
-        )
+        CampaignCase(c, r, options=_options(c, r, params, inputs), **common)
         for c in params["controllers"]
         for r in params["references"]
     ]
     for extra in params.get("extra", []):
-        opts = _options(extra["controller"], params, inputs) | dict(extra.get("options", {}))
-        cases.append(
-            CampaignCase(
-                extra["controller"],
-                extra["reference"],
-                duration_s=float(params["duration_s"]),
-                seed=int(params["seed"]),
-                rig_file=rig_file,
-                options=opts,
-                label=extra["label"],
-                steady_state_start_s=float(params["steady_state_start_s"]),
-            )
-        )
+        c, r = extra["controller"], extra["reference"]
+        opts = _options(c, r, params, inputs) | dict(extra.get("options", {}))
+        cases.append(CampaignCase(c, r, options=opts, label=extra["label"], **common))
     return cases
 
 
@@ -100,6 +105,33 @@ def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
     """Worker: one case (module level so the process pool can pickle it)."""
     trace, row = run_case(case)
     return trace, row
+
+
+#: Environment variable set by ``wb pipeline --rerun-connect ADDRESS``.
+LIVE_ENV = "WB_RERUN_CONNECT"
+
+
+def _run_streaming(ctx, cases: list[CampaignCase], address: str) -> list:
+    """Run the cases a batch (one per core) at a time and stream each finished trial to the
+    rerun viewer at ``address``. Results are the same as ``ctx.map`` (item order)."""
+    from workbench.trace.rerun_sink import RerunSink
+
+    sink = RerunSink().connect(address)
+    batch = max(1, os.cpu_count() or 1)
+    results: list = []
+    try:
+        for i in range(0, len(cases), batch):
+            chunk = cases[i : i + batch]
+            done = ctx.map(_run, chunk, what=f"trials {i + 1}-{i + len(chunk)}/{len(cases)}")
+            for case, (trace, _row) in zip(chunk, done, strict=True):
+                if not trace.empty:
+                    label = case.controller + (f"_{case.label}" if case.label else "")
+                    sink.log_trial(label, case.reference, trace)
+            results.extend(done)
+        sink.send_blueprint()
+    finally:
+        sink.close()
+    return results
 
 
 def _tidy(trace: pd.DataFrame, case: CampaignCase) -> pd.DataFrame:
@@ -125,7 +157,8 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     if not rig_file.is_absolute():
         rig_file = Path(ctx.root) / rig_file
     cases = build_cases(inputs, params, str(rig_file))
-    results = ctx.map(_run, cases, what="trials")
+    address = os.environ.get(LIVE_ENV)
+    results = _run_streaming(ctx, cases, address) if address else ctx.map(_run, cases, "trials")
     traces, times, status = [], [], []
     for case, (trace, row) in zip(cases, results, strict=True):
         status.append(
