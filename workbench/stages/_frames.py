@@ -4,6 +4,18 @@ from __future__ import annotations
 
 import pandas as pd
 
+#: Columns of the trial trace artifacts, with units (ARCHITECTURE: units in names).
+TRACE_UNITS = {
+    "k": "-",
+    "t_s": "s",
+    "yd_um": "um",
+    "y_um": "um",
+    "e_um": "um",
+    "u_V": "V",
+    "v_abs_V": "V",
+    "clipped": "-",
+}
+
 
 def with_units(df: pd.DataFrame, units: dict[str, str], **meta) -> pd.DataFrame:
     """Attach ``units`` (column -> unit) and ``meta`` to ``df.attrs`` and return ``df``."""

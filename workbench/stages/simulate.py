@@ -19,7 +19,7 @@ from workbench.hysteresis.bouc_wen import (
 )
 from workbench.rigs.model_rig import ModelRig
 from workbench.signals import Signal
-from workbench.stages._frames import with_units
+from workbench.stages._frames import TRACE_UNITS, with_units
 from workbench.trials import run_trial
 
 
@@ -59,16 +59,7 @@ def _section_5_4(n: int, y0_um: float, gain: float) -> pd.DataFrame:
     df = res.trace.drop(columns=["compute_ns"])
     return with_units(
         df,
-        {
-            "k": "-",
-            "t_s": "s",
-            "yd_um": "um",
-            "y_um": "um",
-            "e_um": "um",
-            "u_V": "V",
-            "v_abs_V": "V",
-            "clipped": "-",
-        },
+        TRACE_UNITS,
         alpha=plant.alpha,
         beta=plant.beta,
         gamma=plant.gamma,

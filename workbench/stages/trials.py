@@ -12,21 +12,9 @@ from workbench.campaign import CampaignCase, run_case
 from workbench.controllers.mrac import table_5_1_settings
 from workbench.ident.arx import ARXModel
 from workbench.rigs.sim import params_from_toml
-from workbench.stages._frames import require_columns, with_units
+from workbench.stages._frames import TRACE_UNITS, require_columns, with_units
 from workbench.stages.invert import pi_model_from_frame
 from workbench.validation import check_positive
-
-#: Columns of the deterministic trace artifact, with units (ARCHITECTURE: units in names).
-TRACE_UNITS = {
-    "k": "-",
-    "t_s": "s",
-    "yd_um": "um",
-    "y_um": "um",
-    "e_um": "um",
-    "u_V": "V",
-    "v_abs_V": "V",
-    "clipped": "-",
-}
 
 
 def _arx_from_table(table: pd.DataFrame, label: str) -> ARXModel:
