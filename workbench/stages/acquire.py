@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from workbench.rigs.acquire import acquire as run_acquisition
-from workbench.rigs.sim import SimulatedBench
-from workbench.signals import arx_identification_excitation, pi_identification_excitation
 from workbench.stages._frames import with_units
+
+if TYPE_CHECKING:  # type names only: stage modules import the library lazily
+    from workbench.rigs.sim import SimulatedBench
 
 
 def _rig(ctx, rig_file: str) -> SimulatedBench:
+    from workbench.rigs.sim import SimulatedBench
+
     path = Path(rig_file)
     if not path.is_absolute():
         path = Path(ctx.root) / path
@@ -26,6 +29,9 @@ def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     ``arx_duration_s`` (the thesis does not state the durations; default 15 s each, see
     :func:`workbench.signals.pi_identification_excitation`).
     """
+    from workbench.rigs.acquire import acquire as run_acquisition
+    from workbench.signals import arx_identification_excitation, pi_identification_excitation
+
     out = {}
     plans = {
         "pi_ident_run": pi_identification_excitation(duration_s=params["pi_duration_s"]),

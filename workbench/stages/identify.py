@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pandas as pd
 
-from workbench.hysteresis.play import play_operators
-from workbench.ident.arx import ARXModel, fit_arx_ls, refine_output_error, validate_arx
-from workbench.ident.pi_fit import fit_pi
 from workbench.stages._frames import require_columns, with_units
+
+if TYPE_CHECKING:  # type names only: stage modules import the library lazily
+    from workbench.ident.arx import ARXModel
 
 
 def _aligned(run: pd.DataFrame, name: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -21,6 +23,9 @@ def _aligned(run: pd.DataFrame, name: str) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 def _pi_outputs(run: pd.DataFrame, params: dict) -> dict[str, pd.DataFrame]:
+    from workbench.hysteresis.play import play_operators
+    from workbench.ident.pi_fit import fit_pi
+
     t, u, y = _aligned(run, "pi_ident_run")
     thresholds = np.asarray(params["thresholds_V"], dtype=float)
     # The §2.2 excitation starts with a jump to u(0) = -20.9 V; the start-up transient that
@@ -115,6 +120,8 @@ def _arx_row(label: str, model: ARXModel, val) -> dict:
 
 
 def _arx_outputs(run: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    from workbench.ident.arx import ARXModel, fit_arx_ls, refine_output_error, validate_arx
+
     require_columns(run, "arx_ident_run", ["t_s", "u_V", "y_um"])
     t = run["t_s"].to_numpy()
     u = run["u_V"].to_numpy()

@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import pandas as pd
 
-from workbench.hysteresis.inverse import compare_to_printed, inverse_table
-from workbench.hysteresis.pi_model import PIModel
 from workbench.stages._frames import require_columns, with_units
+
+if TYPE_CHECKING:  # type names only: stage modules import the library lazily
+    from workbench.hysteresis.pi_model import PIModel
 
 
 def pi_model_from_frame(df: pd.DataFrame) -> PIModel:
     """Rebuild the identified :class:`PIModel` from the ``pi_model`` artifact."""
+    from workbench.hysteresis.pi_model import PIModel
+
     require_columns(df, "pi_model", ["r_V", "mu"])
     meta = df.attrs.get("meta", {})
     if "A_um_per_V" not in meta:
@@ -27,6 +32,8 @@ def invert(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
 
     Parameter ``printed_sign`` (−1 or +1): the sign given to the printed magnitudes.
     """
+    from workbench.hysteresis.inverse import compare_to_printed, inverse_table
+
     ident = pi_model_from_frame(inputs["pi_model"])
     inv = inverse_table(ident)
     a_hat = float(inv.attrs["A_hat"])

@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import pandas as pd
 
-from workbench.campaign import compute_time_table, table_6_1
-from workbench.metrics import trial_metrics
-from workbench.signals import reference_amplitude_um
 from workbench.stages._frames import require_columns, with_units
 
 
 def _per_case(
     traces: pd.DataFrame, times: pd.DataFrame, status: pd.DataFrame, params: dict
 ) -> pd.DataFrame:
+    from workbench.metrics import trial_metrics
+    from workbench.signals import reference_amplitude_um
+
     rows = []
     dt_s = float(traces.attrs.get("meta", {}).get("dt_s", 0.0005))
     for case_id, tr in traces.groupby("case_id", sort=False):
@@ -43,6 +43,8 @@ def metrics(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     window starts at ``steady_state_start_s``), RMS error and settling time per case, and the
     per-step compute-time statistics (§4.4) against the 0.5 ms sample period.
     """
+    from workbench.campaign import compute_time_table, table_6_1
+
     traces, times, status = inputs["traces"], inputs["compute_times"], inputs["trial_status"]
     require_columns(traces, "traces", ["case_id", "t_s", "e_um"])
     per_case = _per_case(traces, times, status, params)

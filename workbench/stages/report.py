@@ -4,15 +4,13 @@ from __future__ import annotations
 
 import pandas as pd
 
-from workbench.controllers.mrac import table_5_1_settings
-from workbench.report.index import trials_from_artifacts, write_report
-from workbench.stages import claims as C
-
 REFERENCES = ("yd1", "yd2", "yd3", "yd4")
 
 
 def mrac_settings_frame() -> pd.DataFrame:
     """The Table 5.1 settings the campaign's MRAC uses, with the open constants (ERRATA 6, 8)."""
+    from workbench.controllers.mrac import table_5_1_settings
+
     rows = []
     for ref in REFERENCES:
         s = table_5_1_settings(ref)
@@ -59,6 +57,9 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     recording of every trial and identification run, and index.md/index.html with the
     "Does it reproduce?" section. Returns the list of written files.
     """
+    from workbench.report.index import trials_from_artifacts, write_report
+    from workbench.stages import claims as C
+
     a = inputs
     trials = trials_from_artifacts(
         a["traces"], compute_times=a["compute_times"], trial_status=a["trial_status"]

@@ -5,25 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from workbench.controllers.base import CommandLimits
-from workbench.controllers.mrac import (
-    MRACController,
-    section_5_4_reference,
-    section_5_4_settings,
-)
-from workbench.hysteresis.bouc_wen import (
-    PseudoBoucWenParams,
-    PseudoBoucWenStepper,
-    figure_5_1_input,
-    pseudo_bouc_wen,
-)
-from workbench.rigs.model_rig import ModelRig
-from workbench.signals import Signal
 from workbench.stages._frames import TRACE_UNITS, with_units
-from workbench.trials import run_trial
 
 
 def _figure_5_1(n: int) -> pd.DataFrame:
+    from workbench.hysteresis.bouc_wen import PseudoBoucWenParams, figure_5_1_input, pseudo_bouc_wen
+
     p = PseudoBoucWenParams.figure_5_1()
     u = figure_5_1_input(n)
     y = pseudo_bouc_wen(p, u)
@@ -42,6 +29,17 @@ def _figure_5_1(n: int) -> pd.DataFrame:
 
 
 def _section_5_4(n: int, y0_um: float, gain: float) -> pd.DataFrame:
+    from workbench.controllers.base import CommandLimits
+    from workbench.controllers.mrac import (
+        MRACController,
+        section_5_4_reference,
+        section_5_4_settings,
+    )
+    from workbench.hysteresis.bouc_wen import PseudoBoucWenParams, PseudoBoucWenStepper
+    from workbench.rigs.model_rig import ModelRig
+    from workbench.signals import Signal
+    from workbench.trials import run_trial
+
     plant = PseudoBoucWenParams.section_5_4()
     settings = section_5_4_settings(gain=gain)
     rig = ModelRig(

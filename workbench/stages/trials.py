@@ -4,20 +4,21 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
-from workbench.campaign import CampaignCase, run_case
-from workbench.controllers.mrac import table_5_1_settings
-from workbench.ident.arx import ARXModel
-from workbench.rigs.sim import params_from_toml
 from workbench.stages._frames import TRACE_UNITS, require_columns, with_units
-from workbench.stages.invert import pi_model_from_frame
-from workbench.validation import check_positive
+
+if TYPE_CHECKING:  # type names only: stage modules import the library lazily
+    from workbench.campaign import CampaignCase
+    from workbench.ident.arx import ARXModel
 
 
 def _arx_from_table(table: pd.DataFrame, label: str) -> ARXModel:
+    from workbench.ident.arx import ARXModel
+
     require_columns(table, "arx_models", ["model", "a1", "a2", "b1", "b2"])
     rows = table[table["model"] == label]
     if rows.empty:
@@ -38,6 +39,10 @@ FEEDFORWARD_SOURCES = ("identified", "table_2_1", "printed")
 
 def _options(controller: str, reference: str, params: dict, inputs: dict) -> dict:
     """Controller options the pipeline sets (model sources, sweep scales)."""
+    from workbench.controllers.mrac import table_5_1_settings
+    from workbench.stages.invert import pi_model_from_frame
+    from workbench.validation import check_positive
+
     opts: dict = {}
     if controller == "mrac" and float(params["mrac_gain_scale"]) != 1.0:
         scale = check_positive(params["mrac_gain_scale"], "trials.mrac_gain_scale")
@@ -60,6 +65,9 @@ def _options(controller: str, reference: str, params: dict, inputs: dict) -> dic
 
 def _rig_overrides(params: dict, rig_file: str) -> dict:
     """Rig changes for sweeps: ``sensor_noise_scale`` multiplies the rig file's noise."""
+    from workbench.rigs.sim import params_from_toml
+    from workbench.validation import check_positive
+
     scale = check_positive(
         params["sensor_noise_scale"], "trials.sensor_noise_scale", allow_zero=True
     )
@@ -70,6 +78,8 @@ def _rig_overrides(params: dict, rig_file: str) -> dict:
 
 def build_cases(inputs: dict, params: dict, rig_file: str) -> list[CampaignCase]:
     """The campaign cases: ``controllers`` × ``references`` plus the ``extra`` cases."""
+    from workbench.campaign import CampaignCase
+
     common = {
         "duration_s": float(params["duration_s"]),
         "seed": int(params["seed"]),
@@ -91,6 +101,8 @@ def build_cases(inputs: dict, params: dict, rig_file: str) -> list[CampaignCase]
 
 def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
     """Worker: one case (module level so the process pool can pickle it)."""
+    from workbench.campaign import run_case
+
     trace, row = run_case(case)
     return trace, row
 
