@@ -38,7 +38,8 @@ def project(tmp_path_factory) -> Path:
     (root / "pipelines").mkdir()
     (root / "hw").mkdir()
     shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
-    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "pft1110-sim.toml")
+    for rig in ("pft1110-sim.toml", "pft1110-fast.toml"):
+        shutil.copy(ROOT / "hw" / rig, root / "hw" / rig)
     (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
     return root
 
