@@ -17,6 +17,11 @@ inverse parameters. Two sources for the inverse (ERRATA 1):
 The controller ignores the measured ``y`` for control (open loop) but reports the tracking
 error in :attr:`FeedforwardInversePI.diagnostics`.
 
+Beyond the thesis (§6.3 future work): ``model`` may also be an
+:class:`workbench.hysteresis.asymmetric.AsymmetricPIModel` (polynomial-input PI model). Its
+inverse has no closed form; each sample is solved numerically (bisection on
+``u_range_V``, :class:`~workbench.hysteresis.asymmetric.AsymmetricPIInverseStepper`).
+
 Timing (``target``): Eq. (2.1) maps ``y_d(k)`` to ``u(k)`` (``target="current"``, default,
 ``preview = 0``). On a rig whose ``step(u(k))`` returns ``y(k+1)`` this lags the reference by
 one sample (≈ 2π f T_s of the amplitude: 0.3 % at 1 Hz, 9 % at 30 Hz).
@@ -45,8 +50,10 @@ class FeedforwardParams:
 
     Attributes
     ----------
-    model : PIModel or None
+    model : PIModel, AsymmetricPIModel or None
         Forward PI model (Eq. 1.10) to invert by Eqs. (2.2)-(2.4). ``None`` means Table 2.1.
+        An :class:`~workbench.hysteresis.asymmetric.AsymmetricPIModel` is inverted
+        numerically instead (beyond the thesis).
         Must be ``None`` when ``table="printed"`` (Table 2.2 belongs to Table 2.1).
     table : {"computed", "printed"}
         Source of the inverse table (ERRATA 1); see the module docstring.
@@ -57,6 +64,9 @@ class FeedforwardParams:
         Feed ``y_d(k)`` (Eq. 2.1 literally) or ``y_d(k+1)`` to the inverse.
     limits : CommandLimits
         Command limits in V relative to the 30 V driver offset (default [-30, 120] V).
+    u_range_V : tuple or None
+        Asymmetric model only: the command range the numerical inverse searches, V (default
+        the limits). Keep it where the model was identified and is increasing.
     """
 
     model: Any = None
@@ -64,6 +74,7 @@ class FeedforwardParams:
     printed_sign: int = -1
     target: str = "current"
     limits: CommandLimits = field(default_factory=CommandLimits)
+    u_range_V: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         if self.table not in TABLE_SOURCES:
@@ -74,8 +85,13 @@ class FeedforwardParams:
             raise ValueError(f"target: must be one of {TARGETS}, got {self.target!r}")
         if not isinstance(self.limits, CommandLimits):
             raise ValueError(f"limits: must be a CommandLimits, got {self.limits!r}")
+        from workbench.hysteresis.asymmetric import AsymmetricPIModel
         from workbench.hysteresis.pi_model import PIModel
 
+        if isinstance(self.model, AsymmetricPIModel):
+            if self.table != "computed":
+                raise ValueError("table: an asymmetric model's inverse is always computed")
+            return
         if self.table == "printed":
             if self.model is not None:
                 raise ValueError(
@@ -87,10 +103,30 @@ class FeedforwardParams:
         elif not isinstance(self.model, PIModel):
             raise ValueError(f"model: must be a PIModel, got {type(self.model).__name__}")
 
+    @property
+    def asymmetric(self) -> bool:
+        """True when ``model`` is an asymmetric PI model (numerical inverse)."""
+        from workbench.hysteresis.asymmetric import AsymmetricPIModel
+
+        return isinstance(self.model, AsymmetricPIModel)
+
+    def inverse_stepper(self) -> Any:
+        """A per-sample ``reset``/``step(yd) -> u`` object for the inverse."""
+        if self.asymmetric:
+            from workbench.hysteresis.asymmetric import AsymmetricPIInverseStepper
+
+            rng = self.u_range_V or (self.limits.u_min_V, self.limits.u_max_V)
+            return AsymmetricPIInverseStepper(self.model, rng)
+        from workbench.hysteresis.pi_model import PIStepper
+
+        return PIStepper(self.inverse_model())
+
     def inverse_model(self) -> Any:
         """The inverse PI model ``(r̂, μ̂, Â)`` used by Eq. (2.1), as a :class:`PIModel`."""
         from workbench.hysteresis.inverse import inverse_pi, thesis_table_2_2_as_printed
 
+        if self.asymmetric:
+            raise ValueError("model: an asymmetric PI model has no closed-form inverse table")
         if self.table == "printed":
             return thesis_table_2_2_as_printed(sign=self.printed_sign)
         return inverse_pi(self.model)
@@ -108,12 +144,10 @@ class FeedforwardInversePI:
     name = "feedforward_inverse_pi"
 
     def __init__(self, params: FeedforwardParams | None = None) -> None:
-        from workbench.hysteresis.pi_model import PIStepper
-
         self.params = params if params is not None else FeedforwardParams()
         p = self.params
-        self.inverse = p.inverse_model()
-        self._stepper = PIStepper(self.inverse)
+        self.inverse = None if p.asymmetric else p.inverse_model()
+        self._stepper = p.inverse_stepper()
         self._idx = 1 if p.target == "next" else 0
         self.preview = self._idx
         self._u_min = p.limits.u_min_V
@@ -159,6 +193,17 @@ class FeedforwardInversePI:
     def describe(self) -> dict[str, Any]:
         """Parameters for trace metadata (inverse table included)."""
         p = self.params
+        if p.asymmetric:
+            m = p.model
+            return {
+                "controller": self.name,
+                "model": "asymmetric PI (numerical inverse)",
+                "target": p.target,
+                "poly": [float(v) for v in m.poly],
+                "r": [float(v) for v in m.thresholds],
+                "mu": [float(v) for v in m.weights],
+                "u_range_V": list(p.u_range_V or (p.limits.u_min_V, p.limits.u_max_V)),
+            }
         return {
             "controller": self.name,
             "table": p.table,
@@ -196,6 +241,11 @@ def feedforward_command(yd_um: ArrayLike, params: FeedforwardParams | None = Non
     yd = as_1d_finite(yd_um, "yd_um")
     if p.target == "next":
         yd = np.concatenate((yd[1:], yd[-1:]))
+    if p.asymmetric:
+        from workbench.hysteresis.asymmetric import asym_pi_inverse
+
+        rng = p.u_range_V or (p.limits.u_min_V, p.limits.u_max_V)
+        return np.clip(asym_pi_inverse(p.model, yd, rng), p.limits.u_min_V, p.limits.u_max_V)
     u = pi_output(p.inverse_model(), yd)
     return np.clip(u, p.limits.u_min_V, p.limits.u_max_V)
 
