@@ -22,7 +22,6 @@ ROOT = Path(__file__).resolve().parents[1]
 #: A short campaign: 2 s trials of three controllers on two references.
 SHORT = [
     "trials.duration_s=2.0",
-    "trials.steady_state_start_s=1.0",
     "metrics.steady_state_start_s=1.0",
     'trials.controllers=["pi", "mpc", "mrac"]',
     'trials.references=["yd1", "yd3"]',

@@ -263,19 +263,9 @@ def test_run_case_in_process_returns_trace_with_case_metadata():
     assert m["thesis_row"] == "mpc"
 
 
-FEEDFORWARD_ON_DEFAULT_RIG = (
-    "the Table 2.1 inverse misses the default rig's hysteresis (the rig is stiffer and "
-    "asymmetric, not Table 2.1's actuator) by tens of % at 1 Hz; the inverse of the PI model "
-    "identified on the rig passes (tests/test_controllers_feedforward.py); rig not tuned"
-)
-
-
 @pytest.mark.parametrize(
     "variant",
     [
-        pytest.param(
-            "feedforward", marks=pytest.mark.xfail(reason=FEEDFORWARD_ON_DEFAULT_RIG, strict=False)
-        ),
         "pi",
         "mpc",
         "ampc_np3",
@@ -285,6 +275,8 @@ FEEDFORWARD_ON_DEFAULT_RIG = (
     ],
 )
 def test_each_controller_tracks_yd1_on_default_rig(variant):
+    # Feedforward is checked with the inverse of the PI model identified on the rig in
+    # tests/test_controllers_feedforward.py (with Table 2.1's inverse it misses this rig).
     # 10 s on y_d1 (1 Hz, 10 µm), steady state t ≥ 5 s: max error under 20 % of the amplitude.
     _, m = run_case(CampaignCase(variant, "yd1"))
     assert m["status"] == "ok", m["reason"]

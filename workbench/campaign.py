@@ -20,6 +20,8 @@ ampc_np3   RLS + MPC, θ̂(0) = 0.2, P = 0.1 I, N_p = 3, ρ = 0.1, §4.3.2
 ampc_np5   as ampc_np3 with N_p = 5, §4.3.2.2
 mrac       Table 5.1 per reference (Γ, θ̂(0), λ, ϑ; Δt = 0.0005 s, ERRATA 8), §5.5
 ff_pi      beyond the thesis (§6.3): feedforward (as above) + PI (as above)
+ff_asym    beyond the thesis: feedforward by the asymmetric PI model's numerical inverse
+ff_asym_pi beyond the thesis: ff_asym + PI
 ========== ========================================================================
 """
 
@@ -74,9 +76,14 @@ CONTROLLER_VARIANTS: dict[str, str] = {
     "mrac": "mrac",
     # Beyond the thesis (§6.3 future work): feedforward + PI feedback; no Table 6.1 row.
     "ff_pi": "feedforward_plus_pi",
+    # Beyond the thesis: the same two with the asymmetric PI model's numerical inverse.
+    "ff_asym": "feedforward_asymmetric_pi",
+    "ff_asym_pi": "feedforward_asymmetric_pi_plus_pi",
 }
+#: Variants that go beyond the thesis (no Table 6.1 row).
+BEYOND_VARIANTS: tuple[str, ...] = ("ff_pi", "ff_asym", "ff_asym_pi")
 #: The six variants the thesis compares (Table 6.1 with AMPC at N_p = 3 and 5).
-THESIS_VARIANTS: tuple[str, ...] = tuple(v for v in CONTROLLER_VARIANTS if v != "ff_pi")
+THESIS_VARIANTS: tuple[str, ...] = tuple(v for v in CONTROLLER_VARIANTS if v not in BEYOND_VARIANTS)
 
 #: Numbers the thesis's text gives beside Table 6.1 (ERRATA 9), percent:
 #: (variant, reference) -> (value, where).
@@ -240,7 +247,7 @@ def make_controller(variant: str, reference: str, options: dict | None = None) -
     own parameter classes validate ``options``.
     """
     opts = dict(options or {})
-    if variant == "feedforward":
+    if variant in ("feedforward", "ff_asym"):
         from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
 
         return FeedforwardInversePI(FeedforwardParams(**opts))
@@ -263,12 +270,13 @@ def make_controller(variant: str, reference: str, options: dict | None = None) -
         from workbench.controllers.mrac import MRACController, table_5_1_settings
 
         return MRACController(table_5_1_settings(reference, **opts))
-    if variant == "ff_pi":
+    if variant in ("ff_pi", "ff_asym_pi"):
         from workbench.controllers.feedforward import FeedforwardParams
         from workbench.controllers.ff_feedback import FeedforwardFeedback, FeedforwardFeedbackParams
         from workbench.controllers.pi import PIParams
 
-        ff = {k: v for k, v in opts.items() if k in ("model", "table", "printed_sign", "target")}
+        ff_keys = ("model", "table", "printed_sign", "target", "u_range_V")
+        ff = {k: v for k, v in opts.items() if k in ff_keys}
         fb = {k: v for k, v in opts.items() if k not in ff}
         return FeedforwardFeedback(
             FeedforwardFeedbackParams(FeedforwardParams(**ff), PIParams(**fb))

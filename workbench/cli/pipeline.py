@@ -96,7 +96,7 @@ def common_options(fn):
         "overrides",
         multiple=True,
         metavar="KEY=VALUE",
-        help="Override a parameter, e.g. --set trials.mrac.gamma=0.02 (STAGE.PARAM[.SUB]=VALUE,"
+        help="Override a parameter, e.g. --set trials.mrac_gain_scale=2 (STAGE.PARAM[.SUB]=VALUE,"
         " STAGE.seed=N, pipeline.seed=N). The key must exist in the TOML; the value must have"
         " its type. Repeatable.",
     )(fn)
@@ -204,7 +204,7 @@ def pipeline(
       wb pipeline trials                    build trials and what it needs
       wb pipeline all --force               rebuild everything
       wb pipeline all --force trials        rebuild trials (and whatever then changes)
-      wb pipeline all --set trials.mrac.gamma=0.02 --jobs 4
+      wb pipeline all --set trials.mrac_gain_scale=2 --jobs 4
       wb pipeline all --executor dask --scheduler tcp://10.0.0.5:8786
 
     \b
@@ -268,7 +268,7 @@ def clean(stages, config, overrides, lock_timeout, debug):
     multiple=True,
     required=True,
     metavar="KEY=V1,V2,...",
-    help="Values of one parameter (keys as for --set), e.g. trials.mrac.gamma=0.01,0.02,0.05."
+    help="Values of one parameter (keys as for --set), e.g. trials.mrac_gain_scale=0.5,1,2."
     " Several --grid options form a Cartesian product.",
 )
 @click.option(
@@ -317,7 +317,7 @@ def sweep(
 
     \b
     Example:
-      wb sweep --grid trials.mrac.gamma=0.01,0.02,0.05
+      wb sweep --grid trials.mrac_gain_scale=0.5,1,2
     """
     import pandas as pd
 

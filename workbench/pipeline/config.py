@@ -4,7 +4,7 @@ Keys
 ----
 ``<stage>.<param>[.<sub>...]``
     A parameter in ``[stages.<stage>.params]`` (nested tables by dots), e.g.
-    ``trials.mrac.gamma=0.02``.
+    ``trials.mrac_gain_scale=2``.
 ``<stage>.seed``
     The stage's seed (when the stage has no parameter called ``seed``).
 ``pipeline.seed``
@@ -28,7 +28,7 @@ from .errors import ConfigError
 def split_override(text: str) -> tuple[str, str]:
     """Split ``"key=value"``; raise :class:`ConfigError` if there is no ``=`` or no key."""
     if "=" not in text:
-        raise ConfigError(f"--set {text!r}: expected key=value, e.g. trials.mrac.gamma=0.02")
+        raise ConfigError(f"--set {text!r}: expected key=value, e.g. trials.mrac_gain_scale=2")
     key, value = text.split("=", 1)
     key = key.strip()
     if not key or any(not p for p in key.split(".")):

@@ -93,6 +93,11 @@ class FileHashCache:
         return h
 
 
+#: Files of a package that go into its code hash: Python sources and shipped data (e.g. the
+#: thesis tables in ``workbench/reference/*.csv``), so editing either re-runs what uses them.
+PACKAGE_FILE_SUFFIXES = (".py", ".csv", ".toml", ".json")
+
+
 def module_files(module_name: str) -> list[Path]:
     """Source files of a module, or of every module in a package (sorted, recursive).
 
@@ -107,10 +112,14 @@ def module_files(module_name: str) -> list[Path]:
         raise ValueError(f"{module_name}: cannot find module ({exc})") from None
     if spec is None:
         raise ValueError(f"{module_name}: cannot find module")
-    if spec.submodule_search_locations:  # a package: every .py file below it
+    if spec.submodule_search_locations:  # a package: its sources and the data it ships
         files: list[Path] = []
         for loc in spec.submodule_search_locations:
-            files.extend(p for p in Path(loc).rglob("*.py") if "__pycache__" not in p.parts)
+            files.extend(
+                p
+                for p in Path(loc).rglob("*")
+                if p.suffix in PACKAGE_FILE_SUFFIXES and "__pycache__" not in p.parts
+            )
         return sorted(set(files))
     if spec.origin is None or not spec.origin.endswith(".py"):
         raise ValueError(f"{module_name}: has no Python source file to hash ({spec.origin})")

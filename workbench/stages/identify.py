@@ -67,6 +67,8 @@ def _pi_outputs(run: pd.DataFrame, params: dict) -> dict[str, pd.DataFrame]:
             for m, f in fits.items()
         ]
     )
+    asym, asym_row, y_asym = _asymmetric(t, u, y, thresholds, w0, int(params["asym_degree"]))
+    summary = pd.concat([summary, pd.DataFrame([asym_row])], ignore_index=True)
     with_units(
         summary,
         {
@@ -91,15 +93,54 @@ def _pi_outputs(run: pd.DataFrame, params: dict) -> dict[str, pd.DataFrame]:
             "y_um": y,
             "y_model_um": chosen.y_model_um,
             "e_um": y - chosen.y_model_um,
+            "y_asymmetric_um": y_asym,
         }
     )
-    with_units(trace, {"t_s": "s", "u_V": "V", "y_um": "um", "y_model_um": "um", "e_um": "um"})
+    with_units(trace, {c: "s" if c == "t_s" else "V" if c == "u_V" else "um" for c in trace})
     return {
+        "asym_pi_model": asym,
         "pi_model": model,
         "pi_fit_summary": summary,
         "pi_weights": weights,
         "pi_fit_trace": trace,
     }
+
+
+def _asymmetric(t, u, y, thresholds, w0, degree: int):
+    """The asymmetric (polynomial-input) PI model on the same data (beyond the thesis)."""
+    from workbench.ident.asym_pi_fit import fit_asymmetric_pi
+
+    fit = fit_asymmetric_pi(u, y, thresholds, degree=degree, w0=w0)
+    if fit.min_slope_um_per_V <= 0:
+        raise ValueError(
+            f"identify.asym_degree: the degree-{degree} fit is not increasing on the "
+            f"identification range {fit.invertible_on_V} V; use a lower degree"
+        )
+    m = fit.model
+    frame = pd.DataFrame(
+        {"i": np.arange(1, m.n_operators + 1), "r_V": m.thresholds, "mu": m.weights}
+    )
+    with_units(
+        frame,
+        {"r_V": "V", "mu": "um/V"},
+        poly=[float(c) for c in m.poly],
+        u_range_V=list(fit.invertible_on_V),
+        degree=degree,
+        min_slope_um_per_V=fit.min_slope_um_per_V,
+    )
+    e = y - fit.y_model_um
+    row = {
+        "method": f"asymmetric_deg{degree}",
+        "A_um_per_V": float(m.poly[0]),
+        "sum_mu_um_per_V": float(np.sum(m.weights)),
+        "fit_error_percent": fit.fit_error_percent,
+        "rms_error_um": float(np.sqrt(np.mean(e * e))),
+        "fit_percent": float(100.0 * (1 - np.linalg.norm(e) / np.linalg.norm(y - y.mean()))),
+        "rms_error_percent": fit.rms_error_percent,
+        "solver": "scipy.optimize.lsq_linear (bvls)",
+        "chosen": False,
+    }
+    return frame, row, fit.y_model_um
 
 
 def _arx_row(label: str, model: ARXModel, val) -> dict:

@@ -15,26 +15,26 @@ def _per_case(
 
     rows = []
     dt_s = float(traces.attrs.get("meta", {}).get("dt_s", 0.0005))
-    for case_id, tr in traces.groupby("case_id", sort=False):
-        st = status[status["case_id"] == case_id].iloc[0]
-        tm = times[times["case_id"] == case_id]
+    by_case = dict(tuple(traces.groupby("case_id", sort=False)))
+    for st in status.itertuples(index=False):
+        row = {
+            "case_id": st.case_id,
+            "controller": st.controller,
+            "reference": st.reference,
+            "label": st.label,
+            "status": st.status,
+            "reason": st.reason,
+            "amplitude_um": reference_amplitude_um(st.reference),
+        }
+        tr = by_case.get(st.case_id)
+        if tr is None:  # a case that failed before its first sample: a row with no numbers
+            rows.append(row)
+            continue
         trace = tr.reset_index(drop=True).copy()
-        trace["compute_ns"] = tm["compute_ns"].to_numpy()
+        trace["compute_ns"] = times.loc[times["case_id"] == st.case_id, "compute_ns"].to_numpy()
         trace.attrs["dt_s"] = dt_s
-        amp = reference_amplitude_um(st["reference"])
-        m = trial_metrics(trace, amp, float(params["steady_state_start_s"]))
-        rows.append(
-            {
-                "case_id": case_id,
-                "controller": st["controller"],
-                "reference": st["reference"],
-                "label": st["label"],
-                "status": st["status"],
-                "reason": st["reason"],
-                "amplitude_um": amp,
-            }
-            | m
-        )
+        m = trial_metrics(trace, row["amplitude_um"], float(params["steady_state_start_s"]))
+        rows.append(row | m)
     return pd.DataFrame(rows)
 
 

@@ -69,6 +69,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
         + C.chapter_6_claims(a["case_metrics"])
         + C.timing_claims(a["compute_time"])
         + C.simulation_claims(a["mrac_simulation"])
+        + C.asymmetric_fit_claims(a["pi_fit_summary"])
         + C.beyond_claims(a["case_metrics"])
     )
     run_dir = ctx.output_dir / ctx.pipeline

@@ -47,6 +47,8 @@ def _options(controller: str, reference: str, params: dict, inputs: dict) -> dic
     if controller == "mrac" and float(params["mrac_gain_scale"]) != 1.0:
         scale = check_positive(params["mrac_gain_scale"], "trials.mrac_gain_scale")
         opts["gain"] = table_5_1_settings(reference).gain * scale
+    if controller in ("ff_asym", "ff_asym_pi"):
+        opts["model"], opts["u_range_V"] = asym_model_from_frame(inputs["asym_pi_model"])
     if controller in ("feedforward", "ff_pi"):
         src = params["feedforward_inverse"]
         if src not in FEEDFORWARD_SOURCES:
@@ -76,6 +78,18 @@ def _rig_overrides(params: dict, rig_file: str) -> dict:
     return {"sensor_noise_um": params_from_toml(rig_file).sensor_noise_um * scale}
 
 
+def asym_model_from_frame(df: pd.DataFrame):
+    """Rebuild the asymmetric PI model and its invertible command range from the artifact."""
+    from workbench.hysteresis.asymmetric import AsymmetricPIModel
+
+    require_columns(df, "asym_pi_model", ["r_V", "mu"])
+    meta = df.attrs.get("meta", {})
+    if "poly" not in meta or "u_range_V" not in meta:
+        raise ValueError("asym_pi_model: metadata has no poly/u_range_V")
+    model = AsymmetricPIModel(df["r_V"].to_numpy(), df["mu"].to_numpy(), np.array(meta["poly"]))
+    return model, tuple(float(v) for v in meta["u_range_V"])
+
+
 def build_cases(inputs: dict, params: dict, rig_file: str) -> list[CampaignCase]:
     """The campaign cases: ``controllers`` × ``references`` plus the ``extra`` cases."""
     from workbench.campaign import CampaignCase
@@ -85,7 +99,6 @@ def build_cases(inputs: dict, params: dict, rig_file: str) -> list[CampaignCase]
         "seed": int(params["seed"]),
         "rig_file": rig_file,
         "rig_overrides": _rig_overrides(params, rig_file),
-        "steady_state_start_s": float(params["steady_state_start_s"]),
     }
     cases = [
         CampaignCase(c, r, options=_options(c, r, params, inputs), **common)

@@ -1,0 +1,83 @@
+"""The report's computed verdicts (workbench.stages.claims): each rule can go both ways, and
+missing or diverged trials are handled, not hidden."""
+
+from __future__ import annotations
+
+import pandas as pd
+
+from workbench.stages.claims import beyond_claims, chapter_6_claims, timing_claims
+
+REFS = ("yd1", "yd2", "yd3", "yd4")
+
+#: Table 6.1 itself.
+THESIS_LIKE = {
+    "feedforward": (10, 15, 21, 16),
+    "pi": (1, 6, 20, 1),
+    "mpc": (3, 4, 18, 4),
+    "ampc_np3": (0.4, 4, 8, 0.8),
+    "ampc_np5": (0.4, 4, 8, 0.8),
+    "mrac": (0.2, 1, 2, 0.5),
+}
+
+
+def _metrics(errors, status=None, transient=None) -> pd.DataFrame:
+    rows = []
+    for c, errs in errors.items():
+        for r, e in zip(REFS, errs, strict=True):
+            rows.append(
+                {
+                    "controller": c,
+                    "reference": r,
+                    "label": "",
+                    "status": (status or {}).get((c, r), "ok"),
+                    "max_ss_error_percent": float(e),
+                    "transient_s": (transient or {}).get(c, 0.1),
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+def _by_claim(claims):
+    return {c.claim: c for c in claims}
+
+
+def test_the_thesis_own_numbers_reproduce_its_conclusions():
+    c = _by_claim(chapter_6_claims(_metrics(THESIS_LIKE, transient={"mrac": 1.5})))
+    assert c["Feedforward is the worst controller"].verdict == "reproduces"
+    assert c["PI control is good at 1 Hz and poor at 30 Hz"].verdict == "reproduces"
+    assert c["mpc beats PI at high frequency (10 Hz, 30 Hz)"].verdict == "reproduces"
+    assert c["AMPC with N_p = 3 and 5 give almost the same error"].verdict == "reproduces"
+    assert c["MRAC has the slowest transient (1-2 s)"].verdict == "reproduces"
+
+
+def test_rules_can_fail():
+    worse = dict(THESIS_LIKE, pi=(5, 6, 2, 1), ampc_np5=(0.4, 40, 8, 0.8))
+    c = _by_claim(chapter_6_claims(_metrics(worse, transient={"mrac": 0.01})))
+    assert c["PI control is good at 1 Hz and poor at 30 Hz"].verdict == "does not reproduce"
+    assert c["mpc beats PI at high frequency (10 Hz, 30 Hz)"].verdict == "does not reproduce"
+    assert c["AMPC with N_p = 3 and 5 give almost the same error"].verdict == "does not reproduce"
+    assert c["MRAC has the slowest transient (1-2 s)"].verdict == "does not reproduce"
+
+
+def test_a_diverged_trial_ranks_as_the_worst():
+    # MRAC "diverges" at 10 Hz with a small recorded error: it must not let feedforward win.
+    m = _metrics(THESIS_LIKE, status={("mrac", "yd2"): "diverged"})
+    c = _by_claim(chapter_6_claims(m))["Feedforward is the worst controller"]
+    assert c.verdict == "partly" and "yd2 mrac" in c.our_value
+
+
+def test_subsets_leave_claims_out_instead_of_failing():
+    m = _metrics({"pi": THESIS_LIKE["pi"]})
+    claims = _by_claim(chapter_6_claims(m))
+    assert "MRAC has the slowest transient (1-2 s)" not in claims
+    assert "AMPC with N_p = 3 and 5 give almost the same error" not in claims
+    assert beyond_claims(m) == []
+    only_pi = pd.DataFrame({"controller": ["pi"], "mean_us": [1.0], "median_us": [1.0]})
+    assert timing_claims(only_pi) == []
+
+
+def test_beyond_rows_count_references_where_the_variant_wins():
+    m = _metrics(dict(THESIS_LIKE, ff_pi=(0.5, 3, 30, 0.5)))
+    (c,) = [x for x in beyond_claims(m) if x.claim.startswith("Feedforward + PI")]
+    # Beats min(feedforward, pi) at yd1 (0.5 < 1), yd2 (3 < 6) and yd4 (0.5 < 1); not at yd3.
+    assert c.verdict == "better at 3 of 4 references"
