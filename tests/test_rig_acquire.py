@@ -70,7 +70,10 @@ def test_pi_fit_on_rig_data_has_thesis_pattern_and_few_percent_error():
     from workbench.ident.pi_fit import fit_pi
 
     df, _ = acquire(SimulatedBench(), pi_identification_excitation(), seed=0)
-    fit = fit_pi(df["u_V"].to_numpy(), df["y_um"].to_numpy(), np.arange(1.0, 17.0))
+    # acquire() reads y(k) before u(k) acts: y(k+1) answers u(k) (as the identify stage pairs
+    # them).
+    u, y_next = df["u_V"].to_numpy()[:-1], df["y_um"].to_numpy()[1:]
+    fit = fit_pi(u, y_next, np.arange(1.0, 17.0))
     w = fit.weights
     total = fit.A + w.sum()
     # Table 2.1's pattern: the smallest threshold carries the largest weight, most weights
@@ -80,10 +83,10 @@ def test_pi_fit_on_rig_data_has_thesis_pattern_and_few_percent_error():
     assert w[12:].sum() < 0.05 * total
     assert 1.0 < total < 2.2
     assert 0.6 < fit.A + w[0] < 1.3  # Table 2.1: A + mu_1 = 0.82 µm/V
-    # a few % of the output range (the first second holds the start-up transient from rest)
+    # "a few %" of the output range (issue: calibration), RMS; the peak after the first
+    # second (the start-up transient from rest) within 10 %.
     assert fit.rms_error_percent < 5.0
-    y = df["y_um"].to_numpy()
-    assert 100 * np.abs(fit.residuals_um[1000:]).max() / np.ptp(y) < 10.0
+    assert 100 * np.abs(fit.residuals_um[1000:]).max() / np.ptp(y_next) < 10.0
 
 
 def test_arx_ls_on_rig_data_is_stable_with_gain_near_thesis():

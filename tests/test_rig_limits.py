@@ -70,3 +70,25 @@ def test_controller_side_limits_and_safe_voltage():
 def test_check_command_refuses(bad):
     with pytest.raises(ValueError, match="^u_V: command must be"):
         check_command(bad)
+
+
+def test_a_rig_file_cannot_raise_the_actuator_limits():
+    # Table 1.1: the PFT-1110 takes at most 150 V; a rig whose limits exceed it is refused.
+    from workbench.rigs.protocol import VoltageLimits
+    from workbench.rigs.sim import BenchParams
+
+    with pytest.raises(ValueError, match="^limits: the PFT-1110"):
+        BenchParams(limits=VoltageLimits(v_min_V=-50.0, v_max_V=300.0))
+
+
+def test_model_rig_applies_the_slew_limit_like_the_bench():
+    from workbench.hysteresis.pi_model import PIModel, PIStepper
+    from workbench.rigs.model_rig import ModelRig
+    from workbench.rigs.protocol import VoltageLimits
+
+    lim = VoltageLimits(slew_V_per_s=100.0)  # 0.05 V per 0.5 ms period
+    rig = ModelRig(PIStepper(PIModel.table_2_1()), dt_s=0.0005, limits=lim)
+    rig.reset()
+    rig.step(50.0)
+    assert rig.last_step.v_abs_V == pytest.approx(30.05, abs=1e-12)
+    assert rig.last_step.clipped

@@ -218,7 +218,8 @@ class AsymmetricPIStepper:
     def step(self, u: float) -> float:
         """Output (µm) for input ``u`` (V)."""
         m = self.model
-        return float(asym_step_kernel(float(u), m.thresholds, m.weights, m.poly, self._w))
+        u = check_finite_scalar(u, "u")
+        return float(asym_step_kernel(u, m.thresholds, m.weights, m.poly, self._w))
 
     @property
     def state(self) -> np.ndarray:
@@ -248,8 +249,7 @@ class AsymmetricPIInverseStepper:
         """Command (V) for the desired output ``yd`` (µm)."""
         m = self.model
         lo, hi = self.u_range_V
+        yd = check_finite_scalar(yd, "yd")
         return float(
-            inverse_step_kernel(
-                float(yd), m.thresholds, m.weights, m.poly, self._w, lo, hi, INVERSE_TOL_V
-            )
+            inverse_step_kernel(yd, m.thresholds, m.weights, m.poly, self._w, lo, hi, INVERSE_TOL_V)
         )

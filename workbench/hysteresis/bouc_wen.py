@@ -223,8 +223,7 @@ class PseudoBoucWenStepper:
 
     def step(self, u: float) -> float:
         """Advance one sample with input u(k); return y(k)."""
-        if not math.isfinite(u):
-            raise ValueError(f"u: must be finite, got {u}")
+        u = check_finite_scalar(u, "u")
         u = float(u)
         a, b, g, la, vt, dt = self._args
         self.u_x = (u - la * self.u_prev) / dt

@@ -257,8 +257,7 @@ class PIStepper:
 
     def step(self, u: float) -> float:
         """Advance one sample with input ``u`` (V); return y (µm)."""
-        if not math.isfinite(u):
-            raise ValueError(f"u: must be finite, got {u}")
+        u = check_finite_scalar(u, "u")
         y = pi_step_kernel(float(u), self._r, self._mu, self._a, self._w)
         self.y = y
         return y

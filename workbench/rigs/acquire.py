@@ -77,6 +77,9 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
     if len(signal) < 2:
         raise ValueError("signal: needs at least 2 samples")
     seed = check_int(seed, "seed", minimum=0)
+    steps = np.diff(np.asarray(signal.t_s, dtype=float))
+    if not np.allclose(steps, steps[0], rtol=1e-9, atol=0.0):
+        raise ValueError("signal: must be sampled uniformly (the DAQ runs at one rate)")
     m = hold_factor(signal.dt_s, rig.dt_s)
     u = np.asarray(signal.values, dtype=float)
     n = u.shape[0]

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from workbench.rigs.limits import limit_drive
 from workbench.rigs.protocol import StepRecord, VoltageLimits, check_command
 from workbench.validation import check_finite_scalar, check_positive
 
@@ -32,7 +33,8 @@ class ModelRig:
     y0_um : float
         The first measurement returned by :meth:`reset` (the model's initial output), µm.
     limits : VoltageLimits
-        Limits applied to the command before it reaches the model (default none: a model
+        Limits applied to the command before it reaches the model, range and slew rate, as at
+        the simulated bench (:func:`workbench.rigs.limits.limit_drive`; default none: a model
         plant has no driver; the offset is 0 V so the command is the model input).
     name : str
         Label for :meth:`describe`.
@@ -68,8 +70,12 @@ class ModelRig:
         """Apply ``u_V`` (clipped to the limits) to the model; return its next output."""
         u = check_command(u_V)
         lim = self.limits
-        v = min(max(u + lim.offset_V, lim.v_min_V), lim.v_max_V)
-        self._last = StepRecord(u, v, v != u + lim.offset_V, False)
+        max_dv = lim.slew_V_per_s * self.dt_s
+        v, clipped = limit_drive(
+            u, self._last.v_abs_V, lim.offset_V, lim.v_min_V, lim.v_max_V, max_dv, 0.0
+        )
+        v = float(v)
+        self._last = StepRecord(u, v, bool(clipped), False)
         y = float(self.stepper.step(v - lim.offset_V))
         if not math.isfinite(y):
             raise ValueError(f"stepper: model output is not finite ({y})")

@@ -17,7 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from workbench.rigs import truth as T
-from workbench.rigs.protocol import StepRecord, VoltageLimits, check_command
+from workbench.rigs.protocol import (
+    V_MAX_ABS_V,
+    V_MIN_ABS_V,
+    StepRecord,
+    VoltageLimits,
+    check_command,
+)
 from workbench.validation import as_1d_finite, check_int, check_positive
 
 #: The default rig file shipped in the repository.
@@ -117,6 +123,11 @@ class BenchParams:
         check_int(self.seed, "seed", minimum=0)
         if not isinstance(self.limits, VoltageLimits):
             raise ValueError("limits: must be a VoltageLimits")
+        if self.limits.v_min_V < V_MIN_ABS_V or self.limits.v_max_V > V_MAX_ABS_V:
+            raise ValueError(
+                f"limits: the PFT-1110 takes [{V_MIN_ABS_V:g}, {V_MAX_ABS_V:g}] V (Table 1.1), "
+                f"got [{self.limits.v_min_V:g}, {self.limits.v_max_V:g}] V"
+            )
         check_int(self.dac_bits, "dac_bits", minimum=0)
         check_positive(self.max_substep_s, "max_substep_s")
         check_positive(self.driver_R_ohm, "driver_R_ohm", allow_zero=True)
@@ -379,6 +390,8 @@ class SimulatedBench:
 
     def step(self, u_V: float) -> float:
         """Apply command ``u_V`` (V, relative to the offset) for one period; return y, µm."""
+        if self._closed:
+            raise ValueError("rig: the bench is closed")
         try:
             u = check_command(u_V)
         except ValueError:
