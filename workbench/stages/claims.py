@@ -180,6 +180,35 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
     return out
 
 
+def mpc_reference_claims(metrics: pd.DataFrame) -> list[Claim]:
+    """ERRATA 5: MPC's reference vector, "preview" (Eq. 4.1) against "hold"."""
+    err = "max_ss_error_percent"
+    main = metrics[(metrics["label"] == "") & (metrics["controller"] == "mpc")]
+    hold = metrics[(metrics["label"] == "hold") & (metrics["controller"] == "mpc")]
+    rows = [
+        (r, _cell(main, "mpc", r, err), _cell(hold, "mpc", r, err))
+        for r in sorted(set(hold["reference"]))
+    ]
+    rows = [x for x in rows if not (math.isnan(x[1]) or math.isnan(x[2]))]
+    if not rows:
+        return []
+    thesis = {"yd2": 4.0, "yd3": 18.0}
+    return [
+        Claim(
+            claim="MPC reference vector: 'preview' (Eq. 4.1) vs 'hold' (ERRATA 5)",
+            thesis_value="; ".join(f"{r}: {thesis.get(r, math.nan):g} %" for r, _, _ in rows),
+            our_value="; ".join(f"{r}: preview {a:.3g} %, hold {b:.3g} %" for r, a, b in rows),
+            verdict="preview closer to the thesis"
+            if sum(abs(a - thesis.get(r, a)) for r, a, _ in rows)
+            < sum(abs(b - thesis.get(r, b)) for r, _, b in rows)
+            else "hold closer to the thesis",
+            where="§4.2, §4.4, Table 6.1, ERRATA 5",
+            note="rule: smaller summed distance to Table 6.1's MPC cells; the pipeline's "
+            "default is 'preview'",
+        )
+    ]
+
+
 def timing_claims(compute_time: pd.DataFrame) -> list[Claim]:
     """§4.4: AMPC's mean computation time, and its growth with N_p."""
     ct = compute_time

@@ -67,6 +67,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     claims = (
         C.errata_claims(a["inverse_table_2_2"], a["arx_models"])
         + C.chapter_6_claims(a["case_metrics"])
+        + C.mpc_reference_claims(a["case_metrics"])
         + C.timing_claims(a["compute_time"])
         + C.simulation_claims(a["mrac_simulation"])
         + C.asymmetric_fit_claims(a["pi_fit_summary"])
