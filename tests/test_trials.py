@@ -297,3 +297,14 @@ def test_trace_attrs_are_json_ready_with_model_options():
     assert m["status"] == "ok"
     text = json.dumps(trace.attrs)
     assert "PIModel" in text and trace.attrs["case"]["controller"] == "feedforward"
+
+
+def test_controllers_get_the_rigs_command_limits():
+    # Anti-windup and saturation-aware states must act on what the rig applies.
+    from workbench.controllers.base import CommandLimits
+
+    lim = CommandLimits(-10.0, 40.0)
+    assert make_controller("pi", "yd1", limits=lim).params.limits == lim
+    assert make_controller("mrac", "yd1", limits=lim).limits == lim
+    assert make_controller("ff_pi", "yd1", limits=lim).params.feedback.limits == lim
+    assert make_controller("mpc", "yd1").params.limits == CommandLimits()

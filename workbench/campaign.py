@@ -240,13 +240,22 @@ def thesis_campaign(
     ]
 
 
-def make_controller(variant: str, reference: str, options: dict | None = None) -> Any:
+def make_controller(
+    variant: str, reference: str, options: dict | None = None, limits: Any = None
+) -> Any:
     """Build a fresh controller for ``variant`` on ``reference`` (thesis settings + options).
 
-    Raises ``ValueError`` naming ``controller`` for an unknown variant; the controllers'
-    own parameter classes validate ``options``.
+    ``limits`` (a :class:`~workbench.controllers.base.CommandLimits`, default [−30, 120] V)
+    are the rig's command limits, so that anti-windup and the saturation-aware states act on
+    the command the rig applies. Raises ``ValueError`` naming ``controller`` for an unknown
+    variant; the controllers' own parameter classes validate ``options``.
     """
+    from workbench.controllers.base import CommandLimits
+
+    lim = limits if limits is not None else CommandLimits()
     opts = dict(options or {})
+    if variant != "mrac":
+        opts.setdefault("limits", lim)
     if variant in ("feedforward", "ff_asym"):
         from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
 
@@ -269,7 +278,7 @@ def make_controller(variant: str, reference: str, options: dict | None = None) -
     if variant == "mrac":
         from workbench.controllers.mrac import MRACController, table_5_1_settings
 
-        return MRACController(table_5_1_settings(reference, **opts))
+        return MRACController(table_5_1_settings(reference, **opts), lim)
     if variant in ("ff_pi", "ff_asym_pi"):
         from workbench.controllers.feedforward import FeedforwardParams
         from workbench.controllers.ff_feedback import FeedforwardFeedback, FeedforwardFeedbackParams
@@ -346,7 +355,11 @@ def run_case(
     t0 = time.perf_counter()
     try:
         rig = (rig_factory or default_rig)(case)
-        ctrl = make_controller(case.controller, case.reference, case.options)
+        from workbench.trials import command_limits_of
+
+        ctrl = make_controller(
+            case.controller, case.reference, case.options, command_limits_of(rig)
+        )
         sig = reference(case.reference, dt_s=case.dt_s, duration_s=case.duration_s)
     except Exception as exc:  # noqa: BLE001 - a bad case is recorded, the campaign goes on
         row.update(status="failed", reason=f"setup raised {type(exc).__name__}: {exc}")
