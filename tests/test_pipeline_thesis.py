@@ -212,3 +212,35 @@ def test_rerun_connect_streams_every_trial_live(built: Path, tmp_path):
         for ref in ("yd1", "yd3"):
             assert summary[f"trials/{c}/{ref}/y_um"] == steps, (c, ref)
     assert 0 < summary["trials/pi_unstable/yd1/y_um"] < steps
+
+
+def test_a_rig_file_chosen_with_set_is_a_tracked_dependency(tmp_path_factory):
+    # path_params: the file a `rig` parameter points to is hashed after --set, so editing it
+    # makes the stage stale.
+    root = tmp_path_factory.mktemp("rigdep")
+    (root / "pipelines").mkdir()
+    (root / "hw").mkdir()
+    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
+    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "custom.toml")
+    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
+    cfg = ["--config", str(root / "pipelines" / "thesis.toml")]
+    sets = [
+        "--set",
+        "acquire.rig=hw/custom.toml",
+        "--set",
+        "acquire.pi_duration_s=1.0",
+        "--set",
+        "acquire.arx_duration_s=1.0",
+        "--set",
+        "trials.rig=hw/custom.toml",
+    ]
+    r = CliRunner().invoke(main, ["pipeline", "acquire", *cfg, *sets, "--jobs", "1"])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["status", "acquire", *cfg, *sets])
+    assert "acquire  fresh" in r.output, r.output
+    with open(root / "hw" / "custom.toml", "a") as f:
+        f.write("\n# edited\n")
+    r = CliRunner().invoke(main, ["status", "acquire", *cfg, *sets])
+    assert "dependency changed: hw/custom.toml" in r.output, r.output
+    r = CliRunner().invoke(main, ["pipeline", *cfg, "--set", "acquire.rig=hw/missing.toml"])
+    assert r.exit_code == 2 and "hw/missing.toml" in r.output

@@ -27,6 +27,7 @@ _STAGE_KEYS = {
     "seed",
     "code",
     "deps",
+    "path_params",
     "files_dir",
     "description",
 }
@@ -172,6 +173,22 @@ def find_root(config_path: Path) -> Path:
         if (d / "pyproject.toml").is_file():
             return d
     return config_path.resolve().parent
+
+
+def _deps_with_path_params(body: dict, params: dict, where: str) -> tuple[str, ...]:
+    """Declared ``deps`` plus the files that ``path_params`` name (after ``--set``): a
+    parameter such as ``rig = "hw/pft1110-sim.toml"`` makes the file it points to a
+    dependency, so editing that file, or pointing the parameter elsewhere, re-runs the stage."""
+    deps = list(_str_list(body.get("deps", []), f"{where}.deps"))
+    for name in _str_list(body.get("path_params", []), f"{where}.path_params"):
+        value = params.get(name)
+        if not isinstance(value, str):
+            raise ConfigError(
+                f"{where}.path_params: parameter {name!r} must be a file path string, got {value!r}"
+            )
+        if value not in deps:
+            deps.append(value)
+    return tuple(deps)
 
 
 def _str_list(value: Any, where: str) -> tuple[str, ...]:
@@ -355,7 +372,7 @@ def parse_pipeline(
             params=params,
             seed=st_seed,
             code=(*common_code, *_str_list(body.get("code", []), f"{where}.code")),
-            deps=_str_list(body.get("deps", []), f"{where}.deps"),
+            deps=_deps_with_path_params(body, params, where),
             files_dir=files_dir,
             description=str(body.get("description", "")),
         )
@@ -378,7 +395,10 @@ def parse_pipeline(
                 )
         for d in spec.deps:
             if not (root / d).is_file():
-                raise ConfigError(f"{src}: stages.{sname}.deps: file {d!r} not found under {root}")
+                raise ConfigError(
+                    f"{src}: stages.{sname}.deps: file {d!r} not found under {root}"
+                    " (a deps entry or a path_params value)"
+                )
     order = _toposort(stages, producer, src)
     stages = {n: stages[n] for n in order}
 
