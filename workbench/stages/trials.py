@@ -113,11 +113,11 @@ def build_cases(inputs: dict, params: dict, rig_file: str) -> list[CampaignCase]
 
 
 def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
-    """Worker: one case (module level so the process pool can pickle it)."""
+    """Worker: one case. Module level so the process pool can pickle it; it imports the
+    campaign lazily like the rest of this module (see workbench.stages)."""
     from workbench.campaign import run_case
 
-    trace, row = run_case(case)
-    return trace, row
+    return run_case(case)
 
 
 #: Environment variable set by ``wb pipeline --rerun-connect ADDRESS``.
@@ -206,7 +206,7 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     out_traces = with_units(
         pd.concat(traces, ignore_index=True),
         units,
-        dt_s=float(traces[0]["t_s"].iloc[1] - traces[0]["t_s"].iloc[0]),
+        dt_s=float(cases[0].dt_s),
     )
     out_times = with_units(pd.concat(times, ignore_index=True), {"k": "-", "compute_ns": "ns"})
     out_status = with_units(pd.DataFrame(status), {"n_steps": "-"})
