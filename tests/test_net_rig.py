@@ -141,6 +141,36 @@ def test_late_packets_are_counted_and_flagged():
         srv.stop()
 
 
+def test_command_after_watchdog_stop_is_not_late():
+    """The STEP that restarts a clock stopped by the watchdog is applied at the first tick of
+    the new grid: its reply covers the ticks run before the stop (for the replay) but it is
+    neither flagged late nor counted in ``late_packets``."""
+    srv = _thread_server("tcp", watchdog=20)
+    try:
+        with NetworkRig("127.0.0.1", srv.address[1], "tcp") as rig:
+            y0 = rig.reset(7)
+            u = [2.0, 3.0, 4.0, 5.0, 6.0]
+            y = [rig.step(x) for x in u]
+            for _ in range(100):  # bounded: wait for the watchdog to stop the clock
+                time.sleep(0.01)
+                base = rig.server_stats()
+                if base["state"] == "safe":
+                    break
+            assert base["state"] == "safe" and base["watchdog_trips"] >= 1
+            u.append(1.0)
+            y.append(rig.step(1.0))
+            assert rig.ticks[-1] == 1 + rig.watchdog_periods  # ran before the stop
+            assert not rig.last_status & net.ST_LATE
+            st = rig.server_stats()
+            assert st["late_packets"] == base["late_packets"]
+            assert st["late_packets"] == sum(t > 1 for t in rig.ticks[:-1])
+            l0, yl = _replay_locally(u, rig.ticks, rig.watchdog_periods)
+            assert y0 == l0
+            assert np.array(y).tobytes() == yl.tobytes()
+    finally:
+        srv.stop()
+
+
 def _raw_udp(port):
     s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     s.connect(("127.0.0.1", port))
@@ -227,6 +257,15 @@ def test_loopback_only():
         RigServer(SimulatedBench(), host="0.0.0.0", port=0)
     with pytest.raises(ValueError, match="^host"):
         NetworkRig("10.0.0.1", 47110)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, math.nan, math.inf, "x"])
+def test_bad_timeouts_and_durations_name_the_argument(bad):
+    with pytest.raises(ValueError, match="^timeout_s:"):
+        NetworkRig("127.0.0.1", 47110, "udp", timeout_s=bad)
+    for name in ("max_duration_s", "idle_exit_s"):
+        with pytest.raises(ValueError, match=f"^{name}:"):
+            RigServer(SimulatedBench(), port=0, **{name: bad})
 
 
 def test_server_stops_by_itself_and_leaves_rig_safe():

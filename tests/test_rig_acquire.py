@@ -59,6 +59,33 @@ def test_hold_factor_refuses_non_multiples():
         hold_factor(0.0007, 0.0005)
 
 
+@pytest.mark.parametrize("bad", [0.0, -0.0005, float("nan")])
+def test_hold_factor_refuses_bad_periods(bad):
+    with pytest.raises(ValueError, match="^rig_dt_s:"):
+        hold_factor(0.001, bad)
+    with pytest.raises(ValueError, match="^signal_dt_s:"):
+        hold_factor(bad, 0.0005)
+
+
+def test_last_unapplied_row_is_what_the_limits_would_apply():
+    """The last command is not applied; its v_abs_V/clipped are the limits' (range, slew, DAC)
+    result held for m periods, i.e. what one more held command would have applied."""
+    params = BenchParams().replace(limits={"slew_V_per_s": 2000.0})
+    sig = pi_identification_excitation(duration_s=2.0)  # hold 2
+    u = np.asarray(sig.values).copy()
+    u[-1] = 200.0  # beyond the range and the slew limit
+    sig = Signal(sig.name, sig.t_s, u, "V", sig.label)
+    for rig in (SimulatedBench(params), _SteppedOnly(SimulatedBench(params))):
+        df, _ = acquire(rig, sig, seed=3)
+        ref = SimulatedBench(params)
+        ref.reset(3)
+        _, rec = ref.simulate(np.repeat(u, 2))
+        assert df["v_abs_V"].dtype == np.float64
+        assert df["v_abs_V"].iloc[-1] == rec.v_abs_V[-1]
+        assert df["v_abs_V"].iloc[-1] < 150.0  # slew-limited, not the clip formula's 150 V
+        assert bool(df["clipped"].iloc[-1]) == bool(rec.clipped[-2:].any()) is True
+
+
 def test_acquire_refuses_non_voltage_signal():
     sig = Signal("yd", np.arange(10) * 5e-4, np.zeros(10), "um")
     with pytest.raises(ValueError, match="^signal"):

@@ -253,6 +253,13 @@ def test_bad_parameters_name_the_argument():
         SimulatedBench().reset(-1)
 
 
+@pytest.mark.parametrize("bad", [0.0, -0.001, math.nan])
+def test_loop_width_percent_checks_dt(bad):
+    u = np.sin(np.linspace(0, 6, 3000))
+    with pytest.raises(ValueError, match="^dt_s:"):
+        loop_width_percent(u, u, bad)
+
+
 def test_describe_is_json_ready():
     import json
 

@@ -12,15 +12,15 @@ responds to u with one sample of delay. ``y_um[0]`` is the reading returned by `
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from workbench.rigs.protocol import Rig
+from workbench.rigs.limits import limit_drive
+from workbench.rigs.protocol import Rig, json_ready
 from workbench.signals import Signal
-from workbench.validation import check_int
+from workbench.validation import check_int, check_positive
 
 UNITS = {"t_s": "s", "u_V": "V", "v_abs_V": "V", "y_um": "um", "clipped": "-"}
 
@@ -31,8 +31,11 @@ def hold_factor(signal_dt_s: float, rig_dt_s: float) -> int:
     Raises
     ------
     ValueError
+        ``rig_dt_s: ...`` / ``signal_dt_s: ...`` when a period is not a positive number;
         ``signal: ...`` when the signal period is not a whole multiple of the rig period.
     """
+    rig_dt_s = check_positive(rig_dt_s, "rig_dt_s")
+    signal_dt_s = check_positive(signal_dt_s, "signal_dt_s")
     ratio = signal_dt_s / rig_dt_s
     m = round(ratio)
     if m < 1 or abs(ratio - m) > 1e-6 * max(1.0, ratio):
@@ -66,6 +69,13 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
         ``t_s`` (s), ``u_V`` (V, command), ``v_abs_V`` (V, applied absolute drive),
         ``y_um`` (µm, reading at t_s, before u acts), ``clipped`` (bool: the limits changed
         the command in any of its held periods). ``df.attrs["units"]`` is set.
+
+        The last command is recorded but not applied (nothing would read its effect). Its
+        ``v_abs_V`` and ``clipped`` are what the rig's limits would make of it when held for
+        m periods after the previous applied drive: :func:`workbench.rigs.limits.limit_drive`
+        with ``rig.limits`` (range, offset, slew rate x ``rig.dt_s``) and the DAC step when
+        the rig exposes one (``rig.params.dac_lsb_V``, or ``dac_bits`` in the ``params`` of
+        its ``describe()`` or its server's), else no quantisation.
     metadata : dict
         ``rig`` (its ``describe()``), ``signal`` (label, dt, n, unit), ``seed``, ``hold``,
         ``alignment``, ``units``.
@@ -101,10 +111,9 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
                 clipped[k] |= rig.last_step.clipped
             y[k + 1] = yk
             v[k] = rig.last_step.v_abs_V
-    # the last command is recorded but not applied (nothing would read its effect)
-    lim = rig.limits
-    v[-1] = min(max(u[-1] + lim.offset_V, lim.v_min_V), lim.v_max_V)
-    clipped[-1] = v[-1] != u[-1] + lim.offset_V
+    # the last command is recorded but not applied (nothing would read its effect): record
+    # what the rig's limits would apply, held m periods after the previous drive
+    v[-1], clipped[-1] = _unapplied_drive(rig, float(u[-1]), float(v[-2]), m)
     df = pd.DataFrame(
         {"t_s": np.array(signal.t_s), "u_V": u, "v_abs_V": v, "y_um": y, "clipped": clipped}
     )
@@ -125,6 +134,39 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
         "units": dict(UNITS),
     }
     return df, metadata
+
+
+def _unapplied_drive(rig: Rig, u_V: float, v_prev_V: float, m: int) -> tuple[float, bool]:
+    """Drive and clip flag of ``u_V`` held m periods after ``v_prev_V`` (not applied)."""
+    lim = rig.limits
+    max_dv = lim.slew_V_per_s * rig.dt_s if lim.slew_V_per_s > 0 else 0.0
+    lsb = _dac_lsb_V(rig)
+    v, any_clip = v_prev_V, False
+    for _ in range(m):
+        v, c = limit_drive(u_V, v, lim.offset_V, lim.v_min_V, lim.v_max_V, max_dv, lsb)
+        any_clip |= bool(c)
+    return float(v), any_clip
+
+
+def _dac_lsb_V(rig: Rig) -> float:
+    """The rig's DAC step referred to the drive, V, if it exposes one (else 0: none).
+
+    Looked up in ``rig.params.dac_lsb_V`` (the simulator), else in the ``params`` of its
+    ``describe()`` (``dac_bits`` over the limits' span, as :attr:`BenchParams.dac_lsb_V`), or
+    of the served rig's description (a network rig serving the simulator).
+    """
+    lsb = getattr(getattr(rig, "params", None), "dac_lsb_V", None)
+    if lsb is not None:
+        return float(lsb)
+    desc = rig.describe()
+    for d in (desc, desc.get("server")):
+        params = d.get("params") if isinstance(d, dict) else None
+        if isinstance(params, dict) and isinstance(params.get("dac_bits"), int):
+            bits, lim = params["dac_bits"], params.get("limits", {})
+            if bits > 0 and "v_min_V" in lim and "v_max_V" in lim:
+                return (float(lim["v_max_V"]) - float(lim["v_min_V"])) / (2**bits - 1)
+            return 0.0
+    return 0.0
 
 
 def excitation(which: str) -> Signal:
@@ -153,17 +195,5 @@ def write_acquisition(path: str | Path, df: pd.DataFrame, metadata: dict) -> Non
     """Write an acquisition atomically to Parquet with ``metadata`` in the schema."""
     from workbench.pipeline.store import write_frame
 
-    clean = _json_ready(metadata)
+    clean = json_ready(metadata)
     write_frame(path, df, clean)
-
-
-def _json_ready(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_ready(v) for v in obj]
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    return obj

@@ -27,8 +27,8 @@ import threading
 import time
 from dataclasses import dataclass, field
 
-from workbench.rigs.protocol import Rig, StepRecord, VoltageLimits, check_command
-from workbench.validation import check_int
+from workbench.rigs.protocol import Rig, StepRecord, VoltageLimits, check_command, json_ready
+from workbench.validation import check_int, check_positive
 
 # --------------------------------------------------------------------------- wire format
 MAGIC = b"PZRG"
@@ -166,9 +166,10 @@ class RigServer:
         if transport not in ("udp", "tcp"):
             raise ValueError(f"transport: must be 'udp' or 'tcp', got {transport!r}")
         self.watchdog_periods = check_int(watchdog_periods, "watchdog_periods", minimum=1)
-        for name, v in (("max_duration_s", max_duration_s), ("idle_exit_s", idle_exit_s)):
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"{name}: must be a positive number of seconds, got {v}")
+        if max_duration_s is not None:
+            max_duration_s = check_positive(max_duration_s, "max_duration_s")
+        if idle_exit_s is not None:
+            idle_exit_s = check_positive(idle_exit_s, "idle_exit_s")
         self.rig = rig
         self.dt_s = float(rig.dt_s)
         self.transport = transport
@@ -185,7 +186,7 @@ class RigServer:
         self._peer = _Peer()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
-        self._describe = json.dumps(_json_safe(rig.describe())).encode()
+        self._describe = json.dumps(json_ready(rig.describe())).encode()
         self._reset_clock()
         self._last_seq: int | None = None
         self._held_u = 0.0
@@ -248,10 +249,15 @@ class RigServer:
         self._t_next = math.inf
         self._pending: tuple[int, float] | None = None
         self._missed_since_reply = 0
+        self._restarted = False
         self._idle_ticks = 0
         self._safe_mode = False
 
     def _start_clock(self) -> None:
+        # Ticks run before a watchdog stop stay in ``_missed_since_reply`` (the next reply's
+        # ``ticks`` must cover them for a replay), but the command that restarts the clock
+        # is applied at the first tick of the new grid: it is not late.
+        self._restarted = True
         self._running = True
         self._t0 = time.perf_counter()
         self._j = 1
@@ -265,6 +271,7 @@ class RigServer:
         if self._pending is not None:
             seq, u = self._pending
             self._pending = None
+            restarted, self._restarted = self._restarted, False
             self._held_u = u
             self._idle_ticks = 0
             self._safe_mode = False
@@ -278,7 +285,7 @@ class RigServer:
             ticks = 1 + self._missed_since_reply
             self._missed_since_reply = 0
             status = 0
-            if ticks > 1:
+            if ticks > 1 and not restarted:
                 st.late_packets += 1
                 status |= ST_LATE
             rec = self.rig.last_step
@@ -530,18 +537,6 @@ def _error(code: int, text: str) -> bytes:
     return ERROR_MSG.pack(code) + " ".join(text.split()).encode("utf-8")[:1000]
 
 
-def _json_safe(obj):
-    if isinstance(obj, dict):
-        return {str(k): _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_json_safe(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return str(obj)
-    if hasattr(obj, "item"):
-        return obj.item()
-    return obj
-
-
 # --------------------------------------------------------------------------- client
 class RigError(RuntimeError):
     """The server answered with an ERROR message."""
@@ -595,7 +590,9 @@ class NetworkRig:
         self.rtt_ns: list[int] = []
         self.ticks: list[int] = []
         self.retransmits = 0
-        self._timeout = 1.0 if timeout_s is None else float(timeout_s)
+        if timeout_s is not None:
+            timeout_s = check_positive(timeout_s, "timeout_s")
+        self._timeout = 1.0 if timeout_s is None else timeout_s
         if transport == "udp":
             self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
             self._sock.connect((self.host, self.port))

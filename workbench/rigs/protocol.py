@@ -12,6 +12,8 @@ import math
 from dataclasses import asdict, dataclass
 from typing import Protocol, runtime_checkable
 
+import numpy as np
+
 from workbench.validation import check_finite_scalar
 
 #: Absolute drive limits of the PFT-1110 stack, V (Table 1.1: maximum operating voltage 150 V).
@@ -137,3 +139,23 @@ def check_command(u_V: float, name: str = "u_V") -> float:
     if not math.isfinite(val):
         raise ValueError(f"{name}: command must be finite, got {val}; rig driven to safe voltage")
     return val
+
+
+def json_ready(obj):
+    """A plain-JSON copy of ``obj`` for metadata (rig descriptions, Parquet schemas).
+
+    Dict keys become strings, tuples and lists become lists, NumPy scalars and arrays become
+    Python numbers and lists, and a non-finite float becomes its string (``"inf"``,
+    ``"-inf"``, ``"nan"``), which strict JSON cannot hold. Anything else is returned as is.
+    """
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_ready(obj.tolist())
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return str(obj)
+    return obj

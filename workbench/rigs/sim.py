@@ -23,8 +23,9 @@ from workbench.rigs.protocol import (
     StepRecord,
     VoltageLimits,
     check_command,
+    json_ready,
 )
-from workbench.validation import as_1d_finite, check_int, check_positive
+from workbench.validation import as_1d_finite, check_increasing, check_int, check_positive
 
 #: The default rig file shipped in the repository.
 DEFAULT_RIG_FILE = Path(__file__).resolve().parents[2] / "hw" / "pft1110-sim.toml"
@@ -141,8 +142,9 @@ class BenchParams:
         wts = as_1d_finite(self.weights_um_per_V, "weights_um_per_V")
         if thr.shape != wts.shape:
             raise ValueError("weights_um_per_V: must have one weight per threshold")
-        if np.any(thr < 0) or np.any(np.diff(thr) <= 0):
-            raise ValueError("thresholds_V: must be non-negative and strictly increasing")
+        if np.any(thr < 0):
+            raise ValueError("thresholds_V: must be non-negative")
+        check_increasing(thr, "thresholds_V")
         if np.any(wts < 0):
             raise ValueError("weights_um_per_V: must be non-negative")
         check_positive(self.envelope_xsat_um, "envelope_xsat_um", allow_zero=True)
@@ -191,18 +193,9 @@ class BenchParams:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
-        """Plain, JSON-ready dict (inf as the string "inf")."""
-
-        def clean(v):
-            if isinstance(v, float) and not math.isfinite(v):
-                return str(v)
-            if isinstance(v, tuple | list):
-                return [clean(x) for x in v]
-            if isinstance(v, dict):
-                return {k: clean(x) for k, x in v.items()}
-            return v
-
-        return clean(dataclasses.asdict(self))
+        """Plain, JSON-ready dict (inf as the string "inf"; see
+        :func:`workbench.rigs.protocol.json_ready`)."""
+        return json_ready(dataclasses.asdict(self))
 
     # ------------------------------------------------------------------ kernel arrays
     def kernel_arrays(self) -> tuple[np.ndarray, ...]:
@@ -516,6 +509,7 @@ def loop_width_percent(
     """
     u = as_1d_finite(u_V, "u_V")
     y = as_1d_finite(y_um, "y_um")
+    dt_s = check_positive(dt_s, "dt_s")
     if u.shape != y.shape:
         raise ValueError("y_um: must have the same length as u_V")
     i0, i1 = int(round(t0_s / dt_s)), int(round(t1_s / dt_s))

@@ -49,9 +49,8 @@ S_X = 2  # stage position (absolute, from the 0 V virgin rest), um
 S_XD = 3  # stage velocity, um/s
 S_S = 4  # sensor filter state, um
 S_ZERO = 5  # quantised sensor reading taken at reset, um
-S_K = 6  # samples done since reset
-S_XH = 7  # last quasi-static (hysteresis+creep+envelope) displacement, um
-N_FIXED = 8  # creep states c_j follow, then play states w_i
+S_XH = 6  # last quasi-static (hysteresis+creep+envelope) displacement, um
+N_FIXED = 7  # creep states c_j follow, then play states w_i
 
 # ----------------------------------------------------------------- parameter-vector layout
 P_OFFSET = 0
@@ -169,7 +168,6 @@ def init_state(st, p, thr, wts, ck, ce, v_rest, centred):
         st[S_ZERO] = math.floor(xh / q + 0.5) * q
     else:
         st[S_ZERO] = xh
-    st[S_K] = 0.0
     return st[S_S] - st[S_ZERO]
 
 
@@ -228,7 +226,6 @@ def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
         st[S_XD] = xd
         st[S_S] = s
         st[S_XH] = xh
-        st[S_K] += 1.0
         r = s + sigma * noise[k]
         if q > 0.0:
             r = math.floor(r / q + 0.5) * q
