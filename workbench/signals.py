@@ -18,7 +18,12 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
-from workbench.validation import as_1d_finite, check_finite_scalar, check_positive
+from workbench.validation import (
+    as_1d_finite,
+    check_finite_scalar,
+    check_increasing,
+    check_positive,
+)
 
 #: Names accepted by :func:`reference` (§2.4).
 REFERENCE_NAMES: tuple[str, ...] = ("yd1", "yd2", "yd3", "yd4")
@@ -70,8 +75,7 @@ class Signal:
         x = as_1d_finite(self.values, "values").copy()
         if x.size != t.size:
             raise ValueError(f"values: must have the same length as t_s ({t.size}), got {x.size}")
-        if t.size > 1 and np.any(np.diff(t) <= 0):
-            raise ValueError("t_s: must be strictly increasing")
+        check_increasing(t, "t_s")
         t.setflags(write=False)
         x.setflags(write=False)
         object.__setattr__(self, "t_s", t)

@@ -28,6 +28,7 @@ from workbench.validation import (
     as_1d_finite,
     check_finite_scalar,
     check_in_range,
+    check_increasing,
     check_int,
     check_positive,
 )
@@ -120,6 +121,12 @@ def pseudo_bouc_wen_update(u, u_prev, y_prev, alpha, beta, gamma, lam, vartheta,
     Returns y(k) given u(k), u(k-1), y(k-1).
     """
     ux = (u - lam * u_prev) / dt
+    return pseudo_bouc_wen_from_ux(ux, y_prev, alpha, beta, gamma, vartheta)
+
+
+@njit(cache=True)
+def pseudo_bouc_wen_from_ux(ux, y_prev, alpha, beta, gamma, vartheta):
+    """Eq. (5.10) given the pseudo-derivative u_x(k) of Eq. (5.7); returns y(k)."""
     return alpha * ux - beta * abs(ux) * y_prev - gamma * ux * abs(y_prev) + vartheta * y_prev
 
 
@@ -185,7 +192,8 @@ def pseudo_bouc_wen(
 class PseudoBoucWenStepper:
     """Per-sample form of Eq. (5.10): ``reset`` / ``step`` / ``state`` / ``diagnostics``.
 
-    Uses the same njit scalar kernel as :func:`pseudo_bouc_wen`; outputs agree bitwise.
+    Uses the same njit scalar kernel as :func:`pseudo_bouc_wen` (Eq. 5.10 from u_x); outputs
+    agree bitwise.
 
     Parameters
     ----------
@@ -226,8 +234,8 @@ class PseudoBoucWenStepper:
         u = check_finite_scalar(u, "u")
         u = float(u)
         a, b, g, la, vt, dt = self._args
-        self.u_x = (u - la * self.u_prev) / dt
-        self.y = pseudo_bouc_wen_update(u, self.u_prev, self.y, a, b, g, la, vt, dt)
+        self.u_x = (u - la * self.u_prev) / dt  # Eq. (5.7), computed once
+        self.y = pseudo_bouc_wen_from_ux(self.u_x, self.y, a, b, g, vt)
         self.u_prev = u
         return self.y
 
@@ -355,8 +363,7 @@ def simulate_bouc_wen(
     uu = as_1d_finite(u, "u")
     if uu.size != t.size:
         raise ValueError(f"u: must have the same length as t_s ({t.size}), got {uu.size}")
-    if t.size > 1 and np.any(np.diff(t) <= 0):
-        raise ValueError("t_s: must be strictly increasing")
+    check_increasing(t, "t_s")
     zz0 = check_finite_scalar(z0, "z0")
     ns = check_int(substeps, "substeps", minimum=1)
     z = np.empty_like(uu)

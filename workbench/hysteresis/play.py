@@ -19,7 +19,12 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
-from workbench.validation import as_1d_finite, check_finite_scalar, check_positive
+from workbench.validation import (
+    as_1d_finite,
+    check_finite_scalar,
+    check_increasing,
+    check_positive,
+)
 
 
 @njit(cache=True)
@@ -74,9 +79,7 @@ def check_thresholds(thresholds: ArrayLike, name: str = "thresholds") -> np.ndar
     r = as_1d_finite(thresholds, name)
     if np.any(r < 0):
         raise ValueError(f"{name}: must be non-negative, got min {r.min()}")
-    if r.size > 1 and np.any(np.diff(r) <= 0):
-        raise ValueError(f"{name}: must be strictly increasing (r_1 < r_2 < ... < r_N, §2.2)")
-    return r
+    return check_increasing(r, name)  # r_1 < r_2 < ... < r_N (§2.2)
 
 
 def initial_states(w0: ArrayLike | float | None, n_ops: int, name: str = "w0") -> np.ndarray:
