@@ -123,7 +123,7 @@ def test_table_3_1_and_errata_2_sign():
     # both are stable; the default's poles are 0.972 and -0.0171
     np.testing.assert_allclose(np.sort(m.poles.real), [-0.017139, 0.972039], atol=1e-6)
     assert m.is_stable and p.is_stable
-    with pytest.raises(ValueError, match="^a2_sign"):
+    with pytest.raises(ValueError, match="^a2_sign:"):
         ARXModel.table_3_1(a2_sign=0)
 
 
@@ -173,39 +173,39 @@ def test_validation_starts_from_data_initial_conditions():
 def test_bad_input_names_the_argument():
     u = _white_input(200, 1)
     y = ARXModel.table_3_1().simulate(u)
-    with pytest.raises(ValueError, match="^u"):
+    with pytest.raises(ValueError, match="^u:"):
         fit_arx_ls(u.reshape(20, 10), y)
     y_nan = y.copy()
     y_nan[5] = np.nan
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         fit_arx_ls(u, y_nan)
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         fit_arx_ls(u, y[:-1])
-    with pytest.raises(ValueError, match="^na"):
+    with pytest.raises(ValueError, match="^na:"):
         fit_arx_ls(u, y, na=-1)
-    with pytest.raises(ValueError, match="^nb"):
+    with pytest.raises(ValueError, match="^nb:"):
         fit_arx_ls(u, y, nb=0)
-    with pytest.raises(ValueError, match="^nk"):
+    with pytest.raises(ValueError, match="^nk:"):
         fit_arx_ls(u, y, nk=0)
-    with pytest.raises(ValueError, match="^nk"):
+    with pytest.raises(ValueError, match="^nk:"):
         fit_arx_ls(u, y, nk=1.5)
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         fit_arx_ls(u[:6], y[:6])  # 4 rows for 4 parameters: no residual degree of freedom
-    with pytest.raises(ValueError, match="^u"):
+    with pytest.raises(ValueError, match="^u:"):
         fit_arx_ls(np.zeros(200), y)  # not persistently exciting
-    with pytest.raises(ValueError, match="^dt_s"):
+    with pytest.raises(ValueError, match="^dt_s:"):
         fit_arx_ls(u, y, dt_s=0.0)
-    with pytest.raises(ValueError, match="^b"):
+    with pytest.raises(ValueError, match="^b:"):
         ARXModel(a=(0.1,), b=())
-    with pytest.raises(ValueError, match="^a"):
+    with pytest.raises(ValueError, match="^a:"):
         ARXModel(a=(np.nan,), b=(1.0,))
-    with pytest.raises(ValueError, match="^nk"):
+    with pytest.raises(ValueError, match="^nk:"):
         ARXModel(a=(0.1,), b=(1.0,), nk=0)
-    with pytest.raises(ValueError, match="^y0"):
+    with pytest.raises(ValueError, match="^y0:"):
         ARXModel.table_3_1().simulate(u, y0=[1.0])
-    with pytest.raises(ValueError, match="^u0"):
+    with pytest.raises(ValueError, match="^u0:"):
         ARXModel.table_3_1().simulate(u, u0=[1.0])
-    with pytest.raises(ValueError, match="^model"):
+    with pytest.raises(ValueError, match="^model:"):
         validate_arx("table 3.1", u, y)
-    with pytest.raises(ValueError, match="^theta"):
+    with pytest.raises(ValueError, match="^theta:"):
         ARXModel.from_theta([1.0, 2.0, 3.0])

@@ -31,13 +31,13 @@ def test_limits():
 
 def test_bad_input():
     y = np.arange(5.0)
-    with pytest.raises(ValueError, match="^y_hat"):
+    with pytest.raises(ValueError, match="^y_hat:"):
         rmse(y, y[:-1])
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         fit_percent(np.ones(5), y)  # constant y: fit undefined
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         error_percent_of_range(np.ones(5), y)
-    with pytest.raises(ValueError, match="^kind"):
+    with pytest.raises(ValueError, match="^kind:"):
         error_percent_of_range(y, y, "mean")
-    with pytest.raises(ValueError, match="^y_hat"):
+    with pytest.raises(ValueError, match="^y_hat:"):
         rmse(y, [0, 1, np.nan, 3, 4])

@@ -78,15 +78,15 @@ def test_oe_bad_input():
     u = np.random.default_rng(0).standard_normal(300)
     m = ARXModel.table_3_1()
     y = m.simulate(u)
-    with pytest.raises(ValueError, match="^model"):
+    with pytest.raises(ValueError, match="^model:"):
         refine_output_error(None, u, y)
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         refine_output_error(m, u, y[:-3])
-    with pytest.raises(ValueError, match="^max_pole_radius"):
+    with pytest.raises(ValueError, match="^max_pole_radius:"):
         refine_output_error(m, u, y, max_pole_radius=1.5)
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         refine_output_error(m, u[:5], y[:5])
-    with pytest.raises(ValueError, match="^method"):
+    with pytest.raises(ValueError, match="^method:"):
         refine_output_error(m, u, y, method="nelder-mead")
 
 

@@ -105,29 +105,33 @@ def test_nonnegativity_handling_with_a_negative_true_weight(table_2_1_data):
 def test_bad_input_names_the_argument(table_2_1_data):
     model, u, y = table_2_1_data
     r = model.thresholds
-    with pytest.raises(ValueError, match="^thresholds"):
+    with pytest.raises(ValueError, match="^thresholds:"):
         fit_pi(u, y, r[::-1])
-    with pytest.raises(ValueError, match="^thresholds"):
+    with pytest.raises(ValueError, match="^thresholds:"):
         fit_pi(u, y, np.array([1.0, 1.0, 2.0]))
-    with pytest.raises(ValueError, match="^thresholds"):
+    with pytest.raises(ValueError, match="^thresholds:"):
         fit_pi(u, y, np.array([-1.0, 1.0]))
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         fit_pi(u, y[:-1], r)
     u_nan = u.copy()
     u_nan[10] = np.nan
-    with pytest.raises(ValueError, match="^u"):
+    with pytest.raises(ValueError, match="^u:"):
         fit_pi(u_nan, y, r)
-    with pytest.raises(ValueError, match="^u"):
+    with pytest.raises(ValueError, match="^u:"):
         fit_pi(u.reshape(-1, 5), y.reshape(-1, 5), r)
-    with pytest.raises(ValueError, match="^method"):
+    with pytest.raises(ValueError, match="^method:"):
         fit_pi(u, y, r, method="gauss-newton")
-    with pytest.raises(ValueError, match="^u"):
+    with pytest.raises(ValueError, match="^u:"):
         fit_pi(u[:10], y[:10], r)  # fewer samples than parameters
-    with pytest.raises(ValueError, match="^u"):
+    with pytest.raises(ValueError, match="^u:"):
         fit_pi(0.1 * u, 0.1 * y, r)  # amplitude 2.2 V never reaches r >= 3: rank deficient
-    with pytest.raises(ValueError, match="^w0"):
+    with pytest.raises(ValueError, match="^w0:"):
         fit_pi(u, y, r, w0=np.zeros(3))
-    with pytest.raises(ValueError, match="^x0"):
+    with pytest.raises(ValueError, match="^x0:"):
         fit_pi(u, y, r, method="lm", x0=np.ones(5))
-    with pytest.raises(ValueError, match="^lm_nonnegative"):
+    x0 = np.ones(r.size + 1)
+    x0[2] = 0.0  # x = p**2: a zero start has a zero Jacobian column and would stay 0
+    with pytest.raises(ValueError, match="^x0: must be positive"):
+        fit_pi(u, y, r, method="lm", x0=x0)
+    with pytest.raises(ValueError, match="^lm_nonnegative:"):
         fit_pi(u, y, r, method="lm", lm_nonnegative="abs")

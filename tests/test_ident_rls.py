@@ -60,17 +60,21 @@ def test_rls_converges_to_batch_ls_with_derived_bound():
     """From the identity above, theta_RLS - theta_LS = (I/p0 + G)^-1 (theta0 - theta_LS) / p0
     with G = Phi^T Phi, so ||theta_RLS - theta_LS|| <= ||theta0 - theta_LS|| / (1 + p0
     lambda_min(G)): the whole difference is due to the prior P0 = p0 I. With p0 = 1e6 the
-    bound is ~1e-7 here; rounding adds ~1e-13."""
+    bound is ~1e-7 here; rounding adds ~1e-13 (the 1e-10 relative tolerance of the identity
+    test above)."""
     _, u, y = _noisy_arx_record()
     Phi, Y, _ = arx_regressors(u, y)
     ls = fit_arx_ls(u, y).theta
     th0 = np.full(4, 0.2)
-    lam_min = np.linalg.eigvalsh(Phi.T @ Phi)[0]
+    G = Phi.T @ Phi
+    lam_min = np.linalg.eigvalsh(G)[0]
     for p0 in (1e3, 1e6):
         bound = np.linalg.norm(th0 - ls) / (1 + p0 * lam_min)
-        diff = np.linalg.norm(rls_run(Phi, Y, th0, p0).theta_final - ls)
-        assert diff <= bound + 1e-12
-        assert diff >= 0.5 * bound  # and the prior really is what is left
+        delta = rls_run(Phi, Y, th0, p0).theta_final - ls
+        assert np.linalg.norm(delta) <= bound + 1e-12
+        # the difference is exactly the prior's pull, (I/p0 + G)^-1 (theta0 - theta_LS) / p0
+        pull = np.linalg.solve(np.eye(4) / p0 + G, (th0 - ls) / p0)
+        assert np.linalg.norm(delta - pull) <= 1e-10 * np.linalg.norm(ls)
     assert bound < 1e-6
 
 
@@ -133,29 +137,29 @@ def test_as_arx_sign_mapping():
 
 def test_bad_input_names_the_argument_and_keeps_state():
     est = RLS.thesis_ampc()
-    with pytest.raises(ValueError, match="^phi"):
+    with pytest.raises(ValueError, match="^phi:"):
         est.update(np.ones(3), 1.0)
-    with pytest.raises(ValueError, match="^phi"):
+    with pytest.raises(ValueError, match="^phi:"):
         est.update([1.0, np.nan, 0.0, 0.0], 1.0)
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         est.update(np.ones(4), np.inf)
     np.testing.assert_array_equal(est.theta_hat, [0.2] * 4)
     np.testing.assert_array_equal(est.P, 0.1 * np.eye(4))
-    with pytest.raises(ValueError, match="^forgetting"):
+    with pytest.raises(ValueError, match="^forgetting:"):
         RLS(np.zeros(2), 1.0, forgetting=0.0)
-    with pytest.raises(ValueError, match="^forgetting"):
+    with pytest.raises(ValueError, match="^forgetting:"):
         RLS(np.zeros(2), 1.0, forgetting=1.5)
-    with pytest.raises(ValueError, match="^P0"):
+    with pytest.raises(ValueError, match="^P0:"):
         RLS(np.zeros(2), -1.0)
-    with pytest.raises(ValueError, match="^P0"):
+    with pytest.raises(ValueError, match="^P0:"):
         RLS(np.zeros(2), np.eye(3))
-    with pytest.raises(ValueError, match="^P0"):
+    with pytest.raises(ValueError, match="^P0:"):
         RLS(np.zeros(2), np.array([[1.0, 2.0], [2.0, 1.0]]))  # indefinite
-    with pytest.raises(ValueError, match="^theta0"):
+    with pytest.raises(ValueError, match="^theta0:"):
         RLS([0.0, np.nan], 1.0)
-    with pytest.raises(ValueError, match="^Phi"):
+    with pytest.raises(ValueError, match="^Phi:"):
         rls_run(np.ones((5, 3)), np.ones(5), np.zeros(4), 1.0)
-    with pytest.raises(ValueError, match="^y"):
+    with pytest.raises(ValueError, match="^y:"):
         rls_run(np.ones((5, 4)), np.ones(4), np.zeros(4), 1.0)
-    with pytest.raises(ValueError, match="^Phi"):
+    with pytest.raises(ValueError, match="^Phi:"):
         rls_run(np.full((5, 4), np.nan), np.ones(5), np.zeros(4), 1.0)

@@ -436,7 +436,7 @@ class ARXFit:
     validation : ARXValidation
         The estimate validated on the identification record.
     method : str
-        ``"ls"`` (Eqs. 3.2-3.5 via ``numpy.linalg.lstsq``) or ``"output_error"``.
+        ``"ls"`` (Eqs. 3.2-3.5 solved by the SVD of Phi) or ``"output_error"``.
     theta : ndarray, shape (na + nb,)
         ``[-a_1..-a_na, b_1..b_nb]``.
     theta_cov : ndarray, shape (p, p)
@@ -542,6 +542,12 @@ def arx_regressors(
     return Phi, y[n0:].copy(), n0
 
 
+def _cov_from_svd(sigma2: float, s: np.ndarray, vt: np.ndarray) -> np.ndarray:
+    """``sigma2 (J^T J)^-1 = sigma2 V S^-2 V^T`` from the thin SVD ``J = U S V^T``, symmetrised."""
+    cov = sigma2 * (vt.T / s**2) @ vt
+    return 0.5 * (cov + cov.T)
+
+
 def fit_arx_ls(
     u: ArrayLike,
     y: ArrayLike,
@@ -552,9 +558,10 @@ def fit_arx_ls(
 ) -> ARXFit:
     """Least-squares ARX estimate, Eqs. (3.2)-(3.5).
 
-    Solves ``min ||Y - Phi theta||`` with ``numpy.linalg.lstsq`` (SVD-based); Eq. (3.5)'s
-    explicit ``(A^T A)^-1 A^T Y`` is mathematically the same but numerically worse, so it is
-    not formed. The covariance ``sigma2 (Phi^T Phi)^-1`` is computed from the SVD of Phi.
+    Solves ``min ||Y - Phi theta||`` from the SVD ``Phi = U S V^T`` (``theta = V S^-1 U^T Y``,
+    what ``numpy.linalg.lstsq`` computes); Eq. (3.5)'s explicit ``(A^T A)^-1 A^T Y`` is
+    mathematically the same but numerically worse, so it is not formed. The covariance
+    ``sigma2 (Phi^T Phi)^-1 = sigma2 V S^-2 V^T`` comes from the same SVD.
     Under an equation-error noise structure ``y = phi^T theta + e`` with white e, LS is
     consistent and that covariance is its (asymptotic) covariance; with noise added to the
     output (output-error plant) LS is biased - see :func:`refine_output_error` and ERRATA 3.
@@ -589,17 +596,19 @@ def fit_arx_ls(
             f"y: needs more than n0 + na + nb = {n0 + p} samples to estimate {p} parameters "
             f"and the noise variance, got {N + n0}"
         )
-    theta, _, rank, sv = np.linalg.lstsq(Phi, Y, rcond=None)
+    # one SVD gives the minimum-norm LS solution (as numpy.linalg.lstsq, same rank cut-off
+    # rcond = eps * max(N, p)) and the covariance
+    U, sv, vt = np.linalg.svd(Phi, full_matrices=False)
+    rank = int(np.count_nonzero(sv > np.finfo(float).eps * max(N, p) * sv[0]))
     if rank < p:
         raise ValueError(
             f"u: regressor matrix is rank deficient (rank {rank} < {p} parameters); the data "
             "are not persistently exciting for these orders"
         )
+    theta = vt.T @ ((U.T @ Y) / sv)
     resid = Y - Phi @ theta
     sigma2 = float(resid @ resid) / (N - p)
-    _, s, vt = np.linalg.svd(Phi, full_matrices=False)
-    cov = sigma2 * (vt.T / s**2) @ vt
-    cov = 0.5 * (cov + cov.T)
+    cov = _cov_from_svd(sigma2, sv, vt)
     model = ARXModel.from_theta(
         theta, na, nb, nk, dt_s=dt_s, source=f"ARX least squares (na={na}, nb={nb}, nk={nk})"
     )
@@ -863,8 +872,7 @@ def refine_output_error(
     S_ab = sens_ab(a_hat, b_hat, sim(a_hat, b_hat))
     S_theta = np.concatenate([-S_ab[:, :na], S_ab[:, na:]], axis=1)  # theta = [-a, b]
     _, s, vt = np.linalg.svd(S_theta, full_matrices=False)
-    cov = sigma2 * (vt.T / s**2) @ vt
-    cov = 0.5 * (cov + cov.T)
+    cov = _cov_from_svd(sigma2, s, vt)
     max_abs_pole = float(np.max(np.abs(new.poles))) if na else 0.0
     return ARXFit(
         model=new,

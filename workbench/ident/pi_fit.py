@@ -136,7 +136,8 @@ def fit_pi(
     lm_nonnegative : {"square", "none"}
         LM only: ``x = p**2`` (default, non-negative) or unconstrained (negatives reported).
     x0 : array_like, shape (N+1,), optional
-        LM only: starting ``(A, mu_1..mu_N)``; default equal weights (module docstring).
+        LM only: starting ``(A, mu_1..mu_N)``; default equal weights (module docstring). With
+        ``lm_nonnegative="square"`` every entry must be > 0 (an entry 0 would stay 0).
     max_nfev : int, optional
         LM only: maximum function evaluations (default scipy's).
     tol : float
@@ -197,8 +198,12 @@ def fit_pi(
                 raise ValueError(f"x0: needs N + 1 = {p} entries (A, mu_1..mu_N), got {xs.size}")
         kw = {} if max_nfev is None else {"max_nfev": max_nfev}
         if lm_nonnegative == "square":
-            if np.any(xs < 0):
-                raise ValueError("x0: must be non-negative with lm_nonnegative='square'")
+            if np.any(xs <= 0):
+                # x = p**2 has a zero Jacobian column at p = 0: a zero start never moves
+                raise ValueError(
+                    "x0: must be positive with lm_nonnegative='square' (an entry 0 has a zero "
+                    "Jacobian column in x = p**2 and would stay 0)"
+                )
             sol = scipy.optimize.least_squares(
                 lambda q: X @ (q * q) - yy,
                 np.sqrt(xs),

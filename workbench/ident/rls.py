@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from workbench.ident.arx import DT_ARX_S
 from workbench.validation import as_1d_finite, check_in_range
 
 __all__ = ["RLS", "RLSRun", "rls_run", "THESIS_AMPC_THETA0", "THESIS_AMPC_P0"]
@@ -229,7 +230,7 @@ class RLS:
             "trace_P": float(self._diag[2]),
         }
 
-    def as_arx(self, na: int = 2, nb: int = 2, nk: int = 1, dt_s: float = 0.0005):
+    def as_arx(self, na: int = 2, nb: int = 2, nk: int = 1, dt_s: float = DT_ARX_S):
         """The current estimate as an :class:`~workbench.ident.arx.ARXModel`.
 
         Assumes the regressor layout ``[y(k-1)..y(k-na), u(k-nk)..u(k-nk-nb+1)]`` (defaults:
