@@ -19,16 +19,15 @@ import time
 import numpy as np
 
 from workbench.hysteresis import PIModel, PIStepper, inverse_pi, pi_output
+from workbench.signals import pi_identification_excitation
 
 SEQ_TARGET_S = 0.2
 STEP_TARGET_US = 5.0
 
 
 def _input(n: int) -> np.ndarray:
-    """The §2.2 excitation shape (1 kHz, decaying 1 Hz sine), repeated to n samples."""
-    t = np.arange(15000) * 0.001
-    u = 20.0 * (-0.06 * t + 1.1) * np.sin(2 * np.pi * t + 1.5 * np.pi) + 1.1
-    return np.resize(u, n)
+    """The §2.2 excitation (1 kHz, decaying 1 Hz sine, 15 s), repeated to n samples."""
+    return np.resize(pi_identification_excitation(dt_s=0.001, duration_s=15.0).values, n)
 
 
 def _pure_python_step_us(model: PIModel, u: list[float]) -> float:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
-from hypothesis import strategies as st
+from hysteresis_strategies import decaying_sine, pi_models, piecewise_monotone
 
 from workbench.hysteresis.inverse import (
     compare_to_printed,
@@ -19,35 +19,6 @@ from workbench.hysteresis.pi_model import PIModel, pi_output
 from workbench.hysteresis.play import play_operators
 from workbench.reference import load_table
 from workbench.signals import reference
-
-
-@st.composite
-def pi_models(draw, max_n=8):
-    """Random valid models: increasing thresholds >= 0, weights >= 0, A > 0."""
-    n = draw(st.integers(1, max_n))
-    gaps = draw(st.lists(st.floats(0.05, 5.0), min_size=n, max_size=n))
-    r0 = draw(st.floats(0.0, 2.0))
-    thresholds = r0 + np.concatenate(([0.0], np.cumsum(gaps[1:])))
-    weights = np.array(draw(st.lists(st.floats(0.0, 2.0), min_size=n, max_size=n)))
-    return PIModel(thresholds=thresholds, weights=weights, A=draw(st.floats(0.05, 3.0)))
-
-
-@st.composite
-def piecewise_monotone(draw, lo=-30.0, hi=30.0, max_turns=12):
-    """Random turning points joined linearly by random numbers of samples."""
-    turns = draw(st.lists(st.floats(lo, hi), min_size=2, max_size=max_turns))
-    lens = draw(st.lists(st.integers(1, 25), min_size=len(turns) - 1, max_size=len(turns) - 1))
-    pieces = [np.array([turns[0]])]
-    for a, b, m in zip(turns[:-1], turns[1:], lens, strict=True):
-        pieces.append(a + (b - a) * np.arange(1, m + 1) / m)
-    return np.concatenate(pieces)
-
-
-def decaying_sine(n=6000, dt=0.001, amp=22.0, f=1.0, decay=0.06):
-    """The §2.2 excitation shape: amp (1 - decay t / 1.1) sin(2 pi f t + 3 pi / 2) + 1.1."""
-    t = np.arange(n) * dt
-    return amp * (1 - decay * t / 1.1) * np.sin(2 * np.pi * f * t + 1.5 * np.pi) + 1.1
-
 
 TOL = 1e-9  # exact algebra (ARCHITECTURE: identities 1e-12..1e-9)
 

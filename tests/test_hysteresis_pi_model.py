@@ -6,38 +6,11 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from hysteresis_strategies import decaying_sine, pi_models, piecewise_monotone
 from numba import njit
 
 from workbench.hysteresis.pi_model import PIModel, PIStepper, pi_output, pi_step_kernel
 from workbench.hysteresis.play import play_operators
-
-
-@st.composite
-def pi_models(draw, max_n=8, nonnegative=True):
-    n = draw(st.integers(1, max_n))
-    gaps = draw(st.lists(st.floats(0.05, 5.0), min_size=n, max_size=n))
-    r0 = draw(st.floats(0.0, 2.0))
-    thresholds = r0 + np.concatenate(([0.0], np.cumsum(gaps[1:])))
-    lo = 0.0 if nonnegative else -0.5
-    weights = np.array(draw(st.lists(st.floats(lo, 2.0), min_size=n, max_size=n)))
-    A = draw(st.floats(0.05, 3.0))
-    return PIModel(thresholds=thresholds, weights=weights, A=A)
-
-
-@st.composite
-def piecewise_monotone(draw, lo=-30.0, hi=30.0, max_turns=12):
-    """Random turning points joined linearly by random numbers of samples."""
-    turns = draw(st.lists(st.floats(lo, hi), min_size=2, max_size=max_turns))
-    lens = draw(st.lists(st.integers(1, 25), min_size=len(turns) - 1, max_size=len(turns) - 1))
-    pieces = [np.array([turns[0]])]
-    for a, b, m in zip(turns[:-1], turns[1:], lens, strict=True):
-        pieces.append(a + (b - a) * np.arange(1, m + 1) / m)
-    return np.concatenate(pieces)
-
-
-def decaying_sine(n=6000, dt=0.001, amp=22.0, f=1.0, decay=0.06):
-    t = np.arange(n) * dt
-    return amp * (1 - decay * t / 1.1) * np.sin(2 * np.pi * f * t + 1.5 * np.pi) + 1.1
 
 
 def test_table_2_1_loaded():
