@@ -16,6 +16,7 @@ import pytest
 
 from workbench.report.figures import (
     CONTROLLER_LABELS,
+    FAMILIES,
     FIGURES,
     KIND_COLUMNS,
     figure_spec,
@@ -242,3 +243,63 @@ def test_arx_comparison_draws_every_model_column(tmp_path):
             identification={"arx": df[["t_s", "u_V", "y_um"]]},
             families=["arx_identification"],
         )
+
+
+def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_path):
+    """The report stage's path: one task per family through a real process pool, files back
+    as bytes; the same files (byte for byte), the same FigureReport and the same index.md as
+    the serial write_figures inside write_report."""
+    from workbench.pipeline import LocalPoolExecutor
+    from workbench.report.figures import figure_tasks, render_figure_task, write_rendered
+    from workbench.report.index import write_report
+
+    trials = {
+        ("feedforward", "yd1"): make_trace("yd1", 400),
+        ("pi", "yd3"): make_trace("yd3", 400),
+        ("ampc_np3", "yd2"): make_trace("yd2", 400, est=("a1", "a2", "b1", "b2")),
+        ("mrac", "yd1"): make_trace("yd1", 400, est=("alpha", "beta", "gamma")),
+    }
+    ident = {"pi": make_ident(600)}
+    sims = {"mrac_simulation": make_trace("yd1", 300)}
+    data = {"trials": trials, "identification": ident, "simulations": sims}
+
+    tasks = figure_tasks(**data)
+    assert sorted(t.family for t in tasks) == sorted(FAMILIES)
+    by_family = {t.family: t for t in tasks}
+    # Each task carries only what its family draws.
+    assert set(by_family["feedforward"].trials) == {("feedforward", "yd1")}
+    assert set(by_family["mrac"].trials) == {("mrac", "yd1")}
+    assert by_family["mrac"].identification == {} and by_family["mrac"].simulations == {}
+    assert set(by_family["bouc_wen"].identification) == {"pi"}
+    assert set(by_family["bouc_wen"].simulations) == {"mrac_simulation"}
+    assert by_family["pi_identification"].trials == {}
+
+    with LocalPoolExecutor(2) as pool:
+        rendered = pool.map(render_figure_task, tasks)
+    par_dir = tmp_path / "parallel"
+    par = write_report(
+        par_dir,
+        **data,
+        figures=write_rendered(par_dir / "figures", rendered),
+        recording=False,
+        run_name="run",
+    )
+    ser_dir = tmp_path / "serial"
+    ser = write_report(ser_dir, **data, recording=False, run_name="run")
+
+    def files(d):
+        return {p.name: p.read_bytes() for p in sorted((d / "figures").iterdir())}
+
+    # Figs. 2.1-2.4; 2 feedforward, 2 PI, 5 AMPC; 4 MRAC + 5.8; 5.2 and 5.3 (ident, sim).
+    assert len(ser.figures.written) == 4 + 2 + 2 + 5 + 5 + 2
+    assert files(par_dir) == files(ser_dir)
+
+    def summary(rep, d):
+        return (
+            [(w.spec, [p.relative_to(d).as_posix() for p in w.paths]) for w in rep.written],
+            rep.missing,
+        )
+
+    assert summary(par.figures, par_dir) == summary(ser.figures, ser_dir)
+    assert (par_dir / "index.md").read_text() == (ser_dir / "index.md").read_text()
+    assert (par_dir / "index.html").read_text() == (ser_dir / "index.html").read_text()

@@ -687,6 +687,143 @@ def write_figures(
     return report
 
 
+# --------------------------------------------------------------------------- fan-out
+@dataclass(frozen=True)
+class FigureTask:
+    """One family's figures, with only the data that family draws (picklable).
+
+    Built by :func:`figure_tasks`, rendered by :func:`render_figure_task` (in a worker
+    process) and written by :func:`write_rendered`.
+    """
+
+    family: str
+    trials: dict[tuple[str, str], pd.DataFrame]
+    identification: dict[str, pd.DataFrame]
+    simulations: dict[str, pd.DataFrame]
+    formats: tuple[str, ...]
+    controller_alias: dict[str, str]
+    labels: dict[str, str]
+    skip_missing: bool = True
+
+
+@dataclass(frozen=True)
+class RenderedFigures:
+    """What :func:`render_figure_task` returns: the files' bytes, by file name, and the
+    written (spec, file names) and missing (spec, reason) figures, in registry order."""
+
+    family: str
+    files: dict[str, bytes]
+    written: tuple[tuple[FigureSpec, tuple[str, ...]], ...]
+    missing: tuple[tuple[FigureSpec, str], ...]
+
+
+def figure_tasks(
+    *,
+    trials: Mapping | None = None,
+    identification: Mapping[str, pd.DataFrame] | None = None,
+    simulations: Mapping[str, pd.DataFrame] | None = None,
+    formats: str | Sequence[str] = ("png",),
+    families: Iterable[str] | None = None,
+    controller_alias: Mapping[str, str] | None = None,
+    labels: Mapping[str, str] | None = None,
+    skip_missing: bool = True,
+) -> list[FigureTask]:
+    """Split :func:`write_figures` into one task per family, for ``ctx.map``.
+
+    Takes the arguments of :func:`write_figures` (validated here, in the caller). Each task
+    carries only the traces, identification frames and simulations its family's figures
+    draw, so that pickling stays small. Tasks come largest family first (most figures), so
+    that a pool finishes them evenly; :func:`write_rendered` restores the registry order.
+    """
+    from workbench.trace import normalise_trials  # rerun-free helper
+
+    fmts = _check_formats(formats)
+    tr = normalise_trials(trials or {})
+    ident = dict(identification or {})
+    sims = dict(simulations or {})
+    alias = dict(controller_alias or {})
+    lab = dict(labels or {})
+    fam = set(FAMILIES if families is None else families)
+    unknown = fam - set(FAMILIES)
+    if unknown:
+        raise ValueError(f"families: unknown {sorted(unknown)}; expected some of {FAMILIES}")
+    tasks = []
+    for family in FAMILIES:
+        if family not in fam:
+            continue
+        specs = [s for s in FIGURES if s.family == family]
+        t_keys, i_keys, s_keys = set(), set(), set()
+        for s in specs:
+            if s.source == "trial":
+                c = alias.get(s.controller or "", s.controller or "")
+                t_keys.add((c, s.reference or ""))
+            else:
+                kind, _, name = s.source.partition(":")
+                (i_keys if kind == "ident" else s_keys).add(name)
+        tasks.append(
+            FigureTask(
+                family,
+                {k: v for k, v in tr.items() if k in t_keys},
+                {k: v for k, v in ident.items() if k in i_keys},
+                {k: v for k, v in sims.items() if k in s_keys},
+                fmts,
+                alias,
+                lab,
+                skip_missing,
+            )
+        )
+    count = {f: sum(s.family == f for s in FIGURES) for f in FAMILIES}
+    return sorted(tasks, key=lambda t: -count[t.family])  # stable: ties in FAMILIES order
+
+
+def render_figure_task(task: FigureTask) -> RenderedFigures:
+    """Draw one task's figures in a scratch directory and return their bytes.
+
+    Module-level, so that an executor can run it in another process (or machine): the
+    files come back as bytes rather than being written where the worker happens to run.
+    """
+    import tempfile
+
+    with tempfile.TemporaryDirectory(prefix="wb-figures-") as tmp:
+        rep = write_figures(
+            tmp,
+            trials=task.trials,
+            identification=task.identification,
+            simulations=task.simulations,
+            formats=task.formats,
+            families=[task.family],
+            controller_alias=task.controller_alias,
+            labels=task.labels,
+            skip_missing=task.skip_missing,
+        )
+        files = {p.name: p.read_bytes() for p in rep.paths()}
+    return RenderedFigures(
+        task.family,
+        files,
+        tuple((w.spec, tuple(p.name for p in w.paths)) for w in rep.written),
+        tuple(rep.missing),
+    )
+
+
+def write_rendered(out_dir: str | Path, rendered: Iterable[RenderedFigures]) -> FigureReport:
+    """Write rendered tasks' files into ``out_dir`` (created) and return the
+    :class:`FigureReport` that :func:`write_figures` would have returned for them (figures
+    in registry order)."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    order = {s.number: i for i, s in enumerate(FIGURES)}
+    written: list[WrittenFigure] = []
+    missing: list[tuple[FigureSpec, str]] = []
+    for r in rendered:
+        for name, data in r.files.items():
+            (out / name).write_bytes(data)
+        written += [WrittenFigure(spec, tuple(out / n for n in names)) for spec, names in r.written]
+        missing += list(r.missing)
+    written.sort(key=lambda w: order[w.spec.number])
+    missing.sort(key=lambda m: order[m[0].number])
+    return FigureReport(written, missing)
+
+
 def _family_writer(family: str, doc: str):
     def writer(out_dir: str | Path, *, formats: str | Sequence[str] = ("png",), **data):
         rep = write_figures(out_dir, families=[family], formats=formats, **data)
@@ -736,17 +873,22 @@ __all__ = [
     "FIGURES",
     "FigureReport",
     "FigureSpec",
+    "FigureTask",
     "REFERENCE_LABELS",
+    "RenderedFigures",
     "WrittenFigure",
     "ampc_figures",
     "arx_identification_figures",
     "bouc_wen_figures",
     "feedforward_figures",
     "figure_spec",
+    "figure_tasks",
     "mpc_figures",
     "mrac_figures",
     "pi_control_figures",
     "pi_identification_figures",
     "registry_frame",
+    "render_figure_task",
     "write_figures",
+    "write_rendered",
 ]

@@ -629,6 +629,7 @@ def write_report(
     recording: bool = True,
     title: str | None = None,
     run_name: str | None = None,
+    figures: FigureReport | None = None,
 ) -> ReportOutput:
     """Write the whole report of one run into ``run_dir`` (``reports/<run>``).
 
@@ -677,17 +678,26 @@ def write_report(
     title, run_name : str, optional
         See :func:`write_index`; links in the index are relative, so ``run_dir`` may be a
         scratch directory (the pipeline's ``ctx.output_dir``) moved into place afterwards.
+    figures : FigureReport, optional
+        Figures already written into ``run_dir/figures`` (e.g. rendered in parallel with
+        :func:`~workbench.report.figures.figure_tasks`, ``render_figure_task`` and
+        ``write_rendered``); then no figure is drawn here and ``formats`` and
+        ``controller_alias`` are not used. Default: :func:`write_figures` draws them.
     """
     rd = Path(run_dir)
     rd.mkdir(parents=True, exist_ok=True)
-    fig = write_figures(
-        rd / "figures",
-        trials=trials,
-        identification=identification,
-        simulations=simulations,
-        formats=formats,
-        controller_alias=controller_alias,
-    )
+    if figures is not None and not isinstance(figures, FigureReport):
+        raise ValueError(f"figures: must be a FigureReport, got {type(figures).__name__}")
+    fig = figures
+    if fig is None:
+        fig = write_figures(
+            rd / "figures",
+            trials=trials,
+            identification=identification,
+            simulations=simulations,
+            formats=formats,
+            controller_alias=controller_alias,
+        )
     tdir = rd / "tables"
     tables: list[TableOutput] = []
     if pi_model is not None:

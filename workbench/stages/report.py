@@ -57,12 +57,26 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     recording of every trial and identification run, and index.md/index.html with the
     "Does it reproduce?" section. Returns the list of written files.
     """
+    from workbench.report.figures import figure_tasks, render_figure_task, write_rendered
     from workbench.report.index import trials_from_artifacts, write_report
     from workbench.stages import claims as C
 
     a = inputs
     trials = trials_from_artifacts(
         a["traces"], compute_times=a["compute_times"], trial_status=a["trial_status"]
+    )
+    identification = {"pi": a["pi_fit_trace"], "arx": a["arx_fit_trace"]}
+    run_dir = ctx.output_dir / ctx.pipeline
+    # The figures (most of the stage's time) are drawn per family through the executor,
+    # each task with only its family's data; the files come back as bytes, in order.
+    tasks = figure_tasks(
+        trials=trials,
+        identification=identification,
+        simulations={"bouc_wen_loop": a["bouc_wen_loop"], "mrac_simulation": a["mrac_simulation"]},
+        formats=tuple(params["formats"]),
+    )
+    figures = write_rendered(
+        run_dir / "figures", ctx.map(render_figure_task, tasks, what="figure families")
     )
     claims = (
         C.errata_claims(a["inverse_table_2_2"], a["arx_models"])
@@ -73,11 +87,10 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
         + C.asymmetric_fit_claims(a["pi_fit_summary"])
         + C.beyond_claims(a["case_metrics"])
     )
-    run_dir = ctx.output_dir / ctx.pipeline
     out = write_report(
         run_dir,
         trials=trials,
-        identification={"pi": a["pi_fit_trace"], "arx": a["arx_fit_trace"]},
+        identification=identification,
         simulations={"bouc_wen_loop": a["bouc_wen_loop"], "mrac_simulation": a["mrac_simulation"]},
         pi_model=a["pi_model"],
         pi_A=float(a["pi_model"].attrs.get("meta", {}).get("A_um_per_V")),
@@ -92,6 +105,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
         formats=tuple(params["formats"]),
         recording=bool(params["recording"]),
         run_name=ctx.pipeline,
+        figures=figures,
     )
     files = sorted(
         p.relative_to(ctx.output_dir).as_posix() for p in run_dir.rglob("*") if p.is_file()
