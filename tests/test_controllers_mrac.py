@@ -145,6 +145,24 @@ def test_command_saturates_and_estimator_sees_applied_input():
         assert -1.0 <= u <= 1.0
 
 
+def test_saturated_flag_is_signed_like_the_other_controllers():
+    """+1 at the upper limit, -1 at the lower, 0 inside (as PI, MPC, AMPC, feedforward)."""
+    lim = CommandLimits(-1.0, 1.0)
+    st = MRACSettings(theta_hat0=(1e-3, 0.0, 0.0), gain=0.05)  # step 0 of each run: no update
+    c = MRACController(st, lim)
+    assert c.step(0.0, np.array([0.0, 10.0]), 0) == 1.0
+    assert c.diagnostics["saturated"] == 1.0
+    c.reset()
+    assert c.step(0.0, np.array([0.0, -10.0]), 0) == -1.0
+    assert c.diagnostics["saturated"] == -1.0
+    # The applied u_x at the lower limit, too: (−1 − λ·0) / Δt.
+    assert c.diagnostics["u_x"] == pytest.approx(-1.0 / st.dt_s, rel=1e-12)
+    c.reset()
+    u = c.step(0.0, np.array([0.0, 1e-9]), 0)
+    assert -1.0 < u < 1.0
+    assert c.diagnostics["saturated"] == 0.0
+
+
 def test_table_5_1_settings():
     rows = table_5_1()
     assert sorted(rows) == ["yd1", "yd2", "yd3", "yd4"]

@@ -257,14 +257,14 @@ def _mrac_step(s, p, y, yd_next, yd_now):  # pragma: no cover - compiled
     ux = num / den
     u_prev = s[5]
     u = lam * u_prev + ux * dt  # Eq. (5.27)
-    sat = 0.0
+    sat = 0.0  # +1 at the upper limit, -1 at the lower, as the other controllers
     if u > u_max:
         u = u_max
         sat = 1.0
     elif u < u_min:
         u = u_min
-        sat = 1.0
-    if sat > 0.5:
+        sat = -1.0
+    if sat != 0.0:
         ux = (u - lam * u_prev) / dt  # the u_x the plant actually receives
     s[5] = u
     s[6] = ux
@@ -311,8 +311,8 @@ class MRACController:
     -----
     ``diagnostics`` holds ``est_alpha``, ``est_beta``, ``est_gamma`` (α̂, β̂, γ̂ after the
     update of this step, Eqs. 5.22–5.24), ``epsilon`` (ε in µm, Eq. 5.17, of the previous
-    step's prediction), ``u_x`` (V/s, the applied u_x of Eq. 5.27) and ``saturated`` (1.0 if
-    the command was clamped).
+    step's prediction), ``u_x`` (V/s, the applied u_x of Eq. 5.27) and ``saturated`` (+1 if
+    the command was clamped to the upper limit, −1 to the lower, 0 otherwise).
     """
 
     def __init__(
