@@ -69,3 +69,36 @@ def test_bad_parameters_name_the_argument():
         FeedforwardFeedbackParams(feedback="pi")
     with pytest.raises(ValueError, match="feedforward"):
         FeedforwardFeedbackParams(feedforward=None)
+
+
+def test_feedforward_limits_must_equal_the_feedbacks():
+    # The total is limited by feedback.limits; other feedforward limits would be ignored.
+    lim = CommandLimits(-5.0, 5.0)
+    with pytest.raises(ValueError, match=r"^feedforward: limits \[-5.0, 5.0\] V differ"):
+        FeedforwardFeedbackParams(FeedforwardParams(limits=lim), PIParams())
+    with pytest.raises(ValueError, match="^feedforward: limits"):
+        FeedforwardFeedbackParams(
+            FeedforwardParams(limits=lim), PIParams(limits=CommandLimits(-4.0, 5.0))
+        )
+    # Default feedforward limits (as the campaign builds it) or equal ones are accepted.
+    FeedforwardFeedbackParams(FeedforwardParams(), PIParams(limits=lim))
+    FeedforwardFeedbackParams(FeedforwardParams(limits=lim), PIParams(limits=lim))
+
+
+def test_asymmetric_inverse_searches_the_feedback_limits_by_default():
+    from workbench.hysteresis.asymmetric import AsymmetricPIModel
+    from workbench.hysteresis.pi_model import PIModel
+
+    base = PIModel.table_2_1()
+    # P'(u) = 0.22 - 0.0086 u > 0 only below 25.6 V: invertible on [-5, 20] V, not beyond.
+    model = AsymmetricPIModel(base.thresholds, base.weights, np.array([0.22, -0.0043]))
+    lim = CommandLimits(-5.0, 20.0)
+    ctrl = FeedforwardFeedback(
+        FeedforwardFeedbackParams(
+            FeedforwardParams(model=model, limits=lim), PIParams(kp=0.0, ki=0.0, limits=lim)
+        )
+    )
+    ff = FeedforwardInversePI(FeedforwardParams(model=model, limits=lim))
+    for k, yd in enumerate(np.linspace(0.0, 3.0, 50)):
+        w = np.array([yd])
+        assert ctrl.step(0.0, w, k) == ff.step(0.0, w, k)

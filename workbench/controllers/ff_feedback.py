@@ -28,8 +28,12 @@ from workbench.controllers.pi import PIController, PIParams
 class FeedforwardFeedbackParams:
     """Parameters: the feedforward's (:class:`FeedforwardParams`) and the PI's (:class:`PIParams`).
 
-    Both share ``limits`` (default [−30, 120] V relative to the 30 V offset); the feedforward's
-    own clipping is disabled so that only the total command is limited.
+    The total command is limited by ``feedback.limits`` (default [−30, 120] V relative to the
+    30 V offset), with anti-windup on the total; the feedforward's own clipping is disabled.
+    ``feedforward.limits`` must therefore be left at its default or equal ``feedback.limits``
+    (anything else raises ``ValueError``, rather than being silently ignored). For an
+    asymmetric PI model without ``feedforward.u_range_V``, the numerical inverse searches
+    ``feedback.limits``.
     """
 
     feedforward: FeedforwardParams = field(default_factory=FeedforwardParams)
@@ -40,13 +44,28 @@ class FeedforwardFeedbackParams:
             raise ValueError("feedforward: must be a FeedforwardParams")
         if not isinstance(self.feedback, PIParams):
             raise ValueError("feedback: must be a PIParams")
+        ff, fb = self.feedforward.limits, self.feedback.limits
+        if ff != CommandLimits() and ff != fb:
+            raise ValueError(
+                f"feedforward: limits [{ff.u_min_V}, {ff.u_max_V}] V differ from the feedback's "
+                f"[{fb.u_min_V}, {fb.u_max_V}] V; the total command is limited by "
+                "feedback.limits, so give the same limits to both (or leave the feedforward's "
+                "at the default)"
+            )
 
 
-def _wide(p: FeedforwardParams) -> FeedforwardParams:
-    """The feedforward without its own limits (the sum is limited instead)."""
+def _wide(p: FeedforwardParams, limits: CommandLimits) -> FeedforwardParams:
+    """The feedforward without its own limits (the sum is limited to ``limits`` instead).
+
+    An asymmetric model's numerical inverse keeps searching ``u_range_V``, by default
+    ``limits`` (not the widened ones, where the model is not invertible).
+    """
     from dataclasses import replace
 
-    return replace(p, limits=CommandLimits(-1e12, 1e12))
+    u_range = p.u_range_V
+    if u_range is None and p.asymmetric:
+        u_range = (limits.u_min_V, limits.u_max_V)
+    return replace(p, limits=CommandLimits(-1e12, 1e12), u_range_V=u_range)
 
 
 class FeedforwardFeedback:
@@ -56,7 +75,7 @@ class FeedforwardFeedback:
 
     def __init__(self, params: FeedforwardFeedbackParams | None = None) -> None:
         self.params = params if params is not None else FeedforwardFeedbackParams()
-        self._ff = FeedforwardInversePI(_wide(self.params.feedforward))
+        self._ff = FeedforwardInversePI(_wide(self.params.feedforward, self.params.feedback.limits))
         self._fb = PIController(self.params.feedback)
         self.preview = max(int(self._ff.preview), int(self._fb.preview))
         self._u_ff = 0.0
