@@ -219,6 +219,30 @@ def test_claims_from_table_6_1_verdict_bands(tmp_path):
         claims_from_table_6_1(frame, factor=1.0)
 
 
+def test_mrac_ranking_counts_a_diverged_trial_as_the_worst(tmp_path):
+    # yd1: MRAC's diverged trial stopped early with a small number; it must not rank best.
+    # yd2: MRAC ok and smallest. yd3: every trial diverged or failed, so nobody is best.
+    rows = [
+        ("mpc", "yd1", 3.0, "ok"),
+        ("pi", "yd1", 1.5, "ok"),
+        ("mrac", "yd1", 0.01, "diverged"),
+        ("mpc", "yd2", 4.0, "ok"),
+        ("mrac", "yd2", 0.5, "ok"),
+        ("mpc", "yd3", 0.3, "failed"),
+        ("mrac", "yd3", 0.1, "diverged"),
+    ]
+    m = pd.DataFrame(rows, columns=["controller", "reference", "max_ss_error_percent", "status"])
+    frame = table_6_1(m, tmp_path).frame
+    ranked = {c.claim: c for c in claims_from_table_6_1(frame) if c.claim.startswith("MRAC has")}
+    yd1 = ranked["MRAC has the smallest tracking error (yd1)"]
+    assert yd1.verdict == "does not reproduce"
+    assert yd1.our_value == "best: pi (1.5 %); MRAC diverged"
+    assert ranked["MRAC has the smallest tracking error (yd2)"].verdict == "reproduces"
+    yd3 = ranked["MRAC has the smallest tracking error (yd3)"]
+    assert yd3.verdict == "does not reproduce"
+    assert yd3.our_value == "no controller ran ok; MRAC diverged"
+
+
 def test_write_index_validates(tmp_path):
     with pytest.raises(ValueError, match="^claims: claim 'x' lacks"):
         write_index(tmp_path, claims=[{"claim": "x", "thesis_value": 1}])

@@ -149,19 +149,38 @@ def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[C
             )
         )
     # Every controller the thesis tabulates (both AMPC horizons), not variants beyond it.
-    main = frame[np.isfinite(frame.thesis_percent.astype(float))]
+    # A diverged or failed trial ranks as the worst: its error counts as infinite (the rule
+    # of workbench.stages.claims._ranked), whatever number its metrics hold.
+    main = frame[np.isfinite(frame.thesis_percent.astype(float))].copy()
+    status = main["status"] if "status" in main.columns else pd.Series("ok", index=main.index)
+    err = main.ours_percent.astype(float)
+    main["_rank"] = err.where((status.astype(str) == "ok") & np.isfinite(err), math.inf)
+
+    def said(r) -> str:
+        st = str(r.get("status", "ok"))
+        return f"{r.ours_percent:.3g} %" if st == "ok" else st
+
     for ref, g in main.groupby("reference", sort=True):
         if "mrac" not in set(g.controller) or len(g) < 2:
             continue
-        best = g.loc[g.ours_percent.idxmin()]
-        mrac = float(g[g.controller == "mrac"].ours_percent.iloc[0])
+        g = g.sort_values("_rank", kind="stable")
+        best = g.iloc[0]
+        m = g[g.controller == "mrac"].iloc[0]
+        if not math.isfinite(float(best["_rank"])):
+            ours = f"no controller ran ok; MRAC {said(m)}"
+            wins = False
+        else:
+            ours = f"best: {best.controller} ({best.ours_percent:.3g} %); MRAC {said(m)}"
+            wins = best.controller == "mrac"
         claims.append(
             Claim(
                 claim=f"MRAC has the smallest tracking error ({ref})",
                 thesis_value="MRAC best",
-                our_value=f"best: {best.controller} ({best.ours_percent:.3g} %); MRAC {mrac:.3g} %",
-                verdict="reproduces" if best.controller == "mrac" else "does not reproduce",
+                our_value=ours,
+                verdict="reproduces" if wins else "does not reproduce",
                 where="§6.1, Table 6.1",
+                note="rule: smallest max steady-state error among the thesis's controllers "
+                "(a diverged or failed trial counts as the worst)",
             )
         )
     return claims
