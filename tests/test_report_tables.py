@@ -86,6 +86,26 @@ def test_table_6_1_markdown_shows_the_input_numbers(tmp_path):
     assert "text 8" in text and "text 2" in text
 
 
+def test_table_6_1_thesis_mappings_come_from_the_campaign_with_mrac_text_values(tmp_path):
+    from workbench import campaign
+    from workbench.report import tables
+
+    # One source: the report's names are the campaign's mappings (thesis variants only).
+    assert tables.TEXT_VALUES_PERCENT is campaign.THESIS_TEXT_PERCENT
+    assert tables.TABLE_6_1_COLUMNS is campaign.REFERENCES
+    assert TABLE_6_1_ROWS == {v: campaign.CONTROLLER_VARIANTS[v] for v in campaign.THESIS_VARIANTS}
+    assert list(TABLE_6_1_ROWS) == ["feedforward", "pi", "mpc", "ampc_np3", "ampc_np5", "mrac"]
+    out = table_6_1(_metrics(), tmp_path)
+    mrac = out.frame[out.frame.controller == "mrac"].set_index("reference")
+    # §5.5: within ±0.02, 0.1, 0.2, 0.05 µm of the 10 µm amplitude, in percent.
+    assert mrac.thesis_text_percent.to_dict() == {"yd1": 0.2, "yd2": 1.0, "yd3": 2.0, "yd4": 0.5}
+    long_form = out.md_path.read_text(encoding="utf-8").split("Long form:")[1]
+    rows = parse_markdown_table(long_form.strip())
+    got = rows[rows.controller == "mrac"].set_index("reference").thesis_text_percent.to_dict()
+    assert got == {"yd1": "0.2", "yd2": "1", "yd3": "2", "yd4": "0.5"}
+    assert "MRAC §5.5: 0.02, 0.1, 0.2, 0.05 µm" in out.md_path.read_text(encoding="utf-8")
+
+
 def test_table_6_1_rejects_bad_metrics(tmp_path):
     m = _metrics()
     with pytest.raises(ValueError, match="^metrics: missing columns"):

@@ -19,35 +19,20 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from workbench.campaign import CONTROLLER_VARIANTS, REFERENCES, THESIS_TEXT_PERCENT, THESIS_VARIANTS
 from workbench.reference import TABLE_2_1_A, TABLE_2_2_A_HAT, load_table
 
-#: Registry controller key -> Table 6.1 row (``table_6_1_max_error_percent.csv``).
-TABLE_6_1_ROWS: dict[str, str] = {
-    "feedforward": "feedforward_inverse_pi",
-    "pi": "pi_control",
-    "mpc": "mpc",
-    "ampc_np3": "ampc",
-    # §4.4: "the tracking errors in both 3 predictive steps and 5 predictive steps are almost
-    # the same", so N_p = 5 is compared with the same row.
-    "ampc_np5": "ampc",
-    "mrac": "mrac",
-}
+# Table 6.1's thesis mappings have one source, workbench.campaign (what the trials stage
+# runs); the names below are views of it.
+#: Campaign variant -> Table 6.1 row (``table_6_1_max_error_percent.csv``): the six variants
+#: the thesis compares. Both AMPC horizons are compared with the AMPC row (§4.4: "the
+#: tracking errors in both 3 predictive steps and 5 predictive steps are almost the same").
+TABLE_6_1_ROWS: dict[str, str] = {v: CONTROLLER_VARIANTS[v] for v in THESIS_VARIANTS}
 #: Reference name -> Table 6.1 column.
-TABLE_6_1_COLUMNS: dict[str, str] = {
-    "yd1": "yd1_1Hz",
-    "yd2": "yd2_10Hz",
-    "yd3": "yd3_30Hz",
-    "yd4": "yd4_multi",
-}
-#: Values the thesis's *text* gives in percent where they differ from or add to Table 6.1
-#: (``other_reported_figures.csv``; ERRATA 9).
-TEXT_VALUES_PERCENT: dict[tuple[str, str], tuple[float, str]] = {
-    ("mpc", "yd3"): (8.0, "§4.4"),
-    ("ampc_np3", "yd1"): (0.4, "§4.3.2.1"),
-    ("ampc_np3", "yd2"): (2.0, "§4.3.2.1"),
-    ("ampc_np3", "yd3"): (8.0, "§4.3.2.1"),
-    ("ampc_np3", "yd4"): (0.8, "§4.3.2.1"),
-}
+TABLE_6_1_COLUMNS: dict[str, str] = REFERENCES
+#: Values the thesis's *text* gives in percent beside Table 6.1, (variant, reference) ->
+#: (value, where) (ERRATA 9; MRAC's §5.5 values in µm of the 10 µm amplitude).
+TEXT_VALUES_PERCENT: dict[tuple[str, str], tuple[float, str]] = THESIS_TEXT_PERCENT
 
 
 @dataclass(frozen=True)
@@ -569,7 +554,9 @@ def table_6_1(
     notes = (
         "Each cell: ours / thesis Table 6.1 (×ratio ours ÷ thesis); 'text' is the value the "
         "thesis's text gives where it differs from or adds to the table (ERRATA 9: MPC 30 Hz "
-        "18 % in the table, 8 % in §4.4; AMPC 10 Hz 4 % in the table, about 2 % in §4.3.2.1).",
+        "18 % in the table, 8 % in §4.4; AMPC 10 Hz 4 % in the table, about 2 % in §4.3.2.1). "
+        "The long form's thesis_text_percent also lists the text values that equal the table "
+        "(AMPC §4.3.2.1; MRAC §5.5: 0.02, 0.1, 0.2, 0.05 µm of the 10 µm amplitude).",
         f"Ours rounded to {decimals} decimals here; {result.csv_path.name} keeps full "
         "precision in long format.",
         "Columns: yd1 = 1 Hz, yd2 = 10 Hz, yd3 = 30 Hz, yd4 = multiple frequencies (§2.4).",
