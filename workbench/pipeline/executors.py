@@ -127,8 +127,10 @@ def _collect(futures: list, progress: ProgressFn | None, result: Callable[[Any],
         if progress is not None and done:
             progress(done_n, total)
         if any(f.exception() is not None for f in done):
-            for f in pending:
-                f.cancel()
+            # Cancel what has not started; let what is running finish, so that the error
+            # raised below is the first one in item order whatever the scheduling.
+            running = [f for f in pending if not f.cancel()]
+            wait(running)
             break
     for f in futures:  # first failure in item order, so the message is deterministic
         if f.done() and not f.cancelled() and f.exception() is not None:
