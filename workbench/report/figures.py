@@ -614,6 +614,29 @@ def _lookup(
     return df, (f"no {where}[{name!r}]" if df is None else "")
 
 
+def _figure_inputs(trials, identification, simulations, formats, families, alias, labels):
+    """Validate and normalise the arguments shared by :func:`write_figures` and
+    :func:`figure_tasks`: (formats, trials, identification, simulations, alias, labels,
+    families)."""
+    from workbench.trace import normalise_trials  # rerun-free helper
+
+    fmts = _check_formats(formats)
+    tr = normalise_trials(trials or {})
+    fam = set(FAMILIES if families is None else families)
+    unknown = fam - set(FAMILIES)
+    if unknown:
+        raise ValueError(f"families: unknown {sorted(unknown)}; expected some of {FAMILIES}")
+    return (
+        fmts,
+        tr,
+        dict(identification or {}),
+        dict(simulations or {}),
+        dict(alias or {}),
+        dict(labels or {}),
+        fam,
+    )
+
+
 def write_figures(
     out_dir: str | Path,
     *,
@@ -657,18 +680,9 @@ def write_figures(
     FigureReport
         The written figures (with paths) and the missing ones (with the reason).
     """
-    from workbench.trace import normalise_trials  # rerun-free helper
-
-    fmts = _check_formats(formats)
-    tr = normalise_trials(trials or {})
-    ident = dict(identification or {})
-    sims = dict(simulations or {})
-    alias = dict(controller_alias or {})
-    lab = dict(labels or {})
-    fam = set(FAMILIES if families is None else families)
-    unknown = fam - set(FAMILIES)
-    if unknown:
-        raise ValueError(f"families: unknown {sorted(unknown)}; expected some of {FAMILIES}")
+    fmts, tr, ident, sims, alias, lab, fam = _figure_inputs(
+        trials, identification, simulations, formats, families, controller_alias, labels
+    )
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     report = FigureReport()
@@ -735,18 +749,9 @@ def figure_tasks(
     draw, so that pickling stays small. Tasks come largest family first (most figures), so
     that a pool finishes them evenly; :func:`write_rendered` restores the registry order.
     """
-    from workbench.trace import normalise_trials  # rerun-free helper
-
-    fmts = _check_formats(formats)
-    tr = normalise_trials(trials or {})
-    ident = dict(identification or {})
-    sims = dict(simulations or {})
-    alias = dict(controller_alias or {})
-    lab = dict(labels or {})
-    fam = set(FAMILIES if families is None else families)
-    unknown = fam - set(FAMILIES)
-    if unknown:
-        raise ValueError(f"families: unknown {sorted(unknown)}; expected some of {FAMILIES}")
+    fmts, tr, ident, sims, alias, lab, fam = _figure_inputs(
+        trials, identification, simulations, formats, families, controller_alias, labels
+    )
     tasks = []
     for family in FAMILIES:
         if family not in fam:
