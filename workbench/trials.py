@@ -32,23 +32,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from workbench.controllers.base import CommandLimits
+from workbench.controllers.base import CommandLimits, Controller
+from workbench.frames import TRACE_UNITS
+from workbench.rigs.protocol import Rig
+from workbench.signals import Signal
 from workbench.validation import check_int, check_positive
 
-__all__ = ["TRACE_UNITS", "TrialResult", "command_limits_of", "run_trial"]
-
-#: Units of the fixed trace columns (``est_*`` columns carry the controller's own units).
-TRACE_UNITS = {
-    "k": "sample",
-    "t_s": "s",
-    "yd_um": "um",
-    "y_um": "um",
-    "e_um": "um",
-    "u_V": "V (relative to the driver offset)",
-    "v_abs_V": "V (absolute, applied)",
-    "clipped": "bool",
-    "compute_ns": "ns",
-}
+__all__ = ["TRACE_UNITS", "TrialResult", "command_limits", "run_trial"]
 
 #: |y| beyond this bound (µm) counts as divergence: the actuator's range is ≥ 83 µm
 #: (Table 1.1), so a larger measured displacement means the loop has left the physical range.
@@ -102,29 +92,11 @@ class TrialResult:
         return len(self.trace)
 
 
-def command_limits_of(rig: Any) -> CommandLimits:
-    """Controller-side command limits implied by ``rig.limits`` (absolute limits − offset).
-
-    Falls back to the default [−30, 120] V (absolute [0, 150] V, offset 30 V, §2.4) when the
-    rig does not expose its limits.
-    """
-    lim = getattr(rig, "limits", None)
-    if lim is None:
-        return CommandLimits()
-    # Accept a CommandLimits, or an absolute-limits object with an offset.
-    if isinstance(lim, CommandLimits):
-        return lim
-    for lo_name, hi_name in (("v_min_V", "v_max_V"), ("min_V", "max_V"), ("lo_V", "hi_V")):
-        lo = getattr(lim, lo_name, None)
-        hi = getattr(lim, hi_name, None)
-        if lo is not None and hi is not None:
-            off = getattr(lim, "offset_V", 30.0)
-            return CommandLimits(float(lo) - float(off), float(hi) - float(off))
-    u_lo = getattr(lim, "u_min_V", None)
-    u_hi = getattr(lim, "u_max_V", None)
-    if u_lo is not None and u_hi is not None:
-        return CommandLimits(float(u_lo), float(u_hi))
-    return CommandLimits()
+def command_limits(rig: Rig) -> CommandLimits:
+    """The controller-side command limits of ``rig``: its absolute drive limits minus the
+    driver offset (``rig.limits``, a :class:`~workbench.rigs.protocol.VoltageLimits`; default
+    [0, 150] V − 30 V = [−30, 120] V, Table 1.1 and §2.4)."""
+    return CommandLimits(rig.limits.u_min_V, rig.limits.u_max_V)
 
 
 def _diag_column(key: str) -> str:
@@ -132,9 +104,9 @@ def _diag_column(key: str) -> str:
 
 
 def run_trial(
-    rig: Any,
-    controller: Any,
-    reference: Any,
+    rig: Rig,
+    controller: Controller,
+    reference: Signal,
     *,
     seed: int | None = 0,
     stop_on_saturation_s: float = 0.5,
@@ -149,11 +121,11 @@ def run_trial(
     Parameters
     ----------
     rig : Rig
-        Object with ``reset(seed) -> y_um``, ``step(u_V) -> y_um``, ``last_step`` (with
-        ``v_abs_V`` and ``clipped``) and optionally ``dt_s``, ``limits``, ``describe()``.
+        The :class:`~workbench.rigs.protocol.Rig` protocol: ``dt_s``, ``limits``,
+        ``reset(seed) -> y_um``, ``step(u_V) -> y_um``, ``last_step``, ``describe()``.
     controller : Controller
-        Object with ``name``, ``preview``, ``reset()``, ``step(y_um, yd_preview_um, k)`` and
-        ``diagnostics`` (workbench.controllers.base).
+        The :class:`~workbench.controllers.base.Controller` protocol: ``name``, ``preview``,
+        ``reset()``, ``step(y_um, yd_preview_um, k)``, ``diagnostics``, ``describe()``.
     reference : Signal
         Reference y_d in µm (``t_s``, ``values``, ``name``); its sampling period must match
         ``rig.dt_s`` when the rig exposes one.
@@ -166,7 +138,7 @@ def run_trial(
         Stop as "diverged" when |y| exceeds this, µm; default 200 µm (twice the actuator's
         ≥ 83 µm range, Table 1.1).
     limits : CommandLimits, optional
-        Command limits relative to the offset; default from ``rig.limits``, else [−30, 120] V.
+        Command limits relative to the offset; default :func:`command_limits` of the rig.
     record_diagnostics : bool, optional
         Record ``controller.diagnostics`` as ``est_*`` columns (default True).
     warmup_steps : int, optional
@@ -202,7 +174,7 @@ def run_trial(
     y_bound_um = check_positive(y_bound_um, "y_bound_um")
     preview = check_int(getattr(controller, "preview", 0), "controller.preview", minimum=0)
     warmup_steps = check_int(warmup_steps, "warmup_steps", minimum=0)
-    lim = limits if limits is not None else command_limits_of(rig)
+    lim = limits if limits is not None else command_limits(rig)
     if not isinstance(lim, CommandLimits):
         raise ValueError("limits: must be a CommandLimits")
 

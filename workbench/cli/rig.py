@@ -43,11 +43,12 @@ def rig() -> None:
 )
 def serve(rig_file, host, port, transport, watchdog_periods, duration, idle_exit) -> None:
     """Serve the rig on 127.0.0.1, paced in real time at its sample period."""
+    from workbench.rigs import load_rig
     from workbench.rigs.net import RigServer
-    from workbench.rigs.sim import SimulatedBench
+    from workbench.rigs.sim import DEFAULT_RIG_FILE
 
     try:
-        bench = SimulatedBench.default(rig_file)
+        bench = load_rig(rig_file or DEFAULT_RIG_FILE)
         server = RigServer(
             bench,
             host=host,

@@ -23,7 +23,12 @@ DEFAULT_U_MAX_V = 120.0
 
 @runtime_checkable
 class Controller(Protocol):
-    """Per-sample controller: ``reset``, ``step`` and ``diagnostics``."""
+    """Per-sample controller: ``reset``, ``step``, ``diagnostics`` and ``describe``.
+
+    ``name`` is a plain name of the controller (``"pi"``, ``"mpc"``); which table row a
+    variant fills is the catalogue's business (:mod:`workbench.reference.catalogue`).
+    ``describe()`` returns the JSON-ready settings recorded with the trace.
+    """
 
     name: str
     preview: int
@@ -34,6 +39,8 @@ class Controller(Protocol):
 
     @property
     def diagnostics(self) -> dict[str, float]: ...
+
+    def describe(self) -> dict: ...
 
 
 @dataclass(frozen=True)

@@ -14,8 +14,9 @@ shipped CSVs of :mod:`workbench.reference` and nowhere else.
 - :func:`main_campaign`: the one filter for "the main campaign" (unlabelled cases).
 
 A variant outside the workbench is named ``package.module:Factory`` in a pipeline file or
-``--set trials.controllers=...``; :func:`variant` resolves it (see
-:mod:`workbench.campaign.variants` for the factory contract).
+``--set trials.controllers=...``; :func:`variant` resolves it, :func:`external_variant`
+describes it (see :mod:`workbench.campaign.variants` for the factory contract). One function
+gives every variant's label: ``variant(key).label``.
 """
 
 from __future__ import annotations
@@ -42,6 +43,8 @@ __all__ = [
     "thesis_text_percent",
     "thesis_variants",
     "beyond_variants",
+    "external_variant",
+    "variant",
 ]
 
 
@@ -111,8 +114,9 @@ class Variant:
         Name in pipeline files, case ids and artifacts (``"ampc_np3"``).
     label : str
         Human label for titles, legends and tables.
-    origin : {"thesis", "beyond"}
-        A controller the thesis compares, or one beyond it (§6.3 and later work).
+    origin : {"thesis", "beyond", "external"}
+        A controller the thesis compares, one of the workbench's beyond it (§6.3 and later
+        work), or one defined outside the workbench (``package.module:Factory``).
     table_6_1_row : str or None
         Row of ``table_6_1_max_error_percent.csv`` it is compared with (None beyond the thesis).
     needs : tuple of str
@@ -126,7 +130,7 @@ class Variant:
 
     key: str
     label: str
-    origin: Literal["thesis", "beyond"]
+    origin: Literal["thesis", "beyond", "external"]
     table_6_1_row: str | None
     needs: tuple[str, ...]
     build: str
@@ -135,6 +139,31 @@ class Variant:
     @property
     def is_thesis(self) -> bool:
         return self.origin == "thesis"
+
+    def to_dict(self) -> dict:
+        """Plain JSON-ready dict (for artifact metadata); inverse of :meth:`from_dict`."""
+        return {
+            "key": self.key,
+            "label": self.label,
+            "origin": self.origin,
+            "table_6_1_row": self.table_6_1_row,
+            "needs": list(self.needs),
+            "build": self.build,
+            "options": dict(self.options),
+        }
+
+    @classmethod
+    def from_dict(cls, d: dict) -> Variant:
+        """The variant :meth:`to_dict` describes."""
+        return cls(
+            d["key"],
+            d["label"],
+            d["origin"],
+            d.get("table_6_1_row"),
+            tuple(d.get("needs", ())),
+            d["build"],
+            dict(d.get("options", {})),
+        )
 
 
 _B = "workbench.campaign.variants"
@@ -183,6 +212,70 @@ VARIANTS: dict[str, Variant] = {
         ),
     )
 }
+
+
+def _import_factory(spec: str):
+    import importlib
+
+    module_name, _, attr = spec.partition(":")
+    if not module_name or not attr:
+        raise ValueError(f"controller: expected 'package.module:Factory', got {spec!r}")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ValueError(f"controller: cannot import {module_name!r} for {spec!r}: {exc}") from None
+    try:
+        return getattr(module, attr)
+    except AttributeError:
+        raise ValueError(f"controller: {module_name!r} has no {attr!r}") from None
+
+
+def external_variant(
+    build: str,
+    *,
+    key: str | None = None,
+    label: str | None = None,
+    needs: tuple[str, ...] | list[str] | None = None,
+    options: dict | None = None,
+) -> Variant:
+    """Describe a variant defined outside the workbench by its factory ``"package.module:F"``.
+
+    The factory is imported (its module must be importable: see the trials stage's
+    ``python_path``). Missing arguments come from the factory's attributes ``key`` (default
+    the attribute name in lower case), ``label`` (default the key), ``needs`` (default none)
+    and ``options`` (default none).
+    """
+    factory = _import_factory(build)
+    if not callable(factory):
+        raise ValueError(f"controller: {build!r} is not callable")
+    key = key or getattr(factory, "key", None) or build.partition(":")[2].lower()
+    if key in VARIANTS:
+        raise ValueError(f"controller: external variant key {key!r} is a workbench variant")
+    label = label or getattr(factory, "label", None) or key
+    needs = tuple(needs if needs is not None else getattr(factory, "needs", ()))
+    opts = dict(options if options is not None else getattr(factory, "options", {}))
+    return Variant(str(key), str(label), "external", None, needs, build, opts)
+
+
+def variant(name: str, external: dict | None = None) -> Variant:
+    """The variant called ``name``: a workbench key, a key of ``external`` (key ->
+    :class:`Variant` or its :meth:`Variant.to_dict`, e.g. from an artifact's metadata), or an
+    external factory ``"package.module:Factory"`` (:func:`external_variant`).
+
+    ``ValueError`` naming ``controller`` otherwise.
+    """
+    if isinstance(name, str) and name in VARIANTS:
+        return VARIANTS[name]
+    found = (external or {}).get(name)
+    if isinstance(found, Variant):
+        return found
+    if isinstance(found, dict):
+        return Variant.from_dict(found)
+    if isinstance(name, str) and ":" in name:
+        return external_variant(name)
+    raise ValueError(
+        f"controller: must be one of {sorted(VARIANTS)} or 'package.module:Factory', got {name!r}"
+    )
 
 
 def thesis_variants() -> tuple[str, ...]:

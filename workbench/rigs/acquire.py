@@ -183,12 +183,18 @@ def excitation(which: str) -> Signal:
 def acquire_from_rig_file(
     rig_file: str | Path | None, which: str, *, seed: int = 0
 ) -> tuple[pd.DataFrame, dict]:
-    """Build the simulator from a rig file (default ``hw/pft1110-sim.toml``) and acquire."""
-    from workbench.rigs.sim import SimulatedBench
+    """Load the rig of a rig file (default ``hw/pft1110-sim.toml``) and acquire.
+
+    A missing file raises ``FileNotFoundError`` (:func:`workbench.rigs.load_rig`)."""
+    from workbench.rigs.loader import load_rig
+    from workbench.rigs.sim import DEFAULT_RIG_FILE
 
     sig = excitation(which)
-    bench = SimulatedBench.default(rig_file)
-    return acquire(bench, sig, seed=seed)
+    bench = load_rig(rig_file if rig_file is not None else DEFAULT_RIG_FILE)
+    try:
+        return acquire(bench, sig, seed=seed)
+    finally:
+        bench.close()
 
 
 def write_acquisition(path: str | Path, df: pd.DataFrame, metadata: dict) -> None:

@@ -240,16 +240,23 @@ def _value(entry, where: str):
     return entry
 
 
-def params_from_toml(path: str | Path) -> BenchParams:
+def params_from_toml(path: str | Path, skip: tuple[str, ...] = ("kind",)) -> BenchParams:
     """Read a rig file (sections ``[rig] [limits] [daq] [driver] [actuator] [hysteresis]
     [creep] [sensor]``, each key ``{ value = ..., unit = "...", source = "..." }``).
 
+    Top-level keys in ``skip`` (default the rig ``kind``, read by
+    :func:`workbench.rigs.loader.load_rig_spec`) are ignored.
+
     Raises
     ------
+    FileNotFoundError
+        ``rig: no rig file ...`` when ``path`` does not exist.
     ValueError
         ``path: ...`` for an unreadable file or an unknown key.
     """
     path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"rig: no rig file {path}")
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
@@ -258,6 +265,8 @@ def params_from_toml(path: str | Path) -> BenchParams:
     kw: dict = {}
     lim: dict = {}
     for section, table in data.items():
+        if section in skip:
+            continue
         if section not in _SECTIONS or not isinstance(table, dict):
             raise ValueError(f"path: unknown section [{section}] in {path}")
         for key, entry in table.items():
@@ -344,18 +353,10 @@ class SimulatedBench:
 
     @classmethod
     def from_toml(cls, path: str | Path = DEFAULT_RIG_FILE) -> SimulatedBench:
-        """Build a bench from a rig file (default ``hw/pft1110-sim.toml``)."""
+        """Build a bench from a simulated rig file (default ``hw/pft1110-sim.toml``); a
+        missing file raises ``FileNotFoundError`` (:func:`workbench.rigs.load_rig` is the
+        loader for any rig kind, with overrides)."""
         return cls(params_from_toml(path), source=str(path))
-
-    @classmethod
-    def default(cls, path: str | Path | None = None) -> SimulatedBench:
-        """The bench of ``path``; with None, the default rig file, or (when ``hw/`` is not
-        shipped, e.g. a non-editable install) the equal :class:`BenchParams` defaults."""
-        if path is not None:
-            return cls.from_toml(path)
-        if DEFAULT_RIG_FILE.is_file():
-            return cls.from_toml(DEFAULT_RIG_FILE)
-        return cls(BenchParams(), source="BenchParams defaults (= hw/pft1110-sim.toml)")
 
     # ------------------------------------------------------------------ Rig protocol
     def reset(self, seed: int | None = None) -> float:

@@ -2,43 +2,32 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import TYPE_CHECKING
-
 import pandas as pd
 
-from workbench.stages._frames import with_units
-
-if TYPE_CHECKING:  # type names only: stage modules import the library lazily
-    from workbench.rigs.sim import SimulatedBench
-
-
-def _rig(ctx, rig_file: str) -> SimulatedBench:
-    from workbench.rigs.sim import SimulatedBench
-
-    path = Path(rig_file)
-    if not path.is_absolute():
-        path = Path(ctx.root) / path
-    return SimulatedBench.from_toml(path)
+from workbench.frames import with_units
+from workbench.rigs.loader import load_rig_spec
 
 
 def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """Acquire the PI (§2.2, 1 ms) and ARX (§3.2, 0.5 ms) identification runs.
 
-    Parameters (``[stages.acquire.params]``): ``rig`` (rig TOML file), ``pi_duration_s``,
+    Parameters (``[stages.acquire.params]``): ``rig`` (rig TOML file, relative to the
+    project root, read once by :func:`workbench.rigs.load_rig_spec`), ``rig_overrides``
+    (optional, e.g. from a sweep), ``pi_duration_s``,
     ``arx_duration_s`` (the thesis does not state the durations; default 15 s each, see
     :func:`workbench.signals.pi_identification_excitation`).
     """
     from workbench.rigs.acquire import acquire as run_acquisition
     from workbench.signals import arx_identification_excitation, pi_identification_excitation
 
+    spec = load_rig_spec(params["rig"], params.get("rig_overrides", {}), root=ctx.root)
     out = {}
     plans = {
         "pi_ident_run": pi_identification_excitation(duration_s=params["pi_duration_s"]),
         "arx_ident_run": arx_identification_excitation(duration_s=params["arx_duration_s"]),
     }
     for i, (name, signal) in enumerate(plans.items()):
-        rig = _rig(ctx, params["rig"])
+        rig = spec.build()
         try:
             df, meta = run_acquisition(rig, signal, seed=ctx.seed + i)
         finally:

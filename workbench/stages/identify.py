@@ -7,7 +7,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 
-from workbench.stages._frames import require_columns, with_units
+from workbench.frames import require_columns, with_units
 
 if TYPE_CHECKING:  # type names only: stage modules import the library lazily
     from workbench.ident.arx import ARXModel

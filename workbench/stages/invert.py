@@ -6,7 +6,7 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from workbench.stages._frames import require_columns, with_units
+from workbench.frames import require_columns, with_units
 
 if TYPE_CHECKING:  # type names only: stage modules import the library lazily
     from workbench.hysteresis.pi_model import PIModel

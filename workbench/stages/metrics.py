@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 
-from workbench.stages._frames import require_columns, with_units
+from workbench.frames import require_columns, with_units
 
 
 def _per_case(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from workbench.stages._frames import TRACE_UNITS, with_units
+from workbench.frames import TRACE_UNITS, with_units
 
 
 def _figure_5_1(n: int) -> pd.DataFrame:

@@ -4,124 +4,112 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 
-from workbench.stages._frames import TRACE_UNITS, require_columns, with_units
-
-if TYPE_CHECKING:  # type names only: stage modules import the library lazily
-    from workbench.campaign import CampaignCase
-    from workbench.ident.arx import ARXModel
-
-
-def _arx_from_table(table: pd.DataFrame, label: str) -> ARXModel:
-    from workbench.ident.arx import ARXModel
-
-    require_columns(table, "arx_models", ["model", "a1", "a2", "b1", "b2"])
-    rows = table[table["model"] == label]
-    if rows.empty:
-        raise ValueError(f"trials.mpc_model: no ARX model {label!r} in arx_models")
-    r = rows.iloc[0]
-    return ARXModel(a=(float(r["a1"]), float(r["a2"])), b=(float(r["b1"]), float(r["b2"])))
+from workbench.campaign.artifacts import decode_artifacts
+from workbench.campaign.cases import CampaignCase
+from workbench.campaign.runner import run_case, use_python_path
+from workbench.campaign.variants import Knobs
+from workbench.frames import TRACE_UNITS, with_units
+from workbench.reference.catalogue import Variant, external_variant, variant
+from workbench.rigs.loader import RigSpec, load_rig_spec
+from workbench.validation import check_positive
 
 
-#: trials.mpc_model value -> row of the ``arx_models`` artifact.
-MPC_MODELS = {
-    "table_3_1": "thesis_table_3_1_a2_minus",
-    "least_squares": "least_squares",
-    "output_error": "output_error",
-}
-#: trials.feedforward_inverse value -> FeedforwardParams options.
-FEEDFORWARD_SOURCES = ("identified", "table_2_1", "printed")
-
-
-def _options(controller: str, reference: str, params: dict, inputs: dict) -> dict:
-    """Controller options the pipeline sets (model sources, sweep scales)."""
-    from workbench.controllers.mrac import table_5_1_settings
-    from workbench.stages.invert import pi_model_from_frame
-    from workbench.validation import check_positive
-
-    opts: dict = {}
-    if controller == "mrac" and float(params["mrac_gain_scale"]) != 1.0:
-        scale = check_positive(params["mrac_gain_scale"], "trials.mrac_gain_scale")
-        opts["gain"] = table_5_1_settings(reference).gain * scale
-    if controller in ("ff_asym", "ff_asym_pi"):
-        opts["model"], opts["u_range_V"] = asym_model_from_frame(inputs["asym_pi_model"])
-    if controller in ("feedforward", "ff_pi"):
-        src = params["feedforward_inverse"]
-        if src not in FEEDFORWARD_SOURCES:
-            raise ValueError(f"trials.feedforward_inverse: must be one of {FEEDFORWARD_SOURCES}")
-        if src == "identified":
-            opts["model"] = pi_model_from_frame(inputs["pi_model"])
-        elif src == "printed":
-            opts["table"] = "printed"
-    if controller in ("mpc",):
-        label = params["mpc_model"]
-        if label not in MPC_MODELS:
-            raise ValueError(f"trials.mpc_model: must be one of {sorted(MPC_MODELS)}")
-        opts["model"] = _arx_from_table(inputs["arx_models"], MPC_MODELS[label])
-    return opts
-
-
-def _rig_overrides(params: dict, rig_file: str) -> dict:
-    """Rig changes for sweeps: ``sensor_noise_scale`` multiplies the rig file's noise."""
-    from workbench.rigs.sim import params_from_toml
-    from workbench.validation import check_positive
-
+def _rig_overrides(params: dict) -> dict:
+    """``rig_overrides`` of the stage (BenchParams fields); ``sensor_noise_scale`` multiplies
+    the rig file's sensor noise (a sweep knob, 1 = as the file)."""
+    overrides = dict(params.get("rig_overrides", {}))
     scale = check_positive(
         params["sensor_noise_scale"], "trials.sensor_noise_scale", allow_zero=True
     )
-    if scale == 1.0:
-        return {}
-    return {"sensor_noise_um": params_from_toml(rig_file).sensor_noise_um * scale}
+    if scale != 1.0:
+        noise = load_rig_spec(params["rig"], overrides, root=params["_root"]).params
+        overrides["sensor_noise_um"] = noise.sensor_noise_um * scale
+    return overrides
 
 
-def asym_model_from_frame(df: pd.DataFrame):
-    """Rebuild the asymmetric PI model and its invertible command range from the artifact."""
-    from workbench.hysteresis.asymmetric import AsymmetricPIModel
+def resolve_variants(params: dict) -> dict[str, Variant]:
+    """The variants the stage runs, by key: ``controllers`` entries (workbench keys, keys of
+    ``external`` tables, or ``package.module:Factory``) in order."""
+    external = {}
+    for entry in params.get("external", []):
+        if "build" not in entry:
+            raise ValueError("trials.external: every entry needs build = 'package.module:Factory'")
+        v = external_variant(
+            entry["build"],
+            key=entry.get("key"),
+            label=entry.get("label"),
+            needs=entry.get("needs"),
+            options=entry.get("options"),
+        )
+        external[v.key] = v
+    out: dict[str, Variant] = {}
+    for name in params["controllers"]:
+        v = variant(name, external)
+        if v.key in out:
+            raise ValueError(f"trials.controllers: variant {v.key!r} given twice")
+        out[v.key] = v
+    return out
 
-    require_columns(df, "asym_pi_model", ["r_V", "mu"])
-    meta = df.attrs.get("meta", {})
-    if "poly" not in meta or "u_range_V" not in meta:
-        raise ValueError("asym_pi_model: metadata has no poly/u_range_V")
-    model = AsymmetricPIModel(df["r_V"].to_numpy(), df["mu"].to_numpy(), np.array(meta["poly"]))
-    return model, tuple(float(v) for v in meta["u_range_V"])
 
+def build_cases(inputs: dict, params: dict, rig: RigSpec) -> list[CampaignCase]:
+    """The campaign cases: ``controllers`` × ``references`` plus the ``extra`` cases.
 
-def build_cases(inputs: dict, params: dict, rig_file: str) -> list[CampaignCase]:
-    """The campaign cases: ``controllers`` × ``references`` plus the ``extra`` cases."""
-    from workbench.campaign import CampaignCase
-
+    ``params["_python_path"]`` holds the resolved ``python_path`` directories.
+    """
+    variants = resolve_variants(params)
+    extras = params.get("extra", [])
+    used = dict(variants) | {v.key: v for v in (variant(e["controller"], variants) for e in extras)}
+    for v in used.values():
+        missing = [n for n in v.needs if n not in inputs]
+        if missing:
+            raise ValueError(f"trials.controllers: {v.key} needs {missing}, not stage inputs")
+    models = decode_artifacts(inputs, sorted({n for v in used.values() for n in v.needs}))
+    knobs = Knobs(
+        feedforward_inverse=params["feedforward_inverse"],
+        mpc_model=params["mpc_model"],
+        mrac_gain_scale=float(params["mrac_gain_scale"]),
+    )
+    user_options = params.get("options", {})
     common = {
         "duration_s": float(params["duration_s"]),
         "seed": int(params["seed"]),
-        "rig_file": rig_file,
-        "rig_overrides": _rig_overrides(params, rig_file),
+        "rig": rig,
+        "knobs": knobs,
+        "python_path": tuple(params.get("_python_path", ())),
     }
-    cases = [
-        CampaignCase(c, r, options=_options(c, r, params, inputs), **common)
-        for c in params["controllers"]
-        for r in params["references"]
-    ]
-    for extra in params.get("extra", []):
-        c, r = extra["controller"], extra["reference"]
-        opts = _options(c, r, params, inputs) | dict(extra.get("options", {}))
-        cases.append(CampaignCase(c, r, options=opts, label=extra["label"], **common))
+
+    def case(key: str, ref: str, extra_options: dict, label: str = "") -> CampaignCase:
+        v = used[key]
+        return CampaignCase(
+            v.key,
+            ref,
+            options=dict(user_options.get(v.key, {})) | extra_options,
+            models={n: models[n] for n in v.needs},
+            variant=v,
+            label=label,
+            **common,
+        )
+
+    cases = [case(k, r, {}) for k in variants for r in params["references"]]
+    for extra in extras:
+        cases.append(
+            case(
+                extra["controller"],
+                extra["reference"],
+                dict(extra.get("options", {})),
+                extra["label"],
+            )
+        )
     return cases
 
 
 def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
-    """Worker: one case. Module level so the process pool can pickle it; it imports the
-    campaign lazily like the rest of this module (see workbench.stages)."""
-    from workbench.campaign import run_case
-
+    """Worker: one case (module level, so the process pool can pickle it)."""
     return run_case(case)
-
-
-#: Environment variable set by ``wb pipeline --rerun-connect ADDRESS``.
-LIVE_ENV = "WB_RERUN_CONNECT"
 
 
 def _run_streaming(ctx, cases: list[CampaignCase], address: str) -> list:
@@ -147,6 +135,10 @@ def _run_streaming(ctx, cases: list[CampaignCase], address: str) -> list:
     return results
 
 
+def _external(cases: list[CampaignCase]) -> dict[str, dict]:
+    return {c.controller: c.variant.to_dict() for c in cases if c.variant.origin == "external"}
+
+
 def _tidy(trace: pd.DataFrame, case: CampaignCase) -> pd.DataFrame:
     df = trace.copy()
     for col in df.columns:
@@ -165,12 +157,24 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     has no such estimate), ``compute_times`` (the measured ``compute_ns`` per step: not
     deterministic) and ``trial_status`` (one row per case: status and reason of a diverged or
     failed trial, ARCHITECTURE: a diverging trial does not crash the run).
+
+    Parameters beside the knobs (``[stages.trials.params]``): ``rig`` (resolved once against
+    the project root, :func:`workbench.rigs.load_rig_spec`) and ``rig_overrides``;
+    ``controllers`` (workbench keys, keys of ``[[external]]`` tables or
+    ``package.module:Factory``); ``external`` (tables ``build``, ``key``, ``label``,
+    ``needs``, ``options``: :mod:`workbench.campaign.variants`); ``python_path``
+    (directories, relative to the project root, where external modules are found; also in
+    the workers); ``options`` (variant key -> user options).
+    The metadata of ``trial_status`` records the external variants (``external_variants``,
+    :meth:`Variant.to_dict`), so that the report can label them (``catalogue.variant``).
     """
-    rig_file = Path(params["rig"])
-    if not rig_file.is_absolute():
-        rig_file = Path(ctx.root) / rig_file
-    cases = build_cases(inputs, params, str(rig_file))
-    address = os.environ.get(LIVE_ENV)
+    root = Path(ctx.root)
+    python_path = tuple(str(root / p) for p in params.get("python_path", []))
+    use_python_path(python_path)
+    resolved = dict(params) | {"_root": root, "_python_path": python_path}
+    rig = load_rig_spec(params["rig"], _rig_overrides(resolved), root=root)
+    cases = build_cases(inputs, resolved, rig)
+    address = getattr(ctx, "rerun_connect", None)
     results = _run_streaming(ctx, cases, address) if address else ctx.map(_run, cases, "trials")
     traces, times, status = [], [], []
     for case, (trace, row) in zip(cases, results, strict=True):
@@ -209,5 +213,6 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
         dt_s=float(cases[0].dt_s),
     )
     out_times = with_units(pd.concat(times, ignore_index=True), {"k": "-", "compute_ns": "ns"})
-    out_status = with_units(pd.DataFrame(status), {"n_steps": "-"})
+    meta = {"external_variants": ext} if (ext := _external(cases)) else {}
+    out_status = with_units(pd.DataFrame(status), {"n_steps": "-"}, **meta)
     return {"traces": out_traces, "compute_times": out_times, "trial_status": out_status}

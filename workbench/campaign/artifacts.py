@@ -1,0 +1,82 @@
+"""Decode the artifacts a controller variant needs into model objects (once, in the stage).
+
+The trials stage reads the identify stage's artifacts and hands each case the decoded models
+its variant ``needs`` (:attr:`workbench.reference.catalogue.Variant.needs`):
+
+- ``pi_model`` -> :class:`~workbench.hysteresis.pi_model.PIModel` (Eq. 1.10, identified);
+- ``arx_models`` -> ``{model label: ARXModel}`` (Eqs. 3.1-3.2; one row per fitted model);
+- ``asym_pi_model`` -> ``(AsymmetricPIModel, u_range_V)`` (beyond the thesis).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from workbench.frames import require_columns
+from workbench.hysteresis.asymmetric import AsymmetricPIModel
+from workbench.hysteresis.pi_model import PIModel
+from workbench.ident.arx import ARXModel
+
+__all__ = [
+    "DECODERS",
+    "arx_models_from_frame",
+    "asym_model_from_frame",
+    "decode_artifacts",
+    "pi_model_from_frame",
+]
+
+
+def pi_model_from_frame(df: pd.DataFrame) -> PIModel:
+    """Rebuild the identified :class:`PIModel` from the ``pi_model`` artifact."""
+    require_columns(df, "pi_model", ["r_V", "mu"])
+    meta = df.attrs.get("meta", {})
+    if "A_um_per_V" not in meta:
+        raise ValueError("pi_model: metadata has no A_um_per_V")
+    return PIModel(
+        thresholds=df["r_V"].to_numpy(), weights=df["mu"].to_numpy(), A=float(meta["A_um_per_V"])
+    )
+
+
+def arx_models_from_frame(df: pd.DataFrame) -> dict[str, ARXModel]:
+    """Every ARX model of the ``arx_models`` artifact, by its ``model`` label."""
+    require_columns(df, "arx_models", ["model", "a1", "a2", "b1", "b2"])
+    return {
+        str(r["model"]): ARXModel(
+            a=(float(r["a1"]), float(r["a2"])), b=(float(r["b1"]), float(r["b2"]))
+        )
+        for _, r in df.iterrows()
+    }
+
+
+def asym_model_from_frame(df: pd.DataFrame) -> tuple[AsymmetricPIModel, tuple[float, float]]:
+    """Rebuild the asymmetric PI model and its invertible command range from the artifact."""
+    require_columns(df, "asym_pi_model", ["r_V", "mu"])
+    meta = df.attrs.get("meta", {})
+    if "poly" not in meta or "u_range_V" not in meta:
+        raise ValueError("asym_pi_model: metadata has no poly/u_range_V")
+    model = AsymmetricPIModel(df["r_V"].to_numpy(), df["mu"].to_numpy(), np.array(meta["poly"]))
+    return model, tuple(float(v) for v in meta["u_range_V"])
+
+
+#: Artifact name -> decoder.
+DECODERS: dict[str, Callable[[pd.DataFrame], Any]] = {
+    "pi_model": pi_model_from_frame,
+    "arx_models": arx_models_from_frame,
+    "asym_pi_model": asym_model_from_frame,
+}
+
+
+def decode_artifacts(inputs: Mapping[str, pd.DataFrame], names: Iterable[str]) -> dict[str, Any]:
+    """Decode the artifacts ``names`` of ``inputs``; ``ValueError`` naming a missing one."""
+    out: dict[str, Any] = {}
+    for name in names:
+        if name not in DECODERS:
+            raise ValueError(f"needs: no decoder for artifact {name!r}; known: {sorted(DECODERS)}")
+        if name not in inputs:
+            raise ValueError(f"needs: artifact {name!r} is not an input of the trials stage")
+        out[name] = DECODERS[name](inputs[name])
+    return out

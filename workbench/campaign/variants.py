@@ -1,0 +1,244 @@
+"""How each controller variant is built: one typed build context, one function per variant.
+
+The catalogue (:data:`workbench.reference.catalogue.VARIANTS`) names each variant's builder
+as ``"module:function"``; :func:`build_controller` imports it and calls it with a
+:class:`BuildContext`. No switch on variant names exists anywhere else.
+
+Thesis settings of the workbench's variants (each controller module documents its readings):
+
+=========== ========================================================================
+variant     settings
+=========== ========================================================================
+feedforward inverse PI by Eqs. (2.2)–(2.4) of the model chosen by ``feedforward_inverse``
+            (identified, Table 2.1, or Table 2.2 as printed: ERRATA 1), §2.3
+pi          K_p, K_i of §3.4 applied as K_i·T_s (ERRATA 4)
+mpc         the ARX model chosen by ``mpc_model`` (Table 3.1 with a₂ < 0: ERRATA 2), §4.2.2
+ampc_np3/5  RLS + MPC with N_p = 3 or 5, §4.3.2
+mrac        Table 5.1 per reference (Δt = 0.0005 s, ERRATA 8), Γ × ``mrac_gain_scale``, §5.5
+ff_pi       beyond the thesis (§6.3): the feedforward above + PI
+ff_asym     beyond: feedforward by the asymmetric PI model's numerical inverse
+ff_asym_pi  beyond: ff_asym + PI
+=========== ========================================================================
+
+An external variant
+-------------------
+A controller outside the workbench is a factory ``package.module:Factory``: a callable taking
+one :class:`BuildContext` and returning a :class:`~workbench.controllers.base.Controller`
+(a class whose ``__init__`` takes the context does). Its key, label, needed artifacts and
+fixed options are the factory's attributes ``key``, ``label``, ``needs``, ``options``, or the
+fields of a ``[[stages.trials.params.external]]`` table (``build``, ``key``, ``label``,
+``needs``, ``options``); see :func:`workbench.reference.catalogue.external_variant` and
+``examples/lead_lag/``.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from workbench.controllers.ampc import AMPC, AMPCParams
+from workbench.controllers.base import CommandLimits, Controller
+from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
+from workbench.controllers.ff_feedback import FeedforwardFeedback, FeedforwardFeedbackParams
+from workbench.controllers.mpc import MPC, MPCParams
+from workbench.controllers.mrac import MRACController, table_5_1_settings
+from workbench.controllers.pi import PIController, PIParams
+from workbench.reference.catalogue import Variant
+from workbench.validation import check_positive
+
+__all__ = [
+    "FEEDFORWARD_SOURCES",
+    "MPC_MODELS",
+    "BuildContext",
+    "Knobs",
+    "build_controller",
+    "merge_options",
+]
+
+#: ``feedforward_inverse`` values: the identified model, Table 2.1, or Table 2.2 as printed.
+FEEDFORWARD_SOURCES = ("identified", "table_2_1", "printed")
+#: ``mpc_model`` value -> row of the ``arx_models`` artifact.
+MPC_MODELS = {
+    "table_3_1": "thesis_table_3_1_a2_minus",
+    "least_squares": "least_squares",
+    "output_error": "output_error",
+}
+#: FeedforwardParams fields of a feedforward + feedback variant (the rest go to the PI).
+_FF_KEYS = ("model", "table", "printed_sign", "target", "u_range_V")
+
+
+@dataclass(frozen=True)
+class Knobs:
+    """The pipeline's model-source and sweep knobs (``[stages.trials.params]``).
+
+    The defaults are the thesis's printed models, which need no artifact (a case run outside
+    the pipeline); ``pipelines/thesis.toml`` sets ``feedforward_inverse = "identified"``.
+
+    Parameters
+    ----------
+    feedforward_inverse : {"identified", "table_2_1", "printed"}
+        Which PI model the feedforward inverts (ERRATA 1).
+    mpc_model : {"table_3_1", "least_squares", "output_error"}
+        Which ARX model the MPC uses (ERRATA 2, 3); without the ``arx_models`` artifact,
+        "table_3_1" is the printed Table 3.1.
+    mrac_gain_scale : float
+        Multiplies Table 5.1's adaptive gain Γ of each reference (1 = as printed).
+    """
+
+    feedforward_inverse: str = "table_2_1"
+    mpc_model: str = "table_3_1"
+    mrac_gain_scale: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.feedforward_inverse not in FEEDFORWARD_SOURCES:
+            raise ValueError(
+                f"trials.feedforward_inverse: must be one of {FEEDFORWARD_SOURCES}, "
+                f"got {self.feedforward_inverse!r}"
+            )
+        if self.mpc_model not in MPC_MODELS:
+            raise ValueError(
+                f"trials.mpc_model: must be one of {sorted(MPC_MODELS)}, got {self.mpc_model!r}"
+            )
+        check_positive(self.mrac_gain_scale, "trials.mrac_gain_scale")
+
+
+@dataclass(frozen=True)
+class BuildContext:
+    """Everything a variant's builder takes.
+
+    Parameters
+    ----------
+    variant : Variant
+        The variant being built.
+    reference : str
+        Reference name ("yd1" .. "yd4").
+    limits : CommandLimits
+        The rig's command limits (relative to the offset), so that anti-windup and
+        saturation-aware states act on the command the rig applies.
+    models : mapping
+        The decoded artifacts the variant needs (:mod:`workbench.campaign.artifacts`).
+    options : dict
+        The variant's fixed options merged with the user's (:func:`merge_options`).
+    knobs : Knobs
+        The pipeline knobs.
+    """
+
+    variant: Variant
+    reference: str
+    limits: CommandLimits
+    models: Mapping[str, Any] = field(default_factory=dict)
+    options: dict = field(default_factory=dict)
+    knobs: Knobs = field(default_factory=Knobs)
+
+    def model(self, name: str) -> Any:
+        """The decoded artifact ``name``; ``ValueError`` when the case does not carry it."""
+        if name not in self.models:
+            raise ValueError(f"{self.variant.key}: needs the {name!r} artifact")
+        return self.models[name]
+
+
+def merge_options(variant: Variant, user: Mapping[str, Any] | None) -> dict:
+    """The variant's fixed options with ``user``'s; a user value may not change a fixed one."""
+    user = dict(user or {})
+    for key, value in user.items():
+        if key in variant.options and variant.options[key] != value:
+            raise ValueError(f"options: {key} is fixed by the variant {variant.key!r}")
+    return dict(variant.options) | user
+
+
+def _import_builder(spec: str):
+    module_name, _, attr = spec.partition(":")
+    try:
+        return getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"controller: cannot import builder {spec!r}: {exc}") from None
+
+
+def build_controller(context: BuildContext) -> Controller:
+    """A fresh controller for ``context.variant`` (its ``build`` applied to ``context``)."""
+    controller = _import_builder(context.variant.build)(context)
+    for attr in ("reset", "step", "describe"):
+        if not callable(getattr(controller, attr, None)):
+            raise ValueError(f"controller: {context.variant.build} built no {attr}() method")
+    return controller
+
+
+# ---------------------------------------------------------------- the workbench's builders
+def _feedforward_source(context: BuildContext) -> dict:
+    """FeedforwardParams options for ``knobs.feedforward_inverse`` (ERRATA 1)."""
+    src = context.knobs.feedforward_inverse
+    if src == "identified":
+        return {"model": context.model("pi_model")}
+    if src == "printed":
+        return {"table": "printed"}
+    return {}
+
+
+def _asymmetric_model(context: BuildContext) -> dict:
+    model, u_range = context.model("asym_pi_model")
+    return {"model": model, "u_range_V": u_range}
+
+
+def _with_feedback(context: BuildContext, feedforward: dict) -> FeedforwardFeedback:
+    opts = feedforward | context.options
+    ff = {k: v for k, v in opts.items() if k in _FF_KEYS}
+    fb = {k: v for k, v in opts.items() if k not in _FF_KEYS}
+    fb.setdefault("limits", context.limits)
+    return FeedforwardFeedback(FeedforwardFeedbackParams(FeedforwardParams(**ff), PIParams(**fb)))
+
+
+def build_feedforward(context: BuildContext) -> FeedforwardInversePI:
+    """Inverse-PI feedforward, Eq. (2.1) (§2.3)."""
+    opts = {"limits": context.limits} | _feedforward_source(context) | context.options
+    return FeedforwardInversePI(FeedforwardParams(**opts))
+
+
+def build_ff_asym(context: BuildContext) -> FeedforwardInversePI:
+    """Feedforward by the asymmetric PI model's numerical inverse (beyond the thesis)."""
+    opts = {"limits": context.limits} | _asymmetric_model(context) | context.options
+    return FeedforwardInversePI(FeedforwardParams(**opts))
+
+
+def build_pi(context: BuildContext) -> PIController:
+    """PI control, §3.4."""
+    return PIController(PIParams(**({"limits": context.limits} | context.options)))
+
+
+def build_mpc(context: BuildContext) -> MPC:
+    """MPC with the ARX model chosen by ``knobs.mpc_model`` (§4.2)."""
+    opts: dict = {"limits": context.limits}
+    if "arx_models" in context.models:
+        label = MPC_MODELS[context.knobs.mpc_model]
+        models = context.models["arx_models"]
+        if label not in models:
+            raise ValueError(f"trials.mpc_model: no ARX model {label!r} in arx_models")
+        opts["model"] = models[label]
+    elif context.knobs.mpc_model != "table_3_1":
+        context.model("arx_models")
+    return MPC(MPCParams(**(opts | context.options)))
+
+
+def build_ampc(context: BuildContext) -> AMPC:
+    """Adaptive MPC with RLS (§4.3); N_p is the variant's fixed option."""
+    return AMPC(AMPCParams(**({"limits": context.limits} | context.options)))
+
+
+def build_mrac(context: BuildContext) -> MRACController:
+    """MRAC with Table 5.1's settings for the reference (§5.5)."""
+    opts = dict(context.options)
+    scale = context.knobs.mrac_gain_scale
+    if scale != 1.0 and "gain" not in opts:
+        opts["gain"] = table_5_1_settings(context.reference).gain * scale
+    return MRACController(table_5_1_settings(context.reference, **opts), context.limits)
+
+
+def build_ff_pi(context: BuildContext) -> FeedforwardFeedback:
+    """Inverse-PI feedforward + PI feedback (beyond the thesis, §6.3)."""
+    return _with_feedback(context, _feedforward_source(context))
+
+
+def build_ff_asym_pi(context: BuildContext) -> FeedforwardFeedback:
+    """Asymmetric-PI feedforward + PI feedback (beyond the thesis)."""
+    return _with_feedback(context, _asymmetric_model(context))
