@@ -53,7 +53,7 @@ def test_defaults_cite_thesis():
     c = AMPC()
     assert isinstance(c, Controller)
     assert (c.name, c.preview) == ("ampc", 3)
-    assert AMPC(AMPCParams(n_p=5)).name == "ampc_np5"
+    assert AMPC(AMPCParams(n_p=5)).name == "ampc" and AMPC(AMPCParams(n_p=5)).n_p == 5
     np.testing.assert_array_equal(c.P, 0.1 * np.eye(4))
     d = c.diagnostics
     for key in ("est_a1", "est_a2", "est_b1", "est_b2", "pred_err_um"):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -10,7 +11,7 @@ import pytest
 from workbench.controllers.base import CommandLimits, Controller
 from workbench.controllers.mrac import (
     MRACController,
-    MRACSettings,
+    MRACParams,
     mrac_replay,
     section_5_4_reference,
     section_5_4_settings,
@@ -24,7 +25,7 @@ WIDE = CommandLimits(-1e9, 1e9)
 
 def _closed_loop(settings, plant, n, y0, limits=WIDE, amplitude=None):
     """MRAC around the model (5.10): call k sees y(k) and aims the next output at y_d(k+1)."""
-    ctrl = MRACController(settings, limits)
+    ctrl = MRACController(replace(settings, limits=limits))
     stepper = PseudoBoucWenStepper(plant, y0=y0)
     yd = section_5_4_reference(n + 1)
     y = y0
@@ -104,7 +105,7 @@ def test_replay_matches_per_step_exactly():
     plant = PseudoBoucWenParams.section_5_4()
     st = section_5_4_settings()
     r = _closed_loop(st, plant, 5000, y0=1.2)
-    u, diag = mrac_replay(st, r["meas"], r["yd"], WIDE)
+    u, diag = mrac_replay(replace(st, limits=WIDE), r["meas"], r["yd"])
     np.testing.assert_array_equal(u, r["u"])
     np.testing.assert_array_equal(diag["est_alpha"], r["est"][:, 0])
     np.testing.assert_array_equal(diag["est_gamma"], r["est"][:, 2])
@@ -115,8 +116,8 @@ def test_sign_split_and_positive_denominator():
     # and the denominator is at
     # least α₀ (5.29) for any y when γ̂ ≤ −|β̂|. Drive the controller with random measurements.
     rng = np.random.default_rng(1)
-    st = MRACSettings(gain=0.3, a_m=0.6)
-    c = MRACController(st, WIDE)
+    st = MRACParams(gain=0.3, a_m=0.6)
+    c = MRACController(replace(st, limits=WIDE))
     for k in range(2000):
         y = float(rng.uniform(-15, 15))
         yd = rng.uniform(-10, 10, size=2)
@@ -133,8 +134,8 @@ def test_sign_split_and_positive_denominator():
 
 def test_command_saturates_and_estimator_sees_applied_input():
     lim = CommandLimits(-1.0, 1.0)
-    st = MRACSettings(theta_hat0=(1e-3, 0.0, 0.0), gain=0.05)
-    c = MRACController(st, lim)
+    st = MRACParams(theta_hat0=(1e-3, 0.0, 0.0), gain=0.05)
+    c = MRACController(replace(st, limits=lim))
     u = c.step(0.0, np.array([0.0, 10.0]), 0)  # asks for 10 µm at 1e-3 µm·s/V: ≫ 1 V
     assert u == 1.0
     assert c.diagnostics["saturated"] == 1.0
@@ -148,8 +149,8 @@ def test_command_saturates_and_estimator_sees_applied_input():
 def test_saturated_flag_is_signed_like_the_other_controllers():
     """+1 at the upper limit, -1 at the lower, 0 inside (as PI, MPC, AMPC, feedforward)."""
     lim = CommandLimits(-1.0, 1.0)
-    st = MRACSettings(theta_hat0=(1e-3, 0.0, 0.0), gain=0.05)  # step 0 of each run: no update
-    c = MRACController(st, lim)
+    st = MRACParams(theta_hat0=(1e-3, 0.0, 0.0), gain=0.05)  # step 0 of each run: no update
+    c = MRACController(replace(st, limits=lim))
     assert c.step(0.0, np.array([0.0, 10.0]), 0) == 1.0
     assert c.diagnostics["saturated"] == 1.0
     c.reset()
@@ -182,7 +183,7 @@ def test_table_5_1_settings():
 def test_protocol_reset_and_diagnostics():
     c = MRACController()
     assert isinstance(c, Controller)
-    assert c.preview == 1 and MRACController(MRACSettings(target="current")).preview == 0
+    assert c.preview == 1 and MRACController(MRACParams(target="current")).preview == 0
     first = [c.step(0.1 * k, np.array([0.2 * k, 0.2 * (k + 1)]), k) for k in range(50)]
     c.reset()
     again = [c.step(0.1 * k, np.array([0.2 * k, 0.2 * (k + 1)]), k) for k in range(50)]
@@ -205,7 +206,7 @@ def test_protocol_reset_and_diagnostics():
 )
 def test_settings_validation(kwargs, name):
     with pytest.raises(ValueError, match=f"^{name}"):
-        MRACSettings(**kwargs)
+        MRACParams(**kwargs)
 
 
 def test_bad_inputs_raise_named_errors():
@@ -217,4 +218,4 @@ def test_bad_inputs_raise_named_errors():
     with pytest.raises(ValueError, match="^reference"):
         table_5_1_settings("yd9")
     with pytest.raises(ValueError, match="^yd_um"):
-        mrac_replay(MRACSettings(), np.zeros(5), np.zeros(3))
+        mrac_replay(MRACParams(), np.zeros(5), np.zeros(3))

@@ -1,4 +1,4 @@
-"""The closed-loop trial runner and the campaign runner (workbench.trials, workbench.campaign)."""
+"""The closed-loop trial runner and the one-case runner (workbench.trials, workbench.campaign)."""
 
 from __future__ import annotations
 
@@ -11,8 +11,6 @@ import pytest
 from workbench.campaign import (
     CampaignCase,
     compute_time_table,
-    make_controller,
-    run_campaign,
     run_case,
     table_6_1,
     table_6_1_markdown,
@@ -218,10 +216,25 @@ def test_cases_pickle_and_round_trip():
         CampaignCase("pi", "yd7")
 
 
-def test_make_controller_uses_thesis_settings():
-    assert make_controller("mrac", "yd2").settings.gain == 0.015  # Table 5.1
-    assert make_controller("ampc_np5", "yd1").n_p == 5
-    assert make_controller("pi", "yd1").params.kp == 0.926  # §3.4
+def _built(key: str, ref: str, **options):
+    from workbench.campaign import BuildContext, build_controller
+    from workbench.campaign.variants import merge_options
+    from workbench.reference.catalogue import variant
+
+    v = variant(key)
+    return build_controller(BuildContext(v, ref, CommandLimits(), {}, merge_options(v, options)))
+
+
+def test_variants_are_built_with_thesis_settings():
+    from workbench.reference import load_table
+    from workbench.reference.catalogue import thesis_number
+
+    t51 = load_table("table_5_1_mrac_settings").set_index("reference")
+    assert _built("mrac", "yd2").params.gain == t51.loc["yd2", "adaptive_gain"]  # Table 5.1
+    assert _built("ampc_np5", "yd1").n_p == 5
+    assert _built("pi", "yd1").params.kp == thesis_number("pi_gains_kp")  # §3.4
+    with pytest.raises(ValueError, match="^options: n_p is fixed"):
+        _built("ampc_np3", "yd1", n_p=5)
 
 
 def test_campaign_with_an_unstable_case_completes():
@@ -235,7 +248,14 @@ def test_campaign_with_an_unstable_case_completes():
         ),
         CampaignCase("pi", "yd3", options={"kp": "bad"}, label="badopt", **short),
     ]
-    traces, m = run_campaign(cases, max_workers=2)
+    from concurrent.futures import ProcessPoolExecutor
+
+    import pandas as pd
+
+    with ProcessPoolExecutor(max_workers=2) as pool:  # a real pool, as the pipeline's executor
+        out = list(pool.map(run_case, cases))
+    traces = {c.case_id: tr for c, (tr, _) in zip(cases, out, strict=True)}
+    m = pd.DataFrame([row for _, row in out])
     assert list(m["case_id"]) == [c.case_id for c in cases]
     st = dict(zip(m["case_id"], m["status"], strict=True))
     assert st["pi-yd1"] == "ok" and st["mrac-yd2"] == "ok" and st["ampc_np3-yd1"] == "ok"
@@ -260,7 +280,7 @@ def test_run_case_in_process_returns_trace_with_case_metadata():
     trace, m = run_case(case)
     assert m["status"] == "ok" and m["n_steps"] == 400
     assert trace.attrs["case"]["controller"] == "mpc"
-    assert m["thesis_row"] == "mpc"
+    assert m["table_6_1_row"] == "mpc"
 
 
 @pytest.mark.parametrize(
@@ -284,27 +304,38 @@ def test_each_controller_tracks_yd1_on_default_rig(variant):
 
 
 def test_trace_attrs_are_json_ready_with_model_options():
-    # The pipeline passes identified models in options; the trace metadata must still
+    # The pipeline passes identified models to the cases; the trace metadata must still
     # serialise (Parquet schema metadata is JSON).
     import json
 
+    from workbench.campaign import Knobs
     from workbench.hysteresis.pi_model import PIModel
 
     case = CampaignCase(
-        "feedforward", "yd1", duration_s=0.05, options={"model": PIModel.table_2_1()}
+        "feedforward",
+        "yd1",
+        duration_s=0.05,
+        models={"pi_model": PIModel.table_2_1()},
+        knobs=Knobs(feedforward_inverse="identified"),
+        options={"target": "current"},
     )
     trace, m = run_case(case)
     assert m["status"] == "ok"
     text = json.dumps(trace.attrs)
-    assert "PIModel" in text and trace.attrs["case"]["controller"] == "feedforward"
+    assert "pi_model" in text and trace.attrs["case"]["controller"] == "feedforward"
+    assert trace.attrs["controller_settings"]["controller"] == "feedforward"
 
 
 def test_controllers_get_the_rigs_command_limits():
     # Anti-windup and saturation-aware states must act on what the rig applies.
     from workbench.controllers.base import CommandLimits
 
+    from workbench.campaign import BuildContext, build_controller
+    from workbench.reference.catalogue import VARIANTS
+
     lim = CommandLimits(-10.0, 40.0)
-    assert make_controller("pi", "yd1", limits=lim).params.limits == lim
-    assert make_controller("mrac", "yd1", limits=lim).limits == lim
-    assert make_controller("ff_pi", "yd1", limits=lim).params.feedback.limits == lim
-    assert make_controller("mpc", "yd1").params.limits == CommandLimits()
+    for key in ("feedforward", "pi", "mpc", "ampc_np3", "mrac"):
+        ctrl = build_controller(BuildContext(VARIANTS[key], "yd1", lim, {}, VARIANTS[key].options))
+        assert ctrl.params.limits == lim, key
+    ff_pi = build_controller(BuildContext(VARIANTS["ff_pi"], "yd1", lim))
+    assert ff_pi.params.feedback.limits == lim

@@ -227,11 +227,11 @@ def build_ampc(context: BuildContext) -> AMPC:
 
 def build_mrac(context: BuildContext) -> MRACController:
     """MRAC with Table 5.1's settings for the reference (§5.5)."""
-    opts = dict(context.options)
+    opts = {"limits": context.limits} | context.options
     scale = context.knobs.mrac_gain_scale
     if scale != 1.0 and "gain" not in opts:
         opts["gain"] = table_5_1_settings(context.reference).gain * scale
-    return MRACController(table_5_1_settings(context.reference, **opts), context.limits)
+    return MRACController(table_5_1_settings(context.reference, **opts))
 
 
 def build_ff_pi(context: BuildContext) -> FeedforwardFeedback:

@@ -226,16 +226,17 @@ class AMPC:
 
     Notes
     -----
-    :attr:`name` is ``"ampc"`` for ``N_p = 3`` and ``"ampc_np<N>"`` otherwise, so that the
-    §4.3.2.1 and §4.3.2.2 runs can sit side by side in one results table.
+    :attr:`name` is ``"ampc"`` whatever ``N_p`` (the variants ``ampc_np3``/``ampc_np5`` of
+    the catalogue tell the §4.3.2.1 and §4.3.2.2 runs apart).
     """
+
+    name = "ampc"
 
     def __init__(self, params: AMPCParams | None = None) -> None:
         self.params = params if params is not None else AMPCParams()
         p = self.params
         n = p.n_p
         self.n_p = n
-        self.name = "ampc" if n == 3 else f"ampc_np{n}"
         self._hold = p.reference == "hold"
         self.preview = 0 if self._hold else n
         self._need = self.preview + 1

@@ -141,7 +141,7 @@ class FeedforwardInversePI:
         Default: computed inverse of Table 2.1, ``target="current"``.
     """
 
-    name = "feedforward_inverse_pi"
+    name = "feedforward"
 
     def __init__(self, params: FeedforwardParams | None = None) -> None:
         self.params = params if params is not None else FeedforwardParams()

@@ -71,7 +71,7 @@ def _wide(p: FeedforwardParams, limits: CommandLimits) -> FeedforwardParams:
 class FeedforwardFeedback:
     """``reset`` / ``step`` / ``diagnostics`` controller: inverse-PI feedforward + PI feedback."""
 
-    name = "feedforward_plus_pi"
+    name = "feedforward_pi"
 
     def __init__(self, params: FeedforwardFeedbackParams | None = None) -> None:
         self.params = params if params is not None else FeedforwardFeedbackParams()

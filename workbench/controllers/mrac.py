@@ -8,7 +8,7 @@ The plant is modelled by Eq. (5.10),
 with α, β, γ unknown. The controller estimates them by the normalised projection algorithm
 (5.16)–(5.24) and computes the command from the certainty-equivalence law (5.27)–(5.31).
 
-Readings of the thesis (each one a setting of :class:`MRACSettings`, see ERRATA.md):
+Readings of the thesis (each one a setting of :class:`MRACParams`, see ERRATA.md):
 
 * **ERRATA 7** — (5.16) and (5.20) lost their absolute values in print. This module uses the
   forms consistent with (5.10) and (5.14):
@@ -66,7 +66,7 @@ from __future__ import annotations
 
 import csv
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 
 import numpy as np
@@ -77,7 +77,7 @@ from workbench.validation import as_1d_finite, check_in_range, check_positive
 
 __all__ = [
     "MRACController",
-    "MRACSettings",
+    "MRACParams",
     "MRACState",
     "mrac_replay",
     "section_5_4_reference",
@@ -104,7 +104,7 @@ _N_PARAM = 9
 
 
 @dataclass(frozen=True)
-class MRACSettings:
+class MRACParams:
     """Settings of the MRAC law, Eqs. (5.11)–(5.31).
 
     Parameters
@@ -130,6 +130,8 @@ class MRACSettings:
         unprojected ones as printed (ERRATA 6).
     target : {"next", "current"}
         Which reference sample the command aims the next measurement at (module docstring).
+    limits : CommandLimits
+        Command limits in V relative to the 30 V driver offset (default [−30, 120] V).
     """
 
     theta_hat0: tuple[float, float, float] = (0.5, 0.5, -0.7)
@@ -141,8 +143,11 @@ class MRACSettings:
     a_m: float = DEFAULT_A_M
     recursion: str = "projected"
     target: str = "next"
+    limits: CommandLimits = field(default_factory=CommandLimits)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.limits, CommandLimits):
+            raise ValueError(f"limits: must be a CommandLimits, got {self.limits!r}")
         th = as_1d_finite(self.theta_hat0, "theta_hat0")
         if th.size != 3:
             raise ValueError(f"theta_hat0: needs 3 values (alpha, beta, gamma), got {th.size}")
@@ -180,7 +185,7 @@ class MRACState:
     started: bool
 
 
-def _param_vector(settings: MRACSettings, limits: CommandLimits) -> np.ndarray:
+def _param_vector(settings: MRACParams) -> np.ndarray:
     p = np.empty(_N_PARAM)
     p[_P_GAIN] = settings.gain
     p[_P_LAM] = settings.lam
@@ -189,12 +194,12 @@ def _param_vector(settings: MRACSettings, limits: CommandLimits) -> np.ndarray:
     p[_P_ALPHA0] = settings.alpha0
     p[_P_AM] = settings.a_m
     p[_P_PROJ] = 1.0 if settings.recursion == "projected" else 0.0
-    p[_P_UMIN] = limits.u_min_V
-    p[_P_UMAX] = limits.u_max_V
+    p[_P_UMIN] = settings.limits.u_min_V
+    p[_P_UMAX] = settings.limits.u_max_V
     return p
 
 
-def _initial_state(settings: MRACSettings) -> np.ndarray:
+def _initial_state(settings: MRACParams) -> np.ndarray:
     s = np.zeros(_N_STATE)
     a0, b0, g0 = settings.theta_hat0
     s[_S_ALPHA_RAW] = a0
@@ -302,10 +307,9 @@ class MRACController:
 
     Parameters
     ----------
-    settings : MRACSettings, optional
-        Law settings; default Table 5.1 for y_d1 with the ERRATA 6 defaults.
-    limits : CommandLimits, optional
-        Command limits in V relative to the 30 V driver offset (default [−30, 120] V).
+    params : MRACParams, optional
+        Law settings and command limits; default Table 5.1 for y_d1 with the ERRATA 6
+        defaults.
 
     Notes
     -----
@@ -315,23 +319,19 @@ class MRACController:
     the command was clamped to the upper limit, −1 to the lower, 0 otherwise).
     """
 
-    def __init__(
-        self, settings: MRACSettings | None = None, limits: CommandLimits | None = None
-    ) -> None:
-        self.settings = settings if settings is not None else MRACSettings()
-        if not isinstance(self.settings, MRACSettings):
-            raise ValueError("settings: must be an MRACSettings")
-        self.limits = limits if limits is not None else CommandLimits()
-        if not isinstance(self.limits, CommandLimits):
-            raise ValueError("limits: must be a CommandLimits")
-        self.name = "mrac"
-        self.preview = self.settings.preview
-        self._p = _param_vector(self.settings, self.limits)
-        self._s = _initial_state(self.settings)
+    name = "mrac"
+
+    def __init__(self, params: MRACParams | None = None) -> None:
+        self.params = params if params is not None else MRACParams()
+        if not isinstance(self.params, MRACParams):
+            raise ValueError("params: must be an MRACParams")
+        self.preview = self.params.preview
+        self._p = _param_vector(self.params)
+        self._s = _initial_state(self.params)
 
     def reset(self) -> None:
         """Return to the initial estimates θ̂(0) and zero command history."""
-        self._s[:] = _initial_state(self.settings)
+        self._s[:] = _initial_state(self.params)
 
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """Compute u(k) in V (relative to the driver offset) from the newest measurement.
@@ -375,7 +375,7 @@ class MRACController:
 
     def describe(self) -> dict:
         """Settings for trace metadata."""
-        st = self.settings
+        st = self.params
         return {
             "controller": self.name,
             "theta_hat0": list(st.theta_hat0),
@@ -387,8 +387,8 @@ class MRACController:
             "a_m": st.a_m,
             "recursion": st.recursion,
             "target": st.target,
-            "u_min_V": self.limits.u_min_V,
-            "u_max_V": self.limits.u_max_V,
+            "u_min_V": st.limits.u_min_V,
+            "u_max_V": st.limits.u_max_V,
         }
 
     @property
@@ -410,10 +410,9 @@ class MRACController:
 
 
 def mrac_replay(
-    settings: MRACSettings,
+    settings: MRACParams,
     y_um: np.ndarray,
     yd_um: np.ndarray,
-    limits: CommandLimits | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Whole-sequence form of :class:`MRACController`: replay the law on a measured sequence.
 
@@ -422,15 +421,12 @@ def mrac_replay(
 
     Parameters
     ----------
-    settings : MRACSettings
-        Law settings.
+    settings : MRACParams
+        Law settings and command limits.
     y_um : ndarray, shape (n,)
         Measurement passed at each call k, µm.
     yd_um : ndarray, shape (m,)
         Reference y_d in µm, m ≥ n; padded with its last value beyond its end.
-    limits : CommandLimits, optional
-        Command limits (default [−30, 120] V).
-
     Returns
     -------
     u_V : ndarray, shape (n,)
@@ -438,15 +434,14 @@ def mrac_replay(
     diagnostics : dict of ndarray
         ``est_alpha``, ``est_beta``, ``est_gamma``, ``epsilon``, ``u_x`` per step.
     """
-    if not isinstance(settings, MRACSettings):
-        raise ValueError("settings: must be an MRACSettings")
-    lim = limits if limits is not None else CommandLimits()
+    if not isinstance(settings, MRACParams):
+        raise ValueError("settings: must be an MRACParams")
     y = as_1d_finite(y_um, "y_um")
     yd = as_1d_finite(yd_um, "yd_um")
     if yd.size < y.size:
         raise ValueError(f"yd_um: needs at least {y.size} samples, got {yd.size}")
     s = _initial_state(settings)
-    u, diag = _mrac_replay(s, _param_vector(settings, lim), y, yd, settings.preview)
+    u, diag = _mrac_replay(s, _param_vector(settings), y, yd, settings.preview)
     names = ("est_alpha", "est_beta", "est_gamma", "epsilon", "u_x")
     return u, {n: diag[:, i].copy() for i, n in enumerate(names)}
 
@@ -492,7 +487,7 @@ def table_5_1() -> dict[str, Table51Row]:
     return rows
 
 
-def table_5_1_settings(reference: str, *, sampling: str = "corrected", **overrides) -> MRACSettings:
+def table_5_1_settings(reference: str, *, sampling: str = "corrected", **overrides) -> MRACParams:
     """MRAC settings of Table 5.1 for ``reference`` in {"yd1", "yd2", "yd3", "yd4"}.
 
     Parameters
@@ -503,7 +498,7 @@ def table_5_1_settings(reference: str, *, sampling: str = "corrected", **overrid
         ``"corrected"`` (default) uses Δt = 0.0005 s for every reference (§5.5 text, ERRATA 8);
         ``"as_printed"`` uses the table's 0.005 s for y_d3 and y_d4.
     **overrides
-        Any other :class:`MRACSettings` field (``alpha0``, ``a_m``, ``recursion``, ``target``).
+        Any other :class:`MRACParams` field (``alpha0``, ``a_m``, ``recursion``, ``target``).
     """
     rows = table_5_1()
     if reference not in rows:
@@ -514,7 +509,7 @@ def table_5_1_settings(reference: str, *, sampling: str = "corrected", **overrid
     dt = THESIS_DT_S if sampling == "corrected" else row.dt_s_as_printed
     kw = dict(theta_hat0=row.theta_hat0, gain=row.gain, lam=row.lam, vartheta=row.vartheta, dt_s=dt)
     kw.update(overrides)
-    return MRACSettings(**kw)
+    return MRACParams(**kw)
 
 
 #: §5.4 simulation: true plant parameters of Eq. (5.10).
@@ -531,7 +526,7 @@ SECTION_5_4_AMPLITUDE_UM = 4.0
 SECTION_5_4_CYCLES_PER_SAMPLE = 0.001
 
 
-def section_5_4_settings(**overrides) -> MRACSettings:
+def section_5_4_settings(**overrides) -> MRACParams:
     """Settings of the §5.4 simulation: θ̂(0) = (0.5, 0.5, −0.55), λ = ϑ = 0.9995.
 
     Γ is not printed (ERRATA 6); the default here is Γ = 0.5. Δt = 0.001 s, the sampling
@@ -540,7 +535,7 @@ def section_5_4_settings(**overrides) -> MRACSettings:
     """
     kw = dict(theta_hat0=(0.5, 0.5, -0.55), gain=0.5, lam=0.9995, vartheta=0.9995, dt_s=0.001)
     kw.update(overrides)
-    return MRACSettings(**kw)
+    return MRACParams(**kw)
 
 
 def section_5_4_reference(n: int) -> np.ndarray:

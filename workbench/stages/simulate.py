@@ -41,14 +41,14 @@ def _section_5_4(n: int, y0_um: float, gain: float) -> pd.DataFrame:
     from workbench.trials import run_trial
 
     plant = PseudoBoucWenParams.section_5_4()
-    settings = section_5_4_settings(gain=gain)
+    settings = section_5_4_settings(gain=gain, limits=CommandLimits(-1e9, 1e9))
     rig = ModelRig(
         PseudoBoucWenStepper(plant, y0=y0_um),
         dt_s=plant.dt_s,
         y0_um=y0_um,
         name="pseudo Bouc-Wen (5.10), §5.4 parameters",
     )
-    ctrl = MRACController(settings, CommandLimits(-1e9, 1e9))
+    ctrl = MRACController(settings)
     t = np.arange(n) * plant.dt_s
     ref = Signal(name="yd", t_s=t, values=section_5_4_reference(n), unit="um", label="sec5_4")
     res = run_trial(rig, ctrl, ref, stop_on_saturation_s=1e9)
