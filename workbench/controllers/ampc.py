@@ -54,6 +54,7 @@ from numba import njit
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.mpc import validate_horizon
 from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
+from workbench.controllers.saturation import saturate_nb
 from workbench.ident.rls import _rls_update  # helper B's njit RLS kernel (Eqs. 4.20-4.21)
 from workbench.validation import as_1d_finite, check_finite_scalar, check_in_range, check_positive
 
@@ -132,13 +133,7 @@ def ampc_step_kernel(
         return np.nan  # non-finite reference: leave the loop state as it was
     u_unsat = hist[_U1] + du
     u = u_unsat
-    sat = 0.0
-    if u > hi:
-        u = hi
-        sat = 1.0
-    elif u < lo:
-        u = lo
-        sat = -1.0
+    u, sat = saturate_nb(u, lo, hi)
     out[_O_U] = u
     out[_O_DU] = u - hist[_U1]
     out[_O_UUNSAT] = u_unsat

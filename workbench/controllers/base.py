@@ -55,7 +55,3 @@ class CommandLimits:
         hi = check_finite_scalar(self.u_max_V, "u_max_V")
         if not lo < hi:
             raise ValueError(f"u_min_V: must be below u_max_V, got {lo} >= {hi}")
-
-    def clip(self, u_V: float) -> float:
-        """Clamp ``u_V`` to the limits."""
-        return min(max(u_V, self.u_min_V), self.u_max_V)

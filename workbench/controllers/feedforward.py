@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from workbench.controllers.base import CommandLimits
+from workbench.controllers.saturation import saturate
 from workbench.validation import as_1d_finite
 
 TABLE_SOURCES = ("computed", "printed")
@@ -174,13 +175,7 @@ class FeedforwardInversePI:
         u = self._stepper.step(yd)
         self._u_unsat = u
         self._e = float(yd_preview_um[0]) - float(y_um)
-        sat = 0.0
-        if u > self._u_max:
-            u = self._u_max
-            sat = 1.0
-        elif u < self._u_min:
-            u = self._u_min
-            sat = -1.0
+        u, sat = saturate(u, self._u_min, self._u_max)
         self._sat = sat
         return u
 

@@ -43,6 +43,7 @@ import numpy as np
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
+from workbench.controllers.saturation import saturate
 from workbench.validation import check_int, check_positive
 
 REFERENCE_MODES = ("preview", "hold")
@@ -253,13 +254,7 @@ class MPC:
                 raise ValueError(f"y_um: must be finite, got {y_um}")
             raise ValueError("yd_preview_um: must be finite")
         u = u_unsat
-        sat = 0.0
-        if u > self._u_max:
-            u = self._u_max
-            sat = 1.0
-        elif u < self._u_min:
-            u = self._u_min
-            sat = -1.0
+        u, sat = saturate(u, self._u_min, self._u_max)
         f0 = self._f0
         self._y_pred = (
             f0[0] * self._y_prev + f0[1] * y + f0[2] * self._u_prev + self._h00 * (u - self._u_prev)

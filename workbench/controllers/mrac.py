@@ -73,6 +73,7 @@ import numpy as np
 from numba import njit
 
 from workbench.controllers.base import CommandLimits
+from workbench.controllers.saturation import saturate_nb
 from workbench.validation import as_1d_finite, check_in_range, check_positive
 
 __all__ = [
@@ -262,13 +263,9 @@ def _mrac_step(s, p, y, yd_next, yd_now):  # pragma: no cover - compiled
     ux = num / den
     u_prev = s[5]
     u = lam * u_prev + ux * dt  # Eq. (5.27)
-    sat = 0.0  # +1 at the upper limit, -1 at the lower, as the other controllers
-    if u > u_max:
-        u = u_max
-        sat = 1.0
-    elif u < u_min:
-        u = u_min
-        sat = -1.0
+    u, sat = saturate_nb(
+        u, u_min, u_max
+    )  # +1 at the upper limit, -1 at the lower, as the other controllers
     if sat != 0.0:
         ux = (u - lam * u_prev) / dt  # the u_x the plant actually receives
     s[5] = u

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from workbench.controllers.base import CommandLimits
+from workbench.controllers.saturation import saturate
 from workbench.validation import check_finite_scalar, check_positive
 
 DISCRETISATIONS = ("ts", "per_sample")
@@ -155,13 +156,7 @@ class PIController:
                 held = 1.0
         self._sum = s_new
         u = u_unsat
-        sat = 0.0
-        if u > self._u_max:
-            u = self._u_max
-            sat = 1.0
-        elif u < self._u_min:
-            u = self._u_min
-            sat = -1.0
+        u, sat = saturate(u, self._u_min, self._u_max)
         if not math.isfinite(u_unsat):
             # The per-sample reading can overflow the sum with anti_windup="none".
             u = self._u_max if u_unsat > 0 else self._u_min
