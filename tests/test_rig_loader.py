@@ -1,0 +1,72 @@
+"""The one rig loader (workbench.rigs.load_rig): a missing file is an error on every path."""
+
+from __future__ import annotations
+
+import pickle
+import shutil
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+
+from workbench.cli import main
+from workbench.rigs import load_rig, load_rig_spec
+from workbench.rigs.sim import DEFAULT_RIG_FILE, SimulatedBench, params_from_toml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_missing_file_raises_file_not_found(tmp_path):
+    with pytest.raises(FileNotFoundError, match="^rig: no rig file missing.toml$"):
+        load_rig("missing.toml", root=tmp_path)
+    with pytest.raises(FileNotFoundError, match="^rig: no rig file"):
+        load_rig(tmp_path / "missing.toml")
+    with pytest.raises(FileNotFoundError):
+        SimulatedBench.from_toml(tmp_path / "missing.toml")
+
+
+def test_spec_is_frozen_picklable_and_records_the_path_relative_to_the_root():
+    spec = load_rig_spec("hw/pft1110-sim.toml", {"sensor_noise_um": 0.0}, root=ROOT)
+    assert spec.kind == "simulated" and spec.source == "hw/pft1110-sim.toml"
+    assert spec.params == params_from_toml(DEFAULT_RIG_FILE).replace(sensor_noise_um=0.0)
+    assert pickle.loads(pickle.dumps(spec)) == spec
+    rig = spec.build()
+    assert rig.describe()["source"] == "hw/pft1110-sim.toml"
+    assert rig.params.sensor_noise_um == 0.0
+
+
+def test_bad_kind_and_bad_overrides_are_one_line_errors(tmp_path):
+    text = DEFAULT_RIG_FILE.read_text(encoding="utf-8")
+    for kind, message in (("network", "not supported here yet"), ("quantum", "kind must be")):
+        f = tmp_path / f"{kind}.toml"
+        f.write_text(f'kind = "{kind}"\n' + text, encoding="utf-8")
+        with pytest.raises(ValueError, match=message):
+            load_rig(f)
+    f = tmp_path / "sim.toml"
+    f.write_text('kind = "simulated"\n' + text, encoding="utf-8")
+    assert load_rig(f).params == params_from_toml(DEFAULT_RIG_FILE)
+    with pytest.raises(ValueError, match="^rig overrides: unknown BenchParams field"):
+        load_rig(f, {"warp_factor": 9})
+
+
+def test_wb_acquire_with_a_missing_rig_fails_with_one_line(tmp_path):
+    out = tmp_path / "run.parquet"
+    r = CliRunner().invoke(
+        main,
+        ["acquire", "--rig", str(tmp_path / "missing.toml"), "--signal", "pi", "--out", str(out)],
+    )
+    assert r.exit_code != 0 and not out.exists()
+    assert "no rig file" in r.output and len(r.output.strip().splitlines()) == 1
+
+
+def test_pipeline_with_a_missing_rig_fails(tmp_path):
+    (tmp_path / "pipelines").mkdir()
+    shutil.copy(ROOT / "pipelines" / "thesis.toml", tmp_path / "pipelines" / "thesis.toml")
+    (tmp_path / "hw").mkdir()
+    shutil.copy(DEFAULT_RIG_FILE, tmp_path / "hw" / "pft1110-sim.toml")
+    (tmp_path / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
+    cfg = ["--config", str(tmp_path / "pipelines" / "thesis.toml")]
+    r = CliRunner().invoke(main, ["pipeline", *cfg, "trials", "--set", "trials.rig=missing.toml"])
+    assert r.exit_code != 0
+    assert "missing.toml" in r.output
+    assert not (tmp_path / "data" / "thesis" / "trials").exists()
