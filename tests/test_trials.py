@@ -328,9 +328,8 @@ def test_trace_attrs_are_json_ready_with_model_options():
 
 def test_controllers_get_the_rigs_command_limits():
     # Anti-windup and saturation-aware states must act on what the rig applies.
-    from workbench.controllers.base import CommandLimits
-
     from workbench.campaign import BuildContext, build_controller
+    from workbench.controllers.base import CommandLimits
     from workbench.reference.catalogue import VARIANTS
 
     lim = CommandLimits(-10.0, 40.0)

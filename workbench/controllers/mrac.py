@@ -74,6 +74,7 @@ from numba import njit
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.saturation import saturate_nb
+from workbench.reference.catalogue import table_5_1_forgetting
 from workbench.validation import as_1d_finite, check_in_range, check_positive
 
 __all__ = [
@@ -88,8 +89,7 @@ __all__ = [
 ]
 
 #: Table 5.1: λ and ϑ used in every MRAC experiment.
-TABLE_5_1_LAMBDA = 0.9995
-TABLE_5_1_VARTHETA = 0.9995
+TABLE_5_1_LAMBDA, TABLE_5_1_VARTHETA = table_5_1_forgetting()
 #: Default reference-model pole (ERRATA 6; module docstring).
 DEFAULT_A_M = 0.97
 #: §5.5: sampling time 0.0005 s (ERRATA 8 for y_d3, y_d4).
@@ -514,8 +514,8 @@ SECTION_5_4_PLANT = {
     "alpha": 0.007,
     "beta": 0.001,
     "gamma": -0.0015,
-    "lam": 0.9995,
-    "vartheta": 0.9995,
+    "lam": TABLE_5_1_LAMBDA,
+    "vartheta": TABLE_5_1_VARTHETA,
 }
 #: §5.4 simulation: initial output y(0) in µm and the reference amplitude / normalised frequency.
 SECTION_5_4_Y0_UM = 1.2
@@ -530,7 +530,13 @@ def section_5_4_settings(**overrides) -> MRACParams:
     period for which y_d(k) = 4 sin(2π·0.001·k) is a 1 Hz sine (Δt only scales u against u_x;
     the closed loop in u_x does not depend on it).
     """
-    kw = dict(theta_hat0=(0.5, 0.5, -0.55), gain=0.5, lam=0.9995, vartheta=0.9995, dt_s=0.001)
+    kw = dict(
+        theta_hat0=(0.5, 0.5, -0.55),
+        gain=0.5,
+        lam=TABLE_5_1_LAMBDA,
+        vartheta=TABLE_5_1_VARTHETA,
+        dt_s=0.001,
+    )
     kw.update(overrides)
     return MRACParams(**kw)
 

@@ -32,15 +32,16 @@ import numpy as np
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.saturation import saturate
+from workbench.reference.catalogue import thesis_number
 from workbench.validation import check_finite_scalar, check_positive
 
 DISCRETISATIONS = ("ts", "per_sample")
 ANTI_WINDUP_MODES = ("conditional", "none")
 
-#: Thesis §3.4 gains and the chapter 2-5 sampling period.
-KP_THESIS = 0.926
-KI_THESIS_PER_S = 1819.0
-TS_THESIS_S = 0.0005
+#: Thesis §3.4 gains and the chapter 2-5 sampling period (other_reported_figures.csv).
+KP_THESIS = thesis_number("pi_gains_kp")
+KI_THESIS_PER_S = thesis_number("pi_gains_ki")
+TS_THESIS_S = thesis_number("sampling_period")
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from workbench.reference.catalogue import table_5_1_forgetting
 from workbench.validation import (
     as_1d_finite,
     check_finite_scalar,
@@ -36,6 +37,10 @@ from workbench.validation import (
 # --------------------------------------------------------------------------------------------
 # Pseudo discrete-time model, Eq. (5.10)
 # --------------------------------------------------------------------------------------------
+
+
+#: λ and ϑ of Table 5.1 (also the values of Fig. 5.1 and §5.4), read from the shipped CSV.
+_LAMBDA, _VARTHETA = table_5_1_forgetting()
 
 
 @dataclass(frozen=True)
@@ -64,8 +69,8 @@ class PseudoBoucWenParams:
     alpha: float
     beta: float
     gamma: float
-    lam: float = 0.9995
-    vartheta: float = 0.9995
+    lam: float = _LAMBDA
+    vartheta: float = _VARTHETA
     dt_s: float = 0.0005
 
     def __post_init__(self) -> None:
@@ -90,7 +95,7 @@ class PseudoBoucWenParams:
         Delta t = 0.001 s is the natural reading (used here).
         """
         return cls(
-            alpha=0.0009, beta=0.0005, gamma=-0.0001, lam=0.9995, vartheta=0.9995, dt_s=0.001
+            alpha=0.0009, beta=0.0005, gamma=-0.0001, lam=_LAMBDA, vartheta=_VARTHETA, dt_s=0.001
         )
 
     @classmethod
@@ -100,7 +105,9 @@ class PseudoBoucWenParams:
         §5.4 writes "beta = 0.9995" for vartheta (ERRATA typos). Its reference
         4 sin(2 pi 0.001 k) is written in 0.001·k, so Delta t = 0.001 s is used here.
         """
-        return cls(alpha=0.007, beta=0.001, gamma=-0.0015, lam=0.9995, vartheta=0.9995, dt_s=0.001)
+        return cls(
+            alpha=0.007, beta=0.001, gamma=-0.0015, lam=_LAMBDA, vartheta=_VARTHETA, dt_s=0.001
+        )
 
 
 def figure_5_1_input(n_samples: int = 4000) -> np.ndarray:

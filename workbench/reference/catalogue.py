@@ -37,6 +37,7 @@ __all__ = [
     "Variant",
     "main_campaign",
     "reference_info",
+    "table_5_1_forgetting",
     "table_6_1_thesis",
     "thesis_compute_ms",
     "thesis_number",
@@ -327,6 +328,17 @@ def thesis_where(quantity: str) -> str:
     if quantity not in fig.index:
         raise ValueError(f"quantity: not in other_reported_figures.csv: {quantity!r}")
     return str(fig.loc[quantity, "where"])
+
+
+@cache
+def table_5_1_forgetting() -> tuple[float, float]:
+    """λ and ϑ of Table 5.1 (Eqs. 5.7, 5.10), the same for every reference; ``ValueError``
+    if the transcribed rows disagree."""
+    t = load_table("table_5_1_mrac_settings")
+    lam, vartheta = set(t["lambda"]), set(t["vartheta"])
+    if len(lam) != 1 or len(vartheta) != 1:
+        raise ValueError("table_5_1_mrac_settings: lambda/vartheta differ between references")
+    return float(lam.pop()), float(vartheta.pop())
 
 
 @cache
