@@ -263,10 +263,18 @@ def clean(stages, config, overrides, lock_timeout, debug):
 
 @click.command("sweep")
 @click.option(
+    "--from",
+    "from_file",
+    type=click.Path(dir_okay=False),
+    default=None,
+    metavar="FILE",
+    help="A sweep declaration (TOML: [sweep], [grid] or [sample], [rig]), e.g."
+    " pipelines/sweeps/mrac_sensitivity.toml. Its pipeline replaces --config.",
+)
+@click.option(
     "--grid",
     "grid",
     multiple=True,
-    required=True,
     metavar="KEY=V1,V2,...",
     help="Values of one parameter (keys as for --set), e.g. trials.mrac_gain_scale=0.5,1,2."
     " Several --grid options form a Cartesian product.",
@@ -295,6 +303,7 @@ def clean(stages, config, overrides, lock_timeout, debug):
 @common_options
 @handle_errors
 def sweep(
+    from_file,
     grid,
     until,
     collect,
@@ -308,26 +317,38 @@ def sweep(
     lock_timeout,
     debug,
 ):
-    """Run a parameter grid through the pipeline and stack the results in one table.
+    """Run a sweep through the pipeline and stack the results in one table.
 
-    Each grid point is the declaration plus `--set KEY=VALUE` overrides, run up to --until
-    in its own store (data/<pipeline>/sweeps/<id>/); stages the grid does not touch are
-    built once and shared. The collected artifacts get one leading column per grid key and
-    are written to data/<pipeline>/sweeps/sweep-<id>/<artifact>.parquet.
+    A sweep is a grid (--grid, or [grid] in a --from file) or sampled distributions
+    ([sample] in a --from file: uniform, log-uniform, normal with bounds; n and a seed), with
+    optional rig overrides (rig.<field> keys, [rig]). Each variant is the declaration with
+    its values set, run up to --until in its own store (data/<pipeline>/sweeps/<id>/);
+    stages no variant touches are built once and shared. The collected artifacts get one
+    leading column per swept key and are written to
+    data/<pipeline>/sweeps/sweep-<id>/<artifact>.parquet.
 
     \b
-    Example:
+    Examples:
       wb sweep --grid trials.mrac_gain_scale=0.5,1,2
+      wb sweep --from pipelines/sweeps/mrac_sensitivity.toml --csv mrac.csv
     """
     import pandas as pd
 
-    from workbench.pipeline import Reporter, run_sweep
+    from workbench.pipeline import Reporter
+    from workbench.pipeline.errors import ConfigError
+    from workbench.pipeline.sweep import grid_declaration, parse_sweep, run_declaration
 
+    if (from_file is None) == (not grid):
+        raise ConfigError("sweep: give either --from FILE or at least one --grid KEY=V1,V2,...")
+    if from_file is not None:
+        decl = parse_sweep(from_file, overrides)
+        decl.collect = tuple(collect) or decl.collect
+        decl.until = until or decl.until
+    else:
+        decl = grid_declaration(find_config(config), grid, overrides, collect or None, until)
     reporter = Reporter(quiet=quiet)
     with _make_executor(executor, jobs, scheduler) as ex:
-        res = run_sweep(
-            find_config(config), grid, overrides, collect or None, until, ex, reporter, lock_timeout
-        )
+        res = run_declaration(decl, ex, reporter, lock_timeout)
     with pd.option_context("display.width", 160, "display.max_columns", 30):
         for name, table in res.tables.items():
             click.echo(f"\n{name} ({len(res.variants)} variants) -> {res.paths[name]}")
