@@ -22,10 +22,11 @@ import time
 
 import numpy as np
 
-from workbench.campaign import make_controller
+from workbench.campaign import BuildContext, build_controller
+from workbench.reference.catalogue import variant as catalogue_variant
 from workbench.rigs.sim import SimulatedBench
 from workbench.signals import reference
-from workbench.trials import run_trial
+from workbench.trials import command_limits, run_trial
 
 TRIAL_TARGET_S = 0.5
 MRAC_STEP_TARGET_NS = 10_000.0
@@ -33,7 +34,8 @@ MRAC_STEP_TARGET_NS = 10_000.0
 
 def _trial(variant: str, ref: str) -> tuple[float, float, np.ndarray, str]:
     rig = SimulatedBench.from_toml()
-    ctrl = make_controller(variant, ref)
+    v = catalogue_variant(variant)
+    ctrl = build_controller(BuildContext(v, ref, command_limits(rig), options=dict(v.options)))
     sig = reference(ref, dt_s=rig.dt_s, duration_s=10.0)
     t0 = time.perf_counter()
     res = run_trial(rig, ctrl, sig)

@@ -247,9 +247,9 @@ def test_tracks_y_d1_on_default_rig(n_p):
     """Closed loop on the default simulated bench (hw/pft1110-sim.toml) via run_trial: max
     steady-state error under 20 % of the amplitude (§4.3.2.1 reports 0.4 % at 1 Hz); the
     estimates are recorded as est_* trace columns."""
-    from workbench.metrics import trial_metrics
     from workbench.rigs.sim import SimulatedBench
     from workbench.signals import reference, reference_amplitude_um
+    from workbench.trial_metrics import trial_metrics
     from workbench.trials import run_trial
 
     res = run_trial(SimulatedBench.from_toml(), AMPC(AMPCParams(n_p=n_p)), reference("yd1"))

@@ -183,9 +183,9 @@ def test_bad_step_inputs_raise():
 
 
 def _rig_feedforward_error(params):
-    from workbench.metrics import trial_metrics
     from workbench.rigs.sim import SimulatedBench
     from workbench.signals import reference_amplitude_um
+    from workbench.trial_metrics import trial_metrics
     from workbench.trials import run_trial
 
     res = run_trial(SimulatedBench.from_toml(), FeedforwardInversePI(params), reference("yd1"))

@@ -9,9 +9,9 @@ from workbench.controllers.base import CommandLimits
 from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
 from workbench.controllers.ff_feedback import FeedforwardFeedback, FeedforwardFeedbackParams
 from workbench.controllers.pi import PIController, PIParams
-from workbench.metrics import trial_metrics
 from workbench.rigs.sim import SimulatedBench
 from workbench.signals import reference
+from workbench.trial_metrics import trial_metrics
 from workbench.trials import run_trial
 
 

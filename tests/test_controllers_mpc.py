@@ -304,9 +304,9 @@ def test_bad_step_inputs_raise():
 def test_tracks_y_d1_on_default_rig(reference_mode):
     """Closed loop on the default simulated bench (hw/pft1110-sim.toml) via run_trial: max
     steady-state error under 20 % of the amplitude (Table 6.1 reports 3 % for MPC at 1 Hz)."""
-    from workbench.metrics import trial_metrics
     from workbench.rigs.sim import SimulatedBench
     from workbench.signals import reference, reference_amplitude_um
+    from workbench.trial_metrics import trial_metrics
     from workbench.trials import run_trial
 
     ctrl = MPC(MPCParams(reference=reference_mode))

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from workbench.ident.arx import ARXModel, fit_arx_ls, refine_output_error, validate_arx
-from workbench.ident.metrics import rmse
+from workbench.ident.fit_metrics import rmse
 
 SIGMA_UM = 0.05
 

@@ -9,7 +9,6 @@ import pytest
 
 from workbench.signals import (
     DEFAULT_EXCITATION_DURATION_S,
-    REFERENCE_NAMES,
     Signal,
     arx_identification_excitation,
     chirp,
@@ -89,7 +88,9 @@ def test_references_section_2_4(name, fn):
 
 
 def test_reference_names_and_yd4_peak():
-    assert REFERENCE_NAMES == ("yd1", "yd2", "yd3", "yd4")
+    from workbench.reference.catalogue import REFERENCES
+
+    assert tuple(REFERENCES) == ("yd1", "yd2", "yd3", "yd4")  # reference() accepts these names
     yd4 = reference("yd4", dt_s=0.0005, duration_s=2.0).values
     assert 9.9 < np.abs(yd4).max() <= 10.0
     with pytest.raises(ValueError, match=r"^name:"):

@@ -18,15 +18,13 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
+from workbench.reference.catalogue import REFERENCES
 from workbench.validation import (
     as_1d_finite,
     check_finite_scalar,
     check_increasing,
     check_positive,
 )
-
-#: Names accepted by :func:`reference` (§2.4).
-REFERENCE_NAMES: tuple[str, ...] = ("yd1", "yd2", "yd3", "yd4")
 
 #: Default durations of the identification excitations, s. ASSUMPTION: the thesis does not
 #: state them (§2.2, §3.2). The amplitude 20(1.1 - 0.06 t) falls from 22 V to zero at
@@ -158,8 +156,8 @@ def arx_identification_excitation(
 
 
 def _check_reference_name(name: str) -> str:
-    if not isinstance(name, str) or name not in REFERENCE_NAMES:
-        raise ValueError(f"name: must be one of {', '.join(REFERENCE_NAMES)}, got {name!r}")
+    if not isinstance(name, str) or name not in REFERENCES:
+        raise ValueError(f"name: must be one of {', '.join(REFERENCES)}, got {name!r}")
     return name
 
 
@@ -340,7 +338,6 @@ def step(
 
 __all__ = [
     "DEFAULT_EXCITATION_DURATION_S",
-    "REFERENCE_NAMES",
     "Signal",
     "arx_identification_excitation",
     "chirp",

@@ -13,9 +13,9 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from workbench.campaign.variants import Knobs
-from workbench.metrics import DEFAULT_STEADY_STATE_START_S
 from workbench.reference.catalogue import REFERENCES, Variant, thesis_variants, variant
 from workbench.rigs.loader import RigSpec
+from workbench.trial_metrics import DEFAULT_STEADY_STATE_START_S
 from workbench.validation import check_int, check_positive
 
 __all__ = ["CampaignCase", "thesis_campaign"]
@@ -56,7 +56,7 @@ class CampaignCase:
     stop_on_saturation_s : float
         Passed to :func:`workbench.trials.run_trial`.
     steady_state_start_s : float
-        Passed to :func:`workbench.metrics.trial_metrics`.
+        Passed to :func:`workbench.trial_metrics.trial_metrics`.
     label : str
         Extra tag for the case id (e.g. "unstable").
     """

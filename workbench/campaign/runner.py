@@ -14,11 +14,11 @@ import pandas as pd
 
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.variants import BuildContext, build_controller, merge_options
-from workbench.metrics import trial_metrics
 from workbench.rigs.loader import load_rig
 from workbench.rigs.protocol import Rig
 from workbench.rigs.sim import DEFAULT_RIG_FILE
 from workbench.signals import reference, reference_amplitude_um
+from workbench.trial_metrics import trial_metrics
 from workbench.trials import command_limits, run_trial
 
 __all__ = ["case_rig", "run_case", "use_python_path"]
@@ -78,7 +78,7 @@ def run_case(
         controller's ``describe()`` and the rig's.
     metrics : dict
         Case fields, ``status``, ``reason``, ``n_steps``, ``wall_s`` and the
-        :func:`workbench.metrics.trial_metrics` figures.
+        :func:`workbench.trial_metrics.trial_metrics` figures.
     """
     if not isinstance(case, CampaignCase):
         raise ValueError(f"case: must be a CampaignCase, got {type(case).__name__}")

@@ -28,7 +28,7 @@ Readings of the thesis (each one a setting of :class:`MRACParams`, see ERRATA.md
     dynamics no faster than the actuator's own dominant pole (z ≈ 0.972, τ ≈ 17.6 ms, of the
     Table 3.1 ARX model with a₂ = −0.01666, ERRATA 2). ``a_m = 0`` is the dead-beat reading
     (ŷ(k) = y_d(k) in one step); on a plant with that 17.6 ms lag it makes the loop burst
-    (docs/chapter6.md has the sensitivity to a_m on the simulated rig).
+    (``wb sweep --from pipelines/sweeps/mrac_sensitivity.toml`` varies a_m on the simulated rig).
   - Γ (``gain``) for the §5.4 simulation, which the thesis does not print:
     :func:`section_5_4_settings` uses Γ = 0.5 (any 0 < Γ < 2 is admissible, Lemma 1).
   - ``recursion``: whether (5.22a)/(5.24a) continue from the projected estimates α̂(k−1),
@@ -39,7 +39,7 @@ Readings of the thesis (each one a setting of :class:`MRACParams`, see ERRATA.md
   Δt = 0.0005 s (§5.5), which is the default. Then α is in µm·s/V and of order
   (plant gain)·Δt ≈ 6e-4 on a 1.2 µm/V actuator, three decades below Table 5.1's α̂(0) = 0.5.
   ``dt_s = 1`` reads u_x as the per-sample difference u(k) − λ u(k−1) (α̂ in µm/V, the scale
-  of α̂(0) = 0.5); it is offered for comparison only (docs/chapter6.md, sensitivity table).
+  of α̂(0) = 0.5); it is offered for comparison only (the MRAC sensitivity sweep, docs/chapter6.md).
 * **ERRATA 8** — Table 5.1 prints a 0.005 s sampling time for y_d3 and y_d4; everything else in
   chapter 5 uses 0.0005 s. :func:`table_5_1_settings` uses 0.0005 s by default and offers the
   printed value with ``sampling="as_printed"``. The value enters the controller as the Δt of

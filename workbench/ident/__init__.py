@@ -19,7 +19,7 @@ from workbench.ident.arx import (
     refine_output_error,
     validate_arx,
 )
-from workbench.ident.metrics import error_percent_of_range, fit_percent, output_range, rmse
+from workbench.ident.fit_metrics import error_percent_of_range, fit_percent, output_range, rmse
 from workbench.ident.pi_fit import PIFit, fit_pi, pi_regressors
 from workbench.ident.rls import RLS, RLSRun, rls_run
 

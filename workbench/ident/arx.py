@@ -42,7 +42,7 @@ import scipy.signal
 from numba import njit
 from numpy.typing import ArrayLike
 
-from workbench.ident.metrics import error_percent_of_range, fit_percent, rmse
+from workbench.ident.fit_metrics import error_percent_of_range, fit_percent, rmse
 from workbench.validation import as_1d_finite, check_finite_scalar, check_int, check_positive
 
 __all__ = [

@@ -38,7 +38,7 @@ from numpy.typing import ArrayLike
 
 from workbench.hysteresis.pi_model import PIModel
 from workbench.hysteresis.play import check_thresholds, initial_states, play_operators
-from workbench.ident.metrics import error_percent_of_range, fit_percent, rmse
+from workbench.ident.fit_metrics import error_percent_of_range, fit_percent, rmse
 from workbench.validation import as_1d_finite, check_int, check_positive
 
 __all__ = ["PIFit", "fit_pi", "pi_regressors"]

@@ -10,8 +10,8 @@ from workbench.frames import require_columns, with_units
 def _per_case(
     traces: pd.DataFrame, times: pd.DataFrame, status: pd.DataFrame, params: dict
 ) -> pd.DataFrame:
-    from workbench.metrics import trial_metrics
     from workbench.signals import reference_amplitude_um
+    from workbench.trial_metrics import trial_metrics
 
     rows = []
     dt_s = float(traces.attrs.get("meta", {}).get("dt_s", 0.0005))

@@ -1,11 +1,11 @@
-"""Validation metrics of workbench.ident.metrics (definitions in its module docstring)."""
+"""Validation metrics of workbench.ident.fit_metrics (definitions in its module docstring)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from workbench.ident.metrics import error_percent_of_range, fit_percent, output_range, rmse
+from workbench.ident.fit_metrics import error_percent_of_range, fit_percent, output_range, rmse
 
 
 def test_known_values():

@@ -1,4 +1,4 @@
-"""Metrics on synthetic traces with known answers (workbench.metrics)."""
+"""Metrics on synthetic traces with known answers (workbench.trial_metrics)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from workbench.metrics import (
+from workbench.trial_metrics import (
     compute_time_stats,
     max_steady_state_error,
     settling_time,
