@@ -23,7 +23,7 @@ import scipy.signal
 from workbench.hysteresis import PIModel, pi_output
 from workbench.ident.arx import ARXModel, arx_regressors, fit_arx_ls, refine_output_error
 from workbench.ident.pi_fit import fit_pi
-from workbench.ident.rls import RLS, _rls_update, rls_run
+from workbench.ident.rls import RLS, rls_update_kernel, rls_run
 from workbench.signals import arx_identification_excitation, pi_identification_excitation
 
 
@@ -87,7 +87,7 @@ def main() -> None:
     _report("RLS.update (njit kernel + wrapper)", t)
     th, P = np.full(4, 0.2), 0.1 * np.eye(4)
     work, diag = np.empty(4), np.empty(3)
-    t = _per_call_ns(lambda phi, yy: _rls_update(th, P, phi, yy, 1.0, work, diag), rows)
+    t = _per_call_ns(lambda phi, yy: rls_update_kernel(th, P, phi, yy, 1.0, work, diag), rows)
     _report("raw njit kernel call", t)
     state = [(0.2,) * 4, list((0.1 * np.eye(4)).ravel())]
     rows_t = [(tuple(r[0]), r[1]) for r in rows]

@@ -55,7 +55,7 @@ from workbench.controllers.base import CommandLimits
 from workbench.controllers.mpc import validate_horizon
 from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
 from workbench.controllers.saturation import saturate_nb
-from workbench.ident.rls import _rls_update  # helper B's njit RLS kernel (Eqs. 4.20-4.21)
+from workbench.ident.rls import rls_update_kernel  # the njit RLS kernel (Eqs. 4.20-4.21)
 from workbench.validation import as_1d_finite, check_finite_scalar, check_in_range, check_positive
 
 _F64 = np.dtype(np.float64)
@@ -102,7 +102,7 @@ def ampc_step_kernel(
         phi[3] = hist[_U2]
         work = z  # z is free until the gain is rebuilt (length >= 4 guaranteed by caller)
         diag = bak[24:27]
-        finite = _rls_update(theta, P, phi, y, lam, work, diag)
+        finite = rls_update_kernel(theta, P, phi, y, lam, work, diag)
         pred_err = diag[0] if finite else np.nan
         for i in range(4):
             if not np.isfinite(theta[i]):

@@ -36,7 +36,7 @@ from numpy.typing import ArrayLike
 from workbench.ident.arx import DT_ARX_S
 from workbench.validation import as_1d_finite, check_in_range
 
-__all__ = ["RLS", "RLSRun", "rls_run", "THESIS_AMPC_THETA0", "THESIS_AMPC_P0"]
+__all__ = ["RLS", "RLSRun", "rls_run", "rls_update_kernel", "THESIS_AMPC_THETA0", "THESIS_AMPC_P0"]
 
 #: theta_hat(0) of §4.3.2.
 THESIS_AMPC_THETA0 = (0.2, 0.2, 0.2, 0.2)
@@ -45,7 +45,7 @@ THESIS_AMPC_P0 = 0.1
 
 
 @njit(cache=True)
-def _rls_update(theta, P, phi, y, lam, work, diag):  # pragma: no cover - compiled
+def rls_update_kernel(theta, P, phi, y, lam, work, diag):  # pragma: no cover - compiled
     """One RLS step in place. Returns False (state untouched) if phi or y is not finite.
 
     ``work`` is a length-p scratch array (receives P phi); ``diag`` receives
@@ -87,7 +87,7 @@ def _rls_run(theta, P, Phi, y, lam, theta_hist, e_hist, tr_hist):  # pragma: no 
     work = np.empty(p)
     diag = np.empty(3)
     for k in range(n):
-        _rls_update(theta, P, Phi[k], y[k], lam, work, diag)
+        rls_update_kernel(theta, P, Phi[k], y[k], lam, work, diag)
         for i in range(p):
             theta_hist[k, i] = theta[i]
         e_hist[k] = diag[0]
@@ -199,7 +199,7 @@ class RLS:
             yv = float(y)
         except (TypeError, ValueError):
             raise ValueError(f"y: must be a number, got {y!r}") from None
-        if not _rls_update(self._theta, self._P, phi, yv, self.forgetting, self._work, self._diag):
+        if not rls_update_kernel(self._theta, self._P, phi, yv, self.forgetting, self._work, self._diag):
             if not math.isfinite(yv):
                 raise ValueError(f"y: must be finite, got {yv}")
             raise ValueError("phi: must be finite")
