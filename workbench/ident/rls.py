@@ -199,7 +199,9 @@ class RLS:
             yv = float(y)
         except (TypeError, ValueError):
             raise ValueError(f"y: must be a number, got {y!r}") from None
-        if not rls_update_kernel(self._theta, self._P, phi, yv, self.forgetting, self._work, self._diag):
+        if not rls_update_kernel(
+            self._theta, self._P, phi, yv, self.forgetting, self._work, self._diag
+        ):
             if not math.isfinite(yv):
                 raise ValueError(f"y: must be finite, got {yv}")
             raise ValueError("phi: must be finite")
