@@ -104,7 +104,7 @@ def test_trace_columns_units_and_timing(yd1_1s):
     assert len(tr) == len(yd1_1s) == res.n_planned
     assert tr.attrs["units"]["t_s"] == "s" and tr.attrs["units"]["e_um"] == "um"
     assert set(TRACE_UNITS) <= set(tr.attrs["units"])
-    assert tr.attrs["reference"] == "yd1" and tr.attrs["controller"] == "pi_control"
+    assert tr.attrs["reference"] == "yd1" and tr.attrs["controller"] == "pi"
     # Error convention e = y_d − y, exactly.
     np.testing.assert_array_equal(tr["e_um"], tr["yd_um"] - tr["y_um"])
     np.testing.assert_array_equal(tr["yd_um"], yd1_1s.values)

@@ -8,6 +8,10 @@ The plant is modelled by Eq. (5.10),
 with α, β, γ unknown. The controller estimates them by the normalised projection algorithm
 (5.16)–(5.24) and computes the command from the certainty-equivalence law (5.27)–(5.31).
 
+One concept, over 500 lines: the law's settings, its compiled kernel (estimator and control
+law share one state vector), the per-step controller, its whole-sequence replay and the
+thesis's Table 5.1 / §5.4 settings that parametrise it.
+
 Readings of the thesis (each one a setting of :class:`MRACParams`, see ERRATA.md):
 
 * **ERRATA 7** — (5.16) and (5.20) lost their absolute values in print. This module uses the

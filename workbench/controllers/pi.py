@@ -103,7 +103,7 @@ class PIController:
         integration.
     """
 
-    name = "pi_control"
+    name = "pi"
     preview = 0
 
     def __init__(self, params: PIParams | None = None) -> None:

@@ -4,6 +4,11 @@
 the truth-model kernel :func:`workbench.rigs.truth.run_truth`. Its parameters live in a frozen
 :class:`BenchParams`; the default rig file ``hw/pft1110-sim.toml`` gives every value with its
 unit and its source (a thesis table, or "assumption: ...").
+
+One concept, over 500 lines: the bench's parameters, their rig-file reader and the bench
+object that steps them (per sample and as a whole sequence) belong together; the kernel
+itself is in :mod:`workbench.rigs.truth`, the loader of any rig kind in
+:mod:`workbench.rigs.loader`.
 """
 
 from __future__ import annotations
