@@ -52,6 +52,9 @@ class PseudoBoucWenRig:
     def close(self) -> None:
         pass
 
+    def describe(self) -> dict:
+        return {"rig": "pseudo Bouc-Wen (5.10)"}
+
 
 class ConstantCommand:
     """A controller that always asks for the same voltage (real, trivial)."""
@@ -69,6 +72,9 @@ class ConstantCommand:
     def step(self, y_um, yd_preview_um, k):
         self.windows.append(np.array(yd_preview_um))
         return self.u
+
+    def describe(self) -> dict:
+        return {"controller": self.name, "u_V": self.u}
 
 
 class RaisesAt:
@@ -88,6 +94,9 @@ class RaisesAt:
         if k == self.k_fail:
             raise RuntimeError("boom")
         return 0.0
+
+    def describe(self) -> dict:
+        return {"controller": self.name}
 
 
 @pytest.fixture(scope="module")

@@ -154,13 +154,16 @@ def run_trial(
     -------
     TrialResult
     """
-    for name, obj, attrs in (
-        ("rig", rig, ("reset", "step")),
-        ("controller", controller, ("reset", "step")),
-    ):
-        for a in attrs:
-            if not callable(getattr(obj, a, None)):
-                raise ValueError(f"{name}: has no callable {a}()")
+    if not isinstance(rig, Rig):
+        raise ValueError(
+            "rig: does not implement the Rig protocol (dt_s, limits, reset, step, close, "
+            "last_step, describe)"
+        )
+    if not isinstance(controller, Controller):
+        raise ValueError(
+            "controller: does not implement the Controller protocol (name, preview, reset, "
+            "step, diagnostics, describe)"
+        )
     try:
         t_ref = np.asarray(reference.t_s, dtype=np.float64)
         yd = np.asarray(reference.values, dtype=np.float64)
@@ -172,23 +175,20 @@ def run_trial(
         raise ValueError("reference: values must be finite")
     stop_on_saturation_s = check_positive(stop_on_saturation_s, "stop_on_saturation_s")
     y_bound_um = check_positive(y_bound_um, "y_bound_um")
-    preview = check_int(getattr(controller, "preview", 0), "controller.preview", minimum=0)
+    preview = check_int(controller.preview, "controller.preview", minimum=0)
     warmup_steps = check_int(warmup_steps, "warmup_steps", minimum=0)
     lim = limits if limits is not None else command_limits(rig)
     if not isinstance(lim, CommandLimits):
         raise ValueError("limits: must be a CommandLimits")
 
     n = yd.size
-    dt_ref = float(t_ref[1] - t_ref[0]) if n > 1 else float(getattr(rig, "dt_s", 0.0005))
-    dt_rig = getattr(rig, "dt_s", None)
-    if dt_rig is not None and n > 1 and not math.isclose(float(dt_rig), dt_ref, rel_tol=1e-6):
-        raise ValueError(
-            f"reference: sampling period {dt_ref} s does not match rig.dt_s = {dt_rig} s"
-        )
-    dt = float(dt_rig) if dt_rig is not None else dt_ref
+    dt = float(rig.dt_s)
+    dt_ref = float(t_ref[1] - t_ref[0]) if n > 1 else dt
+    if not math.isclose(dt, dt_ref, rel_tol=1e-6):
+        raise ValueError(f"reference: sampling period {dt_ref} s does not match rig.dt_s = {dt} s")
     n_sat_max = max(1, int(round(stop_on_saturation_s / dt)))
     ref_name = str(getattr(reference, "label", "") or getattr(reference, "name", "reference"))
-    ctrl_name = str(getattr(controller, "name", type(controller).__name__))
+    ctrl_name = str(controller.name)
 
     yd_pad = np.concatenate([yd, np.full(preview, yd[-1])]) if preview else yd
     y_arr = np.empty(n)
@@ -255,12 +255,8 @@ def run_trial(
             except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
                 status, reason = "failed", f"rig raised {type(exc).__name__}: {exc} at k = {k}"
                 break
-            rec = getattr(rig, "last_step", None)
-            if rec is not None:
-                v_abs = float(getattr(rec, "v_abs_V", math.nan))
-                rig_clipped = bool(getattr(rec, "clipped", False))
-            else:
-                v_abs, rig_clipped = math.nan, False
+            rec = rig.last_step
+            v_abs, rig_clipped = float(rec.v_abs_V), bool(rec.clipped)
             y_arr[k] = y
             u_arr[k] = u
             v_arr[k] = v_abs
@@ -316,9 +312,8 @@ def run_trial(
         data[cname] = col[:done].copy()
         units[cname] = "controller diagnostic"
     trace = pd.DataFrame(data)
-    describe = getattr(rig, "describe", None)
     try:
-        rig_info = describe() if callable(describe) else {}
+        rig_info = rig.describe()
     except Exception as exc:  # noqa: BLE001
         rig_info = {"describe_error": f"{type(exc).__name__}: {exc}"}
     info = {
