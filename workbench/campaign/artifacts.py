@@ -5,7 +5,11 @@ its variant ``needs`` (:attr:`workbench.reference.catalogue.Variant.needs`):
 
 - ``pi_model`` -> :class:`~workbench.hysteresis.pi_model.PIModel` (Eq. 1.10, identified);
 - ``arx_models`` -> ``{model label: ARXModel}`` (Eqs. 3.1-3.2; one row per fitted model);
-- ``asym_pi_model`` -> ``(AsymmetricPIModel, u_range_V)`` (beyond the thesis).
+- ``asym_pi_model`` -> ``{"model": AsymmetricPIModel, "u_range_V": (lo, hi)}`` (beyond the
+  thesis; the feedforward options the artifact fixes).
+
+:func:`plain_settings` lists the plain values among decoded models (e.g. ``u_range_V``): what
+the trials stage records beside a case's options (model objects are left out).
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ __all__ = [
     "asym_model_from_frame",
     "decode_artifacts",
     "pi_model_from_frame",
+    "plain_settings",
 ]
 
 
@@ -52,14 +57,15 @@ def arx_models_from_frame(df: pd.DataFrame) -> dict[str, ARXModel]:
     }
 
 
-def asym_model_from_frame(df: pd.DataFrame) -> tuple[AsymmetricPIModel, tuple[float, float]]:
-    """Rebuild the asymmetric PI model and its invertible command range from the artifact."""
+def asym_model_from_frame(df: pd.DataFrame) -> dict[str, Any]:
+    """The asymmetric PI model and its invertible command range, V, from the artifact, as the
+    feedforward options ``{"model": ..., "u_range_V": (lo, hi)}``."""
     require_columns(df, "asym_pi_model", ["r_V", "mu"])
     meta = df.attrs.get("meta", {})
     if "poly" not in meta or "u_range_V" not in meta:
         raise ValueError("asym_pi_model: metadata has no poly/u_range_V")
     model = AsymmetricPIModel(df["r_V"].to_numpy(), df["mu"].to_numpy(), np.array(meta["poly"]))
-    return model, tuple(float(v) for v in meta["u_range_V"])
+    return {"model": model, "u_range_V": tuple(float(v) for v in meta["u_range_V"])}
 
 
 #: Artifact name -> decoder.
@@ -68,6 +74,23 @@ DECODERS: dict[str, Callable[[pd.DataFrame], Any]] = {
     "arx_models": arx_models_from_frame,
     "asym_pi_model": asym_model_from_frame,
 }
+
+
+def _plain(v: Any) -> bool:
+    if isinstance(v, tuple | list):
+        return all(_plain(x) for x in v)
+    return v is None or isinstance(v, bool | int | float | str)
+
+
+def plain_settings(models: Mapping[str, Any]) -> dict[str, Any]:
+    """The plain-valued entries of decoded models that are option tables (``u_range_V``)."""
+    return {
+        k: v
+        for decoded in models.values()
+        if isinstance(decoded, dict)
+        for k, v in decoded.items()
+        if k != "model" and _plain(v)
+    }
 
 
 def decode_artifacts(inputs: Mapping[str, pd.DataFrame], names: Iterable[str]) -> dict[str, Any]:

@@ -177,8 +177,7 @@ def _feedforward_source(context: BuildContext) -> dict:
 
 
 def _asymmetric_model(context: BuildContext) -> dict:
-    model, u_range = context.model("asym_pi_model")
-    return {"model": model, "u_range_V": u_range}
+    return dict(context.model("asym_pi_model"))
 
 
 def _with_feedback(context: BuildContext, feedforward: dict) -> FeedforwardFeedback:

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from workbench.campaign.artifacts import decode_artifacts
+from workbench.campaign.artifacts import decode_artifacts, plain_settings
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.runner import run_case, use_python_path
 from workbench.campaign.variants import Knobs
@@ -135,6 +135,12 @@ def _run_streaming(ctx, cases: list[CampaignCase], address: str) -> list:
     return results
 
 
+def _recorded_options(case: CampaignCase) -> dict:
+    """The case's plain settings read from its artifacts, then its options (no model objects)."""
+    opts = plain_settings(case.models) | case.options
+    return {k: v for k, v in opts.items() if k != "model"}
+
+
 def _external(cases: list[CampaignCase]) -> dict[str, dict]:
     return {c.controller: c.variant.to_dict() for c in cases if c.variant.origin == "external"}
 
@@ -187,7 +193,7 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
                 "status": row["status"],
                 "reason": row.get("reason", "") or "",
                 "n_steps": int(row.get("n_steps", 0)),
-                "options": ", ".join(f"{k}={v!r}" for k, v in case.options.items() if k != "model"),
+                "options": ", ".join(f"{k}={v!r}" for k, v in _recorded_options(case).items()),
             }
         )
         if trace.empty:
