@@ -18,7 +18,7 @@ from workbench.rigs.loader import RigSpec, load_rig_spec
 from workbench.validation import check_positive
 
 
-def _rig_overrides(params: dict) -> dict:
+def _rig_overrides(params: dict, root: Path) -> dict:
     """``rig_overrides`` of the stage (BenchParams fields); ``sensor_noise_scale`` multiplies
     the rig file's sensor noise (a sweep knob, 1 = as the file)."""
     overrides = dict(params.get("rig_overrides", {}))
@@ -26,7 +26,7 @@ def _rig_overrides(params: dict) -> dict:
         params["sensor_noise_scale"], "trials.sensor_noise_scale", allow_zero=True
     )
     if scale != 1.0:
-        noise = load_rig_spec(params["rig"], overrides, root=params["_root"]).params
+        noise = load_rig_spec(params["rig"], overrides, root=root).params
         overrides["sensor_noise_um"] = noise.sensor_noise_um * scale
     return overrides
 
@@ -55,11 +55,11 @@ def resolve_variants(params: dict) -> dict[str, Variant]:
     return out
 
 
-def build_cases(inputs: dict, params: dict, rig: RigSpec) -> list[CampaignCase]:
-    """The campaign cases: ``controllers`` × ``references`` plus the ``extra`` cases.
-
-    ``params["_python_path"]`` holds the resolved ``python_path`` directories.
-    """
+def build_cases(
+    inputs: dict, params: dict, rig: RigSpec, python_path: tuple[str, ...] = ()
+) -> list[CampaignCase]:
+    """The campaign cases: ``controllers`` × ``references`` plus the ``extra`` cases, on the
+    resolved ``rig``; ``python_path`` (resolved directories) travels with every case."""
     variants = resolve_variants(params)
     extras = params.get("extra", [])
     used = dict(variants) | {v.key: v for v in (variant(e["controller"], variants) for e in extras)}
@@ -79,11 +79,11 @@ def build_cases(inputs: dict, params: dict, rig: RigSpec) -> list[CampaignCase]:
         "seed": int(params["seed"]),
         "rig": rig,
         "knobs": knobs,
-        "python_path": tuple(params.get("_python_path", ())),
+        "python_path": tuple(python_path),
     }
 
     def case(key: str, ref: str, extra_options: dict, label: str = "") -> CampaignCase:
-        v = used[key]
+        v = variant(key, used)
         return CampaignCase(
             v.key,
             ref,
@@ -177,9 +177,8 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     root = Path(ctx.root)
     python_path = tuple(str(root / p) for p in params.get("python_path", []))
     use_python_path(python_path)
-    resolved = dict(params) | {"_root": root, "_python_path": python_path}
-    rig = load_rig_spec(params["rig"], _rig_overrides(resolved), root=root)
-    cases = build_cases(inputs, resolved, rig)
+    rig = load_rig_spec(params["rig"], _rig_overrides(params, root), root=root)
+    cases = build_cases(inputs, params, rig, python_path)
     address = getattr(ctx, "rerun_connect", None)
     results = _run_streaming(ctx, cases, address) if address else ctx.map(_run, cases, "trials")
     traces, times, status = [], [], []
