@@ -18,17 +18,21 @@ from workbench.rigs.loader import RigSpec, load_rig_spec
 from workbench.validation import check_positive
 
 
-def _rig_overrides(params: dict, root: Path) -> dict:
-    """``rig_overrides`` of the stage (BenchParams fields); ``sensor_noise_scale`` multiplies
-    the rig file's sensor noise (a sweep knob, 1 = as the file)."""
+def resolve_rig(params: dict, root: Path) -> RigSpec:
+    """The stage's rig, read once: ``rig`` with ``rig_overrides``; ``sensor_noise_scale``
+    multiplies the rig file's sensor noise (a sweep knob, 1 = as the file)."""
     overrides = dict(params.get("rig_overrides", {}))
+    spec = load_rig_spec(params["rig"], overrides, root=root)
     scale = check_positive(
         params["sensor_noise_scale"], "trials.sensor_noise_scale", allow_zero=True
     )
-    if scale != 1.0:
-        noise = load_rig_spec(params["rig"], overrides, root=root).params
-        overrides["sensor_noise_um"] = noise.sensor_noise_um * scale
-    return overrides
+    if scale == 1.0:
+        return spec
+    if spec.kind == "simulated":
+        overrides["sensor_noise_um"] = spec.params.sensor_noise_um * scale
+    else:  # a model rig's builder scales its own noise
+        overrides["sensor_noise_scale"] = scale
+    return load_rig_spec(params["rig"], overrides, root=root)
 
 
 def resolve_variants(params: dict) -> dict[str, Variant]:
@@ -177,7 +181,7 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     root = Path(ctx.root)
     python_path = tuple(str(root / p) for p in params.get("python_path", []))
     use_python_path(python_path)
-    rig = load_rig_spec(params["rig"], _rig_overrides(params, root), root=root)
+    rig = resolve_rig(params, root)
     cases = build_cases(inputs, params, rig, python_path)
     address = getattr(ctx, "rerun_connect", None)
     results = _run_streaming(ctx, cases, address) if address else ctx.map(_run, cases, "trials")
