@@ -5,8 +5,11 @@
 - :mod:`workbench.campaign.variants`: how each variant is built (:class:`BuildContext`,
   :func:`build_controller`, the ``build_*`` functions the catalogue names, and the contract
   of an external ``package.module:Factory``);
-- :mod:`workbench.campaign.artifacts`: the identify stage's artifacts decoded into models;
 - :mod:`workbench.campaign.runner`: :func:`run_case`. The pipeline's executors run many.
+
+The models a case carries are decoded from the identify stage's artifacts by
+:mod:`workbench.artifact_models` (outside this package, so that the invert stage can use it
+without depending on the controllers).
 
 The comparison tables (:func:`table_6_1`, :func:`compute_time_table`,
 :func:`table_6_1_markdown`, :func:`frame_markdown`) are re-exported from a temporary bridge

@@ -118,7 +118,7 @@ class BuildContext:
         The rig's command limits (relative to the offset), so that anti-windup and
         saturation-aware states act on the command the rig applies.
     models : mapping
-        The decoded artifacts the variant needs (:mod:`workbench.campaign.artifacts`).
+        The decoded artifacts the variant needs (:mod:`workbench.artifact_models`).
     options : dict
         The variant's fixed options merged with the user's (:func:`merge_options`).
     knobs : Knobs

@@ -2,27 +2,10 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import pandas as pd
 
-from workbench.frames import require_columns, with_units
-
-if TYPE_CHECKING:  # type names only: stage modules import the library lazily
-    from workbench.hysteresis.pi_model import PIModel
-
-
-def pi_model_from_frame(df: pd.DataFrame) -> PIModel:
-    """Rebuild the identified :class:`PIModel` from the ``pi_model`` artifact."""
-    from workbench.hysteresis.pi_model import PIModel
-
-    require_columns(df, "pi_model", ["r_V", "mu"])
-    meta = df.attrs.get("meta", {})
-    if "A_um_per_V" not in meta:
-        raise ValueError("pi_model: metadata has no A_um_per_V")
-    return PIModel(
-        thresholds=df["r_V"].to_numpy(), weights=df["mu"].to_numpy(), A=float(meta["A_um_per_V"])
-    )
+from workbench.artifact_models import pi_model_from_frame
+from workbench.frames import with_units
 
 
 def invert(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:

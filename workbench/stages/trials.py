@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from workbench.campaign.artifacts import decode_artifacts, plain_settings
+from workbench.artifact_models import decode_artifacts, plain_settings
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.runner import run_case, use_python_path
 from workbench.campaign.variants import Knobs

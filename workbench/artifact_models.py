@@ -1,4 +1,4 @@
-"""Decode the artifacts a controller variant needs into model objects (once, in the stage).
+"""Decode the identify stage's artifacts into model objects (once, where they are read).
 
 The trials stage reads the identify stage's artifacts and hands each case the decoded models
 its variant ``needs`` (:attr:`workbench.reference.catalogue.Variant.needs`):
