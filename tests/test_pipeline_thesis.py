@@ -69,6 +69,8 @@ def test_artifacts_carry_units_and_provenance(built: Path):
     wb_meta = run.attrs["workbench"]
     assert wb_meta["stage"] == "acquire" and wb_meta["units"]["y_um"] == "um"
     assert wb_meta["meta"]["rig"]["params"]["capacitance_uF"] == 10.8
+    # The rig file is recorded relative to the project root: two clones write the same bytes.
+    assert wb_meta["meta"]["rig"]["source"] == "hw/pft1110-sim.toml"
     traces = read_artifact(built / "data" / "thesis" / "trials" / "traces.parquet")
     assert set(traces["case_id"]) >= {"pi-yd1", "mpc-yd3", "mrac-yd1"}
     assert traces.groupby("case_id").size().min() > 0
