@@ -34,6 +34,7 @@ import pandas as pd
 
 from workbench.controllers.base import CommandLimits, Controller
 from workbench.frames import TRACE_UNITS
+from workbench.fused_loop import NOT_TIMED, fused_kernels, run_fused
 from workbench.rigs.protocol import Rig
 from workbench.signals import Signal
 from workbench.validation import check_int, check_positive
@@ -120,6 +121,7 @@ def run_trial(
     record_diagnostics: bool = True,
     warmup_steps: int = 1,
     disable_gc: bool = True,
+    timing: bool = True,
 ) -> TrialResult:
     """Close the loop of ``controller`` around ``rig`` over the ``reference`` signal.
 
@@ -154,6 +156,12 @@ def run_trial(
     disable_gc : bool, optional
         Suspend Python's cyclic garbage collector during the loop (default True) so that its
         pauses do not land in ``compute_ns``; it is re-enabled afterwards.
+    timing : bool, optional
+        True (default): the Python step loop, with ``compute_ns`` measured per step (§4.4).
+        False: when both the rig and the controller expose a compiled step kernel, the whole
+        trial runs in one compiled call (:mod:`workbench.fused_loop`; bitwise the same
+        trace, ``compute_ns`` = :data:`~workbench.fused_loop.NOT_TIMED`); otherwise the step
+        loop as with True.
 
     Returns
     -------
@@ -223,6 +231,31 @@ def run_trial(
     except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
         status, reason = "failed", f"reset or warm-up raised {type(exc).__name__}: {exc}"
         n = 0
+    fused = None
+    if not timing and status == "ok" and fused_kernels(rig, controller):
+        fused = run_fused(
+            rig, controller, yd_pad, n, preview, y, (u_lo, u_hi), y_bound_um, n_sat_max, dt
+        )
+        if fused is None:  # a non-finite command: the step loop decides status and reason
+            return run_trial(
+                rig,
+                controller,
+                reference,
+                seed=seed,
+                stop_on_saturation_s=stop_on_saturation_s,
+                y_bound_um=y_bound_um,
+                limits=limits,
+                record_diagnostics=record_diagnostics,
+                warmup_steps=warmup_steps,
+                disable_gc=disable_gc,
+                timing=True,
+            )
+        status, reason, done, y = fused.status, fused.reason, fused.done, fused.last_y_um
+        y_arr, u_arr, v_arr, clip_arr = fused.y_um, fused.u_V, fused.v_abs_V, fused.clipped
+        cns_arr = np.full(n, NOT_TIMED, dtype=np.int64)
+        if record_diagnostics and done:
+            diag = fused.diagnostics
+        n = 0  # the step loop below has nothing left to do
     gc_was_enabled = gc.isenabled()
     if disable_gc:
         gc.disable()

@@ -150,6 +150,41 @@ def ampc_step_kernel(
     return u
 
 
+#: Diagnostics of :class:`AMPC`, in order.
+AMPC_DIAGNOSTICS = (
+    "est_a1",
+    "est_a2",
+    "est_b1",
+    "est_b2",
+    "pred_err_um",
+    "du_V",
+    "u_unsat_V",
+    "saturated",
+    "degenerate",
+    "n_degenerate",
+    "rls_updated",
+)
+
+
+@njit(cache=True)
+def _ampc_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    """:func:`ampc_step_kernel` on the controller's own arrays, then its diagnostics."""
+    n_p, hold, fpar, hist, theta, P, bak, H, F, G, z, K, Kx, out = state
+    u = ampc_step_kernel(y, window, n_p, hold, fpar, hist, theta, P, bak, H, F, G, z, K, Kx, out)
+    diag[0] = -theta[0]
+    diag[1] = -theta[1]
+    diag[2] = theta[2]
+    diag[3] = theta[3]
+    diag[4] = out[_O_PERR]
+    diag[5] = out[_O_DU]
+    diag[6] = out[_O_UUNSAT]
+    diag[7] = out[_O_SAT]
+    diag[8] = out[_O_DEGEN]
+    diag[9] = out[_O_NDEGEN]
+    diag[10] = out[_O_UPDATED]
+    return u
+
+
 #: §4.3.2 initial estimate (regression coordinates [-a1, -a2, b1, b2]) and covariance scale.
 THETA0_THESIS = (0.2, 0.2, 0.2, 0.2)
 P0_SCALE_THESIS = 0.1
@@ -336,6 +371,28 @@ class AMPC:
         if not math.isfinite(u):
             raise ValueError("yd_preview_um: must be finite")
         return u
+
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (on this controller's arrays)."""
+        from workbench.fused_loop import ControllerKernel
+
+        state = (
+            self.n_p,
+            self._hold,
+            self._fpar,
+            self._hist,
+            self._theta,
+            self._P,
+            self._bak,
+            self._H,
+            self._F,
+            self._G,
+            self._z,
+            self._K,
+            self._Kx,
+            self._out,
+        )
+        return ControllerKernel(_ampc_fused, state, AMPC_DIAGNOSTICS)
 
     @property
     def theta_hat(self) -> np.ndarray:

@@ -35,10 +35,14 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike
 
 from workbench.controllers.base import CommandLimits
-from workbench.controllers.saturation import saturate
+from workbench.controllers.pi import pi_biased_kernel
+from workbench.controllers.saturation import saturate, saturate_nb
+from workbench.hysteresis.asymmetric import inverse_step_kernel
+from workbench.hysteresis.pi_model import pi_step_kernel
 from workbench.validation import as_1d_finite
 
 TABLE_SOURCES = ("computed", "printed")
@@ -133,6 +137,63 @@ class FeedforwardParams:
         return inverse_pi(self.model)
 
 
+#: Diagnostics of :class:`FeedforwardInversePI`, in order.
+FF_DIAGNOSTICS = ("u_unsat_V", "saturated", "e_um")
+
+# Compiled twins of the two inverse steppers. ``fp = [A_hat, target index, u_range lo,
+# u_range hi, tolerance, u_min_V, u_max_V]``; ``w`` the inverse's play states.
+
+
+@njit(cache=True)
+def _inverse_pi_u(w, r, mu, c, fp, window):  # pragma: no cover - compiled
+    """Eq. (2.1): the inverse PI model (``c`` unused), :class:`PIStepper` on the inverse."""
+    return pi_step_kernel(window[int(fp[1])], r, mu, fp[0], w)
+
+
+@njit(cache=True)
+def _inverse_asym_u(w, r, mu, c, fp, window):  # pragma: no cover - compiled
+    """The asymmetric model's bisection inverse (:class:`AsymmetricPIInverseStepper`)."""
+    return inverse_step_kernel(window[int(fp[1])], r, mu, c, w, fp[2], fp[3], fp[4])
+
+
+@njit(cache=True)
+def _ff_out(u, y, window, fp, diag):  # pragma: no cover - compiled
+    diag[0] = u
+    u, sat = saturate_nb(u, fp[5], fp[6])
+    diag[1] = sat
+    diag[2] = window[0] - y
+    return u
+
+
+@njit(cache=True)
+def _ff_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    w, r, mu, c, fp = state
+    return _ff_out(_inverse_pi_u(w, r, mu, c, fp, window), y, window, fp, diag)
+
+
+@njit(cache=True)
+def _ff_asym_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    w, r, mu, c, fp = state
+    return _ff_out(_inverse_asym_u(w, r, mu, c, fp, window), y, window, fp, diag)
+
+
+@njit(cache=True)
+def _ff_pi_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    """Feedforward + PI (:class:`~workbench.controllers.ff_feedback.FeedforwardFeedback`)."""
+    w, r, mu, c, fp, s, pp = state
+    u_ff, _ = saturate_nb(_inverse_pi_u(w, r, mu, c, fp, window), fp[5], fp[6])
+    diag[0] = u_ff
+    return pi_biased_kernel(s, pp, y, window[0], u_ff, diag, 1)
+
+
+@njit(cache=True)
+def _ff_asym_pi_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    w, r, mu, c, fp, s, pp = state
+    u_ff, _ = saturate_nb(_inverse_asym_u(w, r, mu, c, fp, window), fp[5], fp[6])
+    diag[0] = u_ff
+    return pi_biased_kernel(s, pp, y, window[0], u_ff, diag, 1)
+
+
 class FeedforwardInversePI:
     """Inverse-PI feedforward controller, Eq. (2.1), saturated to the command limits.
 
@@ -178,6 +239,31 @@ class FeedforwardInversePI:
         u, sat = saturate(u, self._u_min, self._u_max)
         self._sat = sat
         return u
+
+    def kernel_state(self) -> tuple:
+        """``(w, r, mu, c, fp)`` of the compiled inverse for the current state (``w`` is the
+        stepper's own play-state array)."""
+        p = self.params
+        st = self._stepper
+        if p.asymmetric:
+            m = st.model
+            lo, hi = st.u_range_V
+            arrays = (st._w, m.thresholds, m.weights, np.asarray(m.poly, dtype=np.float64))
+            a_hat = 0.0
+        else:
+            arrays = (st._w, st._r, st._mu, np.zeros(1))
+            lo, hi, a_hat = 0.0, 0.0, st._a
+        from workbench.hysteresis.asymmetric import INVERSE_TOL_V
+
+        fp = np.array([a_hat, self._idx, lo, hi, INVERSE_TOL_V, self._u_min, self._u_max])
+        return tuple(np.asarray(a, dtype=np.float64) for a in arrays) + (fp,)
+
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (from the current state)."""
+        from workbench.fused_loop import ControllerKernel
+
+        step = _ff_asym_fused if self.params.asymmetric else _ff_fused
+        return ControllerKernel(step, self.kernel_state(), FF_DIAGNOSTICS)
 
     @property
     def diagnostics(self) -> dict[str, float]:

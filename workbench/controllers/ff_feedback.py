@@ -91,6 +91,16 @@ class FeedforwardFeedback:
         self._u_ff = float(self._ff.step(y_um, yd_preview_um, k))
         return self._fb.step_biased(y_um, yd_preview_um, k, self._u_ff)
 
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (from the current state)."""
+        from workbench.controllers.feedforward import _ff_asym_pi_fused, _ff_pi_fused
+        from workbench.controllers.pi import PI_DIAGNOSTICS
+        from workbench.fused_loop import ControllerKernel
+
+        step = _ff_asym_pi_fused if self._ff.params.asymmetric else _ff_pi_fused
+        state = self._ff.kernel_state() + self._fb.kernel_arrays()
+        return ControllerKernel(step, state, ("u_ff_V",) + PI_DIAGNOSTICS)
+
     @property
     def diagnostics(self) -> dict[str, float]:
         """``u_ff_V`` (feedforward part) and the PI's diagnostics."""

@@ -40,10 +40,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
-from workbench.controllers.saturation import saturate
+from workbench.controllers.saturation import saturate, saturate_nb
 from workbench.validation import check_int, check_positive
 
 REFERENCE_MODES = ("preview", "hold")
@@ -142,6 +143,39 @@ class MPCParams:
         if self.model is None:
             object.__setattr__(self, "model", default_arx_model())
         arx_coefficients(self.model, "model")
+
+
+#: Diagnostics of :class:`MPC`, in order.
+MPC_DIAGNOSTICS = ("du_V", "u_unsat_V", "saturated", "y_pred_um", "pred_err_um")
+
+
+@njit(cache=True)
+def _mpc_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    """Compiled twin of :meth:`MPC.step`. ``s = [started, y(k-1), u(k-1), ŷ(k|k-1)]``,
+    ``par = [N_p, hold, u_min_V, u_max_V, F[0,0], F[0,1], F[0,2], H[0,0]]``; a non-finite
+    command returns NaN (where the Python step raises)."""
+    s, K, Kx, par = state
+    if s[0] < 0.5:
+        s[1] = y
+        s[0] = 1.0
+    y_prev = s[1]
+    u_prev = s[2]
+    pred_err = y - s[3]
+    du = mpc_increment(K, Kx, window, int(par[0]), par[1] > 0.5, y_prev, y, u_prev)
+    u_unsat = u_prev + du
+    if not math.isfinite(u_unsat):
+        return math.nan
+    u, sat = saturate_nb(u_unsat, par[2], par[3])
+    y_pred = par[4] * y_prev + par[5] * y + par[6] * u_prev + par[7] * (u - u_prev)
+    diag[0] = u - u_prev
+    diag[1] = u_unsat
+    diag[2] = sat
+    diag[3] = y_pred
+    diag[4] = pred_err
+    s[1] = y
+    s[2] = u
+    s[3] = y_pred
+    return u
 
 
 class MPC:
@@ -265,6 +299,18 @@ class MPC:
         self._y_prev = y
         self._u_prev = u
         return u
+
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (from the current state)."""
+        from workbench.fused_loop import ControllerKernel
+
+        s = np.array([1.0 if self._started else 0.0, self._y_prev, self._u_prev, self._y_pred])
+        f0 = self._f0
+        par = np.array(
+            [self.n_p, self._hold, self._u_min, self._u_max, f0[0], f0[1], f0[2], self._h00],
+            dtype=np.float64,
+        )
+        return ControllerKernel(_mpc_fused, (s, self._K, self._Kx, par), MPC_DIAGNOSTICS)
 
     @property
     def diagnostics(self) -> dict[str, float]:

@@ -303,6 +303,30 @@ def _mrac_replay(s, p, y, yd, preview):  # pragma: no cover - compiled
     return u, diag
 
 
+#: Diagnostics of :class:`MRACController`, in order.
+MRAC_DIAGNOSTICS = ("est_alpha", "est_beta", "est_gamma", "epsilon", "u_x", "saturated")
+
+
+@njit(cache=True)
+def _mrac_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    """Compiled twin of :meth:`MRACController.step`: ``state = (s, p, preview)``."""
+    s, p, preview = state
+    if preview == 1:
+        yd_next = window[1]
+        yd_now = window[0]
+    else:
+        yd_next = window[0]
+        yd_now = s[_S_YD_PREV] if s[_S_STARTED] > 0.5 else yd_next
+    u = _mrac_step(s, p, y, yd_next, yd_now)
+    diag[0] = s[_S_ALPHA]
+    diag[1] = s[_S_BETA]
+    diag[2] = s[_S_GAMMA]
+    diag[3] = s[_S_EPS]
+    diag[4] = s[_S_UX_PREV]
+    diag[5] = s[_S_SAT]
+    return u
+
+
 class MRACController:
     """MRAC on the pseudo discrete-time Bouc-Wen model, Eqs. (5.16)–(5.31).
 
@@ -360,6 +384,13 @@ class MRACController:
             yd_next = float(yd_preview_um[0])
             yd_now = s[_S_YD_PREV] if s[_S_STARTED] > 0.5 else yd_next
         return _mrac_step(s, self._p, y, yd_next, yd_now)
+
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (on this controller's state)."""
+        from workbench.fused_loop import ControllerKernel
+
+        state = (self._s, self._p, int(self.preview))
+        return ControllerKernel(_mrac_fused, state, MRAC_DIAGNOSTICS)
 
     @property
     def diagnostics(self) -> dict[str, float]:

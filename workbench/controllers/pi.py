@@ -29,9 +29,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 
 from workbench.controllers.base import CommandLimits
-from workbench.controllers.saturation import saturate
+from workbench.controllers.saturation import saturate, saturate_nb
 from workbench.reference.catalogue import thesis_number
 from workbench.validation import check_finite_scalar, check_positive
 
@@ -91,6 +92,50 @@ class PIParams:
     def ki_discrete(self) -> float:
         """Gain on the error sum: ``K_i T_s`` ("ts") or ``K_i`` ("per_sample"), in V/µm."""
         return self.ki * self.ts_s if self.discretisation == "ts" else self.ki
+
+
+#: Diagnostics of :class:`PIController`, in order (the compiled kernel writes them so).
+PI_DIAGNOSTICS = ("e_um", "sum_e_um", "u_i_V", "u_unsat_V", "saturated", "integration_held")
+
+
+@njit(cache=True)
+def pi_biased_kernel(s, p, y, yd0, bias, diag, off):  # pragma: no cover - compiled
+    """Compiled twin of :meth:`PIController.step_biased` (same operations, same order).
+
+    ``s = [Σe]``, ``p = [K_p, K_i T_s, conditional, u_min_V, u_max_V]``; writes the
+    :data:`PI_DIAGNOSTICS` into ``diag[off:off + 6]`` and returns ``u`` (V).
+    """
+    kp = p[0]
+    kis = p[1]
+    lo = p[3]
+    hi = p[4]
+    e = yd0 - y
+    s_new = s[0] + e
+    u_unsat = bias + kp * e + kis * s_new
+    held = 0.0
+    if p[2] > 0.5:
+        di = kis * e
+        if (u_unsat > hi and di > 0.0) or (u_unsat < lo and di < 0.0):
+            s_new = s[0]
+            u_unsat = bias + kp * e + kis * s_new
+            held = 1.0
+    s[0] = s_new
+    u, sat = saturate_nb(u_unsat, lo, hi)
+    if not math.isfinite(u_unsat):
+        u = hi if u_unsat > 0 else lo
+    diag[off] = e
+    diag[off + 1] = s_new
+    diag[off + 2] = kis * s_new
+    diag[off + 3] = u_unsat
+    diag[off + 4] = sat
+    diag[off + 5] = held
+    return u
+
+
+@njit(cache=True)
+def _pi_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    s, p = state
+    return pi_biased_kernel(s, p, y, window[0], 0.0, diag, 0)
 
 
 class PIController:
@@ -166,6 +211,17 @@ class PIController:
         self._sat = sat
         self._held = held
         return u
+
+    def kernel_arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(s, p)`` of :func:`pi_biased_kernel` for the current state."""
+        p = np.array([self._kp, self._kis, 1.0 if self._cond else 0.0, self._u_min, self._u_max])
+        return np.array([self._sum]), p
+
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (from the current state)."""
+        from workbench.fused_loop import ControllerKernel
+
+        return ControllerKernel(_pi_fused, self.kernel_arrays(), PI_DIAGNOSTICS)
 
     @property
     def diagnostics(self) -> dict[str, float]:

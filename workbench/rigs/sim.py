@@ -454,6 +454,19 @@ class SimulatedBench:
         self._last = StepRecord(float(u[-1]), float(v[-1]), bool(c[-1]), False)
         return y, SequenceRecord(u.copy(), v, c)
 
+    def fused_kernel(self, n: int):
+        """The compiled step of the next ``n`` samples for :mod:`workbench.fused_loop`.
+
+        Takes the ``n`` noise draws now (the values :meth:`step` would draw one by one); the
+        kernel advances this bench's own state vector.
+        """
+        from workbench.fused_loop import RigKernel
+
+        if self._closed:
+            raise ValueError("rig: the bench is closed")
+        state = (self._state, self._p, self._thr, self._wts, self._ck, self._ce)
+        return RigKernel(T.fused_step, state + (self._noise.take(n),))
+
     def go_safe(self) -> None:
         """Set the DAC to the safe voltage now (no time advances; the range still applies)."""
         self._state[T.S_VDAC] = self.limits.safe_V

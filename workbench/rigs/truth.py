@@ -172,8 +172,53 @@ def init_state(st, p, thr, wts, ck, ce, v_rest, centred):
 
 
 @njit(cache=True)
+def truth_sample(st, p, thr, wts, ck, ce, u, noise):
+    """Advance the bench one sampling period with command ``u`` (V, relative to the offset)
+    and standard-normal draw ``noise``; returns (measured displacement µm, applied absolute
+    drive V, clipped). The only per-sample physics code: :func:`run_truth` loops over it and
+    the fused closed loop (:mod:`workbench.fused_loop`) calls it per step."""
+    n_creep = ck.shape[0]
+    nsub = int(p[P_NSUB])
+    edrv = p[P_EDRV]
+    m00 = p[P_M00]
+    m01 = p[P_M01]
+    m10 = p[P_M10]
+    m11 = p[P_M11]
+    g0 = p[P_G0]
+    g1 = p[P_G1]
+    es = p[P_ES]
+    q = p[P_ADCLSB]
+    sigma = p[P_NOISE]
+    v, clipped = limit_drive(
+        u, st[S_VDAC], p[P_OFFSET], p[P_VMIN], p[P_VMAX], p[P_MAXDV], p[P_DACLSB]
+    )
+    st[S_VDAC] = v
+    vp = st[S_VP]
+    x = st[S_X]
+    xd = st[S_XD]
+    s = st[S_S]
+    xh = st[S_XH]
+    for _ in range(nsub):
+        vp = v + (vp - v) * edrv
+        xh = _quasi_static(vp, p, thr, wts, ck, ce, st, n_creep, False)
+        xn = m00 * x + m01 * xd + g0 * xh
+        xd = m10 * x + m11 * xd + g1 * xh
+        x = xn
+        s = x + (s - x) * es
+    st[S_VP] = vp
+    st[S_X] = x
+    st[S_XD] = xd
+    st[S_S] = s
+    st[S_XH] = xh
+    r = s + sigma * noise
+    if q > 0.0:
+        r = math.floor(r / q + 0.5) * q
+    return r - st[S_ZERO], v, clipped
+
+
+@njit(cache=True)
 def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
-    """Advance the bench len(u) sampling periods (the only per-sample physics code).
+    """Advance the bench len(u) sampling periods (:func:`truth_sample` per sample).
 
     Parameters
     ----------
@@ -192,43 +237,16 @@ def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
     y_out, v_out, c_out : ndarray
         Outputs: measured displacement µm, applied absolute drive V, clipped flags.
     """
-    n_creep = ck.shape[0]
-    nsub = int(p[P_NSUB])
-    edrv = p[P_EDRV]
-    m00 = p[P_M00]
-    m01 = p[P_M01]
-    m10 = p[P_M10]
-    m11 = p[P_M11]
-    g0 = p[P_G0]
-    g1 = p[P_G1]
-    es = p[P_ES]
-    q = p[P_ADCLSB]
-    sigma = p[P_NOISE]
     for k in range(u.shape[0]):
-        v, clipped = limit_drive(
-            u[k], st[S_VDAC], p[P_OFFSET], p[P_VMIN], p[P_VMAX], p[P_MAXDV], p[P_DACLSB]
-        )
-        st[S_VDAC] = v
-        vp = st[S_VP]
-        x = st[S_X]
-        xd = st[S_XD]
-        s = st[S_S]
-        xh = st[S_XH]
-        for _ in range(nsub):
-            vp = v + (vp - v) * edrv
-            xh = _quasi_static(vp, p, thr, wts, ck, ce, st, n_creep, False)
-            xn = m00 * x + m01 * xd + g0 * xh
-            xd = m10 * x + m11 * xd + g1 * xh
-            x = xn
-            s = x + (s - x) * es
-        st[S_VP] = vp
-        st[S_X] = x
-        st[S_XD] = xd
-        st[S_S] = s
-        st[S_XH] = xh
-        r = s + sigma * noise[k]
-        if q > 0.0:
-            r = math.floor(r / q + 0.5) * q
-        y_out[k] = r - st[S_ZERO]
+        y, v, clipped = truth_sample(st, p, thr, wts, ck, ce, u[k], noise[k])
+        y_out[k] = y
         v_out[k] = v
         c_out[k] = clipped
+
+
+@njit(cache=True)
+def fused_step(state, u, k):
+    """The rig side of the fused closed loop: ``state = (st, p, thr, wts, ck, ce, noise)``
+    with ``noise[k]`` the draw of step k (:meth:`SimulatedBench.fused_kernel`)."""
+    st, p, thr, wts, ck, ce, noise = state
+    return truth_sample(st, p, thr, wts, ck, ce, u, noise[k])
