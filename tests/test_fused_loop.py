@@ -57,9 +57,10 @@ def _controller(key: str, ref: str, rig, options: dict | None = None):
 def _both(key: str, ref: str, duration_s: float = 0.4, options: dict | None = None):
     sig = reference(ref, dt_s=0.0005, duration_s=duration_s)
     out = []
-    for timing in (True, False):
+    for fused, timing in ((False, True), (True, True), (True, False)):
         rig = SimulatedBench()
-        out.append(run_trial(rig, _controller(key, ref, rig, options), sig, seed=3, timing=timing))
+        ctrl = _controller(key, ref, rig, options)
+        out.append(run_trial(rig, ctrl, sig, seed=3, fused=fused, timing=timing))
     return out
 
 
@@ -91,11 +92,13 @@ def test_every_workbench_variant_has_a_kernel():
 @pytest.mark.parametrize("key", KERNEL_VARIANTS)
 @pytest.mark.parametrize("ref", list(REFERENCES))
 def test_fused_trace_is_bitwise_the_step_loops(key, ref):
-    step, fused = _both(key, ref)
+    step, fused, untimed = _both(key, ref)
     assert step.status == "ok"
     _assert_bitwise(step, fused)
+    _assert_bitwise(step, untimed)
     assert (step.trace["compute_ns"] > 0).all()
-    assert (fused.trace["compute_ns"] == NOT_TIMED).all()
+    assert (fused.trace["compute_ns"] > 0).all()  # the replay pass timed every step
+    assert (untimed.trace["compute_ns"] == NOT_TIMED).all()
 
 
 @pytest.mark.parametrize(
@@ -107,12 +110,15 @@ def test_fused_trace_is_bitwise_the_step_loops(key, ref):
     ],
 )
 def test_the_extra_and_diverging_cases_stop_alike(key, ref, options):
-    step, fused = _both(key, ref, duration_s=1.5, options=options)
+    step, fused, untimed = _both(key, ref, duration_s=1.5, options=options)
     _assert_bitwise(step, fused)
+    _assert_bitwise(step, untimed)
 
 
 def test_a_diverging_case_really_stops_early():
-    step, fused = _both("pi", "yd1", 1.5, {"discretisation": "per_sample", "anti_windup": "none"})
+    step, fused, _ = _both(
+        "pi", "yd1", 1.5, {"discretisation": "per_sample", "anti_windup": "none"}
+    )
     assert step.status == "diverged" and step.n_steps < step.n_planned
     _assert_bitwise(step, fused)
 
@@ -145,6 +151,29 @@ def test_a_non_finite_kernel_command_hands_the_trial_to_the_step_loop():
     res = run_trial(SimulatedBench(), _RaisingAtFive(PIParams()), sig, timing=False)
     assert res.status == "failed" and "at k = 5" in res.reason
     assert res.n_steps == 5 and (res.trace["compute_ns"] != NOT_TIMED).all()
+
+
+class _DisagreesWithItsKernel(_RaisingAtFive):
+    """A kernel that gives 0 V where the Python step gives 1 V from k = 3 on."""
+
+    def step(self, y_um, yd_preview_um, k):
+        self._e = y_um
+        return 1.0 if k >= 3 else 0.0
+
+    def fused_kernel(self):
+        return ControllerKernel(_zero, (np.zeros(1),), ("e_um",))
+
+
+@njit
+def _zero(state, y, window, k, diag):  # pragma: no cover - compiled
+    diag[0] = y
+    return 0.0
+
+
+def test_the_replay_pass_catches_a_kernel_that_disagrees_with_its_step():
+    sig = reference("yd1", dt_s=0.0005, duration_s=0.05)
+    res = run_trial(SimulatedBench(), _DisagreesWithItsKernel(PIParams()), sig)
+    assert res.ok and res.trace["u_V"].iloc[3:].eq(1.0).all()  # the step loop's trace
 
 
 def test_a_controller_without_kernel_runs_the_step_loop():

@@ -17,11 +17,13 @@ The two kernel interfaces, one method each (no switch on names):
 
 What the fused loop does not do, by design:
 
-- **No per-step timing.** ``compute_ns`` (§4.4) is measured around ``controller.step`` by the
-  step loop only; a fused trace's ``compute_ns`` column holds :data:`NOT_TIMED` (−1). The
-  trials stage therefore keeps the step loop for the campaign (its ``compute_times`` artifact
-  is per case and per step); the fused loop is for sweeps and benchmarks (``run_trial(...,
-  timing=False)``).
+- **No per-step timing.** ``compute_ns`` (§4.4) is measured around ``controller.step`` in
+  Python: :func:`workbench.trials.run_trial` follows a fused run with a replay pass that
+  calls ``controller.step`` from ``reset`` on the recorded measurements and reference
+  windows (the inputs it had in the loop), times each call, and checks that its commands
+  equal the fused trace's. So ``compute_times`` keeps its meaning, per case and per step;
+  without the pass (``timing=False``, sweeps and benchmarks) a fused trace's ``compute_ns``
+  is :data:`NOT_TIMED` (−1).
 - **No exceptions inside the kernel.** When the controller's kernel returns a non-finite
   command (where its Python ``step`` would raise or the step loop would stop), the fused run
   is discarded and the trial is re-run by the step loop from ``reset``, so the status and
@@ -128,6 +130,7 @@ class FusedRun:
     """Raw outcome of :func:`run_fused`: arrays of the completed steps and the stop."""
 
     done: int
+    limits: tuple[float, float]
     status: str
     reason: str
     last_y_um: float
@@ -196,6 +199,7 @@ def run_fused(
         )
     return FusedRun(
         done=int(done),
+        limits=(u_lo, u_hi),
         status=status,
         reason=reason,
         last_y_um=float(y),

@@ -1,5 +1,11 @@
 """The closed loop: one controller on one rig over one reference, with per-step timing.
 
+When the rig and the controller both expose a compiled step kernel (the simulated bench and
+every workbench controller), :func:`run_trial` runs the loop below in one compiled call
+(:mod:`workbench.fused_loop`, bitwise the same trace) and then times ``controller.step`` in
+a replay pass on the recorded inputs; otherwise (the network rig, a controller without a
+kernel, ``fused=False``) it runs the Python step loop as written here.
+
 :func:`run_trial` advances the rig and the controller one sample per iteration (ARCHITECTURE:
 the step interface)::
 
@@ -34,7 +40,7 @@ import pandas as pd
 
 from workbench.controllers.base import CommandLimits, Controller
 from workbench.frames import TRACE_UNITS
-from workbench.fused_loop import NOT_TIMED, fused_kernels, run_fused
+from workbench.fused_loop import NOT_TIMED, FusedRun, fused_kernels, run_fused
 from workbench.rigs.protocol import Rig
 from workbench.signals import Signal
 from workbench.validation import check_int, check_positive
@@ -109,6 +115,57 @@ def _diag_column(key: str) -> str:
     return key if key.startswith("est_") else f"est_{key}"
 
 
+def _replay_timing(
+    controller: Controller,
+    run: FusedRun,
+    yd_pad: np.ndarray,
+    preview: int,
+    warmup_steps: int,
+    disable_gc: bool,
+) -> np.ndarray | None:
+    """``compute_ns`` of a fused run: ``controller.step`` timed on the recorded inputs.
+
+    From ``reset`` (after the same warm-up as the step loop), each call gets the measurement
+    y(k) and the reference window the fused loop gave the kernel at step k, so each timed call
+    does the work it did in the loop (§4.4). Returns ``None`` when a command differs from the
+    fused trace's (the kernel and the Python step disagree) or the step raises.
+    """
+    cns = np.full(yd_pad.shape[0] - preview, NOT_TIMED, dtype=np.int64)
+    u_lo, u_hi = run.limits
+    perf = time.perf_counter_ns
+    ctrl_step = controller.step
+    y_rec, u_rec = run.y_um, run.u_V
+    gc_was_enabled = gc.isenabled()
+    if disable_gc:
+        gc.disable()
+    try:
+        controller.reset()
+        if warmup_steps and run.done:
+            w0 = yd_pad[: preview + 1]
+            for _ in range(warmup_steps):
+                ctrl_step(float(y_rec[0]), w0, 0)
+            controller.reset()
+        for k in range(run.done):
+            window = yd_pad[k : k + preview + 1]
+            t0 = perf()
+            u = ctrl_step(float(y_rec[k]), window, k)
+            t1 = perf()
+            cns[k] = t1 - t0
+            u = float(u)
+            if u >= u_hi:
+                u = u_hi
+            elif u <= u_lo:
+                u = u_lo
+            if u != u_rec[k]:
+                return None
+    except Exception:  # noqa: BLE001 - the step loop then runs the trial and records why
+        return None
+    finally:
+        if disable_gc and gc_was_enabled:
+            gc.enable()
+    return cns
+
+
 def run_trial(
     rig: Rig,
     controller: Controller,
@@ -121,6 +178,7 @@ def run_trial(
     record_diagnostics: bool = True,
     warmup_steps: int = 1,
     disable_gc: bool = True,
+    fused: bool = True,
     timing: bool = True,
 ) -> TrialResult:
     """Close the loop of ``controller`` around ``rig`` over the ``reference`` signal.
@@ -156,12 +214,17 @@ def run_trial(
     disable_gc : bool, optional
         Suspend Python's cyclic garbage collector during the loop (default True) so that its
         pauses do not land in ``compute_ns``; it is re-enabled afterwards.
+    fused : bool, optional
+        When both the rig and the controller expose a compiled step kernel (default True):
+        run the whole loop in one compiled call (:mod:`workbench.fused_loop`), bitwise the
+        step loop's trace. False, or a rig or controller without a kernel: the step loop.
     timing : bool, optional
-        True (default): the Python step loop, with ``compute_ns`` measured per step (§4.4).
-        False: when both the rig and the controller expose a compiled step kernel, the whole
-        trial runs in one compiled call (:mod:`workbench.fused_loop`; bitwise the same
-        trace, ``compute_ns`` = :data:`~workbench.fused_loop.NOT_TIMED`); otherwise the step
-        loop as with True.
+        Measure ``compute_ns`` (default True). After a fused run this is a replay pass:
+        ``controller.step`` is called again from ``reset`` on the recorded measurements and
+        reference windows (the inputs it had in the loop) and timed per call; its commands
+        must equal the fused trace's, else the trial is re-run by the step loop. False
+        skips the pass (``compute_ns`` = :data:`~workbench.fused_loop.NOT_TIMED` after a
+        fused run).
 
     Returns
     -------
@@ -231,12 +294,16 @@ def run_trial(
     except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
         status, reason = "failed", f"reset or warm-up raised {type(exc).__name__}: {exc}"
         n = 0
-    fused = None
-    if not timing and status == "ok" and fused_kernels(rig, controller):
-        fused = run_fused(
+    run = None
+    if fused and status == "ok" and fused_kernels(rig, controller):
+        run = run_fused(
             rig, controller, yd_pad, n, preview, y, (u_lo, u_hi), y_bound_um, n_sat_max, dt
         )
-        if fused is None:  # a non-finite command: the step loop decides status and reason
+        if run is not None and timing:
+            cns_arr = _replay_timing(controller, run, yd_pad, preview, warmup_steps, disable_gc)
+        elif run is not None:
+            cns_arr = np.full(n, NOT_TIMED, dtype=np.int64)
+        if run is None or cns_arr is None:  # the step loop decides this trial
             return run_trial(
                 rig,
                 controller,
@@ -248,13 +315,12 @@ def run_trial(
                 record_diagnostics=record_diagnostics,
                 warmup_steps=warmup_steps,
                 disable_gc=disable_gc,
-                timing=True,
+                fused=False,
             )
-        status, reason, done, y = fused.status, fused.reason, fused.done, fused.last_y_um
-        y_arr, u_arr, v_arr, clip_arr = fused.y_um, fused.u_V, fused.v_abs_V, fused.clipped
-        cns_arr = np.full(n, NOT_TIMED, dtype=np.int64)
+        status, reason, done, y = run.status, run.reason, run.done, run.last_y_um
+        y_arr, u_arr, v_arr, clip_arr = run.y_um, run.u_V, run.v_abs_V, run.clipped
         if record_diagnostics and done:
-            diag = fused.diagnostics
+            diag = run.diagnostics
         n = 0  # the step loop below has nothing left to do
     gc_was_enabled = gc.isenabled()
     if disable_gc:

@@ -57,7 +57,10 @@ def _failed(case: CampaignCase, row: dict, reason: str, t0: float) -> tuple[pd.D
 
 
 def run_case(
-    case: CampaignCase, rig_factory: Callable[[CampaignCase], Rig] | None = None
+    case: CampaignCase,
+    rig_factory: Callable[[CampaignCase], Rig] | None = None,
+    *,
+    timing: bool = True,
 ) -> tuple[pd.DataFrame, dict]:
     """Run one case: build rig and controller, close the loop, compute the metrics.
 
@@ -70,6 +73,10 @@ def run_case(
         What to run.
     rig_factory : callable, optional
         ``rig_factory(case) -> Rig`` (module-level, so it pickles); default :func:`case_rig`.
+    timing : bool, optional
+        Measure ``compute_ns`` per step (default True; §4.4). The loop itself is the fused
+        compiled one wherever rig and controller have kernels
+        (:func:`workbench.trials.run_trial`); False skips the timing pass (sweeps, benchmarks).
 
     Returns
     -------
@@ -104,7 +111,12 @@ def run_case(
         return _failed(case, row, f"setup raised {type(exc).__name__}: {exc}", t0)
     try:
         res = run_trial(
-            rig, ctrl, sig, seed=case.seed, stop_on_saturation_s=case.stop_on_saturation_s
+            rig,
+            ctrl,
+            sig,
+            seed=case.seed,
+            stop_on_saturation_s=case.stop_on_saturation_s,
+            timing=timing,
         )
     except Exception as exc:  # noqa: BLE001 - e.g. a rig whose dt_s does not match
         return _failed(case, row, f"run_trial raised {type(exc).__name__}: {exc}", t0)
