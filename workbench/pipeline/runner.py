@@ -76,6 +76,10 @@ class StageContext:
         Pipeline name.
     root : Path
         Project root (for resolving declared ``deps`` paths).
+    cache_dir : Path or None
+        ``<pipeline data_dir>/<stage>``: the stage's directory in the pipeline's own store,
+        shared by every sweep variant, for a stage's per-item caches (the trials stage's
+        ``cases/``); removed by ``wb pipeline clean``.
     """
 
     stage: str
@@ -85,6 +89,7 @@ class StageContext:
     pipeline: str
     root: Path
     reporter: Reporter | None = None
+    cache_dir: Path | None = None
 
     def rng(self, *extra: int) -> np.random.Generator:
         """``numpy.random.default_rng([seed, *extra])``: independent streams per ``extra``."""
@@ -497,6 +502,7 @@ class Runner:
                 pipeline=self.pipeline.name,
                 root=self.pipeline.root,
                 reporter=self.reporter,
+                cache_dir=Path(self.pipeline.data_dir) / spec.name,
             )
             t0 = time.perf_counter()
             try:

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from workbench.artifact_models import decode_artifacts, plain_settings
+from workbench.campaign.case_cache import CaseCache, case_key
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.runner import run_case, use_python_path
 from workbench.campaign.variants import Knobs
@@ -139,6 +140,27 @@ def _run_streaming(ctx, cases: list[CampaignCase], address: str) -> list:
     return results
 
 
+def _cached_run(ctx, cases: list[CampaignCase]) -> list:
+    """Results of every case: from the stage's case cache (``ctx.cache_dir/cases``, when the
+    context has one) where the case's key is stored, else run through the executor and
+    stored (:mod:`workbench.campaign.case_cache`). Item order as ``cases``."""
+    cache_dir = getattr(ctx, "cache_dir", None)
+    cache = CaseCache(Path(cache_dir) / "cases") if cache_dir is not None else None
+    keys = [case_key(c) for c in cases] if cache is not None else [None] * len(cases)
+    results: list = [cache.load(k) if cache is not None else None for k in keys]
+    todo = [i for i, r in enumerate(results) if r is None]
+    run = [cases[i] for i in todo]
+    address = getattr(ctx, "rerun_connect", None)
+    fresh = _run_streaming(ctx, run, address) if address else ctx.map(_run, run, "trials")
+    for i, res in zip(todo, fresh, strict=True):
+        results[i] = res
+        if cache is not None:
+            cache.store(keys[i], *res)
+    if cache is not None and hasattr(ctx, "log"):
+        ctx.log(f"{len(todo)} of {len(cases)} cases run, {len(cases) - len(todo)} from the cache")
+    return results
+
+
 def _recorded_options(case: CampaignCase) -> dict:
     """The case's plain settings read from its artifacts, then its options (no model objects)."""
     opts = plain_settings(case.models) | case.options
@@ -177,14 +199,17 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     the workers); ``options`` (variant key -> user options).
     The metadata of ``trial_status`` records the external variants (``external_variants``,
     :meth:`Variant.to_dict`), so that the report can label them (``catalogue.variant``).
+
+    Per-case caching: with ``ctx.cache_dir`` (the pipeline gives one shared by every sweep
+    variant), a case whose key (:func:`workbench.campaign.case_cache.case_key`) is stored
+    is not run again; the outputs are the same bytes either way.
     """
     root = Path(ctx.root)
     python_path = tuple(str(root / p) for p in params.get("python_path", []))
     use_python_path(python_path)
     rig = resolve_rig(params, root)
     cases = build_cases(inputs, params, rig, python_path)
-    address = getattr(ctx, "rerun_connect", None)
-    results = _run_streaming(ctx, cases, address) if address else ctx.map(_run, cases, "trials")
+    results = _cached_run(ctx, cases)
     traces, times, status = [], [], []
     for case, (trace, row) in zip(cases, results, strict=True):
         status.append(

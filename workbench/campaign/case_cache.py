@@ -1,0 +1,137 @@
+"""Per-case caching of the trials stage: a case's key is what its trial depends on.
+
+A sweep or a ``--set`` re-runs the trials stage as a whole (its parameters changed); inside
+it, a case whose key is already stored is not run again (issue 15, item 3). The key hashes
+
+- the **controller**: the variant (:meth:`Variant.to_dict`), its merged options, and the
+  built controller's ``describe()`` (the settings it runs with: a knob such as
+  ``mrac_gain_scale`` or the model a feedforward inverts reaches the key only through the
+  variants it changes); for an external variant also the knobs;
+- the **code**: the source of every module in the import closure of the variant's build
+  module and of :mod:`workbench.campaign.runner` (the loop, the rigs, the metrics), found by
+  an AST scan of ``import`` statements, transitively, limited to modules under the project
+  root and the case's ``python_path`` (:func:`workbench.code_closure.import_closure`; the
+  pipeline engine's own scanner was not on main when this was written);
+- the **rig**: kind, source, overrides and resolved parameters (a model rig: its file's
+  bytes);
+- the **models** the case takes (their pickled bytes) and the **reference**, duration,
+  sampling period, seed, stop rule, steady-state window and label.
+
+A stored case is ``<key>.parquet``: the trace (``compute_ns`` included) with the runner's
+row as JSON in the file metadata, written to a temporary name and renamed (atomic).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import os
+import pickle
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from workbench.campaign.cases import CampaignCase
+from workbench.campaign.variants import BuildContext, build_controller, merge_options
+from workbench.code_closure import PROJECT_ROOT, import_closure
+from workbench.trials import command_limits
+
+__all__ = ["CaseCache", "case_key"]
+
+_ROW_KEY = b"workbench_case_row"
+_LOOP_MODULES = ("workbench.campaign.runner",)
+
+
+def _json(value: Any) -> str:
+    return json.dumps(value, sort_keys=True, default=repr)
+
+
+def _rig_part(case: CampaignCase) -> dict:
+    rig = case.rig
+    if rig is None:
+        return {"default": True}
+    part = {"kind": rig.kind, "source": rig.source, "overrides": rig.overrides}
+    if rig.params is not None:
+        part["params"] = rig.params.to_dict()
+    else:
+        part["file_sha256"] = hashlib.sha256(Path(rig.path).read_bytes()).hexdigest()
+    return part
+
+
+def case_key(case: CampaignCase) -> str:
+    """The hex key of ``case`` (module docstring); builds the case's rig and controller."""
+    v = case.variant
+    options = merge_options(v, case.options)
+    rig = case.rig.build() if case.rig is not None else None
+    if rig is None:
+        from workbench.rigs.loader import load_rig
+        from workbench.rigs.sim import DEFAULT_RIG_FILE
+
+        rig = load_rig(DEFAULT_RIG_FILE)
+    try:
+        ctx = BuildContext(v, case.reference, command_limits(rig), case.models, options, case.knobs)
+        describe = build_controller(ctx).describe()
+    finally:
+        rig.close()
+    build_module = v.build.partition(":")[0]
+    roots = (str(PROJECT_ROOT),) + tuple(case.python_path)
+    parts = {
+        "variant": v.to_dict(),
+        "options": options,
+        "describe": describe,
+        "knobs": dataclasses.asdict(case.knobs) if v.origin == "external" else None,
+        "code": import_closure((build_module,) + _LOOP_MODULES, roots),
+        "rig": _rig_part(case),
+        "models": hashlib.sha256(pickle.dumps(case.models, protocol=5)).hexdigest(),
+        "reference": case.reference,
+        "duration_s": case.duration_s,
+        "dt_s": case.dt_s,
+        "seed": case.seed,
+        "stop_on_saturation_s": case.stop_on_saturation_s,
+        "steady_state_start_s": case.steady_state_start_s,
+        "label": case.label,
+    }
+    return hashlib.sha256(_json(parts).encode()).hexdigest()[:32]
+
+
+class CaseCache:
+    """A directory of stored cases, ``<key>.parquet`` each."""
+
+    def __init__(self, directory: str | Path) -> None:
+        self.dir = Path(directory)
+
+    def path(self, key: str) -> Path:
+        return self.dir / f"{key}.parquet"
+
+    def load(self, key: str) -> tuple[pd.DataFrame, dict] | None:
+        """The stored ``(trace, row)`` of ``key``, or ``None`` (absent or unreadable)."""
+        p = self.path(key)
+        if not p.is_file():
+            return None
+        try:
+            table = pq.read_table(p)
+            row = json.loads(table.schema.metadata[_ROW_KEY])
+        except (OSError, KeyError, ValueError, pa.ArrowException):
+            return None
+        return table.to_pandas(), row
+
+    def store(self, key: str, trace: pd.DataFrame, row: dict) -> None:
+        """Write ``(trace, row)`` under ``key`` atomically (temporary file, then rename)."""
+        self.dir.mkdir(parents=True, exist_ok=True)
+        table = pa.Table.from_pandas(trace, preserve_index=False)
+        meta = dict(table.schema.metadata or {})
+        meta[_ROW_KEY] = json.dumps(row, default=repr).encode()
+        table = table.replace_schema_metadata(meta)
+        fd, tmp = tempfile.mkstemp(dir=self.dir, prefix=f".{key}.tmp-")  # store.tidy removes
+        os.close(fd)
+        try:
+            pq.write_table(table, tmp)
+            os.replace(tmp, self.path(key))
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
