@@ -66,7 +66,7 @@ def test_code_change_of_stage_module_and_declared_module(proj, tmp_path, monkeyp
     src = tmp_path / "mods"
     src.mkdir()
     (src / f"{mod}.py").write_text(
-        "from workbench.pipeline._toy import summarize as _s\n"
+        "from pipeline_toy.toy import summarize as _s\n"
         "def summarize(inputs, params, ctx):\n    return _s(inputs, params, ctx)\n"
     )
     (src / f"{extra}.py").write_text("FACTOR = 1\n")

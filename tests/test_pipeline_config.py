@@ -100,26 +100,23 @@ def test_overrides_do_not_touch_the_parsed_source(proj):
             r"'raw' is already produced by stage 'make'",
         ),
         (
-            lambda r: r["stages"]["make"].update(fn="workbench.pipeline._toy:nope"),
-            r"has no attribute 'nope'",
-        ),
-        (lambda r: r["stages"]["make"].update(fn="no_such_module_xyz:f"), r"cannot import module"),
-        (
-            lambda r: r["stages"]["make"].update(fn="workbench.pipeline._toy.make"),
+            lambda r: r["stages"]["make"].update(fn="pipeline_toy.toy.make"),
             r"package\.module:function",
         ),
         (
-            lambda r: r["stages"]["make"].update(fn="workbench.pipeline._toy:square_chunk"),
-            r"must accept \(inputs, params, ctx\)",
+            lambda r: r["stages"]["make"].update(fn="no_such_module_xyz:f"),
+            r"stages\.make\.fn: cannot find module 'no_such_module_xyz'",
         ),
         (
-            lambda r: r["stages"]["make"].update(outputs=["raw", "extra"]),
-            r"declares outputs \['raw'\], the TOML wires \['extra', 'raw'\]",
+            lambda r: r["stages"]["make"].update(code=["no_such_module_xyz"]),
+            r"stages\.make\.code: cannot find module 'no_such_module_xyz'",
         ),
         (
-            lambda r: r["stages"]["square"]["params"].pop("chunks"),
-            r"needs parameter\(s\) \['chunks'\]",
+            lambda r: r["stages"]["make"].update(outputs=["../escape"]),
+            r"artifact name '\.\./escape' must be letters",
         ),
+        (lambda r: r["stages"].update({"-rf": r["stages"].pop("report")}), r"stage name .-rf."),
+        (lambda r: r["pipeline"].update(checks=[{"fn": "nocolon"}]), r"pipeline\.checks\.fn"),
         (lambda r: r["stages"]["make"].update(colour="red"), r"unknown key\(s\) \['colour'\]"),
         (
             lambda r: r["stages"]["make"].update(deps=["missing.toml"]),
@@ -136,6 +133,69 @@ def test_declaration_errors_name_the_problem(proj, edit, message):
     proj.save()
     with pytest.raises(ConfigError, match=message):
         proj.pipeline()
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (
+            lambda r: r["stages"]["make"].update(fn="pipeline_toy.toy:nope"),
+            r"stages\.make\.fn: module 'pipeline_toy\.toy' has no attribute 'nope'",
+        ),
+        (
+            lambda r: r["stages"]["make"].update(fn="pipeline_toy.toy:square_chunk"),
+            r"must accept \(inputs, params, ctx\)",
+        ),
+        (
+            lambda r: r["stages"]["make"].update(outputs=["raw", "extra"]),
+            r"declares outputs \['raw'\], the TOML wires \['extra', 'raw'\]",
+        ),
+        (
+            lambda r: r["stages"]["square"]["params"].pop("chunks"),
+            r"needs parameter\(s\) \['chunks'\]",
+        ),
+    ],
+)
+def test_stage_function_is_checked_lazily_when_it_is_about_to_run(proj, edit, message):
+    """Loading imports no stage module; the signature check comes before the stage runs."""
+    edit(proj.raw)
+    proj.save()
+    p = proj.pipeline()  # loads: the module exists, the function is not looked at
+    with pytest.raises(ConfigError, match=message):
+        p.check_functions()  # what `wb status --check` does
+    with pytest.raises(ConfigError, match=message):
+        proj.run()
+
+
+def test_loading_a_pipeline_imports_no_stage_module(tmp_path):
+    """A stage module is imported neither by `wb status` nor by a cached run: only running
+    the stage imports it (so stage modules may import the library at the top)."""
+    proj = ToyProject(tmp_path / "p")
+    mods = tmp_path / "mods"
+    mods.mkdir()
+    (mods / "loud_stage.py").write_text(
+        "import os\n"
+        "from pipeline_toy.toy import summarize as _s\n"
+        "with open(os.environ['LOUD_MARK'], 'a') as f:\n"
+        "    f.write('imported\\n')\n"
+        "def summarize(inputs, params, ctx):\n"
+        "    return _s(inputs, params, ctx)\n"
+    )
+    proj.raw["stages"]["summarize"]["fn"] = "loud_stage:summarize"
+    proj.save()
+    mark = tmp_path / "imports.log"
+
+    def wb(*args):
+        return proj.wb(*args, env={"LOUD_MARK": str(mark)}, pythonpath=[mods])
+
+    assert wb("status", "--config", "toy.toml").returncode == 0
+    assert not mark.exists()
+    r = wb("pipeline", "--config", "toy.toml", "--executor", "serial")
+    assert r.returncode == 0, r.stderr
+    assert mark.read_text() == "imported\n"
+    r = wb("pipeline", "--config", "toy.toml", "--executor", "serial")
+    assert "0 ran, 4 cached" in r.stdout
+    assert mark.read_text() == "imported\n"  # the cached run did not import it
 
 
 def test_bad_toml_and_missing_file(tmp_path):

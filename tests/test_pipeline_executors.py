@@ -13,7 +13,7 @@ from workbench.pipeline import (
     StageError,
     make_executor,
 )
-from workbench.pipeline._toy import fail_chunk, square_chunk
+from pipeline_toy.toy import fail_chunk, square_chunk
 
 ITEMS = [(i, np.linspace(-1.0, 1.0, 50 + i), 3) for i in range(9)]
 

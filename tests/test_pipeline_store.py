@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -78,10 +80,10 @@ def test_metadata_records_provenance_and_units(tmp_path):
     assert meta["params"]["n"] == 2000 and meta["seed"] == 7
     assert meta["units"] == {"t_s": "s", "y_um": "um"}
     assert meta["meta"] == {"generator": "standard_normal"}
-    assert (
-        set(meta["code"]) == {"workbench.pipeline._toy"}
-        and len(meta["code"]["workbench.pipeline._toy"]) == 64
-    )
+    # the import closure of the stage module (the engine itself is not part of it)
+    assert set(meta["code"]) == {"pipeline_toy", "pipeline_toy.toy", "workbench"}
+    toy_src = Path(__file__).parent / "pipeline_toy" / "toy.py"
+    assert meta["code"]["pipeline_toy.toy"] == hashlib.sha256(toy_src.read_bytes()).hexdigest()
     assert meta["package_version"]
     down = read_metadata(proj.artifact("summarize", "summary"))
     manifest = json.loads((proj.data / "wb.lock.json").read_text())

@@ -78,10 +78,15 @@ class ToyProject:
     def status(self, overrides=()):
         return {s.name: s for s in Runner(self.pipeline(overrides)).status()}
 
-    def wb(self, *args: str, timeout: float = 60, **popen):
-        """Run the real ``wb`` console entry point in a subprocess (cwd = project root)."""
+    def wb(self, *args: str, timeout: float = 60, env=None, pythonpath=(), **popen):
+        """Run the real ``wb`` console entry point in a subprocess (cwd = project root).
+
+        ``env`` adds environment variables; ``pythonpath`` puts directories first on the
+        child's ``sys.path``; ``background=True`` returns the running ``Popen``.
+        """
         cmd = [sys.executable, "-c", "from workbench.cli import main; main()", *args]
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(self.root), *sys.path])}
+        path = [*map(str, pythonpath), str(self.root), *sys.path]
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join(path), **(env or {})}
         env.pop("WB_DEBUG", None)
         if popen.pop("background", False):
             return subprocess.Popen(

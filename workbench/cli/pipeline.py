@@ -1,9 +1,10 @@
 """``wb pipeline``, ``wb status``, ``wb clean``, ``wb sweep``, ``wb report``.
 
 Thin click wrappers around :mod:`workbench.pipeline`. Exit codes: 0 success, 1 a stage
-failed (bad input or an error inside a stage) or an input is missing, 2 usage or
-configuration error (unknown stage, bad ``--set``, broken TOML), 3 another run holds the
-lock, 130 interrupted. Errors print one line on stderr; ``--debug`` adds the traceback.
+failed (bad input or an error inside a stage), an input is missing or a file could not be
+written, 2 usage or configuration error (unknown stage, bad ``--set``, broken TOML, a failed
+pipeline check), 3 another run holds the lock, 130 interrupted (Ctrl-C), 143 terminated
+(SIGTERM). Errors print one line on stderr; ``--debug`` adds the traceback.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import click
 DEFAULT_CONFIG = "pipelines/thesis.toml"
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_LOCKED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process SIGTERM ended
 
 
 def find_config(config: str | None) -> Path:
@@ -49,15 +51,23 @@ def handle_errors(fn):
 
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        from workbench.pipeline import PipelineError, StageError
+        from workbench.pipeline import PipelineError, StageError, Terminated
+        from workbench.pipeline.shutdown import sigterm_raises
 
         debug = kwargs.get("debug", False) or os.environ.get("WB_DEBUG") == "1"
         try:
-            return fn(*args, **kwargs)
+            with sigterm_raises():
+                return fn(*args, **kwargs)
         except click.exceptions.Exit:
             raise
         except click.ClickException:
             raise
+        except Terminated:
+            _fail(
+                "terminated (SIGTERM); completed stages are kept, nothing half-written is"
+                " trusted",
+                EXIT_TERMINATED,
+            )
         except KeyboardInterrupt:
             _fail(
                 "interrupted; completed stages are kept, nothing half-written is trusted",
@@ -75,6 +85,11 @@ def handle_errors(fn):
             if debug:
                 traceback.print_exc()
             _fail(str(exc), EXIT_USAGE)
+        except OSError as exc:  # outside the engine's writes (which say which file)
+            if debug:
+                traceback.print_exc()
+            where = f"{exc.filename}: " if exc.filename else ""
+            _fail(f"{where}{exc.strerror or exc} [errno {exc.errno}]", EXIT_FAILED)
 
     return wrapper
 
@@ -171,8 +186,9 @@ def _load(config, overrides):
     metavar="ADDRESS",
     default=None,
     help="Stream each trial's traces live to a running rerun viewer (host:port, default port"
-    " 9876) as the trials stage runs them. A view only: artifacts and caching are unchanged,"
-    " so a cached trials stage streams nothing (add `--force trials`).",
+    " 9876) as the trials stage runs them (stages get it as ctx.rerun_connect). A view only:"
+    " artifacts and caching are unchanged, so a cached trials stage streams nothing (add"
+    " `--force trials`).",
 )
 @executor_options
 @common_options
@@ -192,11 +208,12 @@ def pipeline(
 ):
     """Build the pipeline's artifacts, re-running only what changed.
 
-    TARGETS are stage names or `all` (the default). A stage re-runs only when its code (the
-    stage function's module and any declared `code` modules), its parameters or seed, an
-    input artifact, a declared dependency file, or one of its own outputs (missing or
-    edited) differs from what data/<pipeline>/wb.lock.json recorded; otherwise it is
-    `cached`. Each stage prints `ran (why)` or `cached` with its time.
+    TARGETS are stage names or `all` (the default). A stage re-runs only when its code (every
+    module its module imports, transitively, and any declared `code` data package), its
+    parameters or seed, an input artifact, a declared dependency file, or one of its own
+    outputs (missing or edited) differs from what data/<pipeline>/wb.lock.json recorded;
+    otherwise it is `cached`. Each stage prints `ran (why)` or `cached` with its time. The
+    pipeline's [[pipeline.checks]] run first.
 
     \b
     Examples:
@@ -209,30 +226,39 @@ def pipeline(
 
     \b
     Exit codes: 0 ok; 1 a stage failed (one-line message; --debug for the traceback);
-    2 bad usage or configuration; 3 another run holds the lock; 130 interrupted.
+    2 bad usage or configuration (a failed pipeline check included); 3 another run holds
+    the lock; 130 interrupted; 143 terminated (SIGTERM).
     """
-    import os
-
     from workbench.pipeline import Reporter, Runner
 
-    if rerun_connect:
-        os.environ["WB_RERUN_CONNECT"] = rerun_connect
     p = _load(config, overrides)
     reporter = Reporter(quiet=quiet)
     with _make_executor(executor, jobs, scheduler) as ex:
-        Runner(p, ex, reporter, lock_timeout).run(targets or ["all"], list(force))
+        runner = Runner(p, ex, reporter, lock_timeout, rerun_connect=rerun_connect)
+        runner.run(targets or ["all"], list(force))
 
 
 @click.command("status")
 @click.argument("targets", nargs=-1, metavar="[all|STAGE]...")
-@click.option("--check", is_flag=True, help="Exit with status 1 if anything is stale.")
+@click.option(
+    "--check",
+    is_flag=True,
+    help="Also import every stage function and check its signature (exit 2 if one is wrong),"
+    " and exit with status 1 if anything is stale.",
+)
 @common_options
 @handle_errors
 def status(targets, check, config, overrides, lock_timeout, debug):
-    """Show which stages are fresh and which are stale, and why (changes nothing)."""
+    """Show which stages are fresh and which are stale, and why (changes nothing).
+
+    Without --check no stage module is imported: the code hashes come from reading the
+    sources.
+    """
     from workbench.pipeline import Runner
 
     p = _load(config, overrides)
+    if check:
+        p.check_functions()
     rows = Runner(p).status(targets or ["all"])
     width = max(len(r.name) for r in rows)
     for r in rows:
@@ -246,16 +272,27 @@ def status(targets, check, config, overrides, lock_timeout, debug):
 
 @click.command("clean")
 @click.argument("stages", nargs=-1, metavar="[STAGE]...")
+@click.option(
+    "--all",
+    "everything",
+    is_flag=True,
+    help="The whole store (the default when no STAGE is given): every stage, the sweeps and"
+    " the manifest itself.",
+)
 @common_options
 @handle_errors
-def clean(stages, config, overrides, lock_timeout, debug):
-    """Delete built artifacts, tracked report files and manifest entries.
+def clean(stages, everything, config, overrides, lock_timeout, debug):
+    """Delete what the pipeline built: artifacts, tracked report files, manifest entries.
 
-    Without STAGE, the whole store of the pipeline (data/<pipeline>/, sweeps included) and the
-    files the stages wrote. With STAGE names, only those stages (their readers become stale).
+    With STAGE names, only those stages (their readers become stale). Without, or with
+    --all, the whole store of the pipeline (sweeps included) and the files the stages wrote.
+    Only files the manifest says the pipeline wrote are removed (and the store's own
+    artifact paths when the manifest is unusable): other files in the same directories stay.
     """
     from workbench.pipeline import Reporter, clean_pipeline
 
+    if everything and stages:
+        raise click.UsageError("give STAGE names or --all, not both")
     p = _load(config, overrides)
     removed = clean_pipeline(p, stages, Reporter(), lock_timeout)
     click.echo(f"removed {len(removed)} file(s) from {p.name}")

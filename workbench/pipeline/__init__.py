@@ -12,9 +12,19 @@ See ``docs/pipeline.md`` for the declaration format and the caching rules.
 
 from __future__ import annotations
 
-from .declaration import OutputSpec, Pipeline, StageSpec, load_pipeline, stage
+from .clean import clean_pipeline
+from .context import RunResult, StageContext, StageResult, StageStatus
+from .declaration import CheckSpec, OutputSpec, Pipeline, StageSpec, load_pipeline, stage
 from .determinism import DeterminismReport, check_determinism
-from .errors import ConfigError, LockTimeout, MissingInputError, PipelineError, StageError
+from .errors import (
+    ConfigError,
+    LockTimeout,
+    MissingInputError,
+    PipelineError,
+    StageError,
+    StoreError,
+    Terminated,
+)
 from .executors import (
     DaskExecutor,
     Executor,
@@ -23,29 +33,25 @@ from .executors import (
     default_jobs,
     make_executor,
 )
+from .manifest import Manifest, ManifestEntry, ManifestError, OutputRecord
 from .progress import Reporter
-from .runner import (
-    Runner,
-    RunResult,
-    StageContext,
-    StageResult,
-    StageStatus,
-    artifact_path,
-    clean_pipeline,
-    load_artifact,
-    run_pipeline,
-)
+from .runner import Runner, artifact_path, load_artifact, run_pipeline
 from .store import read_artifact, read_metadata
 from .sweep import SweepResult, run_sweep
 
 __all__ = [
+    "CheckSpec",
     "ConfigError",
     "DaskExecutor",
     "DeterminismReport",
     "Executor",
     "LocalPoolExecutor",
     "LockTimeout",
+    "Manifest",
+    "ManifestEntry",
+    "ManifestError",
     "MissingInputError",
+    "OutputRecord",
     "OutputSpec",
     "Pipeline",
     "PipelineError",
@@ -58,7 +64,9 @@ __all__ = [
     "StageResult",
     "StageSpec",
     "StageStatus",
+    "StoreError",
     "SweepResult",
+    "Terminated",
     "artifact_path",
     "check_determinism",
     "clean_pipeline",

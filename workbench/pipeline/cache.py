@@ -1,27 +1,31 @@
-"""The manifest (``data/<pipeline>/wb.lock.json``) and the run-or-cache decision.
+"""The run-or-cache decision: what a stage would be built from now, against its last build.
 
-The manifest records, per stage, what it was last built from (function reference, code
-hashes, parameters and seed, input artifact hashes, dependency file hashes) and what it
-produced (artifact paths and content hashes, tracked non-Parquet files and their hashes).
-It is rewritten atomically after each stage has put all of its outputs in place, so an
-interrupted run can only leave it describing the *previous* state; any artifact that no
-longer matches its recorded hash is treated as stale and rebuilt.
+A :class:`StageKey` holds the hashes of everything a stage's result depends on: its function
+reference, the source of every module in its import closure (:mod:`.closure`), the data
+packages it declares in ``code``, its parameters and seed, its input artifacts and its
+dependency files. :func:`decide` compares it with the stage's
+:class:`~workbench.pipeline.manifest.ManifestEntry` and says whether to run, and why.
 """
 
 from __future__ import annotations
 
-import json
-import os
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from .hashing import FileHashCache, canonical_json
-from .store import atomic_write_bytes
+from .closure import ImportClosure, ScanMemo, module_ref_target
+from .errors import ConfigError, MissingInputError
+from .hashing import FileHashCache, canonical_json, hash_file, hash_package_data, hash_params
 
-MANIFEST_FORMAT = 1
+if TYPE_CHECKING:
+    from .declaration import StageSpec
+    from .manifest import ManifestEntry
+
 #: Bump when the engine changes how artifacts are written: every stage then rebuilds.
 ENGINE_VERSION = 1
+#: Suffix of the code-hash key of a declared data package (``"workbench.reference[data]"``).
+DATA_SUFFIX = "[data]"
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -46,9 +50,14 @@ def _changed_keys(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     ]
 
 
-@dataclass
+@dataclass(frozen=True)
 class StageKey:
-    """Everything a stage's result depends on, computed before deciding to run it."""
+    """Everything a stage's result depends on, computed before deciding to run it.
+
+    ``code`` maps each module of the stage's import closure to the sha256 of its source (and
+    each declared data package, as ``"<package>[data]"``, to the hash of its data files);
+    ``deps`` maps each dependency file, relative to the project root, to its sha256.
+    """
 
     fn: str
     code: dict[str, str]
@@ -83,46 +92,8 @@ class Decision:
         return f"ran ({'; '.join(self.reasons)})" if self.run else "cached"
 
 
-class Manifest:
-    """In-memory view of ``wb.lock.json`` with atomic save."""
-
-    def __init__(self, path: str | os.PathLike, pipeline: str):
-        self.path = Path(path)
-        self.pipeline = pipeline
-        self.stages: dict[str, dict[str, Any]] = {}
-        self.warning: str | None = None
-
-    @classmethod
-    def load(cls, path: str | os.PathLike, pipeline: str) -> Manifest:
-        """Read the manifest; a missing or unreadable one is empty (everything rebuilds)."""
-        m = cls(path, pipeline)
-        try:
-            data = json.loads(m.path.read_text())
-            if data.get("format") != MANIFEST_FORMAT or not isinstance(data.get("stages"), dict):
-                raise ValueError("unknown manifest format")
-            m.stages = data["stages"]
-        except FileNotFoundError:
-            pass
-        except (OSError, ValueError) as exc:
-            m.warning = f"manifest {m.path} unreadable ({exc}); rebuilding everything"
-        return m
-
-    def save(self) -> None:
-        """Write the manifest atomically (sorted keys, indented for people reading it)."""
-        data = {"format": MANIFEST_FORMAT, "pipeline": self.pipeline, "stages": self.stages}
-        text = json.dumps(data, sort_keys=True, indent=1, default=str) + "\n"
-        atomic_write_bytes(self.path, text.encode())
-
-    def output_hash(self, stage: str, artifact: str) -> str | None:
-        entry = self.stages.get(stage)
-        if not entry:
-            return None
-        out = entry.get("outputs", {}).get(artifact)
-        return out.get("sha256") if out else None
-
-
 def decide(
-    entry: dict[str, Any] | None,
+    entry: ManifestEntry | None,
     key: StageKey,
     outputs: dict[str, Path],
     root: Path,
@@ -133,7 +104,7 @@ def decide(
 
     Parameters
     ----------
-    entry : dict or None
+    entry : ManifestEntry or None
         The stage's manifest entry from the last successful build.
     key : StageKey
         What the stage would be built from now.
@@ -156,48 +127,128 @@ def decide(
         return Decision(True, ["forced"])
     if entry is None:
         return Decision(True, ["never built"])
+    old = entry.key
     reasons: list[str] = []
-    if entry.get("engine") != key.engine:
+    if old.engine != key.engine:
         reasons.append("engine version changed")
-    if entry.get("fn") != key.fn:
-        reasons.append(f"function changed: {entry.get('fn')} -> {key.fn}")
-    old_code = entry.get("code", {})
-    code_diff = [
-        m for m in sorted(set(old_code) | set(key.code)) if old_code.get(m) != key.code.get(m)
-    ]
+    if old.fn != key.fn:
+        reasons.append(f"function changed: {old.fn} -> {key.fn}")
+    code_diff = _diff(old.code, key.code)
     if code_diff:
         reasons.append(f"code changed: {', '.join(code_diff)}")
-    if entry.get("params_hash") != key.params_hash:
-        changed = _changed_keys(entry.get("params", {}), key.params)
-        if entry.get("seed") != key.seed:
+    if old.params_hash != key.params_hash:
+        changed = _changed_keys(old.params, key.params)
+        if old.seed != key.seed:
             changed.append("seed")
         reasons.append(f"params changed: {', '.join(changed) or '(representation)'}")
-    old_in = entry.get("inputs", {})
-    in_diff = [
-        a for a in sorted(set(old_in) | set(key.inputs)) if old_in.get(a) != key.inputs.get(a)
-    ]
+    in_diff = _diff(old.inputs, key.inputs)
     if in_diff:
         reasons.append(f"input changed: {', '.join(in_diff)}")
-    old_deps = entry.get("deps", {})
-    dep_diff = [
-        d for d in sorted(set(old_deps) | set(key.deps)) if old_deps.get(d) != key.deps.get(d)
-    ]
+    dep_diff = _diff(old.deps, key.deps)
     if dep_diff:
         reasons.append(f"dependency changed: {', '.join(dep_diff)}")
-    recorded = entry.get("outputs", {})
-    if set(recorded) != set(outputs):
+    if set(entry.outputs) != set(outputs):
         reasons.append("declared outputs changed")
     else:
         for name, path in outputs.items():
             h = hashes.get(path)
             if h is None:
                 reasons.append(f"output missing: {name}")
-            elif h != recorded[name].get("sha256"):
+            elif h != entry.outputs[name].sha256:
                 reasons.append(f"output modified or corrupted: {name}")
-    for rel, sha in sorted(entry.get("files", {}).items()):
+    for rel, sha in sorted(entry.files.items()):
         h = hashes.get(root / rel)
         if h is None:
             reasons.append(f"file missing: {rel}")
         elif h != sha:
             reasons.append(f"file modified: {rel}")
     return Decision(bool(reasons), reasons)
+
+
+def _diff(old: dict[str, str], new: dict[str, str]) -> list[str]:
+    return [k for k in sorted(set(old) | set(new)) if old.get(k) != new.get(k)]
+
+
+def _param_module_refs(value: Any) -> list[str]:
+    """Modules named by ``"module:attribute"`` strings anywhere in a parameter table."""
+    if isinstance(value, dict):
+        return [m for v in value.values() for m in _param_module_refs(v)]
+    if isinstance(value, list):
+        return [m for v in value for m in _param_module_refs(v)]
+    if isinstance(value, str):
+        target = module_ref_target(value, require_colon=True)
+        return [target] if target else []
+    return []
+
+
+class KeyBuilder:
+    """Computes :class:`StageKey` s for one run, sharing one source scan and one file-hash memo.
+
+    Parameters
+    ----------
+    root : Path
+        Project root (``deps`` are relative to it).
+    hashes : FileHashCache
+        File-hash memo shared with the run.
+    scan_memo : Path, optional
+        Where the source-scan memo lives (:class:`.closure.ScanMemo`); None: in memory.
+    """
+
+    def __init__(self, root: Path, hashes: FileHashCache, scan_memo: Path | None = None):
+        self.root = root
+        self.hashes = hashes
+        self.closure = ImportClosure(memo=ScanMemo(scan_memo))
+        self._data: dict[str, str] = {}
+
+    def save(self) -> None:
+        """Keep what was parsed for the next run (see :class:`.closure.ScanMemo`)."""
+        self.closure.memo.save()
+
+    def code(self, spec: StageSpec) -> dict[str, str]:
+        """Module -> sha256 of its source, over the stage's import closure (and declared data).
+
+        The roots are the stage function's module, the modules declared in ``code``, and the
+        modules that ``"module:attribute"`` parameter values name (a controller factory given
+        with ``--set``), when the engine follows them (see :mod:`.closure`).
+        """
+        where = f"stages.{spec.name}"
+        finder = self.closure.finder
+        stage_top = spec.module.partition(".")[0]
+        refs = [
+            m
+            for m in _param_module_refs(spec.params)
+            if finder.followed(m, stage_top) and finder.find(m) is not None
+        ]
+        try:
+            files = self.closure.modules([spec.module, *spec.code, *refs], stage_top)
+        except ValueError as exc:
+            raise ConfigError(f"{where}.code: {exc}") from None
+        code = {name: self.hashes.get(path) or hash_file(path) for name, path in files.items()}
+        for name in spec.code:
+            src = finder.find(name)
+            if src is not None and src.is_package:
+                if name not in self._data:
+                    self._data[name] = hash_package_data(src.path.parent)
+                code[f"{name}{DATA_SUFFIX}"] = self._data[name]
+        return dict(sorted(code.items()))
+
+    def key(self, spec: StageSpec, input_hashes: dict[str, str]) -> StageKey:
+        """Hashes of everything ``spec``'s result depends on."""
+        deps = {}
+        for d in spec.deps:
+            h = self.hashes.get(self.root / d)
+            if h is None:
+                raise ConfigError(f"stages.{spec.name}.deps: file {d!r} not found")
+            deps[d] = h
+        missing = [a for a in spec.inputs if a not in input_hashes]
+        if missing:  # pragma: no cover - guarded by closure()
+            raise MissingInputError(f"stage '{spec.name}': inputs not available: {missing}")
+        return StageKey(
+            fn=spec.fn_ref,
+            code=self.code(spec),
+            params=copy.deepcopy(spec.params),
+            seed=spec.seed,
+            params_hash=hash_params(spec.params, spec.seed),
+            inputs={a: input_hashes[a] for a in spec.inputs},
+            deps=deps,
+        )

@@ -1,20 +1,28 @@
 """Load and check a pipeline declaration (TOML): stages, wiring by artifact name, params, seeds.
 
-See ``docs/pipeline.md`` for the format. Loading imports every stage function (by its
-``"module:function"`` reference) and checks it against the declaration, so wiring mistakes
-show at load time with the TOML path in the message, not halfway through a run.
+See ``docs/pipeline.md`` for the format. Loading checks everything it can without running
+project code: keys, types, names, wiring, cycles, dependency files, and that every stage's
+module exists on ``sys.path`` (found, not imported). A stage function is imported, and its
+signature checked against the declaration, only when the stage is about to run
+(:meth:`StageSpec.load_function`, also ``wb status --check``), so a cached run imports only the
+engine and stage modules may import the library at the top.
+
+A pipeline file is code: it names modules (``fn``, ``checks``) that ``wb`` imports and runs.
 """
 
 from __future__ import annotations
 
 import copy
 import inspect
+import os
+import re
 import tomllib
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .closure import ModuleFinder
 from .config import apply_overrides
 from .errors import ConfigError
 from .hashing import import_object
@@ -31,8 +39,12 @@ _STAGE_KEYS = {
     "files_dir",
     "description",
 }
-_PIPELINE_KEYS = {"name", "seed", "data_dir", "code", "report_stage", "description"}
+_PIPELINE_KEYS = {"name", "seed", "data_dir", "code", "report_stage", "description", "checks"}
 _SWEEP_KEYS = {"collect", "until"}
+_CHECK_KEYS = {"fn", "description"}
+#: Stage and artifact names become file and directory names in the store.
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+_REF = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$")
 
 
 @dataclass(frozen=True)
@@ -82,8 +94,50 @@ class StageSpec:
         return tuple(o.name for o in self.outputs)
 
     def function(self) -> Callable:
-        """Import and return the stage function."""
+        """Import and return the stage function (unchecked; see :meth:`load_function`)."""
         return import_object(self.fn_ref)
+
+    def load_function(self, src: str = "pipeline") -> Callable:
+        """Import the stage function and check it against the declaration.
+
+        Raises
+        ------
+        ConfigError
+            ``<src>: stages.<name>.fn: ...``: the attribute is missing, the module fails to
+            import, the signature cannot take ``(inputs, params, ctx)``, or the function's
+            ``@stage`` declaration disagrees with the wiring.
+        """
+        where = f"{src}: stages.{self.name}"
+        try:
+            fn = self.function()
+        except ValueError as exc:
+            raise ConfigError(f"{where}.{exc}") from None
+        _check_function(fn, self, where)
+        return fn
+
+
+@dataclass(frozen=True)
+class CheckSpec:
+    """``[[pipeline.checks]]``: a function run on the stages' parameters before any stage.
+
+    ``fn(params: dict[str, dict]) -> None`` gets every stage's parameter table (after
+    ``--set``), keyed by stage name, and raises ``ValueError("stage.param: ...")`` when they
+    do not make sense together (for instance a trial too short for the steady-state window).
+    """
+
+    fn_ref: str
+    description: str = ""
+
+    def run(self, params: dict[str, dict[str, Any]]) -> None:
+        """Import and call the check; its ``ValueError`` becomes a one-line ConfigError."""
+        try:
+            fn = import_object(self.fn_ref)
+        except ValueError as exc:
+            raise ConfigError(f"pipeline.checks: {exc}") from None
+        try:
+            fn(copy.deepcopy(params))
+        except ValueError as exc:
+            raise ConfigError(f"{exc} (check {self.fn_ref})") from None
 
 
 @dataclass(frozen=True)
@@ -125,6 +179,18 @@ class Pipeline:
     overrides: tuple[str, ...] = ()
     description: str = ""
     producer: dict[str, str] = field(default_factory=dict)
+    checks: tuple[CheckSpec, ...] = ()
+
+    def run_checks(self) -> None:
+        """Run the ``[[pipeline.checks]]`` on the stages' parameters (before any stage runs)."""
+        params = {n: s.params for n, s in self.stages.items()}
+        for check in self.checks:
+            check.run(params)
+
+    def check_functions(self) -> None:
+        """Import every stage function and check its signature (``wb status --check``)."""
+        for spec in self.stages.values():
+            spec.load_function(str(self.path))
 
     def output_spec(self, artifact: str) -> OutputSpec:
         stage = self.stages[self.producer[artifact]]
@@ -175,19 +241,36 @@ def find_root(config_path: Path) -> Path:
     return config_path.resolve().parent
 
 
-def _deps_with_path_params(body: dict, params: dict, where: str) -> tuple[str, ...]:
+def project_relative(path: str | os.PathLike, root: Path) -> str:
+    """``path`` relative to the project ``root``, with ``/`` separators.
+
+    A relative ``path`` is taken as relative to ``root`` already (and normalised); an
+    absolute one is made relative, with ``..`` parts if it lies outside the project. The
+    result does not depend on where the checkout is, so it can go into artifact metadata.
+    """
+    p = Path(path)
+    full = p if p.is_absolute() else root / p
+    return Path(os.path.relpath(os.path.normpath(full), root)).as_posix()
+
+
+def _deps_with_path_params(body: dict, params: dict, root: Path, where: str) -> tuple[str, ...]:
     """Declared ``deps`` plus the files that ``path_params`` name (after ``--set``): a
     parameter such as ``rig = "hw/pft1110-sim.toml"`` makes the file it points to a
-    dependency, so editing that file, or pointing the parameter elsewhere, re-runs the stage."""
-    deps = list(_str_list(body.get("deps", []), f"{where}.deps"))
+    dependency, so editing that file, or pointing the parameter elsewhere, re-runs the stage.
+
+    Each ``path_params`` value is rewritten in ``params`` (in place) relative to the project
+    root, as :func:`project_relative` gives it: the stage, the parameter hash and the artifact
+    metadata see ``hw/rig.toml`` whether ``--set`` gave it relative or absolute."""
+    deps = [project_relative(d, root) for d in _str_list(body.get("deps", []), f"{where}.deps")]
     for name in _str_list(body.get("path_params", []), f"{where}.path_params"):
         value = params.get(name)
-        if not isinstance(value, str):
+        if not isinstance(value, str) or not value:
             raise ConfigError(
                 f"{where}.path_params: parameter {name!r} must be a file path string, got {value!r}"
             )
-        if value not in deps:
-            deps.append(value)
+        params[name] = project_relative(value, root)
+        if params[name] not in deps:
+            deps.append(params[name])
     return tuple(deps)
 
 
@@ -220,6 +303,29 @@ def _outputs(value: Any, where: str) -> tuple[OutputSpec, ...]:
         else:
             raise ConfigError(f"{where}: bad output entry {item!r}")
     return tuple(out)
+
+
+def _checks(value: Any, src: str) -> tuple[CheckSpec, ...]:
+    where = f"{src}: pipeline.checks"
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: must be an array of tables ([[pipeline.checks]])")
+    out = []
+    for item in value:
+        if not isinstance(item, dict) or set(item) - _CHECK_KEYS or "fn" not in item:
+            raise ConfigError(f"{where}: each entry needs fn = 'module:function'; got {item!r}")
+        fn = item["fn"]
+        if not isinstance(fn, str) or not _REF.match(fn):
+            raise ConfigError(f"{where}.fn: {fn!r} must look like 'package.module:function'")
+        out.append(CheckSpec(fn, str(item.get("description", ""))))
+    return tuple(out)
+
+
+def _check_name(name: str, what: str, where: str) -> None:
+    if not _NAME.match(name) or name in (".", ".."):
+        raise ConfigError(
+            f"{where}: {what} {name!r} must be letters, digits, '_', '-' or '.', not starting"
+            " with '.' or '-' (it names a file in the store)"
+        )
 
 
 def _check_function(fn: Any, spec: StageSpec, where: str) -> None:
@@ -310,9 +416,7 @@ def _toposort(stages: dict[str, StageSpec], producer: dict[str, str], src: str) 
     return order
 
 
-def parse_pipeline(
-    raw: dict[str, Any], path: Path, overrides: Iterable[str] = (), check_functions: bool = True
-) -> Pipeline:
+def parse_pipeline(raw: dict[str, Any], path: Path, overrides: Iterable[str] = ()) -> Pipeline:
     """Build a :class:`Pipeline` from an already parsed TOML mapping (see :func:`load_pipeline`)."""
     src = str(path)
     overrides = tuple(overrides)
@@ -352,9 +456,12 @@ def parse_pipeline(
             )
         if sname == "all":
             raise ConfigError(f"{where}: 'all' is reserved")
+        _check_name(sname, "stage name", where)
         fn_ref = body.get("fn")
         if not isinstance(fn_ref, str):
             raise ConfigError(f"{where}.fn: required, 'package.module:function'")
+        if not _REF.match(fn_ref):
+            raise ConfigError(f"{where}.fn: {fn_ref!r} must look like 'package.module:function'")
         params = body.get("params", {})
         if not isinstance(params, dict):
             raise ConfigError(f"{where}.params: must be a table")
@@ -372,13 +479,14 @@ def parse_pipeline(
             params=params,
             seed=st_seed,
             code=(*common_code, *_str_list(body.get("code", []), f"{where}.code")),
-            deps=_deps_with_path_params(body, params, where),
+            deps=_deps_with_path_params(body, params, root, where),
             files_dir=files_dir,
             description=str(body.get("description", "")),
         )
         if not spec.outputs and not spec.files_dir:
             raise ConfigError(f"{where}: declares no outputs and no files_dir; nothing to build")
         for o in spec.outputs:
+            _check_name(o.name, "artifact name", f"{where}.outputs")
             if o.name in producer:
                 raise ConfigError(
                     f"{where}.outputs: artifact {o.name!r} is already produced by stage"
@@ -402,14 +510,13 @@ def parse_pipeline(
     order = _toposort(stages, producer, src)
     stages = {n: stages[n] for n in order}
 
-    if check_functions:
-        for sname, spec in stages.items():
-            where = f"{src}: stages.{sname}"
-            try:
-                fn = spec.function()
-            except ValueError as exc:
-                raise ConfigError(f"{where}.{exc}") from None
-            _check_function(fn, spec, where)
+    finder = ModuleFinder()  # finds source files; imports nothing
+    for sname, spec in stages.items():
+        for key, module in (("fn", spec.module), *(("code", m) for m in spec.code)):
+            if finder.find(module) is None:
+                raise ConfigError(
+                    f"{src}: stages.{sname}.{key}: cannot find module {module!r} on sys.path"
+                )
 
     sweep = None
     if "sweep" in raw:
@@ -439,6 +546,7 @@ def parse_pipeline(
         overrides=overrides,
         description=str(head.get("description", "")),
         producer=producer,
+        checks=_checks(head.get("checks", []), src),
     )
 
 
@@ -471,8 +579,9 @@ def load_pipeline(path: str | Path, overrides: Iterable[str] = ()) -> Pipeline:
     Raises
     ------
     ConfigError
-        Bad TOML, unknown keys, broken wiring, a cycle, an unimportable stage function, a
-        signature that cannot take ``(inputs, params, ctx)``, or a bad override.
+        Bad TOML, unknown keys, a bad stage or artifact name, broken wiring, a cycle, a
+        missing dependency file, a stage module that does not exist, or a bad override.
+        (A missing function or a wrong signature is found when the stage is about to run.)
     """
     path = Path(path)
     return parse_pipeline(read_toml(path), path, overrides)

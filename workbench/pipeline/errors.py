@@ -39,3 +39,15 @@ class LockTimeout(PipelineError):
     """Another run holds the pipeline's run lock and did not release it in time."""
 
     exit_code = 3
+
+
+class StoreError(PipelineError):
+    """An artifact, a tracked file or the manifest could not be written (a full disk, a
+    read-only directory, a file-size limit). The previous state is kept."""
+
+    exit_code = 1
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised in the main thread so that it unwinds like Ctrl-C: the run lock is
+    released and temporary files are removed (see :mod:`workbench.pipeline.shutdown`)."""

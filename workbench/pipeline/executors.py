@@ -8,6 +8,10 @@ function; only where it runs differs.
 
 A stage uses ``ctx.executor.map(run_one_case, cases)``; the pool or cluster is started on
 the first ``map`` call, so stages that do not fan out cost nothing.
+
+No pool worker outlives the ``wb`` process (:mod:`.shutdown`): each worker watches it, and
+the forkserver dies with it. Leaving the executor's ``with`` block on an exception (a stage
+error, Ctrl-C, SIGTERM) stops the workers at once rather than waiting for their items.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ import signal
 from collections.abc import Callable, Iterable
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
 from typing import Any
+
+from .shutdown import watch_parent
 
 ProgressFn = Callable[[int, int], None]
 
@@ -50,7 +56,14 @@ class Executor:
     def __enter__(self) -> Executor:
         return self
 
-    def __exit__(self, *exc: object) -> None:
+    def __exit__(self, exc_type: object, *exc: object) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()
+
+    def abort(self) -> None:
+        """Stop at once (after an error or an interrupt); default: :meth:`close`."""
         self.close()
 
 
@@ -73,7 +86,8 @@ class LocalPoolExecutor(Executor):
     """A ``concurrent.futures.ProcessPoolExecutor`` with ``jobs`` workers.
 
     Workers start with the ``forkserver`` method (``spawn`` where unavailable): they import
-    ``fn``'s module afresh and inherit no threads or locks from the parent.
+    ``fn``'s module afresh and inherit no threads or locks from the parent. Each exits within
+    a second of the parent's death (:func:`.shutdown.watch_parent`).
     """
 
     name = "local"
@@ -89,8 +103,13 @@ class LocalPoolExecutor(Executor):
     def _ensure(self) -> ProcessPoolExecutor:
         if self._pool is None:
             ctx = multiprocessing.get_context(self.start_method)
+            if self.start_method == "forkserver":
+                ctx.set_forkserver_preload([_FORKSERVER_GUARD])
             self._pool = ProcessPoolExecutor(
-                max_workers=self.jobs, mp_context=ctx, initializer=_ignore_sigint
+                max_workers=self.jobs,
+                mp_context=ctx,
+                initializer=_init_worker,
+                initargs=(os.getpid(),),
             )
         return self._pool
 
@@ -107,13 +126,29 @@ class LocalPoolExecutor(Executor):
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
+    def abort(self):
+        """Kill the workers and shut the pool down without waiting for running items."""
+        if self._pool is None:
+            return
+        # ProcessPoolExecutor has no public way to stop running work before Python 3.14
+        # (terminate_workers); its worker table is the documented-in-source ``_processes``.
+        for proc in list((getattr(self._pool, "_processes", None) or {}).values()):
+            proc.kill()
+        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool = None
+
     def describe(self):
         return f"local process pool ({self.jobs} workers)"
 
 
-def _ignore_sigint() -> None:
-    """Pool worker initialiser: Ctrl-C is handled by the parent, which shuts the pool down."""
+_FORKSERVER_GUARD = "workbench.pipeline._forkserver_guard"
+
+
+def _init_worker(parent_pid: int) -> None:
+    """Pool worker initialiser: Ctrl-C is handled by the parent (which shuts the pool down),
+    and the worker exits by itself if the parent dies."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    watch_parent(parent_pid)
 
 
 def _collect(futures: list, progress: ProgressFn | None, result: Callable[[Any], Any]) -> list:

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import importlib
-import importlib.util
 import json
 import math
 import os
@@ -93,65 +92,24 @@ class FileHashCache:
         return h
 
 
-#: Files of a package that go into its code hash: Python sources and shipped data (e.g. the
-#: thesis tables in ``workbench/reference/*.csv``), so editing either re-runs what uses them.
-PACKAGE_FILE_SUFFIXES = (".py", ".csv", ".toml", ".json")
+#: Data files of a package named in ``code = [...]`` (e.g. the thesis tables in
+#: ``workbench/reference/*.csv``): editing one re-runs the stages that declare the package.
+PACKAGE_DATA_SUFFIXES = (".csv", ".toml", ".json")
 
 
-def module_files(module_name: str) -> list[Path]:
-    """Source files of a module, or of every module in a package (sorted, recursive).
-
-    Raises
-    ------
-    ValueError
-        ``module_name: ...`` when the module cannot be found or has no source file.
-    """
-    try:
-        spec = importlib.util.find_spec(module_name)
-    except (ImportError, ValueError) as exc:
-        raise ValueError(f"{module_name}: cannot find module ({exc})") from None
-    if spec is None:
-        raise ValueError(f"{module_name}: cannot find module")
-    if spec.submodule_search_locations:  # a package: its sources and the data it ships
-        files: list[Path] = []
-        for loc in spec.submodule_search_locations:
-            files.extend(
-                p
-                for p in Path(loc).rglob("*")
-                if p.suffix in PACKAGE_FILE_SUFFIXES and "__pycache__" not in p.parts
-            )
-        return sorted(set(files))
-    if spec.origin is None or not spec.origin.endswith(".py"):
-        raise ValueError(f"{module_name}: has no Python source file to hash ({spec.origin})")
-    return [Path(spec.origin)]
-
-
-def hash_module(module_name: str) -> str:
-    """Hash of a module's source (or a package's sources, with their relative paths).
-
-    Parameters
-    ----------
-    module_name : str
-        Dotted module or package name, e.g. ``"workbench.stages.trials"``.
-    """
-    files = module_files(module_name)
-    if len(files) == 1:
-        return hash_file(files[0])
-    base = os.path.commonpath([str(f) for f in files])
+def hash_package_data(package_dir: Path) -> str:
+    """Hash of a package's data files (:data:`PACKAGE_DATA_SUFFIXES`, recursive), each with
+    its path relative to the package, so the hash does not depend on where the checkout is."""
+    files = sorted(
+        p
+        for p in package_dir.rglob("*")
+        if p.suffix in PACKAGE_DATA_SUFFIXES and "__pycache__" not in p.parts and p.is_file()
+    )
     h = hashlib.sha256()
     for f in files:
-        h.update(os.path.relpath(f, base).encode() + b"\0")
+        h.update(f.relative_to(package_dir).as_posix().encode() + b"\0")
         h.update(hash_file(f).encode() + b"\n")
     return h.hexdigest()
-
-
-def hash_code(modules: list[str]) -> dict[str, str]:
-    """Map each module name to :func:`hash_module` (order kept, duplicates dropped)."""
-    out: dict[str, str] = {}
-    for m in modules:
-        if m not in out:
-            out[m] = hash_module(m)
-    return out
 
 
 def import_object(ref: str) -> Any:

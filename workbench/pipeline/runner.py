@@ -18,20 +18,21 @@ import copy
 import os
 import shutil
 import time
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
-from .cache import ENGINE_VERSION, Decision, Manifest, StageKey, decide
+from .cache import ENGINE_VERSION, Decision, KeyBuilder, StageKey, decide
+from .context import RunResult, StageContext, StageResult, StageStatus
 from .declaration import Pipeline, StageSpec
-from .errors import ConfigError, MissingInputError, StageError
+from .errors import ConfigError, MissingInputError, StageError, StoreError
 from .executors import Executor, SerialExecutor
-from .hashing import FileHashCache, hash_bytes, hash_code, hash_file, hash_params
+from .hashing import FileHashCache, hash_bytes, hash_file
 from .lock import RunLock
+from .manifest import Manifest, ManifestEntry, OutputRecord, PathPolicy
 from .progress import Reporter
 from .store import (
     ArtifactStore,
@@ -54,100 +55,18 @@ def _package_version() -> str:
         return "unknown"
 
 
-@dataclass
-class StageContext:
-    """What a stage function gets besides its inputs and params.
-
-    Attributes
-    ----------
-    stage : str
-        The stage's name.
-    seed : int
-        The stage's seed (``seed`` in its TOML table, else ``[pipeline].seed``). Use
-        :meth:`rng` rather than global random state.
-    executor : Executor
-        For fan-out: ``ctx.map(fn, items)`` (or ``ctx.executor.map``). ``fn`` must be a
-        module-level function; results come back in item order.
-    output_dir : Path
-        An empty scratch directory for non-Parquet files (figures, Markdown, ``.rrd``). Files
-        left there when the stage returns are moved into the stage's ``files_dir`` and tracked
-        in the manifest (a missing or edited file makes the stage stale).
-    pipeline : str
-        Pipeline name.
-    root : Path
-        Project root (for resolving declared ``deps`` paths).
-    """
-
-    stage: str
-    seed: int
-    executor: Executor
-    output_dir: Path
-    pipeline: str
-    root: Path
-    reporter: Reporter | None = None
-
-    def rng(self, *extra: int) -> np.random.Generator:
-        """``numpy.random.default_rng([seed, *extra])``: independent streams per ``extra``."""
-        return np.random.default_rng([self.seed, *extra])
-
-    def progress(self, done: int, total: int, what: str = "items") -> None:
-        """Report fan-out progress (shown live on a TTY, silent otherwise)."""
-        if self.reporter is not None:
-            self.reporter.progress(done, total, what)
-
-    def map(self, fn: Callable[[Any], Any], items: Iterable[Any], what: str = "items") -> list:
-        """``executor.map`` with progress reporting; results in item order."""
-        return self.executor.map(fn, items, lambda d, t: self.progress(d, t, what))
-
-    def log(self, text: str) -> None:
-        """A note printed above the progress line."""
-        if self.reporter is not None:
-            self.reporter.message(f"[{self.stage}] {text}")
-
-
-@dataclass
-class StageResult:
-    """Outcome of one stage in a run."""
-
-    name: str
-    status: str  # "ran" | "cached" | "failed"
-    reasons: list[str] = field(default_factory=list)
-    seconds: float = 0.0
-    outputs: dict[str, Path] = field(default_factory=dict)
-
-    def describe(self) -> str:
-        if self.status == "cached":
-            return "cached" + (f" ({'; '.join(self.reasons)})" if self.reasons else "")
-        return f"{self.status} ({'; '.join(self.reasons)})"
-
-
-@dataclass
-class RunResult:
-    """Outcome of a run: per-stage results in order, total wall time."""
-
-    stages: list[StageResult]
-    seconds: float
-    artifacts: dict[str, Path] = field(default_factory=dict)
-
-    @property
-    def ran(self) -> list[str]:
-        return [s.name for s in self.stages if s.status == "ran"]
-
-    @property
-    def cached(self) -> list[str]:
-        return [s.name for s in self.stages if s.status == "cached"]
-
-    def __getitem__(self, stage: str) -> StageResult:
-        return next(s for s in self.stages if s.name == stage)
-
-
-@dataclass
-class StageStatus:
-    """``wb status`` line: fresh or stale, and why."""
-
-    name: str
-    fresh: bool
-    reasons: list[str]
+@contextmanager
+def writing(path: Path, root: Path) -> Iterator[None]:
+    """Turn an ``OSError`` while writing ``path`` (a full disk, a read-only directory, a file
+    size limit) into a one-line :class:`StoreError` naming the file."""
+    try:
+        yield
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        raise StoreError(
+            f"cannot write {os.path.relpath(path, root)}: {why} [errno {exc.errno}]; the"
+            " previous state is kept and the stage rebuilds next run"
+        ) from exc
 
 
 class Runner:
@@ -173,6 +92,8 @@ class Runner:
         ``files_dir`` (sweep variants must not overwrite the main report).
     use_lock : bool
         Take the run lock (False when the caller already holds it).
+    rerun_connect : str, optional
+        Passed to stages as ``ctx.rerun_connect`` (a live viewer address; not hashed).
     """
 
     def __init__(
@@ -185,6 +106,7 @@ class Runner:
         base: Runner | list[Runner] | None = None,
         files_root: Path | None = None,
         use_lock: bool = True,
+        rerun_connect: str | None = None,
     ):
         self.pipeline = pipeline
         self.executor = executor or SerialExecutor()
@@ -194,8 +116,9 @@ class Runner:
         self.bases = [] if base is None else ([base] if isinstance(base, Runner) else list(base))
         self.files_root = files_root
         self.use_lock = use_lock
+        self.rerun_connect = rerun_connect
         self.hashes = FileHashCache()
-        self._code: dict[str, str] = {}
+        self._keys = KeyBuilder(pipeline.root, self.hashes, self.store.scan_memo_path)
 
     # ------------------------------------------------------------------ helpers
     def lock(self) -> RunLock:
@@ -204,7 +127,7 @@ class Runner:
 
     def _rel(self, path: Path) -> str:
         try:
-            return os.path.relpath(path, self.pipeline.root)
+            return Path(os.path.relpath(path, self.pipeline.root)).as_posix()
         except ValueError:  # pragma: no cover - different drive
             return str(path)
 
@@ -219,48 +142,41 @@ class Runner:
             return self.files_root / spec.name
         return self.pipeline.root / spec.files_dir
 
-    def stage_key(self, spec: StageSpec, input_hashes: dict[str, str]) -> StageKey:
-        """Hashes of everything ``spec``'s result depends on."""
-        code = {}
-        for m in spec.code_modules:
-            if m not in self._code:
-                try:
-                    self._code.update(hash_code([m]))
-                except ValueError as exc:
-                    raise ConfigError(f"stages.{spec.name}.code: {exc}") from None
-            code[m] = self._code[m]
-        deps = {}
-        for d in spec.deps:
-            h = self.hashes.get(self.pipeline.root / d)
-            if h is None:
-                raise ConfigError(f"stages.{spec.name}.deps: file {d!r} not found")
-            deps[d] = h
-        missing = [a for a in spec.inputs if a not in input_hashes]
-        if missing:  # pragma: no cover - guarded by closure()
-            raise MissingInputError(f"stage '{spec.name}': inputs not available: {missing}")
-        return StageKey(
-            fn=spec.fn_ref,
-            code=code,
-            params=copy.deepcopy(spec.params),
-            seed=spec.seed,
-            params_hash=hash_params(spec.params, spec.seed),
-            inputs={a: input_hashes[a] for a in spec.inputs},
-            deps=deps,
+    def path_policy(self) -> PathPolicy:
+        """Where this store's manifest entries may point (see :mod:`.manifest`)."""
+        stages = self.pipeline.stages
+        return PathPolicy(
+            self.pipeline.root,
+            self.store.artifact_path,
+            lambda s: self.files_dir(stages[s]) if s in stages else None,
         )
+
+    def load_manifest(self) -> Manifest:
+        """This store's manifest, validated: refused entries are left out, with a warning each."""
+        return Manifest.load(self.store.manifest_path, self.pipeline.name, self.path_policy())
+
+    def stage_key(self, spec: StageSpec, input_hashes: dict[str, str]) -> StageKey:
+        """Hashes of everything ``spec``'s result depends on (see :class:`.cache.KeyBuilder`)."""
+        return self._keys.key(spec, input_hashes)
+
+    def _fresh_keys(self) -> None:
+        """Forget file contents read earlier: code may have been edited since the last call."""
+        self.hashes = FileHashCache()
+        self._keys = KeyBuilder(self.pipeline.root, self.hashes, self.store.scan_memo_path)
 
     def _decide(self, manifest: Manifest, spec: StageSpec, key: StageKey, force: bool) -> Decision:
         outputs = {o.name: self.store.artifact_path(spec.name, o.name) for o in spec.outputs}
-        return decide(
-            manifest.stages.get(spec.name), key, outputs, self.pipeline.root, self.hashes, force
-        )
+        return decide(manifest.get(spec.name), key, outputs, self.pipeline.root, self.hashes, force)
 
-    def _from_base(self, spec: StageSpec, key: StageKey) -> tuple[dict[str, Any], str] | None:
+    def _from_base(
+        self, bases: list[tuple[Runner, Manifest]], spec: StageSpec, key: StageKey
+    ) -> tuple[ManifestEntry, str] | None:
         """(entry, store label) from the first base store whose entry matches ``key``."""
-        for base in self.bases:
-            entry = base._manifest.stages.get(spec.name)
-            if entry is None or entry.get("files"):
+        for base, manifest in bases:
+            entry = manifest.get(spec.name)
+            if entry is None or entry.files:
                 continue
-            outputs = {n: self._abs(o["path"]) for n, o in entry.get("outputs", {}).items()}
+            outputs = {n: self._abs(o.path) for n, o in entry.outputs.items()}
             if set(outputs) != set(spec.output_names):
                 continue
             d = decide(entry, key, outputs, self.pipeline.root, self.hashes)
@@ -270,16 +186,18 @@ class Runner:
 
     # ------------------------------------------------------------------ status
     def status(self, targets: Iterable[str] = ("all",)) -> list[StageStatus]:
-        """Which stages would run, and why (no lock, nothing written)."""
-        manifest = Manifest.load(self.store.manifest_path, self.pipeline.name)
+        """Which stages would run, and why (no lock, nothing written, no stage imported)."""
+        manifest = self.load_manifest()
+        for w in manifest.warnings:
+            self.reporter.message(w)
         order = self.pipeline.resolve_targets(targets)
-        self._code.clear()
+        self._fresh_keys()
         hashes: dict[str, str] = {}
         stale: set[str] = set()
         out = []
         for name in order:
             spec = self.pipeline.stages[name]
-            entry = manifest.stages.get(name)
+            entry = manifest.get(name)
             for a in spec.inputs:
                 h = manifest.output_hash(self.pipeline.producer[a], a)
                 hashes[a] = h if h is not None else "<not built>"
@@ -304,6 +222,9 @@ class Runner:
     ) -> RunResult:
         """Build ``targets`` (stage names or ``"all"``) and what they need.
 
+        The pipeline's ``[[pipeline.checks]]`` run first: a failing check raises before the
+        lock is taken or any stage runs.
+
         Parameters
         ----------
         targets : iterable of str
@@ -323,7 +244,7 @@ class Runner:
         ------
         StageError
             A stage function raised; stages before it are committed, it and later ones are not.
-        ConfigError, MissingInputError, LockTimeout
+        ConfigError, MissingInputError, LockTimeout, StoreError
         """
         targets = list(targets) or ["all"]
         if only:
@@ -343,6 +264,7 @@ class Runner:
             unknown = forced - set(self.pipeline.stages)
             if unknown:
                 raise ConfigError(f"--force: unknown stage(s) {sorted(unknown)}")
+        self.pipeline.run_checks()
         lock = self.lock() if self.use_lock else None
         if lock is not None:
             lock.acquire()
@@ -352,64 +274,76 @@ class Runner:
             if lock is not None:
                 lock.release()
 
+    def _cached(self, name: str, reasons: list[str], t0: float, entry: ManifestEntry,
+                paths: dict[str, Path], hashes: dict[str, str]) -> StageResult:  # fmt: skip
+        for a, o in entry.outputs.items():
+            paths[a] = self._abs(o.path)
+            hashes[a] = o.sha256
+        res = StageResult(
+            name,
+            "cached",
+            reasons,
+            time.perf_counter() - t0,
+            {a: paths[a] for a in self.pipeline.stages[name].output_names},
+        )
+        self.reporter.stage_end(name, res.describe(), res.seconds)
+        return res
+
     def _run(self, order: list[str], forced: set[str], only: bool) -> RunResult:
         t_run = time.perf_counter()
-        self._code.clear()  # code may have been edited since this Runner's last run
+        self._fresh_keys()
         if self.use_lock:
             self.store.tidy()
-        manifest = Manifest.load(self.store.manifest_path, self.pipeline.name)
-        self._manifest = manifest
-        for base in self.bases:
-            base._manifest = Manifest.load(base.store.manifest_path, self.pipeline.name)
-        if manifest.warning:
-            self.reporter.message(manifest.warning)
+        manifest = self.load_manifest()
+        bases = [(b, b.load_manifest()) for b in self.bases]
+        for w in manifest.warnings:
+            self.reporter.message(w)
         self.reporter.begin(self.pipeline.name, order, self.executor.describe())
         hashes: dict[str, str] = {}
         paths: dict[str, Path] = {}
         if only:
             self._load_cached_inputs(manifest, order, hashes, paths)
         results: list[StageResult] = []
+        try:
+            self._stages(order, forced, manifest, bases, hashes, paths, results, t_run)
+        finally:
+            self._keys.save()
+        total = time.perf_counter() - t_run
+        self.reporter.summary(
+            sum(r.status == "ran" for r in results),
+            sum(r.status == "cached" for r in results),
+            total,
+        )
+        return RunResult(results, total, dict(paths))
+
+    def _stages(self, order: list[str], forced: set[str], manifest: Manifest,
+                bases: list[tuple[Runner, Manifest]], hashes: dict[str, str],
+                paths: dict[str, Path], results: list[StageResult],
+                t_run: float) -> None:  # fmt: skip
+        """Bring each stage of ``order`` up to date, appending to ``results``."""
         for name in order:
             spec = self.pipeline.stages[name]
             key = self.stage_key(spec, hashes)
             decision = self._decide(manifest, spec, key, name in forced)
             t0 = time.perf_counter()
             if decision.run and name not in forced:
-                shared = self._from_base(spec, key)
+                shared = self._from_base(bases, spec, key)
                 if shared is not None:
                     entry, label = shared
-                    for a, o in entry["outputs"].items():
-                        paths[a] = self._abs(o["path"])
-                        hashes[a] = o["sha256"]
-                    res = StageResult(
-                        name,
-                        "cached",
-                        [f"shared with {label}"],
-                        time.perf_counter() - t0,
-                        {a: paths[a] for a in spec.output_names},
+                    results.append(
+                        self._cached(name, [f"shared with {label}"], t0, entry, paths, hashes)
                     )
-                    results.append(res)
-                    self.reporter.stage_end(name, res.describe(), res.seconds)
                     continue
             if not decision.run:
-                entry = manifest.stages[name]
-                for a, o in entry["outputs"].items():
-                    paths[a] = self.store.artifact_path(name, a)  # verified by decide()
-                    hashes[a] = o["sha256"]
-                res = StageResult(
-                    name,
-                    "cached",
-                    [],
-                    time.perf_counter() - t0,
-                    {a: paths[a] for a in spec.output_names},
-                )
-                results.append(res)
-                self.reporter.stage_end(name, res.describe(), res.seconds)
+                results.append(self._cached(name, [], t0, manifest.stages[name], paths, hashes))
                 continue
             reason = "; ".join(decision.reasons)
             self.reporter.stage_start(name, reason)
             try:
-                entry = self._execute(spec, key, manifest.stages.get(name), paths)
+                entry = self._execute(spec, key, manifest.get(name), paths)
+                manifest.stages[name] = entry
+                with writing(manifest.path, self.pipeline.root):
+                    manifest.save()
             except BaseException:
                 elapsed = time.perf_counter() - t0
                 self.reporter.stage_end(name, f"FAILED ({reason})", elapsed)
@@ -420,27 +354,18 @@ class Runner:
                     failed=name,
                 )
                 raise
-            manifest.stages[name] = entry
-            manifest.save()
-            for a, o in entry["outputs"].items():
-                paths[a] = self._abs(o["path"])
-                hashes[a] = o["sha256"]
+            for a, o in entry.outputs.items():
+                paths[a] = self._abs(o.path)
+                hashes[a] = o.sha256
             res = StageResult(
                 name,
                 "ran",
                 decision.reasons,
-                entry["elapsed_s"],
+                entry.elapsed_s,
                 {a: paths[a] for a in spec.output_names},
             )
             results.append(res)
             self.reporter.stage_end(name, res.describe(), time.perf_counter() - t0)
-        total = time.perf_counter() - t_run
-        self.reporter.summary(
-            sum(r.status == "ran" for r in results),
-            sum(r.status == "cached" for r in results),
-            total,
-        )
-        return RunResult(results, total, dict(paths))
 
     def _load_cached_inputs(
         self, manifest: Manifest, order: list[str], hashes: dict[str, str], paths: dict[str, Path]
@@ -450,44 +375,50 @@ class Runner:
         produced_here = {o for s in order for o in self.pipeline.stages[s].output_names}
         for a in sorted(needed - produced_here):
             stage = self.pipeline.producer[a]
-            entry = manifest.stages.get(stage, {}).get("outputs", {}).get(a)
-            if entry is None:
+            entry = manifest.get(stage)
+            record = entry.outputs.get(a) if entry else None
+            if record is None:
                 raise MissingInputError(
                     f"input '{a}' (from stage '{stage}') has not been built;"
                     f" run `wb pipeline {stage}`"
                 )
-            path = self._abs(entry["path"])
+            path = self._abs(record.path)
             h = self.hashes.get(path)
-            if h != entry["sha256"]:
+            if h != record.sha256:
                 what = "missing" if h is None else "modified or corrupted"
                 raise MissingInputError(
                     f"input '{a}' ({self._rel(path)}) is {what}; run `wb pipeline {stage}`"
                 )
             hashes[a] = h
             paths[a] = path
-        for st in self.status(order):
-            if st.name not in order and not st.fresh:
-                self.reporter.message(
-                    f"upstream stage '{st.name}' is stale ({'; '.join(st.reasons)}); using its"
-                    " cached artifacts"
-                )
+        reporter, self.reporter = self.reporter, Reporter(quiet=True)
+        try:  # the manifest's warnings were printed already
+            stale = [st for st in self.status(order) if st.name not in order and not st.fresh]
+        finally:
+            self.reporter = reporter
+        for st in stale:
+            self.reporter.message(
+                f"upstream stage '{st.name}' is stale ({'; '.join(st.reasons)}); using its"
+                " cached artifacts"
+            )
 
     def _execute(
         self,
         spec: StageSpec,
         key: StageKey,
-        old_entry: dict[str, Any] | None,
+        old_entry: ManifestEntry | None,
         paths: dict[str, Path],
-    ) -> dict[str, Any]:
+    ) -> ManifestEntry:
         """Run one stage and commit its outputs; returns its new manifest entry."""
-        fn = spec.function()
+        fn = spec.load_function(str(self.pipeline.path))
         inputs = {}
         for a in spec.inputs:
             p = paths[a]
             if self.hashes.get(p) != key.inputs[a]:
                 raise MissingInputError(f"input '{a}' ({self._rel(p)}) changed during the run")
             inputs[a] = read_artifact(p)
-        staging = self.store.new_staging(spec.name)
+        with writing(self.store.staging_dir, self.pipeline.root):
+            staging = self.store.new_staging(spec.name)
         try:
             ctx = StageContext(
                 stage=spec.name,
@@ -497,6 +428,7 @@ class Runner:
                 pipeline=self.pipeline.name,
                 root=self.pipeline.root,
                 reporter=self.reporter,
+                rerun_connect=self.rerun_connect,
             )
             t0 = time.perf_counter()
             try:
@@ -517,26 +449,24 @@ class Runner:
                     ),
                 )
             # ---- commit: artifacts, then files, then (by the caller) the manifest
-            outputs: dict[str, Any] = {}
+            outputs: dict[str, OutputRecord] = {}
             for o in spec.outputs:
                 data, rows, cols = blobs[o.name]
                 path = self.store.artifact_path(spec.name, o.name)
-                atomic_write_bytes(path, data)
-                outputs[o.name] = {
-                    "path": self._rel(path),
-                    "sha256": hash_bytes(data),
-                    "rows": rows,
-                    "columns": cols,
-                    "deterministic": o.deterministic,
-                }
+                with writing(path, self.pipeline.root):
+                    atomic_write_bytes(path, data)
+                outputs[o.name] = OutputRecord(
+                    self._rel(path), hash_bytes(data), rows, tuple(cols), o.deterministic
+                )
             tracked: dict[str, str] = {}
             for f in files:
                 dst = fdir / f.relative_to(staging)
                 sha = hash_file(f)
-                atomic_move(f, dst)
+                with writing(dst, self.pipeline.root):
+                    atomic_move(f, dst)
                 tracked[self._rel(dst)] = sha
-            for rel in (old_entry or {}).get("files", {}):
-                if rel not in tracked:
+            for rel in old_entry.files if old_entry else {}:
+                if rel not in tracked:  # validated on load: inside this stage's files_dir
                     (self.pipeline.root / rel).unlink(missing_ok=True)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
@@ -544,8 +474,8 @@ class Runner:
                 staging.parent.rmdir()  # .staging, if no other stage's scratch is in it
             except OSError:
                 pass
-        entry = key.as_dict()
-        entry.update(
+        return ManifestEntry(
+            key=key,
             outputs=outputs,
             files=tracked,
             elapsed_s=round(elapsed, 6),
@@ -553,7 +483,6 @@ class Runner:
             package_version=_package_version(),
             executor=self.executor.describe(),
         )
-        return entry
 
     def _serialise(self, spec: StageSpec, key: StageKey, result: Any) -> dict[str, tuple]:
         """Validate a stage's return value and turn each output into Parquet bytes."""
@@ -635,64 +564,3 @@ def load_artifact(pipeline: Pipeline, artifact: str) -> pd.DataFrame:
     if not path.is_file():
         raise MissingInputError(f"artifact '{artifact}' not built yet ({path})")
     return read_artifact(path)
-
-
-def clean_pipeline(
-    pipeline: Pipeline,
-    stages: Iterable[str] = (),
-    reporter: Reporter | None = None,
-    lock_timeout_s: float = 60.0,
-) -> list[str]:
-    """Delete built artifacts, tracked files and manifest entries (under the run lock).
-
-    Parameters
-    ----------
-    stages : iterable of str
-        Stages to clean; empty means the whole store (including sweeps).
-
-    Returns
-    -------
-    list of str
-        Paths removed, relative to the project root.
-    """
-    reporter = reporter or Reporter()
-    runner = Runner(pipeline, reporter=reporter, lock_timeout_s=lock_timeout_s)
-    stages = list(stages)
-    for s in stages:
-        if s not in pipeline.stages:
-            raise ConfigError(f"stage: unknown stage {s!r} (stages: {', '.join(pipeline.stages)})")
-    removed: list[str] = []
-    with runner.lock():
-        manifest = Manifest.load(runner.store.manifest_path, pipeline.name)
-        names = stages or sorted(set(manifest.stages) | set(pipeline.stages))
-        for name in names:
-            entry = manifest.stages.pop(name, None) or {}
-            for rel in entry.get("files", {}):
-                p = pipeline.root / rel
-                if p.is_file():
-                    p.unlink()
-                    removed.append(rel)
-            for o in entry.get("outputs", {}).values():
-                p = pipeline.root / o["path"]
-                if p.is_file():
-                    p.unlink()
-                    removed.append(o["path"])
-            d = runner.store.data_dir / name
-            if d.is_dir():
-                for p in sorted(d.rglob("*"), reverse=True):
-                    if p.is_file():
-                        removed.append(runner._rel(p))
-                        p.unlink()
-                    else:
-                        p.rmdir()
-                d.rmdir()
-        if stages:
-            manifest.save()
-        else:
-            sweeps = runner.store.data_dir / "sweeps"
-            if sweeps.is_dir():
-                shutil.rmtree(sweeps)
-                removed.append(runner._rel(sweeps) + "/")
-            runner.store.manifest_path.unlink(missing_ok=True)
-            runner.store.tidy()
-    return sorted(set(removed))

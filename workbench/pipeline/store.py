@@ -3,7 +3,8 @@
 Layout under the pipeline's data directory (``data/<pipeline>/`` by default)::
 
     <stage>/<artifact>.parquet     one file per declared output
-    wb.lock.json                   the manifest: what was built from what (see cache.py)
+    wb.lock.json                   the manifest: what was built from what (see manifest.py)
+    .code-scan.json                what each source file imports, by content (see closure.py)
     .run.lock                      the run lock (see lock.py)
     .staging/                      per-run scratch space for non-Parquet files
 
@@ -12,7 +13,8 @@ with the stage name, artifact name, parameter values, seed, input hashes, code h
 package version, column units and any ``df.attrs["meta"]`` the stage attached.
 
 Writes are atomic: a temporary file in the same directory, ``fsync``, ``os.replace``, then an
-``fsync`` of the directory. A crash leaves either the old file or the new one, plus at worst a
+``fsync`` of the directory. The file gets the usual mode for a new file (``0666`` less the
+umask). A crash leaves either the old file or the new one, plus at worst a
 ``.*.tmp-*`` file that nothing reads and the next run deletes.
 
 Writer options are fixed so that equal data give byte-identical files: no timestamps, zstd
@@ -65,6 +67,12 @@ def fsync_dir(path: str | os.PathLike) -> None:
         os.close(fd)
 
 
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[Any], None]) -> None:
     """Write ``path`` atomically: ``write(fileobj)`` into a temp file, fsync, rename.
 
@@ -80,6 +88,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Any], None]) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.tmp-", dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_umask())  # mkstemp makes it 0600; a file should honour the umask
         with os.fdopen(fd, "wb") as f:
             write(f)
             f.flush()
@@ -229,6 +238,10 @@ class ArtifactStore:
     @property
     def manifest_path(self) -> Path:
         return self.data_dir / "wb.lock.json"
+
+    @property
+    def scan_memo_path(self) -> Path:
+        return self.data_dir / ".code-scan.json"
 
     @property
     def lock_path(self) -> Path:

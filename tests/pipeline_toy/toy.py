@@ -1,7 +1,9 @@
-"""TEST-ONLY toy stages for the engine's own tests and docs (not part of the thesis pipeline).
+"""Toy stages for the engine's own tests and docs (not part of the thesis pipeline).
 
-They live in the installed package only so that worker processes (process pool, Dask) and
-``wb`` subprocesses can import them by name. ``tests/pipeline_toy/toy.toml`` wires them:
+Worker processes (process pool, Dask) and ``wb`` subprocesses import them by name as
+``pipeline_toy.toy``: pytest puts ``tests/`` on ``sys.path`` and
+:class:`pipeline_toy.project.ToyProject` passes it on in ``PYTHONPATH``.
+``tests/pipeline_toy/toy.toml`` wires them:
 
     make -> raw -> square -> squared, timing -> summarize -> summary -> report -> files
 """
@@ -15,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .declaration import stage
+from workbench.pipeline import stage
 
 
 @stage(inputs=[], outputs=["raw"], params=["n", "scale"])
@@ -60,6 +62,14 @@ def square_chunk(item: tuple[int, np.ndarray, int]) -> tuple[int, np.ndarray, in
     return idx, out, time.perf_counter_ns() - t0
 
 
+def hold_chunk(item: tuple[str, float]) -> int:
+    """Worker: write ``<dir>/<pid>`` (so a test sees which workers started), then sleep."""
+    directory, sleep_s = item
+    Path(directory, str(os.getpid())).write_text("started")
+    time.sleep(sleep_s)
+    return os.getpid()
+
+
 def fail_chunk(item):
     """Worker that rejects negative items (tests error propagation through executors)."""
     if item < 0:
@@ -69,7 +79,13 @@ def fail_chunk(item):
 
 @stage(inputs=["raw"], outputs=["squared", "timing"], params=["chunks"])
 def square(inputs, params, ctx):
-    """Square ``y_um`` chunk by chunk through ``ctx.map`` (fan-out), plus per-chunk timings."""
+    """Square ``y_um`` chunk by chunk through ``ctx.map`` (fan-out), plus per-chunk timings.
+
+    Optional params: ``hold_s`` and ``hold_dir``: first hold every worker for ``hold_s``
+    seconds (:func:`hold_chunk`), for shutdown tests.
+    """
+    if params.get("hold_s", 0.0) > 0:
+        ctx.map(hold_chunk, [(params["hold_dir"], params["hold_s"])] * params["chunks"])
     raw = inputs["raw"]
     y = raw["y_um"].to_numpy()
     pieces = np.array_split(y, params["chunks"])
