@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from pipeline_toy.project import ToyProject
+from pipeline_toy.toy import fail_chunk, square_chunk
 
 from workbench.pipeline import (
     DaskExecutor,
@@ -13,7 +14,6 @@ from workbench.pipeline import (
     StageError,
     make_executor,
 )
-from pipeline_toy.toy import fail_chunk, square_chunk
 
 ITEMS = [(i, np.linspace(-1.0, 1.0, 50 + i), 3) for i in range(9)]
 

@@ -64,8 +64,7 @@ def handle_errors(fn):
             raise
         except Terminated:
             _fail(
-                "terminated (SIGTERM); completed stages are kept, nothing half-written is"
-                " trusted",
+                "terminated (SIGTERM); completed stages are kept, nothing half-written is trusted",
                 EXIT_TERMINATED,
             )
         except KeyboardInterrupt:
