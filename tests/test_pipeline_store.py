@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pyarrow.parquet as pq
 import pytest
-from pipeline_toy.project import ToyProject
+from pipeline_toy.project import TOY_RIG, ToyProject
 
 from workbench.pipeline import StageError, read_artifact, read_metadata
 from workbench.pipeline.store import atomic_write, frame_to_table, write_frame
@@ -79,7 +79,8 @@ def test_metadata_records_provenance_and_units(tmp_path):
     assert meta["stage"] == "make" and meta["artifact"] == "raw" and meta["pipeline"] == "toy"
     assert meta["params"]["n"] == 2000 and meta["seed"] == 7
     assert meta["units"] == {"t_s": "s", "y_um": "um"}
-    assert meta["meta"] == {"generator": "standard_normal"}
+    assert meta["meta"] == {"generator": "standard_normal", "rig": "toy-rig.toml", "rig_lines": 2}
+    assert meta["deps"] == {"toy-rig.toml": hashlib.sha256(TOY_RIG.encode()).hexdigest()}
     # the import closure of the stage module (the engine itself is not part of it)
     assert set(meta["code"]) == {"pipeline_toy", "pipeline_toy.toy", "workbench"}
     toy_src = Path(__file__).parent / "pipeline_toy" / "toy.py"
@@ -107,6 +108,36 @@ def test_meaningful_index_is_kept_and_default_index_dropped():
     bad.attrs["units"] = {"nope": "m"}
     with pytest.raises(TypeError, match="units.*nope"):
         frame_to_table(bad, {})
+
+
+def test_two_checkouts_at_different_paths_give_byte_identical_artifacts(tmp_path):
+    """No absolute path reaches an artifact: two copies of a project, at different depths,
+    one naming the rig file by an absolute path, build byte-identical deterministic artifacts
+    and manifest hashes (issue 11: checkout-independent bytes)."""
+    a = ToyProject(tmp_path / "one")
+    b = ToyProject(tmp_path / "two" / "levels" / "deeper")
+    ra = a.wb("pipeline", "--config", "toy.toml", "--jobs", "2")
+    rb = b.wb(
+        "pipeline", "--config", "toy.toml", "--jobs", "2",
+        "--set", f"make.rig={b.root / 'toy-rig.toml'}",
+    )  # fmt: skip
+    assert ra.returncode == 0 and rb.returncode == 0, ra.stderr + rb.stderr
+    ba, bb = a.parquet_bytes(), b.parquet_bytes()
+    assert set(ba) == set(bb) and len(ba) == 4
+    for name in ba:
+        if name != "square/timing.parquet":  # declared deterministic = false
+            assert ba[name] == bb[name], name
+    for p in (a, b):
+        for path in p.data.rglob("*.parquet"):
+            assert str(p.root) not in json.dumps(read_metadata(path)), path
+    ma, mb = (json.loads((p.data / "wb.lock.json").read_text())["stages"] for p in (a, b))
+    for stage in ma:  # what each stage was built from and what it wrote, not when or how fast
+        for k in ("fn", "code", "params", "params_hash", "inputs", "deps", "files"):
+            assert ma[stage][k] == mb[stage][k], (stage, k)
+    assert ma["make"]["params"]["rig"] == "toy-rig.toml"
+    assert (a.root / "reports/toy/summary.md").read_bytes() == (
+        b.root / "reports/toy/summary.md"
+    ).read_bytes()
 
 
 def test_two_cold_runs_are_byte_identical_for_deterministic_artifacts(tmp_path):

@@ -12,6 +12,8 @@ from pathlib import Path
 from workbench.pipeline import Reporter, Runner, load_pipeline
 
 TOY_TOML = Path(__file__).with_name("toy.toml")
+#: The file the toy's ``make.rig`` path parameter names (written into every toy project).
+TOY_RIG = "# toy rig\nnoise = 1.0\n"
 
 
 def toml_dumps(d: dict, prefix: str = "") -> str:
@@ -52,6 +54,7 @@ class ToyProject:
         self.root.mkdir(parents=True, exist_ok=True)
         self.config = self.root / "toy.toml"
         self.raw = raw if raw is not None else tomllib.loads(TOY_TOML.read_text())
+        (self.root / "toy-rig.toml").write_text(TOY_RIG)
         self.save()
 
     def save(self) -> None:

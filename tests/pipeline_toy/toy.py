@@ -24,7 +24,8 @@ from workbench.pipeline import stage
 def make(inputs, params, ctx):
     """Random samples ``y_um = scale * N(0, 1)`` on ``t_s = k * dt_s`` (seeded by ``ctx.seed``).
 
-    Optional params: ``sleep_s`` (sleep first, for interruption tests), ``started_flag`` (path
+    ``rig`` is a path parameter (``path_params``): the stage reads the file and records its
+    path with ``ctx.relative``. Optional params: ``sleep_s`` (sleep first, for interruption tests), ``started_flag`` (path
     of a file to create once the stage has started), ``release_flag`` (with it, sleep only
     until that file exists, at most ``sleep_s``), ``fail`` (raise ValueError).
     """
@@ -40,6 +41,8 @@ def make(inputs, params, ctx):
     if params.get("fail", False) or n <= 0:
         raise ValueError(f"n: must be positive, got {n}")
     rng = ctx.rng()
+    rig = ctx.root / params["rig"]  # a path parameter: hashed, and given relative to the root
+    rig_text = rig.read_text()
     dt_s = params.get("dt_s", 0.001)
     df = pd.DataFrame(
         {
@@ -49,7 +52,11 @@ def make(inputs, params, ctx):
         }
     )
     df.attrs["units"] = {"t_s": "s", "y_um": "um"}
-    df.attrs["meta"] = {"generator": "standard_normal"}
+    df.attrs["meta"] = {
+        "generator": "standard_normal",
+        "rig": ctx.relative(rig),
+        "rig_lines": len(rig_text.splitlines()),
+    }
     return {"raw": df}
 
 

@@ -4,10 +4,10 @@ Only files the engine itself wrote are removed:
 
 - the artifacts and tracked files that the (validated) manifest lists: entries refused on
   load (see :mod:`.manifest`) are dropped from the manifest, but nothing they name is deleted;
-- when the manifest cannot be used at all (wrong shape), the declared stages' artifacts at
-  the store's own paths ``<data_dir>/<stage>/<artifact>.parquet``, since no other writer uses
-  those names; the stages' tracked files are then unknown and are left alone, with one line
-  saying so;
+- the declared stages' artifacts at the store's own paths
+  ``<data_dir>/<stage>/<artifact>.parquet``, which the engine alone writes (this is what
+  cleans a store whose manifest is unusable or has lost an entry; the tracked files of such a
+  stage are then unknown and are left alone, with one line saying so);
 - for the whole store (``wb clean --all``): also the manifest, the sweep variants (each
   cleaned through its own manifest) and the sweep tables, and leftovers of interrupted runs.
 
@@ -138,15 +138,15 @@ def clean_pipeline(
         for w in manifest.warnings:
             reporter.message(w)
         names = stages or sorted(set(manifest.stages) | set(pipeline.stages))
-        if manifest.readable:
-            _clean_entries(runner, manifest, names, removed)
-        else:
-            _clean_declared_artifacts(runner, names, removed)
-            if any(pipeline.stages[n].files_dir for n in names if n in pipeline.stages):
-                reporter.message(
-                    "the manifest is unusable, so the stages' tracked files are unknown and"
-                    " were left in place"
-                )
+        untracked = [n for n in names if n not in manifest.stages]
+        _clean_entries(runner, manifest, names, removed)
+        _clean_declared_artifacts(runner, names, removed)
+        lost = [n for n in untracked if n in pipeline.stages and pipeline.stages[n].files_dir]
+        if lost and manifest.warnings:
+            reporter.message(
+                f"without a trusted manifest entry, the tracked files of {', '.join(lost)} are"
+                " unknown and were left in place"
+            )
         if stages:
             if manifest.readable:
                 manifest.save()

@@ -273,6 +273,9 @@ class Manifest:
         Entries that passed validation.
     warnings : list[str]
         One line per problem found on load (a wrong-shaped file, each refused entry).
+    refused : set[str]
+        Stages whose entry was refused (they rebuild, with the reason "manifest entry
+        refused").
     readable : bool
         False when the file existed but could not be used at all (then ``stages`` is empty
         and the caller cannot know which files the pipeline wrote).
@@ -282,6 +285,7 @@ class Manifest:
     pipeline: str
     stages: dict[str, ManifestEntry] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    refused: set[str] = field(default_factory=set)
     readable: bool = True
 
     @classmethod
@@ -309,6 +313,7 @@ class Manifest:
                 policy.check(stage, entry, where)
             except ManifestError as exc:
                 m.warnings.append(f"manifest {m.path.name}: refused {exc}; '{stage}' rebuilds")
+                m.refused.add(stage)
                 continue
             m.stages[stage] = entry
         return m

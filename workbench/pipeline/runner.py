@@ -165,6 +165,8 @@ class Runner:
         self._keys = KeyBuilder(self.pipeline.root, self.hashes, self.store.scan_memo_path)
 
     def _decide(self, manifest: Manifest, spec: StageSpec, key: StageKey, force: bool) -> Decision:
+        if not force and spec.name in manifest.refused:
+            return Decision(True, ["manifest entry refused"])
         outputs = {o.name: self.store.artifact_path(spec.name, o.name) for o in spec.outputs}
         return decide(manifest.get(spec.name), key, outputs, self.pipeline.root, self.hashes, force)
 
