@@ -25,9 +25,10 @@ def make(inputs, params, ctx):
     """Random samples ``y_um = scale * N(0, 1)`` on ``t_s = k * dt_s`` (seeded by ``ctx.seed``).
 
     ``rig`` is a path parameter (``path_params``): the stage reads the file and records its
-    path with ``ctx.relative``. Optional params: ``sleep_s`` (sleep first, for interruption tests), ``started_flag`` (path
-    of a file to create once the stage has started), ``release_flag`` (with it, sleep only
-    until that file exists, at most ``sleep_s``), ``fail`` (raise ValueError).
+    path with ``ctx.relative``. Optional params: ``sleep_s`` (sleep first, for interruption
+    tests), ``started_flag`` (path of a file to create once the stage has started),
+    ``release_flag`` (with it, sleep only until that file exists, at most ``sleep_s``),
+    ``fail`` (raise ValueError).
     """
     n = params["n"]
     if params.get("started_flag"):
