@@ -174,3 +174,43 @@ def test_live_progress_on_tty_and_quiet_without(proj):
     Runner(proj.pipeline(), SerialExecutor(), Reporter(stream=quiet, quiet=True)).run()
     assert quiet.getvalue().strip().splitlines()[-1].startswith("3 ran, 1 cached")
     assert len(quiet.getvalue().strip().splitlines()) == 1
+
+
+def test_rerun_connect_travels_on_the_stage_context_not_the_environment(proj, tmp_path):
+    mods = tmp_path / "mods"
+    mods.mkdir()
+    seen = tmp_path / "seen.json"
+    (mods / "live_stage.py").write_text(
+        "import json, os\n"
+        "from pipeline_toy.toy import summarize as _s\n"
+        "def summarize(inputs, params, ctx):\n"
+        f"    with open({str(seen)!r}, 'w') as f:\n"
+        "        json.dump({'ctx': ctx.rerun_connect,\n"
+        "                   'env': sorted(k for k in os.environ if 'RERUN' in k),\n"
+        "                   'rel': ctx.relative(ctx.root / 'a' / 'b.toml')}, f)\n"
+        "    return _s(inputs, params, ctx)\n"
+    )
+    proj.raw["stages"]["summarize"]["fn"] = "live_stage:summarize"
+    proj.save()
+    r = proj.wb(
+        "pipeline", "--config", "toy.toml", "--executor", "serial",
+        "--rerun-connect", "127.0.0.1:9876", pythonpath=[mods],
+    )  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    assert json.loads(seen.read_text()) == {"ctx": "127.0.0.1:9876", "env": [], "rel": "a/b.toml"}
+    # a live view only: the address is not part of any cache key
+    r = proj.wb("pipeline", "--config", "toy.toml", "--executor", "serial", pythonpath=[mods])
+    assert "0 ran, 4 cached" in r.stdout
+
+
+def test_status_check_imports_and_checks_stage_functions(proj):
+    proj.raw["stages"]["summarize"]["fn"] = "pipeline_toy.toy:no_such_function"
+    proj.save()
+    r = wb(proj, "status")
+    assert r.exit_code == 0, r.output  # no stage module imported, nothing checked
+    r = wb(proj, "status", "--check")
+    assert r.exit_code == 2
+    assert r.output.strip().splitlines() == [
+        f"error: {proj.config}: stages.summarize.fn: module 'pipeline_toy.toy' has no"
+        " attribute 'no_such_function'"
+    ]

@@ -1,11 +1,14 @@
-"""Real ``wb`` subprocesses: two runs at once, and ``kill -9`` in the middle of a stage."""
+"""Real ``wb`` subprocesses: two runs at once, ``kill -9``, Ctrl-C and SIGTERM mid-stage."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
 import time
+import uuid
+from pathlib import Path
 
 import pytest
 from pipeline_toy.project import ToyProject
@@ -148,3 +151,114 @@ def test_ctrl_c_mid_stage_exits_130_and_keeps_previous_state(proj):
     assert err.strip().splitlines()[-1].startswith("error: interrupted")
     assert "Traceback" not in err
     assert proj.parquet_bytes() == good
+
+
+def marked_processes(mark: str) -> list[int]:
+    """Pids of live processes whose environment carries ``WB_TEST_MARK=<mark>``."""
+    needle = f"WB_TEST_MARK={mark}".encode()
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit():
+            continue
+        try:
+            env = (proc / "environ").read_bytes()
+            state = (proc / "stat").read_bytes().rsplit(b")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if needle in env.split(b"\0") and state not in (b"Z", b"X"):
+            pids.append(int(proc.name))
+    return pids
+
+
+def pool_run(proj, hold_dir, mark, *extra):
+    hold_dir.mkdir()
+    return proj.wb(
+        "pipeline",
+        "--config",
+        "toy.toml",
+        "--jobs",
+        "2",
+        "--set",
+        "square.hold_s=60",
+        "--set",
+        f"square.hold_dir={hold_dir}",
+        *extra,
+        env={"WB_TEST_MARK": mark},
+        background=True,
+    )
+
+
+def wait_for_workers(hold_dir, n, timeout_s=60.0):
+    t0 = time.monotonic()
+    while len(list(hold_dir.iterdir())) < n:
+        if time.monotonic() - t0 > timeout_s:
+            raise AssertionError(f"{n} workers did not start")
+        time.sleep(0.05)
+
+
+def survivors_after(mark, seconds):
+    t_end = time.monotonic() + seconds
+    alive = marked_processes(mark)
+    while alive and time.monotonic() < t_end:
+        time.sleep(0.1)
+        alive = marked_processes(mark)
+    return alive
+
+
+def kill_all(pids):
+    for pid in pids:  # only processes this test started (they carry its mark)
+        with contextlib.suppress(ProcessLookupError):
+            os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc")
+def test_kill_9_of_a_pool_run_leaves_no_worker_alive(proj):
+    mark = uuid.uuid4().hex
+    hold = proj.root / "hold"
+    victim = pool_run(proj, hold, mark)
+    alive = []
+    try:
+        wait_for_workers(hold, 2)  # both workers are inside a 60 s item
+        assert len(marked_processes(mark)) >= 3  # wb, the forkserver, the workers
+        os.kill(victim.pid, signal.SIGKILL)
+        victim.communicate(timeout=30)
+        alive = survivors_after(mark, 5.0)
+        assert alive == [], f"still alive 5 s after kill -9 of wb: {alive}"
+    finally:
+        if victim.poll() is None:
+            victim.kill()
+            victim.communicate()
+        kill_all(marked_processes(mark))
+
+
+@pytest.mark.skipif(not Path("/proc/self/environ").exists(), reason="needs /proc")
+def test_sigterm_unwinds_like_ctrl_c_and_exits_143(proj):
+    assert proj.wb("pipeline", "--config", "toy.toml", "--executor", "serial").returncode == 0
+    good = proj.parquet_bytes()
+    mark = uuid.uuid4().hex
+    hold = proj.root / "hold"
+    victim = pool_run(proj, hold, mark, "--set", "square.chunks=2")
+    try:
+        wait_for_workers(hold, 2)
+        os.kill(victim.pid, signal.SIGTERM)
+        out, err = victim.communicate(timeout=30)
+        assert victim.returncode == 143, err
+        lines = err.strip().splitlines()
+        assert lines == [
+            "error: terminated (SIGTERM); completed stages are kept, nothing half-written is"
+            " trusted"
+        ], err
+        assert "square     FAILED" in out
+        assert survivors_after(mark, 5.0) == []  # the pool was stopped, not waited for
+    finally:
+        if victim.poll() is None:
+            victim.kill()
+            victim.communicate()
+        kill_all(marked_processes(mark))
+    assert proj.parquet_bytes() == good
+    assert not list(proj.data.rglob(".*.tmp-*")) and not (proj.data / ".staging").exists()
+    # the lock was released: a run that refuses to wait gets it at once
+    again = proj.wb(
+        "pipeline", "--config", "toy.toml", "--executor", "serial", "--lock-timeout", "0"
+    )
+    assert again.returncode == 0, again.stderr

@@ -175,3 +175,34 @@ def test_check_determinism_serial_then_pool(tmp_path):
     assert rep.ok, rep.differing
     assert rep.identical == ["raw", "squared", "summary"] and rep.skipped == ["timing"]
     assert not proj.data.exists()  # the project's own store is untouched
+
+
+def test_a_full_disk_during_an_artifact_write_is_one_line_and_keeps_the_old_state(tmp_path):
+    """A real write failure: the file-size limit (RLIMIT_FSIZE) makes the kernel refuse the
+    write past 64 KiB with EFBIG, as a full disk refuses it with ENOSPC; both reach the engine
+    as the same OSError from the write."""
+    import resource
+
+    proj = ToyProject(tmp_path / "p")
+    assert proj.wb("pipeline", "--config", "toy.toml", "--executor", "serial").returncode == 0
+    good = proj.parquet_bytes()
+    manifest = (proj.data / "wb.lock.json").read_bytes()
+
+    def small_files():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (64 * 1024, 64 * 1024))
+
+    r = proj.wb(
+        "pipeline", "--config", "toy.toml", "--executor", "serial", "--set", "make.n=40000",
+        preexec_fn=small_files,
+    )  # fmt: skip
+    assert r.returncode == 1, r.stdout + r.stderr
+    assert "Traceback" not in r.stderr
+    assert r.stderr.strip().splitlines() == [
+        "error: cannot write data/toy/make/raw.parquet: File too large [errno 27]; the previous"
+        " state is kept and the stage rebuilds next run"
+    ]
+    assert proj.parquet_bytes() == good
+    assert (proj.data / "wb.lock.json").read_bytes() == manifest
+    assert not list(proj.data.rglob(".*.tmp-*")) and not (proj.data / ".staging").exists()
+    r = proj.wb("pipeline", "--config", "toy.toml", "--executor", "serial", "--set", "make.n=40000")
+    assert r.returncode == 0 and "make       ran (params changed: n)" in r.stdout

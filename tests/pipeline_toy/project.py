@@ -46,6 +46,33 @@ def toml_dumps(d: dict, prefix: str = "") -> str:
     return out
 
 
+def run_wb(cwd: Path, *args: str, timeout: float = 60, env=None, pythonpath=(), **popen):
+    """Run the real ``wb`` console entry point in a subprocess in ``cwd``.
+
+    ``env`` adds environment variables; ``pythonpath`` puts directories first on the
+    child's ``sys.path`` (after them come ``cwd`` and this interpreter's ``sys.path``, so the
+    child runs this checkout and finds ``pipeline_toy``); ``background=True`` returns the
+    running ``Popen``; other keywords go to ``subprocess``.
+    """
+    cmd = [sys.executable, "-c", "from workbench.cli import main; main()", *args]
+    path = [*map(str, pythonpath), str(cwd), *sys.path]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(path), **(env or {})}
+    env.pop("WB_DEBUG", None)
+    if popen.pop("background", False):
+        return subprocess.Popen(
+            cmd,
+            cwd=cwd,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            **popen,
+        )
+    return subprocess.run(
+        cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, **popen
+    )
+
+
 class ToyProject:
     """A toy pipeline in ``root`` with helpers to edit it and run it in-process or as ``wb``."""
 
@@ -81,29 +108,9 @@ class ToyProject:
     def status(self, overrides=()):
         return {s.name: s for s in Runner(self.pipeline(overrides)).status()}
 
-    def wb(self, *args: str, timeout: float = 60, env=None, pythonpath=(), **popen):
-        """Run the real ``wb`` console entry point in a subprocess (cwd = project root).
-
-        ``env`` adds environment variables; ``pythonpath`` puts directories first on the
-        child's ``sys.path``; ``background=True`` returns the running ``Popen``.
-        """
-        cmd = [sys.executable, "-c", "from workbench.cli import main; main()", *args]
-        path = [*map(str, pythonpath), str(self.root), *sys.path]
-        env = {**os.environ, "PYTHONPATH": os.pathsep.join(path), **(env or {})}
-        env.pop("WB_DEBUG", None)
-        if popen.pop("background", False):
-            return subprocess.Popen(
-                cmd,
-                cwd=self.root,
-                env=env,
-                stdout=subprocess.PIPE,
-                stderr=subprocess.PIPE,
-                text=True,
-                **popen,
-            )
-        return subprocess.run(
-            cmd, cwd=self.root, env=env, capture_output=True, text=True, timeout=timeout, **popen
-        )
+    def wb(self, *args: str, **kw):
+        """Run the real ``wb`` in a subprocess in this project (see :func:`run_wb`)."""
+        return run_wb(self.root, *args, **kw)
 
     def parquet_bytes(self) -> dict[str, bytes]:
         return {

@@ -124,3 +124,10 @@ def report(inputs, params, ctx):
     (ctx.output_dir / "data").mkdir()
     s.to_csv(ctx.output_dir / "data" / "summary.csv", index=False)
     return {}
+
+
+def enough_samples_per_chunk(params: dict[str, dict]) -> None:
+    """A ``[[pipeline.checks]]`` function: ``make.n`` must give every square chunk a sample."""
+    n, chunks = params["make"]["n"], params["square"]["chunks"]
+    if n < chunks:
+        raise ValueError(f"make.n: {n} samples cannot fill square.chunks = {chunks} chunks")

@@ -63,6 +63,11 @@ def _fmt(v: object) -> str:
     return repr(v) if isinstance(v, float) else str(v)
 
 
+def _sets(point: dict[str, object]) -> list[str]:
+    """A grid point as ``--set`` strings."""
+    return [f"{k}={_fmt(v)}" for k, v in point.items()]
+
+
 def run_sweep(
     config: str | Path,
     grid: Iterable[str],
@@ -127,6 +132,8 @@ def run_sweep(
     points = [
         dict(zip(keys, combo, strict=True)) for combo in itertools.product(*grid_values.values())
     ]
+    for point in points:  # every variant's [[pipeline.checks]] pass before anything runs
+        parse_pipeline(raw, path, (*overrides, *_sets(point))).run_checks()
     sweep_id = hash_bytes(
         canonical_json({"grid": grid_values, "overrides": overrides, "until": until}).encode()
     )[:12]
@@ -140,7 +147,7 @@ def run_sweep(
             base.run(shared)
         done: list[Runner] = []
         for i, point in enumerate(points, start=1):
-            sets = [f"{k}={_fmt(v)}" for k, v in point.items()]
+            sets = _sets(point)
             label = ", ".join(sets)
             reporter.message(f"variant {i}/{len(points)}: {label}")
             vp = parse_pipeline(raw, path, (*overrides, *sets))
