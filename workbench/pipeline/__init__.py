@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from .clean import clean_pipeline
 from .context import RunResult, StageContext, StageResult, StageStatus
-from .declaration import CheckSpec, OutputSpec, Pipeline, StageSpec, load_pipeline, stage
+from .declaration import load_pipeline
 from .determinism import DeterminismReport, check_determinism
 from .errors import (
     ConfigError,
@@ -36,6 +36,7 @@ from .executors import (
 from .manifest import Manifest, ManifestEntry, ManifestError, OutputRecord
 from .progress import Reporter
 from .runner import Runner, artifact_path, load_artifact, run_pipeline
+from .spec import CheckSpec, OutputSpec, Pipeline, StageSpec, stage
 from .store import read_artifact, read_metadata
 from .sweep import SweepResult, run_sweep
 

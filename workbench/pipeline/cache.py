@@ -19,8 +19,8 @@ from .errors import ConfigError, MissingInputError
 from .hashing import FileHashCache, canonical_json, hash_file, hash_package_data, hash_params
 
 if TYPE_CHECKING:
-    from .declaration import StageSpec
     from .manifest import ManifestEntry
+    from .spec import StageSpec
 
 #: Bump when the engine changes how artifacts are written: every stage then rebuilds.
 ENGINE_VERSION = 1

@@ -21,11 +21,11 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-from .declaration import Pipeline
 from .errors import ConfigError
 from .manifest import Manifest, inside
 from .progress import Reporter
 from .runner import Runner
+from .spec import Pipeline
 from .store import read_metadata
 
 #: Metadata key that marks a table written by a sweep (see :mod:`.sweep`).

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from .declaration import project_relative
 from .executors import Executor
 from .progress import Reporter
+from .spec import project_relative
 
 
 @dataclass

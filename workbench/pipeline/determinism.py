@@ -17,10 +17,10 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from .declaration import Pipeline
 from .executors import Executor, SerialExecutor
 from .progress import Reporter
 from .runner import Runner
+from .spec import Pipeline
 from .store import META_KEY
 
 

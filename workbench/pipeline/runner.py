@@ -18,55 +18,22 @@ import copy
 import os
 import shutil
 import time
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
+from collections.abc import Iterable
 from pathlib import Path
-from typing import Any
 
 import pandas as pd
 
-from .cache import ENGINE_VERSION, Decision, KeyBuilder, StageKey, decide
+from .cache import Decision, KeyBuilder, StageKey, decide
 from .context import RunResult, StageContext, StageResult, StageStatus
-from .declaration import Pipeline, StageSpec
-from .errors import ConfigError, MissingInputError, StageError, StoreError
+from .errors import ConfigError, MissingInputError, StageError
 from .executors import Executor, SerialExecutor
 from .hashing import FileHashCache, hash_bytes, hash_file
 from .lock import RunLock
 from .manifest import Manifest, ManifestEntry, OutputRecord, PathPolicy
+from .outputs import package_version, serialise_outputs
 from .progress import Reporter
-from .store import (
-    ArtifactStore,
-    atomic_move,
-    atomic_write_bytes,
-    frame_to_table,
-    read_artifact,
-    table_bytes,
-)
-
-NONDETERMINISTIC = "nondeterministic"
-
-
-def _package_version() -> str:
-    try:
-        from workbench import __version__
-
-        return __version__
-    except ImportError:  # pragma: no cover
-        return "unknown"
-
-
-@contextmanager
-def writing(path: Path, root: Path) -> Iterator[None]:
-    """Turn an ``OSError`` while writing ``path`` (a full disk, a read-only directory, a file
-    size limit) into a one-line :class:`StoreError` naming the file."""
-    try:
-        yield
-    except OSError as exc:
-        why = exc.strerror or str(exc)
-        raise StoreError(
-            f"cannot write {os.path.relpath(path, root)}: {why} [errno {exc.errno}]; the"
-            " previous state is kept and the stage rebuilds next run"
-        ) from exc
+from .spec import Pipeline, StageSpec
+from .store import ArtifactStore, atomic_move, atomic_write_bytes, read_artifact, writing
 
 
 class Runner:
@@ -440,7 +407,7 @@ class Runner:
             except Exception as exc:
                 raise StageError(spec.name, exc) from exc
             elapsed = time.perf_counter() - t0
-            blobs = self._serialise(spec, key, result)
+            blobs = serialise_outputs(self.pipeline, spec, key, result)
             files = sorted(p for p in staging.rglob("*") if p.is_file())
             fdir = self.files_dir(spec)
             if files and fdir is None:
@@ -482,62 +449,9 @@ class Runner:
             files=tracked,
             elapsed_s=round(elapsed, 6),
             built_at=time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            package_version=_package_version(),
+            package_version=package_version(),
             executor=self.executor.describe(),
         )
-
-    def _serialise(self, spec: StageSpec, key: StageKey, result: Any) -> dict[str, tuple]:
-        """Validate a stage's return value and turn each output into Parquet bytes."""
-        if result is None:
-            result = {}
-        if not isinstance(result, dict):
-            raise StageError(
-                spec.name,
-                TypeError(f"must return a dict of DataFrames, returned {type(result).__name__}"),
-            )
-        want, got = set(spec.output_names), set(result)
-        if want != got:
-            parts = []
-            if want - got:
-                parts.append(f"missing {sorted(want - got)}")
-            if got - want:
-                parts.append(f"undeclared {sorted(got - want)}")
-            raise StageError(spec.name, TypeError(f"returned outputs {', '.join(parts)}"))
-        det_inputs = {
-            a: (h if self.pipeline.output_spec(a).deterministic else NONDETERMINISTIC)
-            for a, h in key.inputs.items()
-        }
-        blobs = {}
-        for o in spec.outputs:
-            df = result[o.name]
-            if not isinstance(df, pd.DataFrame):
-                raise StageError(
-                    spec.name,
-                    TypeError(f"output {o.name!r} must be a DataFrame, got {type(df).__name__}"),
-                )
-            meta = {
-                "pipeline": self.pipeline.name,
-                "stage": spec.name,
-                "artifact": o.name,
-                "fn": spec.fn_ref,
-                "params": spec.params,
-                "seed": spec.seed,
-                "inputs": det_inputs,
-                "deps": key.deps,
-                "code": key.code,
-                "package_version": _package_version(),
-                "engine": ENGINE_VERSION,
-                "deterministic": o.deterministic,
-            }
-            try:
-                table = frame_to_table(df, meta)
-                data = table_bytes(table)
-            except (TypeError, ValueError) as exc:
-                raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
-            except Exception as exc:  # pyarrow conversion errors
-                raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
-            blobs[o.name] = (data, int(len(df)), [str(c) for c in df.columns])
-        return blobs
 
 
 def run_pipeline(

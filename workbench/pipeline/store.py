@@ -29,7 +29,8 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +38,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from .errors import StoreError
 from .hashing import canonical_json
 
 META_KEY = b"workbench"
@@ -101,6 +103,20 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Any], None]) -> None:
             pass
         raise
     fsync_dir(path.parent)
+
+
+@contextmanager
+def writing(path: Path, root: Path) -> Iterator[None]:
+    """Turn an ``OSError`` while writing ``path`` (a full disk, a read-only directory, a file
+    size limit) into a one-line :class:`StoreError` naming the file."""
+    try:
+        yield
+    except OSError as exc:
+        why = exc.strerror or str(exc)
+        raise StoreError(
+            f"cannot write {os.path.relpath(path, root)}: {why} [errno {exc.errno}]; the"
+            " previous state is kept and the stage rebuilds next run"
+        ) from exc
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:

@@ -20,12 +20,13 @@ from pathlib import Path
 import pandas as pd
 
 from .config import convert, lookup, split_override
-from .declaration import Pipeline, parse_pipeline, read_toml
+from .declaration import parse_pipeline, read_toml
 from .errors import ConfigError
 from .executors import Executor
 from .hashing import canonical_json, hash_bytes
 from .progress import Reporter
 from .runner import Runner
+from .spec import Pipeline
 from .store import read_artifact, write_frame
 
 

@@ -1,0 +1,100 @@
+"""A stage's return value as Parquet bytes, with the provenance metadata of each artifact.
+
+The metadata (schema key ``workbench``, see :mod:`.store`) holds the pipeline, stage and
+artifact names, the function, parameters and seed, the input and dependency hashes, the code
+hashes, the package and engine versions and the determinism flag: nothing that depends on
+where the checkout is or when it ran. An input declared ``deterministic = false`` is recorded
+as ``"nondeterministic"`` rather than by its hash, so that what is computed from it stays
+byte-stable.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pandas as pd
+
+from .cache import ENGINE_VERSION, StageKey
+from .errors import StageError
+from .spec import Pipeline, StageSpec
+from .store import frame_to_table, table_bytes
+
+NONDETERMINISTIC = "nondeterministic"
+
+
+def package_version() -> str:
+    """The installed piezo-workbench version (recorded in metadata and the manifest)."""
+    try:
+        from workbench import __version__
+
+        return __version__
+    except ImportError:  # pragma: no cover
+        return "unknown"
+
+
+def serialise_outputs(
+    pipeline: Pipeline, spec: StageSpec, key: StageKey, result: Any
+) -> dict[str, tuple[bytes, int, list[str]]]:
+    """Validate a stage's return value and turn each output into Parquet bytes, in memory.
+
+    Returns
+    -------
+    dict
+        Artifact name -> (Parquet bytes, row count, column names).
+
+    Raises
+    ------
+    StageError
+        Not a dict of DataFrames, missing or undeclared outputs, or a frame that cannot be
+        stored (the stage wrote nothing: this runs before any file is written).
+    """
+    if result is None:
+        result = {}
+    if not isinstance(result, dict):
+        raise StageError(
+            spec.name,
+            TypeError(f"must return a dict of DataFrames, returned {type(result).__name__}"),
+        )
+    want, got = set(spec.output_names), set(result)
+    if want != got:
+        parts = []
+        if want - got:
+            parts.append(f"missing {sorted(want - got)}")
+        if got - want:
+            parts.append(f"undeclared {sorted(got - want)}")
+        raise StageError(spec.name, TypeError(f"returned outputs {', '.join(parts)}"))
+    det_inputs = {
+        a: (h if pipeline.output_spec(a).deterministic else NONDETERMINISTIC)
+        for a, h in key.inputs.items()
+    }
+    blobs = {}
+    for o in spec.outputs:
+        df = result[o.name]
+        if not isinstance(df, pd.DataFrame):
+            raise StageError(
+                spec.name,
+                TypeError(f"output {o.name!r} must be a DataFrame, got {type(df).__name__}"),
+            )
+        meta = {
+            "pipeline": pipeline.name,
+            "stage": spec.name,
+            "artifact": o.name,
+            "fn": spec.fn_ref,
+            "params": spec.params,
+            "seed": spec.seed,
+            "inputs": det_inputs,
+            "deps": key.deps,
+            "code": key.code,
+            "package_version": package_version(),
+            "engine": ENGINE_VERSION,
+            "deterministic": o.deterministic,
+        }
+        try:
+            table = frame_to_table(df, meta)
+            data = table_bytes(table)
+        except (TypeError, ValueError) as exc:
+            raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
+        except Exception as exc:  # pyarrow conversion errors
+            raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
+        blobs[o.name] = (data, int(len(df)), [str(c) for c in df.columns])
+    return blobs
