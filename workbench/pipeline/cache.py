@@ -197,7 +197,7 @@ class KeyBuilder:
     def __init__(self, root: Path, hashes: FileHashCache, scan_memo: Path | None = None):
         self.root = root
         self.hashes = hashes
-        self.closure = ImportClosure(memo=ScanMemo(scan_memo))
+        self.closure = ImportClosure(memo=ScanMemo(scan_memo), hash_file=hashes.get)
         self._data: dict[str, str] = {}
 
     def save(self) -> None:

@@ -42,7 +42,7 @@ import re
 import site
 import sys
 import sysconfig
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -277,14 +277,13 @@ class ScanMemo:
             except (OSError, ValueError, AttributeError):
                 pass  # missing or damaged: start afresh
 
-    def refs(self, src: ModuleSource) -> list[str]:
-        """Modules ``src`` references (parsed only if this content was never seen).
-
-        The key covers the package too, since relative imports resolve against it.
-        """
-        data = src.path.read_bytes()
-        key = hashlib.sha256(src.package.encode() + b"\0" + data).hexdigest()
+    def refs(self, src: ModuleSource, sha256: str) -> list[str]:
+        """Modules ``src`` references, given the sha256 of its content (parsed only if this
+        content was never seen). The key covers the package too, since relative imports
+        resolve against it."""
+        key = hashlib.sha256(f"{src.package}\0{sha256}".encode()).hexdigest()
         if key not in self._refs:
+            data = src.path.read_bytes()
             try:
                 self._refs[key] = referenced_modules(data, src.package, str(src.path))
             except SyntaxError as exc:
@@ -308,6 +307,10 @@ class ScanMemo:
             tmp.unlink(missing_ok=True)
 
 
+def _sha256_of(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
 def _with_parents(name: str) -> list[str]:
     parts = name.split(".")
     return [".".join(parts[: i + 1]) for i in range(len(parts))]
@@ -319,14 +322,21 @@ class ImportClosure:
     Make one per run: files are read once, so edits made during the run are seen next run.
     """
 
-    def __init__(self, finder: ModuleFinder | None = None, memo: ScanMemo | None = None) -> None:
+    def __init__(
+        self,
+        finder: ModuleFinder | None = None,
+        memo: ScanMemo | None = None,
+        hash_file: Callable[[Path], str | None] | None = None,
+    ) -> None:
         self.finder = finder or ModuleFinder()
         self.memo = memo or ScanMemo()
+        self._hash = hash_file or _sha256_of
         self._edges: dict[str, list[str]] = {}
 
     def _edges_of(self, src: ModuleSource) -> list[str]:
         if src.name not in self._edges:
-            self._edges[src.name] = self.memo.refs(src)
+            sha = self._hash(src.path) or _sha256_of(src.path)
+            self._edges[src.name] = self.memo.refs(src, sha)
         return self._edges[src.name]
 
     def modules(self, roots: Iterable[str], stage_top: str | None = None) -> dict[str, Path]:

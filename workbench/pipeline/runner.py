@@ -159,6 +159,9 @@ class Runner:
         manifest = self.load_manifest()
         for w in manifest.warnings:
             self.reporter.message(w)
+        return self._status(manifest, targets)
+
+    def _status(self, manifest: Manifest, targets: Iterable[str]) -> list[StageStatus]:
         order = self.pipeline.resolve_targets(targets)
         self._fresh_keys()
         hashes: dict[str, str] = {}
@@ -360,12 +363,8 @@ class Runner:
                 )
             hashes[a] = h
             paths[a] = path
-        reporter, self.reporter = self.reporter, Reporter(quiet=True)
-        try:  # the manifest's warnings were printed already
-            stale = [st for st in self.status(order) if st.name not in order and not st.fresh]
-        finally:
-            self.reporter = reporter
-        for st in stale:
+        stale = [st for st in self._status(manifest, order) if st.name not in order]
+        for st in (st for st in stale if not st.fresh):
             self.reporter.message(
                 f"upstream stage '{st.name}' is stale ({'; '.join(st.reasons)}); using its"
                 " cached artifacts"
