@@ -146,3 +146,19 @@ def test_wrong_shaped_manifest_is_one_line_in_every_command(proj, content):
     assert not list(proj.data.rglob("*.parquet"))  # the store's own artifact paths
     assert not (proj.data / "wb.lock.json").exists()
     assert notes.read_text() == "mine"
+
+
+def test_clean_all_removes_sweeps_through_their_manifests(proj):
+    r = proj.wb("sweep", "--config", "toy.toml", "--executor", "serial", "--grid", "make.n=50,60")
+    assert r.returncode == 0, r.stderr
+    sweeps = proj.data / "sweeps"
+    assert len(list(sweeps.glob("*/wb.lock.json"))) == 2 and list(sweeps.glob("sweep-*/*.parquet"))
+    mine = sweeps / "my-notes.txt"
+    mine.write_text("mine")
+    r = proj.wb("clean", "--all", "--config", "toy.toml")
+    assert r.returncode == 0, r.stderr
+    assert [p.name for p in sweeps.iterdir()] == ["my-notes.txt"]
+    mine.unlink()
+    proj.wb("sweep", "--config", "toy.toml", "--executor", "serial", "--grid", "make.n=50")
+    assert proj.wb("clean", "--all", "--config", "toy.toml").returncode == 0
+    assert not sweeps.exists()  # emptied, so removed

@@ -84,6 +84,15 @@ def _clean_declared_artifacts(runner: Runner, names: Iterable[str], removed: lis
             _remove(runner.store.artifact_path(name, out), runner.store.data_dir, removed)
 
 
+def _remove_own_files(runner: Runner, removed: list[Path]) -> None:
+    """The store's manifest and scan memo, and what interrupted runs left."""
+    for own in (runner.store.manifest_path, runner.store.scan_memo_path):
+        if own.is_file():
+            own.unlink()
+            removed.append(own)
+    runner.store.tidy()
+
+
 def _clean_sweeps(pipeline: Pipeline, sweeps: Path, removed: list[Path]) -> None:
     """Each variant store through its own manifest; the stacked tables by their mark."""
     if not sweeps.is_dir():
@@ -93,9 +102,8 @@ def _clean_sweeps(pipeline: Pipeline, sweeps: Path, removed: list[Path]) -> None
             variant = Runner(pipeline, data_dir=vdir, files_root=vdir / "files", use_lock=False)
             manifest = variant.load_manifest()
             _clean_entries(variant, manifest, list(manifest.stages), removed)
-            (vdir / "wb.lock.json").unlink()
-            removed.append(vdir / "wb.lock.json")
-            variant.store.tidy()
+            _clean_declared_artifacts(variant, pipeline.stages, removed)
+            _remove_own_files(variant, removed)
         for table in sorted(vdir.glob("*.parquet")):
             try:
                 marked = SWEEP_MARK in read_metadata(table)
@@ -152,9 +160,5 @@ def clean_pipeline(
                 manifest.save()
         else:
             _clean_sweeps(pipeline, data_dir / "sweeps", removed)
-            for own in (runner.store.manifest_path, runner.store.scan_memo_path):
-                if own.is_file():
-                    own.unlink()
-                    removed.append(own)
-            runner.store.tidy()
+            _remove_own_files(runner, removed)
     return sorted({Path(os.path.relpath(p, pipeline.root)).as_posix() for p in removed})
