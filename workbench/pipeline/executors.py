@@ -104,7 +104,7 @@ class LocalPoolExecutor(Executor):
         if self._pool is None:
             ctx = multiprocessing.get_context(self.start_method)
             if self.start_method == "forkserver":
-                ctx.set_forkserver_preload([_FORKSERVER_GUARD])
+                ctx.set_forkserver_preload(["__main__", _FORKSERVER_GUARD])  # + the default
             self._pool = ProcessPoolExecutor(
                 max_workers=self.jobs,
                 mp_context=ctx,

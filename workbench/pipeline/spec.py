@@ -53,13 +53,8 @@ class StageSpec:
 
     @property
     def module(self) -> str:
-        """Module holding the stage function (its source is part of the code hash)."""
+        """Module holding the stage function (the root of its code closure, :mod:`.closure`)."""
         return self.fn_ref.split(":")[0]
-
-    @property
-    def code_modules(self) -> tuple[str, ...]:
-        """Modules whose source is hashed: the function's module, then declared extras."""
-        return (self.module, *[m for m in self.code if m != self.module])
 
     @property
     def output_names(self) -> tuple[str, ...]:
