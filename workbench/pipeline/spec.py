@@ -258,8 +258,9 @@ def stage(
 ) -> Callable[[Callable], Callable]:
     """Optional decorator stating what a stage function reads, writes and needs.
 
-    When present, loading a pipeline checks the TOML wiring against it (inputs and outputs
-    as sets, params as required keys) and fails with a message naming the mismatch.
+    When present, the TOML wiring is checked against it (inputs and outputs as sets, params
+    as required keys) when the stage is about to run, and in ``wb status --check``; a
+    mismatch fails with a message naming it.
 
     Examples
     --------
