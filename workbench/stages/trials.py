@@ -120,10 +120,6 @@ def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
     return run_case(case)
 
 
-#: Environment variable set by ``wb pipeline --rerun-connect ADDRESS``.
-LIVE_ENV = "WB_RERUN_CONNECT"
-
-
 def _run_streaming(ctx, cases: list[CampaignCase], address: str) -> list:
     """Run the cases a batch (one per core) at a time and stream each finished trial to the
     rerun viewer at ``address``. Results are the same as ``ctx.map`` (item order)."""
@@ -170,7 +166,7 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     if not rig_file.is_absolute():
         rig_file = Path(ctx.root) / rig_file
     cases = build_cases(inputs, params, str(rig_file))
-    address = os.environ.get(LIVE_ENV)
+    address = getattr(ctx, "rerun_connect", None)
     results = _run_streaming(ctx, cases, address) if address else ctx.map(_run, cases, "trials")
     traces, times, status = [], [], []
     for case, (trace, row) in zip(cases, results, strict=True):
