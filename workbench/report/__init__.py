@@ -1,9 +1,18 @@
 """The generated report: figures (matplotlib), tables (CSV + Markdown) and the index.
 
-- :mod:`workbench.report.figures` -- the thesis-figure registry and the plotting functions;
-- :mod:`workbench.report.tables` -- Tables 2.1, 2.2, 3.1, 5.1, 6.1, ours beside the thesis's;
-- :mod:`workbench.report.index` -- ``index.md`` / ``index.html`` and :func:`write_report`,
-  the one call the pipeline's ``report`` stage makes.
+- :mod:`workbench.report.write` -- :func:`write_report(run_dir, inputs, options)`, the one
+  call of the pipeline's ``report`` stage;
+- :mod:`workbench.report.inputs` -- :class:`ReportInputs`, the artifacts it renders;
+- :mod:`workbench.report.figure_specs` -- the registry of the thesis's data figures;
+- :mod:`workbench.report.plots` -- one plotting function per figure kind (:data:`PLOTS`);
+- :mod:`workbench.report.render` -- the figures drawn as tasks through an executor's ``map``;
+- :mod:`workbench.report.tables`, :mod:`~workbench.report.campaign_tables` -- Tables 2.1,
+  2.2, 3.1, 5.1, 6.1 and §4.4's, ours beside the thesis's (:mod:`~workbench.report.
+  table_files` writes them);
+- :mod:`workbench.report.claims` -- the "Does it reproduce?" rows;
+- :mod:`workbench.report.document` -- the document model and its Markdown and HTML renderers;
+- :mod:`workbench.report.index` -- ``index.md`` / ``index.html``;
+- :mod:`workbench.report.vocabulary` -- case labels (from the catalogue) and order.
 
 Submodules are imported on first use so that ``import workbench.report`` stays light.
 """
@@ -14,20 +23,16 @@ import importlib
 from typing import Any
 
 _LAZY = {
-    "write_figures": "figures",
-    "FIGURES": "figures",
-    "registry_frame": "figures",
-    "table_2_1": "tables",
-    "table_2_2": "tables",
-    "table_3_1": "tables",
-    "table_5_1": "tables",
-    "table_6_1": "tables",
-    "compute_time_table": "tables",
-    "Claim": "index",
-    "write_index": "index",
-    "write_report": "index",
+    "Claim": "claims",
+    "FIGURES": "figure_specs",
+    "PLOTS": "plots",
+    "ReportInputs": "inputs",
+    "ReportOptions": "write",
+    "registry_frame": "figure_specs",
     "resolve_recording": "index",
-    "trials_from_artifacts": "index",
+    "trials_from_artifacts": "inputs",
+    "write_figures": "render",
+    "write_report": "write",
 }
 
 __all__ = sorted(_LAZY)

@@ -1,4 +1,7 @@
-"""Stage 5, metrics: the Table 6.1 analogue and the §4.4 computation-time comparison."""
+"""Stage 5, metrics: the Table 6.1 analogue and the §4.4 computation-time comparison.
+
+The one owner of both tables (:mod:`workbench.comparison`); the report renders them.
+"""
 
 from __future__ import annotations
 
@@ -43,12 +46,13 @@ def metrics(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     window starts at ``steady_state_start_s``), RMS error and settling time per case, and the
     per-step compute-time statistics (§4.4) against the 0.5 ms sample period.
     """
-    from workbench.campaign import compute_time_table, table_6_1
+    from workbench.comparison import compute_time_table, table_6_1
+    from workbench.reference.catalogue import main_campaign
 
     traces, times, status = inputs["traces"], inputs["compute_times"], inputs["trial_status"]
     require_columns(traces, "traces", ["case_id", "t_s", "e_um"])
     per_case = _per_case(traces, times, status, params)
-    main = per_case[per_case["label"] == ""]
+    main = main_campaign(per_case)
     t61 = table_6_1(main)
     with_units(
         t61,

@@ -41,8 +41,8 @@ import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
 
-from workbench.trace import PART_RE as _PART_RE
-from workbench.trace import model_columns, normalise_trials
+from workbench.trace.columns import PART_RE as _PART_RE
+from workbench.trace.columns import model_columns, normalise_trials
 
 #: Application id of every recording the workbench writes.
 APPLICATION_ID = "piezo-workbench"

@@ -1,21 +1,164 @@
-"""The report's "Does it reproduce?" rows beyond the Table 6.1 cells.
+"""The report's "Does it reproduce?" rows: every claim of the thesis the run checks.
 
-Each function turns artifacts into :class:`workbench.report.index.Claim` rows: the thesis's
-number or statement, ours, and a verdict whose rule is stated in the note. Verdicts are
-computed, never written by hand.
+Each function turns artifacts into :class:`Claim` rows: the thesis's number or statement (read
+from the catalogue, :mod:`workbench.reference.catalogue`, or the shipped CSVs), ours, and a
+verdict whose rule is stated in the note. Verdicts are computed, never written by hand.
+:func:`report_claims` gathers them all for the report, in the index's order.
+
+One concept, the claims, in one module (issue 9): it runs over 500 lines because each claim's
+rule and note are spelled out where its verdict is computed.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
-from workbench.report.index import Claim
+from workbench.reference import load_table
+from workbench.reference.catalogue import (
+    REFERENCES,
+    main_campaign,
+    thesis_cell,
+    thesis_compute_ms,
+    thesis_variants,
+)
+from workbench.report.inputs import ReportInputs
+from workbench.report.vocabulary import sort_cases
 
-HIGH_FREQ = ("yd2", "yd3")
-THESIS_ROWS = ("feedforward", "pi", "mpc", "ampc_np3", "ampc_np5", "mrac")
+#: The references the thesis calls high frequency (§4.4, §6.1: 10 Hz and 30 Hz).
+HIGH_FREQ: tuple[str, ...] = tuple(
+    r.name for r in REFERENCES.values() if len(r.frequencies_hz) == 1 and r.frequencies_hz[0] >= 10
+)
+#: The variants the thesis compares (Table 6.1 with AMPC at N_p = 3 and 5).
+THESIS_ROWS: tuple[str, ...] = thesis_variants()
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One thesis claim and what the run found.
+
+    Attributes
+    ----------
+    claim : str
+        The claim in words, e.g. "MPC max steady-state error at 30 Hz".
+    thesis_value, our_value : str or float
+        The numbers (with units in ``unit`` or inside the strings).
+    verdict : str
+        e.g. ``"reproduces"``, ``"partly"``, ``"does not reproduce"``, ``"not run"``.
+    where : str
+        Thesis location (table, section, figure).
+    unit : str
+        Unit of the two values, if numeric.
+    note : str
+        How the comparison was made, ERRATA items, caveats.
+    """
+
+    claim: str
+    thesis_value: str | float
+    our_value: str | float
+    verdict: str
+    where: str = ""
+    unit: str = ""
+    note: str = ""
+
+
+def format_claim_value(x: str | float, unit: str = "") -> str:
+    """A claim's value as the index prints it: numbers to 4 significant digits, NaN as "—"."""
+    if isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool):
+        v = float(x)
+        s = "—" if math.isnan(v) else f"{v:.4g}"
+    else:
+        s = str(x)
+    return f"{s} {unit}".strip() if unit and s != "—" else s
+
+
+def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[Claim]:
+    """Claims from the metrics stage's ``table_6_1`` artifact
+    (:func:`workbench.comparison.table_6_1`), in the report's case order.
+
+    One claim per cell with a thesis value: "reproduces" when ours is within ``factor`` of
+    the thesis's (either way), "better than the thesis" when ours is more than ``factor``
+    times smaller, "does not reproduce" when more than ``factor`` times larger, and
+    "diverged" for a trial that did. Plus §6.1's ranking claim that MRAC has the smallest
+    error, checked per reference.
+    """
+    if factor <= 1.0 or not math.isfinite(factor):
+        raise ValueError(f"factor: must be a finite number > 1, got {factor}")
+    need = ("controller", "reference", "measured_percent", "thesis_percent", "ratio")
+    missing = [c for c in need if c not in frame.columns]
+    if missing:
+        raise ValueError(f"frame: missing columns {missing}")
+    frame = sort_cases(frame)
+    claims: list[Claim] = []
+    for rec in frame.to_dict("records"):
+        th = float(rec["thesis_percent"])
+        if not math.isfinite(th):
+            continue
+        ours = float(rec["measured_percent"])
+        ratio = float(rec["ratio"])
+        status = str(rec.get("status", "ok"))
+        if status != "ok":
+            verdict = status
+        elif 1.0 / factor <= ratio <= factor:
+            verdict = "reproduces"
+        elif ratio < 1.0 / factor:
+            verdict = "better than the thesis"
+        else:
+            verdict = "does not reproduce"
+        note = f"ours ÷ thesis = {ratio:.3g}; agreement band ×{factor:g}"
+        text = rec.get("thesis_text_percent", float("nan"))
+        if text is not None and math.isfinite(float(text)) and float(text) != th:
+            note += f"; the thesis's text says {float(text):g} % (ERRATA 9)"
+        claims.append(
+            Claim(
+                claim=f"{rec['controller']} max steady-state error, {rec['reference']}",
+                thesis_value=th,
+                our_value=ours,
+                verdict=verdict,
+                where="Table 6.1",
+                unit="%",
+                note=note,
+            )
+        )
+    # Every controller the thesis tabulates (both AMPC horizons), not variants beyond it.
+    # A diverged or failed trial ranks as the worst: its error counts as infinite (the rule
+    # of workbench.stages.claims._ranked), whatever number its metrics hold.
+    main = frame[np.isfinite(frame.thesis_percent.astype(float))].copy()
+    status = main["status"] if "status" in main.columns else pd.Series("ok", index=main.index)
+    err = main.measured_percent.astype(float)
+    main["_rank"] = err.where((status.astype(str) == "ok") & np.isfinite(err), math.inf)
+
+    def said(r) -> str:
+        st = str(r.get("status", "ok"))
+        return f"{r.measured_percent:.3g} %" if st == "ok" else st
+
+    for ref, g in main.groupby("reference", sort=True):
+        if "mrac" not in set(g.controller) or len(g) < 2:
+            continue
+        g = g.sort_values("_rank", kind="stable")
+        best = g.iloc[0]
+        m = g[g.controller == "mrac"].iloc[0]
+        if not math.isfinite(float(best["_rank"])):
+            ours = f"no controller ran ok; MRAC {said(m)}"
+            wins = False
+        else:
+            ours = f"best: {best.controller} ({best.measured_percent:.3g} %); MRAC {said(m)}"
+            wins = best.controller == "mrac"
+        claims.append(
+            Claim(
+                claim=f"MRAC has the smallest tracking error ({ref})",
+                thesis_value="MRAC best",
+                our_value=ours,
+                verdict="reproduces" if wins else "does not reproduce",
+                where="§6.1, Table 6.1",
+                note="rule: smallest max steady-state error among the thesis's controllers "
+                "(a diverged or failed trial counts as the worst)",
+            )
+        )
+    return claims
 
 
 def _verdict(ok: bool) -> str:
@@ -65,7 +208,7 @@ def errata_claims(inverse_cmp: pd.DataFrame, arx: pd.DataFrame) -> list[Claim]:
     out.append(
         Claim(
             claim="ARX least squares gives Table 3.1 (b₁, b₂, a₁, a₂)",
-            thesis_value="0.02623, 0.007647, −0.9549, ±0.01666",
+            thesis_value=_table_3_1_text(),
             our_value=f"LS {ls['b1']:.4g}, {ls['b2']:.4g}, {ls['a1']:.4g}, {ls['a2']:.4g} "
             f"(|poles| {ls['pole1_abs']:.4f}, {ls['pole2_abs']:.4f}; "
             f"fit {ls['fit_percent']:.1f} %); output error: fit {oe['fit_percent']:.1f} %; "
@@ -79,6 +222,13 @@ def errata_claims(inverse_cmp: pd.DataFrame, arx: pd.DataFrame) -> list[Claim]:
     return out
 
 
+def _table_3_1_text() -> str:
+    """Table 3.1's b₁, b₂, a₁, ±a₂ as the claim prints them (ERRATA 2: the sign of a₂)."""
+    p = load_table("table_3_1_arx").set_index("parameter")["value"]
+    b1, b2, a1 = (f"{float(p[k]):g}".replace("-", "−") for k in ("b1", "b2", "a1"))
+    return f"{b1}, {b2}, {a1}, ±{abs(float(p['a2'])):g}"
+
+
 def _ranked(m: pd.DataFrame, reference: str) -> pd.DataFrame:
     """The thesis's controllers on one reference, worst last; a diverged or failed trial
     ranks as the worst (its error counts as infinite)."""
@@ -87,10 +237,19 @@ def _ranked(m: pd.DataFrame, reference: str) -> pd.DataFrame:
     return g.sort_values("_rank")
 
 
+def _high_frequency_text() -> str:
+    """Table 6.1's MPC, AMPC and PI cells at the high-frequency references."""
+    rows = (("MPC", "mpc"), ("AMPC", "ampc_np3"), ("PI", "pi"))
+    return "; ".join(
+        f"{name} " + ", ".join(f"{thesis_cell(v, r):g}" for r in HIGH_FREQ) + " %"
+        for name, v in rows
+    )
+
+
 def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
     """The qualitative conclusions of §6.1, each checked with a stated rule. Claims whose
     controllers or references were not run are left out."""
-    m = metrics[metrics["label"] == ""]
+    m = main_campaign(metrics)
     ok = m[m["status"] == "ok"]
     refs = [r for r in sorted(set(m["reference"])) if not _ranked(m, r).empty]
     err = "max_ss_error_percent"
@@ -116,7 +275,8 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
         out.append(
             Claim(
                 claim="PI control is good at 1 Hz and poor at 30 Hz",
-                thesis_value="1 % at 1 Hz, 20 % at 30 Hz",
+                thesis_value=f"{thesis_cell('pi', 'yd1'):g} % at 1 Hz, "
+                f"{thesis_cell('pi', 'yd3'):g} % at 30 Hz",
                 our_value=f"{pi1:.3g} % at 1 Hz, {pi3:.3g} % at 30 Hz",
                 verdict=_verdict(pi1 <= 2.0 and pi3 >= 10.0),
                 where="§3.4, §6.1",
@@ -133,7 +293,7 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
         out.append(
             Claim(
                 claim=f"{c} beats PI at high frequency (10 Hz, 30 Hz)",
-                thesis_value="MPC 4, 18 %; AMPC 4, 8 %; PI 6, 20 %",
+                thesis_value=_high_frequency_text(),
                 our_value="; ".join(f"{r}: {a:.3g} vs {b:.3g} %" for r, a, b in pairs),
                 verdict=_verdict(all(a < b for _, a, b in pairs)),
                 where="§4.4, §6.1",
@@ -183,7 +343,8 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
 def mpc_reference_claims(metrics: pd.DataFrame) -> list[Claim]:
     """ERRATA 5: MPC's reference vector, "preview" (Eq. 4.1) against "hold"."""
     err = "max_ss_error_percent"
-    main = metrics[(metrics["label"] == "") & (metrics["controller"] == "mpc")]
+    main = main_campaign(metrics)
+    main = main[main["controller"] == "mpc"]
     hold = metrics[(metrics["label"] == "hold") & (metrics["controller"] == "mpc")]
     rows = [
         (r, _cell(main, "mpc", r, err), _cell(hold, "mpc", r, err))
@@ -192,7 +353,7 @@ def mpc_reference_claims(metrics: pd.DataFrame) -> list[Claim]:
     rows = [x for x in rows if not (math.isnan(x[1]) or math.isnan(x[2]))]
     if not rows:
         return []
-    thesis = {"yd2": 4.0, "yd3": 18.0}
+    thesis = {r: thesis_cell("mpc", r) for r in REFERENCES}
     return [
         Claim(
             claim="MPC reference vector: 'preview' (Eq. 4.1) vs 'hold' (ERRATA 5)",
@@ -218,14 +379,19 @@ def timing_claims(compute_time: pd.DataFrame) -> list[Claim]:
     medians = {c: float(ct[ct["controller"] == c]["median_us"].median()) for c in means}
     if any(math.isnan(v) for v in medians.values()):
         return []
+    quoted = thesis_compute_ms()
+    np3 = [1e3 * v for (c, _), v in quoted.items() if c == "ampc_np3"]
+    np5 = [1e3 * v for (c, _), v in quoted.items() if c == "ampc_np5"]
+    # §4.4 compares N_p = 3 and 5 at 10 Hz.
+    at_10 = quoted[("ampc_np3", "yd2")], quoted[("ampc_np5", "yd2")]
     return [
         Claim(
             claim="AMPC computation time per sample (N_p = 3 / 5)",
-            thesis_value="364-366 / 379 µs (mean)",
+            thesis_value=f"{min(np3):.0f}-{max(np3):.0f} / {min(np5):.0f} µs (mean)",
             our_value=f"{means['ampc_np3']:.3g} / {means['ampc_np5']:.3g} µs (mean), "
             f"{medians['ampc_np3']:.3g} / {medians['ampc_np5']:.3g} µs (median)",
             verdict="faster than the thesis"
-            if means["ampc_np3"] < 364.4 and means["ampc_np5"] < 379.4
+            if means["ampc_np3"] < min(np3) and means["ampc_np5"] < min(np5)
             else "not faster than the thesis",
             where="§4.4",
             note="medians over the four references of the per-trial mean/median; numba kernels "
@@ -233,7 +399,7 @@ def timing_claims(compute_time: pd.DataFrame) -> list[Claim]:
         ),
         Claim(
             claim="Computation cost grows with N_p",
-            thesis_value="0.3661 → 0.3794 ms (×1.04)",
+            thesis_value=f"{at_10[0]:g} → {at_10[1]:g} ms (×{at_10[1] / at_10[0]:.3g})",
             our_value=f"median {medians['ampc_np3']:.3g} → {medians['ampc_np5']:.3g} µs "
             f"(×{medians['ampc_np5'] / medians['ampc_np3']:.3g})",
             verdict=_verdict(medians["ampc_np5"] > medians["ampc_np3"]),
@@ -306,7 +472,8 @@ BEYOND = (
 
 def beyond_claims(metrics: pd.DataFrame) -> list[Claim]:
     """§6.3 future work: feedforward with feedback and asymmetric hysteresis, measured."""
-    m = metrics[(metrics["label"] == "") & (metrics["status"] == "ok")]
+    m = main_campaign(metrics)
+    m = m[m["status"] == "ok"]
     err = "max_ss_error_percent"
     refs = sorted(set(m["reference"]))
     out = []
@@ -332,3 +499,36 @@ def beyond_claims(metrics: pd.DataFrame) -> list[Claim]:
             )
         )
     return out
+
+
+def report_claims(inputs: ReportInputs, *, factor: float = 2.0) -> list[Claim]:
+    """Every "Does it reproduce?" row of the report, in the index's order: ERRATA 1-3, §6.1's
+    conclusions, ERRATA 5, §4.4's timing, §5.4's simulation, §6.3's asymmetric model and the
+    variants beyond the thesis, then one row per Table 6.1 cell (agreement band ``factor``)
+    with §6.1's ranking."""
+    m = inputs.case_metrics
+    return (
+        errata_claims(inputs.inverse_table_2_2, inputs.arx_models)
+        + chapter_6_claims(m)
+        + mpc_reference_claims(m)
+        + timing_claims(inputs.compute_time)
+        + simulation_claims(inputs.mrac_simulation)
+        + asymmetric_fit_claims(inputs.pi_fit_summary)
+        + beyond_claims(m)
+        + claims_from_table_6_1(inputs.table_6_1, factor=factor)
+    )
+
+
+__all__ = [
+    "Claim",
+    "asymmetric_fit_claims",
+    "beyond_claims",
+    "chapter_6_claims",
+    "claims_from_table_6_1",
+    "errata_claims",
+    "format_claim_value",
+    "mpc_reference_claims",
+    "report_claims",
+    "simulation_claims",
+    "timing_claims",
+]

@@ -1,0 +1,160 @@
+"""What the report is made of: :class:`ReportInputs`, one field per artifact, one shape each.
+
+The report stage builds it from the pipeline's artifacts (:meth:`ReportInputs.from_artifacts`)
+and hands it to :func:`workbench.report.write.write_report`; the trials stage's long
+``traces`` are split into one trace per main-campaign trial by :func:`trials_from_artifacts`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+
+import numpy as np
+import pandas as pd
+
+from workbench.report.render import FigureData
+
+
+@dataclass(frozen=True)
+class ReportInputs:
+    """The artifacts the report renders (docs/CONTRACTS.md gives their columns).
+
+    Attributes
+    ----------
+    pi_ident_run : DataFrame
+        The acquire stage's §2.2 run (its ``attrs["meta"]["rig"]`` describes the rig).
+    pi_model, pi_fit_summary, pi_fit_trace, arx_fit_trace, arx_models : DataFrame
+        The identify stage's outputs (Table 2.1, Figs. 2.1-2.4, 3.1-3.2, Table 3.1).
+    inverse_pi, inverse_table_2_2 : DataFrame
+        The invert stage's outputs (Table 2.2).
+    bouc_wen_loop, mrac_simulation : DataFrame
+        The simulate stage's outputs (Figs. 5.1, 5.3).
+    traces, compute_times, trial_status : DataFrame
+        The trials stage's outputs (the trial figures and the recording).
+    table_6_1, case_metrics, compute_time : DataFrame
+        The metrics stage's outputs (Table 6.1, the claims, the §4.4 table).
+    mrac_settings : DataFrame
+        The Table 5.1 settings the campaign's MRAC used, one row per reference.
+    """
+
+    pi_ident_run: pd.DataFrame
+    pi_model: pd.DataFrame
+    pi_fit_summary: pd.DataFrame
+    pi_fit_trace: pd.DataFrame
+    arx_fit_trace: pd.DataFrame
+    arx_models: pd.DataFrame
+    inverse_pi: pd.DataFrame
+    inverse_table_2_2: pd.DataFrame
+    bouc_wen_loop: pd.DataFrame
+    mrac_simulation: pd.DataFrame
+    traces: pd.DataFrame
+    compute_times: pd.DataFrame
+    trial_status: pd.DataFrame
+    table_6_1: pd.DataFrame
+    case_metrics: pd.DataFrame
+    compute_time: pd.DataFrame
+    mrac_settings: pd.DataFrame
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if not isinstance(v, pd.DataFrame):
+                raise ValueError(f"{f.name}: must be a pandas DataFrame, got {type(v).__name__}")
+
+    @classmethod
+    def from_artifacts(
+        cls, artifacts: Mapping[str, pd.DataFrame], mrac_settings: pd.DataFrame
+    ) -> ReportInputs:
+        """From the report stage's inputs (a mapping artifact name -> frame)."""
+        names = [f.name for f in fields(cls) if f.name != "mrac_settings"]
+        missing = [n for n in names if n not in artifacts]
+        if missing:
+            raise ValueError(f"artifacts: missing {missing}")
+        return cls(**{n: artifacts[n] for n in names}, mrac_settings=mrac_settings)
+
+    def figure_data(self) -> FigureData:
+        """What the figures draw: the main campaign's trials, both identification runs and
+        both simulations."""
+        return FigureData(
+            trials=trials_from_artifacts(
+                self.traces, compute_times=self.compute_times, trial_status=self.trial_status
+            ),
+            identification={"pi": self.pi_fit_trace, "arx": self.arx_fit_trace},
+            simulations={
+                "bouc_wen_loop": self.bouc_wen_loop,
+                "mrac_simulation": self.mrac_simulation,
+            },
+        )
+
+
+def trials_from_artifacts(
+    traces: pd.DataFrame,
+    *,
+    compute_times: pd.DataFrame | None = None,
+    trial_status: pd.DataFrame | None = None,
+    label: str = "",
+) -> dict[tuple[str, str], pd.DataFrame]:
+    """Split the trials stage's long ``traces`` artifact into one trace per trial.
+
+    Parameters
+    ----------
+    traces : pandas.DataFrame
+        Every sample of every case: ``case_id, controller, reference`` plus the trace columns
+        (docs/CONTRACTS.md); ``est_*`` NaN where a controller has no such estimate.
+    compute_times : pandas.DataFrame, optional
+        ``case_id, k, compute_ns`` (kept apart because it is not deterministic); merged back
+        on ``(case_id, k)``.
+    trial_status : pandas.DataFrame, optional
+        ``case_id, label, ...``; with it only cases whose ``label`` equals ``label`` are kept
+        (``""`` = the main campaign, not the sensitivity extras).
+    label : str
+        Which labelled cases to keep (needs ``trial_status``).
+
+    Returns
+    -------
+    dict
+        ``{(controller, reference): trace}``, each sorted by ``k``, without the case columns
+        and without ``est_*`` columns that are NaN throughout.
+    """
+    if not isinstance(traces, pd.DataFrame):
+        raise ValueError("traces: must be a pandas DataFrame")
+    need = ["case_id", "controller", "reference", "t_s"]
+    missing = [c for c in need if c not in traces.columns]
+    if missing:
+        raise ValueError(f"traces: missing columns {missing}")
+    keep = None
+    if trial_status is not None:
+        for c in ("case_id", "label"):
+            if c not in trial_status.columns:
+                raise ValueError(f"trial_status: missing column {c!r}")
+        keep = set(trial_status.loc[trial_status["label"].fillna("") == label, "case_id"])
+    if compute_times is not None:
+        for c in ("case_id", "k", "compute_ns"):
+            if c not in compute_times.columns:
+                raise ValueError(f"compute_times: missing column {c!r}")
+    out: dict[tuple[str, str], pd.DataFrame] = {}
+    for case_id, tr in traces.groupby("case_id", sort=False):
+        if keep is not None and case_id not in keep:
+            continue
+        df = tr.sort_values("k") if "k" in tr.columns else tr
+        c, r = str(df["controller"].iloc[0]), str(df["reference"].iloc[0])
+        if (c, r) in out:
+            raise ValueError(
+                f"traces: two cases for ({c}, {r}); pass trial_status to keep one label"
+            )
+        df = df.drop(columns=["case_id", "controller", "reference"]).reset_index(drop=True)
+        if compute_times is not None and "compute_ns" not in df.columns:
+            ct = compute_times[compute_times["case_id"] == case_id][["k", "compute_ns"]]
+            df = df.merge(ct, on="k", how="left", validate="one_to_one")
+        dead = [
+            col
+            for col in df.columns
+            if str(col).startswith("est_")
+            and not np.isfinite(np.asarray(df[col], dtype=np.float64)).any()
+        ]
+        out[(c, r)] = df.drop(columns=dead)
+    return out
+
+
+__all__ = ["ReportInputs", "trials_from_artifacts"]

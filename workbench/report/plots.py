@@ -1,0 +1,409 @@
+"""One plotting function per figure kind (matplotlib, Agg backend), registered in :data:`PLOTS`.
+
+Every function takes a figure's :class:`~workbench.report.figure_specs.FigureSpec` and its
+DataFrame, and returns the matplotlib figure with the axes
+that get a grid and a legend. :func:`draw` checks the kind's columns, calls the function and
+finishes the axes; :mod:`workbench.report.render` saves the result.
+
+Inputs are DataFrames with the documented columns (docs/CONTRACTS.md):
+
+- trial traces: ``t_s`` [s], ``yd_um``, ``y_um``, ``e_um`` [µm], ``u_V`` [V rel. the 30 V
+  offset], ``compute_ns`` [ns], ``est_*``;
+- identification frames: ``t_s``, ``u_V``, ``y_um`` (measured) and ``y_model_um`` or
+  ``y_<model>_um`` columns;
+- simulations: the Fig. 5.1 loop with ``u``/``y`` (or ``u_V``/``y_um``); the §5.4 MRAC
+  simulation, a trace with ``t_s, e_um, u_V``.
+
+Every figure is titled "Fig. N — <thesis caption>", with a subtitle saying what this run
+plots; axes carry units.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
+
+from workbench.reference.catalogue import REFERENCES  # noqa: E402
+from workbench.report.figure_specs import FigureSpec  # noqa: E402
+from workbench.report.vocabulary import reference_label, variant_label  # noqa: E402
+from workbench.trace.columns import model_columns  # noqa: E402
+
+_EST_LABELS = {
+    "alpha": r"$\hat\alpha$",
+    "beta": r"$\hat\beta$",
+    "gamma": r"$\hat\gamma$",
+    "a1": r"$\hat a_1$",
+    "a2": r"$\hat a_2$",
+    "b1": r"$\hat b_1$",
+    "b2": r"$\hat b_2$",
+}
+
+#: The parameter estimates of Figs. 4.11-4.26 (AMPC, ARX θ̂ of Eq. 4.10) and 5.5-5.18 (MRAC,
+#: Eq. 5.10); other ``est_*`` diagnostics (prediction error, u_x, saturation) are left to the
+#: rerun recording.
+ESTIMATED_PARAMETERS: tuple[str, ...] = ("a1", "a2", "b1", "b2", "alpha", "beta", "gamma")
+
+#: Legend names of the identify stage's model columns ``y_<model>_um`` (ERRATA 2, 3).
+_MODEL_LABELS = {
+    "least_squares": "ARX, least squares (Eq. 3.5)",
+    "output_error": "ARX, output-error refined (ERRATA 3)",
+    "thesis_table_3_1_a2_minus": "Table 3.1 with a₂ = −0.01666 (§4.2.2)",
+    "thesis_table_3_1_a2_plus": "Table 3.1 as printed, a₂ = +0.01666",
+}
+
+#: Colours of model outputs (measured data are always tab:blue).
+_MODEL_COLOURS = ("tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:olive")
+
+#: Units of the estimates: ARX (Eq. 3.2, y in µm, u in V) and pseudo Bouc-Wen (Eq. 5.10).
+_EST_UNITS = {
+    "a1": "–",
+    "a2": "–",
+    "b1": "µm/V",
+    "b2": "µm/V",
+    "alpha": "µm/V",
+    "beta": "1/V",
+    "gamma": "1/V",
+}
+
+#: Length of the zoomed window when a reference is not in the catalogue, s.
+_DEFAULT_ZOOM_S = 1.0
+
+
+# --------------------------------------------------------------------------- helpers
+def _require(df: pd.DataFrame, cols: tuple[str, ...], name: str) -> None:
+    if not isinstance(df, pd.DataFrame):
+        raise ValueError(f"{name}: must be a pandas DataFrame, got {type(df).__name__}")
+    missing = [c for c in cols if c not in df.columns]
+    if missing:
+        raise ValueError(f"{name}: missing columns {missing}")
+    if len(df) == 0:
+        raise ValueError(f"{name}: has no rows")
+
+
+def _col(df: pd.DataFrame, c: str) -> np.ndarray:
+    return np.asarray(df[c], dtype=np.float64)
+
+
+def _where(spec: FigureSpec) -> str:
+    return f"{spec.source} (Fig. {spec.number})"
+
+
+def _new_figure(spec: FigureSpec, subtitle: str, nrows: int = 1, height: float = 4.2):
+    fig, axes = plt.subplots(
+        nrows,
+        1,
+        figsize=(10.0, height if nrows == 1 else 2.6 * nrows + 1.0),
+        squeeze=False,
+        layout="constrained",
+    )
+    fig.suptitle(spec.title, fontsize=11.5, fontweight="bold")
+    axes[0, 0].set_title(subtitle, fontsize=9, color="0.25")
+    return fig, [a[0] for a in axes]
+
+
+def _finish(axes) -> None:
+    for ax in axes:
+        ax.grid(True, alpha=0.3)
+        handles, _ = ax.get_legend_handles_labels()
+        if handles:
+            # Outside the axes, to the right: dense traces leave no free corner.
+            # Further right when a secondary (%) axis holds the right-hand side.
+            x0 = 1.12 if getattr(ax, "_wb_percent_axis", False) else 1.01
+            ax.legend(loc="upper left", bbox_to_anchor=(x0, 1.0), fontsize=8.5, frameon=False)
+
+
+def _trial_subtitle(spec: FigureSpec) -> str:
+    c = variant_label(spec.controller or "")
+    r = reference_label(spec.reference or "")
+    return f"this run: {c}, reference {spec.reference} ({r})"
+
+
+def _percent_axis(ax, df: pd.DataFrame) -> None:
+    """Right-hand axis in % of the reference amplitude max|y_d| (Table 6.1's unit)."""
+    if "yd_um" not in df.columns:
+        return
+    amp = float(np.nanmax(np.abs(_col(df, "yd_um"))))
+    if not np.isfinite(amp) or amp <= 0:
+        return
+    sec = ax.secondary_yaxis(
+        "right", functions=(lambda e: 100.0 * e / amp, lambda p: p * amp / 100.0)
+    )
+    sec.set_ylabel(f"% of amplitude ({amp:.3g} µm)")
+    ax._wb_percent_axis = True
+
+
+def _steady_window(t: np.ndarray, reference: str | None) -> tuple[float, float]:
+    r = REFERENCES.get(reference or "")
+    w = r.zoom_window_s if r is not None else _DEFAULT_ZOOM_S
+    return max(float(t[0]), float(t[-1]) - w), float(t[-1])
+
+
+# --------------------------------------------------------------------------- identification
+def _models(spec: FigureSpec, df: pd.DataFrame):
+    """The model columns of an identification frame, the figure and its axis, and a
+    function naming each model in the legend."""
+    models = model_columns(df)
+    if not models:
+        raise ValueError(f"{_where(spec)}: missing columns ['y_model_um'] (or y_<model>_um)")
+    what = "PI model" if spec.source == "ident:pi" else "identified ARX model"
+    if len(models) > 1:
+        what = f"{len(models)} models"
+    fig, (ax,) = _new_figure(spec, f"this run: measured vs {what}")
+
+    def name(m: str) -> str:
+        if m == "model":
+            return what
+        return _MODEL_LABELS.get(m, m.replace("_", " "))
+
+    return models, fig, ax, name
+
+
+def plot_ident_output(spec: FigureSpec, df: pd.DataFrame):
+    """Measured output and every model's output against time (Figs. 2.1, 3.2)."""
+    models, fig, ax, name = _models(spec, df)
+    t, y = _col(df, "t_s"), _col(df, "y_um")
+    ax.plot(t, y, lw=1.3, color="tab:blue", label="measured output y")
+    for (m, c), col in zip(models.items(), _MODEL_COLOURS, strict=False):
+        ax.plot(t, _col(df, c), lw=1.0, ls="--", color=col, label=f"{name(m)} output")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("displacement y (µm)")
+    return fig, [ax]
+
+
+def _ident_error(spec: FigureSpec, df: pd.DataFrame, x_col: str):
+    models, fig, ax, name = _models(spec, df)
+    y, x = _col(df, "y_um"), _col(df, x_col)
+    single = len(models) == 1
+    for (m, c), col in zip(models.items(), _MODEL_COLOURS, strict=False):
+        colour = "tab:red" if single else col
+        lab = "measured − model" if single else f"measured − {name(m)}"
+        ax.plot(x, y - _col(df, c), lw=0.8, color=colour, label=lab)
+    ax.axhline(0.0, color="0.4", lw=0.7)
+    ax.set_xlabel("time t (s)" if x_col == "t_s" else "input u (V, rel. 30 V offset)")
+    ax.set_ylabel("error y − y_model (µm)")
+    return fig, [ax]
+
+
+def plot_ident_error(spec: FigureSpec, df: pd.DataFrame):
+    """Measured minus model output against time (Fig. 2.2)."""
+    return _ident_error(spec, df, "t_s")
+
+
+def plot_ident_error_vs_input(spec: FigureSpec, df: pd.DataFrame):
+    """Measured minus model output against the input (Fig. 2.3)."""
+    return _ident_error(spec, df, "u_V")
+
+
+def plot_ident_loop(spec: FigureSpec, df: pd.DataFrame):
+    """Measured and model hysteresis loops, y against u (Fig. 2.4)."""
+    models, fig, ax, name = _models(spec, df)
+    u, y = _col(df, "u_V"), _col(df, "y_um")
+    ax.plot(u, y, lw=1.4, color="tab:blue", label="measured")
+    for (m, c), col in zip(models.items(), _MODEL_COLOURS, strict=False):
+        ax.plot(u, _col(df, c), lw=1.0, ls="--", color=col, label=name(m))
+    ax.set_xlabel("input u (V, rel. 30 V offset)")
+    ax.set_ylabel("displacement y (µm)")
+    return fig, [ax]
+
+
+def plot_ident_io(spec: FigureSpec, df: pd.DataFrame):
+    """The identification excitation and the response, two panels (Fig. 3.1)."""
+    fig, (a1, a2) = _new_figure(spec, "this run: identification excitation and response", 2)
+    t = _col(df, "t_s")
+    a1.plot(t, _col(df, "u_V"), color="tab:green", lw=1.0, label="input u")
+    a1.set_ylabel("input u (V)")
+    a2.plot(t, _col(df, "y_um"), color="tab:blue", lw=1.0, label="measured output y")
+    a2.set_ylabel("displacement y (µm)")
+    a2.set_xlabel("time t (s)")
+    return fig, [a1, a2]
+
+
+def plot_measured_loop(spec: FigureSpec, df: pd.DataFrame):
+    """The rig's measured loop (Fig. 5.2)."""
+    fig, (ax,) = _new_figure(spec, "this run: the rig's measured loop (PI identification run)")
+    ax.plot(_col(df, "u_V"), _col(df, "y_um"), lw=1.0, label="measured")
+    ax.set_xlabel("input u (V, rel. 30 V offset)")
+    ax.set_ylabel("displacement y (µm)")
+    return fig, [ax]
+
+
+# --------------------------------------------------------------------------- simulations
+def plot_model_loop(spec: FigureSpec, df: pd.DataFrame):
+    """The pseudo Bouc-Wen model's loop, Eq. (5.10) (Fig. 5.1)."""
+    if {"u", "y"} <= set(df.columns):
+        u, y, xl, yl = _col(df, "u"), _col(df, "y"), "input u", "output y"
+    else:
+        _require(df, ("u_V", "y_um"), _where(spec))
+        u, y = _col(df, "u_V"), _col(df, "y_um")
+        xl, yl = "input u (V)", "output y (µm)"
+    fig, (ax,) = _new_figure(spec, "this run: pseudo Bouc-Wen model, Eq. (5.10)")
+    ax.plot(u, y, lw=1.0, label="model (5.10)")
+    ax.set_xlabel(xl)
+    ax.set_ylabel(yl)
+    return fig, [ax]
+
+
+def plot_sim_error_input(spec: FigureSpec, df: pd.DataFrame):
+    """The §5.4 MRAC simulation: tracking error and input, two panels (Fig. 5.3)."""
+    fig, (a1, a2) = _new_figure(spec, "this run: MRAC on the model (5.10), §5.4", 2)
+    t = _col(df, "t_s")
+    a1.plot(t, _col(df, "e_um"), color="tab:red", lw=0.9, label="tracking error e")
+    a1.axhline(0.0, color="0.4", lw=0.7)
+    a1.set_ylabel("error e (µm)")
+    _percent_axis(a1, df)
+    a2.plot(t, _col(df, "u_V"), color="tab:green", lw=0.9, label="controller input u")
+    a2.set_ylabel("input u (V)")
+    a2.set_xlabel("time t (s)")
+    return fig, [a1, a2]
+
+
+# --------------------------------------------------------------------------- trials
+def plot_input(spec: FigureSpec, df: pd.DataFrame):
+    """A trial's control input, clipped samples marked."""
+    t = _col(df, "t_s")
+    fig, (ax,) = _new_figure(spec, _trial_subtitle(spec))
+    ax.plot(t, _col(df, "u_V"), color="tab:green", lw=0.8, label="control input u")
+    if "clipped" in df.columns and np.any(np.asarray(df["clipped"], dtype=bool)):
+        m = np.asarray(df["clipped"], dtype=bool)
+        ax.plot(t[m], _col(df, "u_V")[m], "x", ms=3, color="tab:red", label="drive clipped")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("input u (V, rel. 30 V offset)")
+    return fig, [ax]
+
+
+def plot_error(spec: FigureSpec, df: pd.DataFrame):
+    """A trial's tracking error, with a % of amplitude axis."""
+    t = _col(df, "t_s")
+    fig, (ax,) = _new_figure(spec, _trial_subtitle(spec))
+    ax.plot(t, _col(df, "e_um"), color="tab:red", lw=0.7, label="tracking error e = y_d − y")
+    ax.axhline(0.0, color="0.4", lw=0.7)
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("error e (µm)")
+    _percent_axis(ax, df)
+    return fig, [ax]
+
+
+def plot_tracking(spec: FigureSpec, df: pd.DataFrame):
+    """Reference and measured output, with a zoom on the reference's last window."""
+    t = _col(df, "t_s")
+    lo, hi = _steady_window(t, spec.reference)
+    zoom = (hi - lo) < 0.5 * (float(t[-1]) - float(t[0]))
+    fig, axes = _new_figure(spec, _trial_subtitle(spec), 2 if zoom else 1)
+    a1 = axes[0]
+    yd, y = _col(df, "yd_um"), _col(df, "y_um")
+    a1.plot(t, yd, color="0.35", lw=1.2, label="reference y_d")
+    a1.plot(t, y, color="tab:blue", lw=0.8, ls="--", label="measured y")
+    a1.set_ylabel("displacement (µm)")
+    if not zoom:
+        a1.set_xlabel("time t (s)")
+        return fig, axes
+    a2 = axes[1]
+    m = (t >= lo) & (t <= hi)
+    a2.plot(t[m], yd[m], color="0.35", lw=1.4, label="reference y_d")
+    a2.plot(t[m], y[m], color="tab:blue", lw=1.0, ls="--", label="measured y")
+    a2.set_title(f"zoom: last {hi - lo:.3g} s", fontsize=9, color="0.25")
+    a2.set_ylabel("displacement (µm)")
+    a2.set_xlabel("time t (s)")
+    return fig, [a1, a2]
+
+
+def plot_estimates(spec: FigureSpec, df: pd.DataFrame):
+    """A trial's parameter estimates, one panel each.
+
+    ``est_*`` holds every per-step diagnostic; the figure shows the parameter estimates
+    (:data:`ESTIMATED_PARAMETERS`) and skips columns that are NaN throughout (the trials
+    artifact carries every controller's ``est_*`` columns).
+    """
+    t = _col(df, "t_s")
+    live = [c for c in df.columns if str(c).startswith("est_") and np.isfinite(_col(df, c)).any()]
+    est = [c for c in live if str(c)[4:] in ESTIMATED_PARAMETERS] or live
+    if not est:
+        raise ValueError(f"trial (Fig. {spec.number}): no est_* columns to plot")
+    fig, axes = _new_figure(spec, _trial_subtitle(spec), len(est))
+    for ax, c in zip(axes, est, strict=True):
+        short = str(c)[4:]
+        ax.plot(t, _col(df, c), lw=1.0, label=f"estimate {_EST_LABELS.get(short, short)}")
+        ax.set_ylabel(f"{_EST_LABELS.get(short, short)} ({_EST_UNITS.get(short, '–')})")
+    axes[-1].set_xlabel("time t (s)")
+    return fig, axes
+
+
+def plot_compute(spec: FigureSpec, df: pd.DataFrame):
+    """A trial's per-step compute time with its median and 99th percentile."""
+    t = _col(df, "t_s")
+    us = _col(df, "compute_ns") / 1000.0
+    fig, (ax,) = _new_figure(spec, _trial_subtitle(spec))
+    ax.plot(t, us, ".", ms=1.5, color="tab:brown", label="per-step compute time")
+    med, p99 = float(np.median(us)), float(np.percentile(us, 99))
+    ax.axhline(med, color="k", lw=1.0, label=f"median {med:.3g} µs (mean {us.mean():.3g} µs)")
+    ax.axhline(p99, color="tab:red", lw=0.8, ls=":", label=f"99th percentile {p99:.3g} µs")
+    top = max(p99 * 3.0, med * 2.0)
+    if float(us.max()) > top:
+        ax.set_ylim(0.0, top)
+        ax.set_title(
+            ax.get_title() + f"\n(axis cut at {top:.3g} µs; max {us.max():.3g} µs)",
+            fontsize=9,
+            color="0.25",
+        )
+    else:
+        ax.set_ylim(bottom=0.0)
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("compute time (µs)")
+    return fig, [ax]
+
+
+# --------------------------------------------------------------------------- registry
+PlotFn = Callable[[FigureSpec, pd.DataFrame], tuple[Figure, list]]
+
+
+@dataclass(frozen=True)
+class Plot:
+    """A figure kind: the columns its data must have and the function that draws it.
+
+    Identification kinds also need ``y_model_um`` or ``y_<model>_um`` columns and the model
+    loop ``u``/``y`` or ``u_V``/``y_um``: their functions check those.
+    """
+
+    columns: tuple[str, ...]
+    draw: PlotFn
+
+
+#: Every figure kind of :data:`~workbench.report.figure_specs.FIGURES`.
+PLOTS: dict[str, Plot] = {
+    "ident_output": Plot(("t_s", "y_um"), plot_ident_output),
+    "ident_error": Plot(("t_s", "y_um"), plot_ident_error),
+    "ident_error_vs_input": Plot(("u_V", "y_um"), plot_ident_error_vs_input),
+    "ident_loop": Plot(("u_V", "y_um"), plot_ident_loop),
+    "ident_io": Plot(("t_s", "u_V", "y_um"), plot_ident_io),
+    "measured_loop": Plot(("u_V", "y_um"), plot_measured_loop),
+    "model_loop": Plot((), plot_model_loop),
+    "sim_error_input": Plot(("t_s", "e_um", "u_V"), plot_sim_error_input),
+    "input": Plot(("t_s", "u_V"), plot_input),
+    "error": Plot(("t_s", "e_um"), plot_error),
+    "tracking": Plot(("t_s", "yd_um", "y_um"), plot_tracking),
+    "estimates": Plot(("t_s",), plot_estimates),
+    "compute": Plot(("t_s", "compute_ns"), plot_compute),
+}
+
+
+def draw(spec: FigureSpec, df: pd.DataFrame) -> Figure:
+    """Draw figure ``spec`` from ``df``: the finished matplotlib figure (the caller saves and
+    closes it)."""
+    plot = PLOTS.get(spec.kind)
+    if plot is None:
+        raise ValueError(f"kind: unknown plot kind {spec.kind!r}")
+    _require(df, plot.columns, _where(spec))
+    fig, axes = plot.draw(spec, df)
+    _finish(axes)
+    return fig
+
+
+__all__ = ["ESTIMATED_PARAMETERS", "PLOTS", "Plot", "draw"]

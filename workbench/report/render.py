@@ -1,0 +1,231 @@
+"""Drawing the registry's figures: one task per family, rendered through an executor's ``map``.
+
+The one render path: :func:`figure_tasks` splits the figures into one :class:`FigureTask` per
+family, each with only the data its figures draw (picklable, small);
+:func:`render_figure_task` draws a task's figures with :func:`workbench.report.plots.draw` and
+returns the files as bytes (so a worker in another process or machine writes nothing); and
+:func:`write_rendered` writes them and returns the :class:`FigureReport`, in registry order.
+:func:`write_figures` chains the three with any ``map`` (the report stage passes ``ctx.map``;
+tests and scripts the serial executor's).
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import pandas as pd
+
+from workbench.report.figure_specs import FAMILIES, FIGURES, FigureSpec
+from workbench.report.plots import draw
+
+#: ``map(fn, items) -> list`` in item order (``Executor.map``, ``StageContext.map``).
+MapFn = Callable[[Callable, list], list]
+
+FORMATS = ("png", "pdf", "svg")
+
+
+def serial_map(fn: Callable, items: Iterable) -> list:
+    """Run ``fn`` on every item in this process, in order."""
+    return [fn(item) for item in items]
+
+
+@dataclass(frozen=True)
+class FigureData:
+    """What the figures draw.
+
+    Attributes
+    ----------
+    trials : dict
+        ``{(controller, reference): trace}``, one trace per main-campaign trial
+        (:func:`workbench.report.inputs.trials_from_artifacts` builds it).
+    identification : dict
+        ``{"pi": pi_fit_trace, "arx": arx_fit_trace}``.
+    simulations : dict
+        ``{"bouc_wen_loop": ..., "mrac_simulation": ...}`` (the simulate stage's outputs).
+    """
+
+    trials: Mapping[tuple[str, str], pd.DataFrame] = field(default_factory=dict)
+    identification: Mapping[str, pd.DataFrame] = field(default_factory=dict)
+    simulations: Mapping[str, pd.DataFrame] = field(default_factory=dict)
+
+    def lookup(self, spec: FigureSpec) -> tuple[pd.DataFrame | None, str]:
+        """The frame figure ``spec`` draws, or None with the reason."""
+        if spec.source == "trial":
+            df = self.trials.get((spec.controller or "", spec.reference or ""))
+            return df, (f"no trial ({spec.controller}, {spec.reference})" if df is None else "")
+        kind, _, name = spec.source.partition(":")
+        pool = self.identification if kind == "ident" else self.simulations
+        where = "identification" if kind == "ident" else "simulations"
+        df = pool.get(name)
+        return df, (f"no {where}[{name!r}]" if df is None else "")
+
+    def subset(self, specs: Iterable[FigureSpec]) -> FigureData:
+        """Only the frames ``specs`` draw."""
+        t_keys, i_keys, s_keys = set(), set(), set()
+        for s in specs:
+            if s.source == "trial":
+                t_keys.add((s.controller or "", s.reference or ""))
+            else:
+                kind, _, name = s.source.partition(":")
+                (i_keys if kind == "ident" else s_keys).add(name)
+        return FigureData(
+            {k: v for k, v in self.trials.items() if k in t_keys},
+            {k: v for k, v in self.identification.items() if k in i_keys},
+            {k: v for k, v in self.simulations.items() if k in s_keys},
+        )
+
+
+@dataclass(frozen=True)
+class WrittenFigure:
+    """A figure that was written: its registry entry and its files (one per format)."""
+
+    spec: FigureSpec
+    paths: tuple[Path, ...]
+
+
+@dataclass
+class FigureReport:
+    """The figures written and those that could not be (with the reason), in registry order."""
+
+    written: list[WrittenFigure] = field(default_factory=list)
+    missing: list[tuple[FigureSpec, str]] = field(default_factory=list)
+
+    def paths(self) -> list[Path]:
+        return [p for w in self.written for p in w.paths]
+
+
+@dataclass(frozen=True)
+class FigureTask:
+    """One family's figures with only the data that family draws (picklable)."""
+
+    family: str
+    data: FigureData
+    formats: tuple[str, ...]
+    skip_missing: bool = True
+
+
+@dataclass(frozen=True)
+class RenderedFigures:
+    """What :func:`render_figure_task` returns: the files' bytes by file name, and the
+    written (spec, file names) and missing (spec, reason) figures, in registry order."""
+
+    family: str
+    files: dict[str, bytes]
+    written: tuple[tuple[FigureSpec, tuple[str, ...]], ...]
+    missing: tuple[tuple[FigureSpec, str], ...]
+
+
+def _check_formats(formats: str | Sequence[str]) -> tuple[str, ...]:
+    fmts = (formats,) if isinstance(formats, str) else tuple(formats)
+    if not fmts:
+        raise ValueError("formats: give at least one of 'png', 'pdf', 'svg'")
+    for f in fmts:
+        if f not in FORMATS:
+            raise ValueError(f"formats: unsupported format {f!r}; use 'png', 'pdf' or 'svg'")
+    return fmts
+
+
+def figure_tasks(
+    data: FigureData,
+    *,
+    formats: str | Sequence[str] = ("png",),
+    families: Iterable[str] | None = None,
+    skip_missing: bool = True,
+) -> list[FigureTask]:
+    """One task per family (of ``families``, default all), largest family first so that a
+    pool finishes them evenly; :func:`write_rendered` restores the registry order."""
+    if not isinstance(data, FigureData):
+        raise ValueError(f"data: must be a FigureData, got {type(data).__name__}")
+    fmts = _check_formats(formats)
+    fam = set(FAMILIES if families is None else families)
+    unknown = fam - set(FAMILIES)
+    if unknown:
+        raise ValueError(f"families: unknown {sorted(unknown)}; expected some of {FAMILIES}")
+    tasks = []
+    for family in (f for f in FAMILIES if f in fam):
+        specs = [s for s in FIGURES if s.family == family]
+        tasks.append(FigureTask(family, data.subset(specs), fmts, skip_missing))
+    count = {f: sum(s.family == f for s in FIGURES) for f in FAMILIES}
+    return sorted(tasks, key=lambda t: -count[t.family])  # stable: ties in FAMILIES order
+
+
+def _save(fig, stem: str, formats: tuple[str, ...]) -> dict[str, bytes]:
+    files = {}
+    try:
+        for f in formats:
+            buf = io.BytesIO()
+            fig.savefig(buf, format=f, dpi=120 if f == "png" else None)
+            files[f"{stem}.{f}"] = buf.getvalue()
+    finally:
+        plt.close(fig)
+    return files
+
+
+def render_figure_task(task: FigureTask) -> RenderedFigures:
+    """Draw one task's figures and return their files as bytes (module-level, so that an
+    executor can run it in another process)."""
+    files: dict[str, bytes] = {}
+    written, missing = [], []
+    for spec in (s for s in FIGURES if s.family == task.family):
+        df, why = task.data.lookup(spec)
+        if df is None:
+            if not task.skip_missing:
+                raise ValueError(f"trials: Fig. {spec.number} needs data: {why}")
+            missing.append((spec, why))
+            continue
+        out = _save(draw(spec, df), spec.filename_stem, task.formats)
+        files |= out
+        written.append((spec, tuple(out)))
+    return RenderedFigures(task.family, files, tuple(written), tuple(missing))
+
+
+def write_rendered(out_dir: str | Path, rendered: Iterable[RenderedFigures]) -> FigureReport:
+    """Write rendered tasks' files into ``out_dir`` (created); the report in registry order."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    order = {s.number: i for i, s in enumerate(FIGURES)}
+    written: list[WrittenFigure] = []
+    missing: list[tuple[FigureSpec, str]] = []
+    for r in rendered:
+        for name, data in r.files.items():
+            (out / name).write_bytes(data)
+        written += [WrittenFigure(spec, tuple(out / n for n in names)) for spec, names in r.written]
+        missing += list(r.missing)
+    written.sort(key=lambda w: order[w.spec.number])
+    missing.sort(key=lambda m: order[m[0].number])
+    return FigureReport(written, missing)
+
+
+def write_figures(
+    out_dir: str | Path,
+    data: FigureData,
+    *,
+    formats: str | Sequence[str] = ("png",),
+    families: Iterable[str] | None = None,
+    skip_missing: bool = True,
+    map_fn: MapFn = serial_map,
+) -> FigureReport:
+    """Write every registry figure whose data ``data`` holds, as ``fig_<ch>_<nn>.<format>``
+    in ``out_dir``, through ``map_fn`` (default: serially here). With ``skip_missing=False``
+    the first figure without data raises ``ValueError``."""
+    tasks = figure_tasks(data, formats=formats, families=families, skip_missing=skip_missing)
+    return write_rendered(out_dir, map_fn(render_figure_task, tasks))
+
+
+__all__ = [
+    "FORMATS",
+    "FigureData",
+    "FigureReport",
+    "FigureTask",
+    "RenderedFigures",
+    "WrittenFigure",
+    "figure_tasks",
+    "render_figure_task",
+    "serial_map",
+    "write_figures",
+    "write_rendered",
+]

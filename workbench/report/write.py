@@ -1,0 +1,148 @@
+"""One call writes a run's report: :func:`write_report(run_dir, inputs, options)`.
+
+Layout of ``run_dir`` (``reports/<run>``): ``figures/fig_<ch>_<nn>.<format>``,
+``tables/<table>.{csv,md}``, ``recording.rrd`` and ``index.{md,html}``. The report renders the
+artifacts in :class:`~workbench.report.inputs.ReportInputs` and computes no table of its own:
+Table 6.1 and the compute-time table are the metrics stage's.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from workbench.report.campaign_tables import compute_time_table, table_6_1
+from workbench.report.claims import Claim, report_claims
+from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
+from workbench.report.inputs import ReportInputs
+from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
+from workbench.report.table_files import TableOutput
+from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
+from workbench.trace.columns import model_columns
+
+
+@dataclass(frozen=True)
+class ReportOptions:
+    """How the report is written (the report stage's parameters).
+
+    Attributes
+    ----------
+    formats : tuple of str
+        Figure formats: ``"png"``, ``"pdf"``, ``"svg"``.
+    recording : bool
+        Rebuild ``recording.rrd`` (:func:`workbench.trace.rerun_sink.build_recording`).
+    run_name : str, optional
+        The run's name for the title and the ``wb view <run>`` hint; default the name of
+        ``run_dir`` (links are relative, so ``run_dir`` may be a scratch directory).
+    settings : mapping
+        The report stage's parameters, listed under ``report.`` in the index.
+    """
+
+    formats: tuple[str, ...] = ("png",)
+    recording: bool = True
+    run_name: str | None = None
+    settings: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class ReportOutput:
+    """Everything :func:`write_report` wrote."""
+
+    index_md: Path
+    index_html: Path
+    figures: FigureReport
+    tables: tuple[TableOutput, ...]
+    recording: Path | None
+    claims: tuple[Claim, ...]
+
+
+def run_parameters(inputs: ReportInputs, settings: Mapping[str, Any]) -> dict:
+    """The rig and run parameters the index lists, read from the artifacts' metadata."""
+    status = inputs.trial_status
+    failed = [f"{r.case_id}: {r.reason}" for r in status.itertuples() if r.status != "ok"]
+    return {
+        "rig": inputs.pi_ident_run.attrs.get("meta", {}).get("rig", {}),
+        "trials": status.attrs.get("meta", {})
+        | {"cases": int(len(status)), "diverged_or_failed": ", ".join(failed) or "none"},
+        "steady_state_start_s": inputs.table_6_1.attrs.get("meta", {}).get(
+            "steady_state_start_s"
+        ),
+        "report": dict(settings),
+    }
+
+
+def write_tables(inputs: ReportInputs, out_dir: Path) -> list[TableOutput]:
+    """Tables 2.1, 2.2, 3.1, 5.1, 6.1 and the §4.4 compute-time table, in that order."""
+    a_um_per_v = float(inputs.pi_model.attrs.get("meta", {}).get("A_um_per_V"))
+    return [
+        table_2_1(inputs.pi_model, out_dir, A=a_um_per_v),
+        table_2_2(inputs.inverse_table_2_2, out_dir, identified_inverse=inputs.inverse_pi),
+        table_3_1(inputs.arx_models, out_dir),
+        table_5_1(inputs.mrac_settings, out_dir),
+        table_6_1(inputs.table_6_1, out_dir),
+        compute_time_table(inputs.compute_time, out_dir),
+    ]
+
+
+def _write_recording(path: Path, inputs: ReportInputs, trials: Mapping, parameters: dict) -> Path:
+    from workbench.trace.rerun_sink import build_recording  # rerun is loaded only here
+
+    identification = {
+        k: v
+        for k, v in {"pi": inputs.pi_fit_trace, "arx": inputs.arx_fit_trace}.items()
+        if {"t_s", "u_V", "y_um"} <= set(v.columns) and model_columns(v)
+    }
+    return build_recording(
+        path, trials, identification, parameters=dict(flatten_parameters(parameters))
+    )
+
+
+def write_report(
+    run_dir: str | Path,
+    inputs: ReportInputs,
+    options: ReportOptions = ReportOptions(),
+    *,
+    map_fn: MapFn = serial_map,
+) -> ReportOutput:
+    """Write the whole report of one run into ``run_dir``.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        ``reports/<run>`` (created).
+    inputs : ReportInputs
+        The artifacts, one field each.
+    options : ReportOptions
+        Figure formats, whether to write the recording, the run's name, the stage's settings.
+    map_fn : callable
+        ``map(fn, items) -> list`` that renders the figure tasks (the report stage passes
+        ``ctx.map``; default: serially in this process).
+    """
+    if not isinstance(inputs, ReportInputs):
+        raise ValueError(f"inputs: must be a ReportInputs, got {type(inputs).__name__}")
+    if not isinstance(options, ReportOptions):
+        raise ValueError(f"options: must be a ReportOptions, got {type(options).__name__}")
+    rd = Path(run_dir)
+    data = inputs.figure_data()
+    figures = write_figures(rd / "figures", data, formats=options.formats, map_fn=map_fn)
+    tables = write_tables(inputs, rd / "tables")
+    claims = report_claims(inputs)
+    parameters = run_parameters(inputs, options.settings)
+    recording = None
+    if options.recording:
+        recording = _write_recording(rd / RECORDING_NAME, inputs, data.trials, parameters)
+    md, ht = write_index(
+        rd,
+        parameters=parameters,
+        claims=claims,
+        figures=figures,
+        tables=tables,
+        recording=recording,
+        run_name=options.run_name,
+    )
+    return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims))
+
+
+__all__ = ["ReportOptions", "ReportOutput", "run_parameters", "write_report", "write_tables"]
