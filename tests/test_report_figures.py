@@ -14,16 +14,19 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from workbench.report.figures import (
-    CONTROLLER_LABELS,
-    FAMILIES,
-    FIGURES,
-    KIND_COLUMNS,
-    figure_spec,
-    pi_identification_figures,
-    registry_frame,
-    write_figures,
-)
+from workbench.pipeline import SerialExecutor
+from workbench.reference.catalogue import VARIANTS
+from workbench.report.figure_specs import FAMILIES, FIGURES, figure_spec, registry_frame
+from workbench.report.plots import PLOTS
+from workbench.report.render import FigureData
+from workbench.report.render import write_figures as _write_figures
+
+
+def write_figures(out_dir, *, trials=None, identification=None, simulations=None, **kw):
+    """The one render path, through the serial executor."""
+    data = FigureData(trials or {}, identification or {}, simulations or {})
+    return _write_figures(out_dir, data, map_fn=SerialExecutor().map, **kw)
+
 
 THESIS = Path("/work/shared/thesis/thesis.txt")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -124,8 +127,8 @@ def test_registry_follows_thesis_numbering():
     assert figure_spec("5.2").source == "ident:pi"
     df = registry_frame()
     assert df.file_stem.is_unique and df.number.is_unique
-    assert set(df.kind) <= set(KIND_COLUMNS)
-    assert set(df.controller.dropna()) <= set(CONTROLLER_LABELS)
+    assert set(df.kind) == set(PLOTS)  # one plotting function per kind, none unused
+    assert set(df.controller.dropna()) <= set(VARIANTS)
 
 
 def _one_per_kind() -> dict[str, str]:
@@ -170,9 +173,12 @@ def test_missing_data_is_reported_not_drawn(tmp_path):
 
 
 def test_family_function_returns_paths_and_pdf_on_request(tmp_path):
-    paths = pi_identification_figures(
-        tmp_path, identification={"pi": make_ident(600)}, formats=("png", "pdf")
-    )
+    paths = write_figures(
+        tmp_path,
+        identification={"pi": make_ident(600)},
+        formats=("png", "pdf"),
+        families=["pi_identification"],
+    ).paths()
     assert len(paths) == 8  # Figs. 2.1-2.4, two formats each
     for p in paths:
         if p.suffix == ".png":
@@ -187,14 +193,18 @@ def test_family_function_returns_paths_and_pdf_on_request(tmp_path):
     ]
 
 
-def test_controller_alias_maps_trial_keys(tmp_path):
-    rep = write_figures(
-        tmp_path,
-        trials={"ampc5": {"yd1": make_trace("yd1", 300)}},
-        families=["ampc"],
-        controller_alias={"ampc_np5": "ampc5"},
-    )
-    assert {w.spec.number for w in rep.written} == {"4.30", "4.31"}
+def test_subtitles_name_the_variant_and_reference_by_the_catalogue(tmp_path):
+    from workbench.report.plots import draw
+
+    spec = figure_spec("4.30")  # AMPC N_p = 5, y_d1
+    fig = draw(spec, make_trace("yd1", 300))
+    try:
+        sub = fig.axes[0].get_title()
+    finally:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    assert sub == f"this run: {VARIANTS['ampc_np5'].label}, reference yd1 (1 Hz)"
 
 
 def test_bad_inputs_raise_named_errors(tmp_path):
@@ -247,11 +257,10 @@ def test_arx_comparison_draws_every_model_column(tmp_path):
 
 def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_path):
     """The report stage's path: one task per family through a real process pool, files back
-    as bytes; the same files (byte for byte), the same FigureReport and the same index.md as
-    the serial write_figures inside write_report."""
+    as bytes; the same files (byte for byte) and the same FigureReport as the serial
+    executor."""
     from workbench.pipeline import LocalPoolExecutor
-    from workbench.report.figures import figure_tasks, render_figure_task, write_rendered
-    from workbench.report.index import write_report
+    from workbench.report.render import figure_tasks
 
     trials = {
         ("feedforward", "yd1"): make_trace("yd1", 400),
@@ -259,13 +268,11 @@ def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_pa
         ("ampc_np3", "yd2"): make_trace("yd2", 400, est=("a1", "a2", "b1", "b2")),
         ("mrac", "yd1"): make_trace("yd1", 400, est=("alpha", "beta", "gamma")),
     }
-    ident = {"pi": make_ident(600)}
-    sims = {"mrac_simulation": make_trace("yd1", 300)}
-    data = {"trials": trials, "identification": ident, "simulations": sims}
+    data = FigureData(trials, {"pi": make_ident(600)}, {"mrac_simulation": make_trace("yd1", 300)})
 
-    tasks = figure_tasks(**data)
+    tasks = figure_tasks(data)
     assert sorted(t.family for t in tasks) == sorted(FAMILIES)
-    by_family = {t.family: t for t in tasks}
+    by_family = {t.family: t.data for t in tasks}
     # Each task carries only what its family draws.
     assert set(by_family["feedforward"].trials) == {("feedforward", "yd1")}
     assert set(by_family["mrac"].trials) == {("mrac", "yd1")}
@@ -274,24 +281,16 @@ def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_pa
     assert set(by_family["bouc_wen"].simulations) == {"mrac_simulation"}
     assert by_family["pi_identification"].trials == {}
 
+    par_dir, ser_dir = tmp_path / "parallel", tmp_path / "serial"
     with LocalPoolExecutor(2) as pool:
-        rendered = pool.map(render_figure_task, tasks)
-    par_dir = tmp_path / "parallel"
-    par = write_report(
-        par_dir,
-        **data,
-        figures=write_rendered(par_dir / "figures", rendered),
-        recording=False,
-        run_name="run",
-    )
-    ser_dir = tmp_path / "serial"
-    ser = write_report(ser_dir, **data, recording=False, run_name="run")
+        par = _write_figures(par_dir, data, map_fn=pool.map)
+    ser = _write_figures(ser_dir, data, map_fn=SerialExecutor().map)
 
     def files(d):
-        return {p.name: p.read_bytes() for p in sorted((d / "figures").iterdir())}
+        return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
 
     # Figs. 2.1-2.4; 2 feedforward, 2 PI, 5 AMPC; 4 MRAC + 5.8; 5.2 and 5.3 (ident, sim).
-    assert len(ser.figures.written) == 4 + 2 + 2 + 5 + 5 + 2
+    assert len(ser.written) == 4 + 2 + 2 + 5 + 5 + 2
     assert files(par_dir) == files(ser_dir)
 
     def summary(rep, d):
@@ -300,6 +299,4 @@ def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_pa
             rep.missing,
         )
 
-    assert summary(par.figures, par_dir) == summary(ser.figures, ser_dir)
-    assert (par_dir / "index.md").read_text() == (ser_dir / "index.md").read_text()
-    assert (par_dir / "index.html").read_text() == (ser_dir / "index.html").read_text()
+    assert summary(par, par_dir) == summary(ser, ser_dir)

@@ -11,16 +11,16 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+from workbench import comparison
 from workbench.cli import main as wb
-from workbench.report.index import (
-    Claim,
-    claims_from_table_6_1,
-    resolve_recording,
-    trials_from_artifacts,
-    write_index,
-    write_report,
-)
-from workbench.report.tables import parse_table_6_1_markdown, table_6_1
+from workbench.pipeline import SerialExecutor
+from workbench.reference import load_table
+from workbench.report.campaign_tables import parse_table_6_1_markdown
+from workbench.report.claims import Claim, claims_from_table_6_1
+from workbench.report.index import resolve_recording, write_index
+from workbench.report.inputs import ReportInputs, trials_from_artifacts
+from workbench.report.write import ReportOptions, write_report
+from workbench.stages.report import mrac_settings_frame
 from workbench.trace import read_recording_summary
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -76,6 +76,90 @@ def _metrics() -> pd.DataFrame:
     )
 
 
+def _case_metrics() -> pd.DataFrame:
+    m = _metrics().assign(label="", status="ok", transient_s=0.2)
+    return m.assign(
+        compute_mean_ns=4000.0,
+        compute_median_ns=4000.0,
+        compute_p99_ns=4000.0,
+        compute_max_ns=4000.0,
+        deadline_misses=0,
+    )
+
+
+def _inputs(trials: dict) -> ReportInputs:
+    """Synthetic artifacts with the pipeline's columns (docs/CONTRACTS.md)."""
+    pi = load_table("table_2_1_pi_model").rename(columns={"threshold_r": "r_V", "weight_mu": "mu"})
+    pi.attrs["meta"] = {"A_um_per_V": 0.61}
+    printed = load_table("table_2_2_inverse_pi_as_printed")
+    inv = pd.DataFrame(
+        {
+            "i": printed.i,
+            "r_hat_computed": printed.threshold_r_hat * 1.3,
+            "mu_hat_computed": -printed.weight_mu_hat,
+            "r_hat_printed": printed.threshold_r_hat,
+            "mu_hat_printed": printed.weight_mu_hat,
+            "r_hat_agrees_4dp": False,
+            "mu_hat_agrees_4dp": False,
+        }
+    )
+    inverse_pi = inv.rename(
+        columns={"r_hat_computed": "r_hat_um", "mu_hat_computed": "mu_hat_V_per_um"}
+    )
+    arx = pd.DataFrame(
+        {
+            "model": ["least_squares", "output_error", "thesis_table_3_1_a2_minus",
+                      "thesis_table_3_1_a2_plus"],
+            "a1": [-0.95, -0.955, -0.9549, -0.9549],
+            "a2": [-0.02, -0.017, -0.01666, 0.01666],
+            "b1": [0.026, 0.0262, 0.02623, 0.02623],
+            "b2": [0.0076, 0.0076, 0.007647, 0.007647],
+            "dc_gain_um_per_V": [1.1, 1.2, 1.19, 0.55],
+            "sim_rmse_um": [0.5, 0.4, 0.45, 3.0],
+            "pole1_abs": 0.97,
+            "pole2_abs": 0.02,
+            "fit_percent": [90.0, 92.0, 91.0, 40.0],
+        }
+    )  # fmt: skip
+    summary = pd.DataFrame(
+        {"method": ["nnls", "asymmetric_deg2"], "fit_error_percent": [3.0, 2.0],
+         "rms_error_percent": [1.0, 0.5]}
+    )  # fmt: skip
+    parts, times, status = [], [], []
+    for i, ((c, r), df) in enumerate(trials.items()):
+        cid = f"{c}-{r}"
+        parts.append(df.drop(columns=["compute_ns"]).assign(case_id=cid, controller=c, reference=r))
+        times.append(pd.DataFrame({"case_id": cid, "k": df.k, "compute_ns": df.compute_ns}))
+        status.append({"case_id": cid, "controller": c, "reference": r, "label": "",
+                       "status": "ok", "reason": ""})  # fmt: skip
+    trial_status = pd.DataFrame(status)
+    trial_status.attrs["meta"] = {"seed": 7}
+    run = _ident()
+    run.attrs["meta"] = {"rig": {"name": "pft1110-sim", "dt_s": 0.0005}}
+    m = _case_metrics()
+    return ReportInputs(
+        pi_ident_run=run,
+        pi_model=pi,
+        pi_fit_summary=summary,
+        pi_fit_trace=_ident(),
+        arx_fit_trace=_ident().rename(columns={"y_model_um": "y_least_squares_um"}),
+        arx_models=arx,
+        inverse_pi=inverse_pi,
+        inverse_table_2_2=inv,
+        bouc_wen_loop=pd.DataFrame(
+            {"u": np.sin(np.linspace(0, 6, 200)), "y": np.linspace(0, 1, 200)}
+        ),
+        mrac_simulation=_trace(1.0, 600),
+        traces=pd.concat(parts, ignore_index=True),
+        compute_times=pd.concat(times, ignore_index=True),
+        trial_status=trial_status,
+        table_6_1=comparison.table_6_1(m),
+        case_metrics=m,
+        compute_time=comparison.compute_time_table(m),
+        mrac_settings=mrac_settings_frame(),
+    )
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("reports") / "run-a"
@@ -83,22 +167,7 @@ def report(tmp_path_factory):
         ("mpc", "yd1"): _trace(1.0),
         ("mrac", "yd2"): _trace(10.0, est=("alpha", "beta", "gamma")),
     }
-    out = write_report(
-        run_dir,
-        trials=trials,
-        identification={"pi": _ident()},
-        metrics=_metrics(),
-        parameters={"rig": {"name": "pft1110-sim", "dt_s": 0.0005}, "seed": 7},
-        claims=[
-            Claim(
-                "Feedforward error at 30 Hz exceeds 20 %",
-                ">20 %",
-                "not run",
-                "not run",
-                where="§2.5",
-            )
-        ],
-    )
+    out = write_report(run_dir, _inputs(trials), ReportOptions(), map_fn=SerialExecutor().map)
     return run_dir, out
 
 
@@ -115,8 +184,10 @@ def test_every_linked_file_exists_and_figures_are_pngs(report):
     md = out.index_md.read_text(encoding="utf-8")
     links = _md_links(md)
     figs = [x for x in links if x.startswith("figures/")]
-    # Figs. 2.1-2.4, 5.2 from identification; 4.2, 4.3 (mpc yd1); 5.9-5.12 (mrac yd2).
-    expected = {"2_01", "2_02", "2_03", "2_04", "4_02", "4_03", "5_02"}
+    # Figs. 2.1-2.4, 5.2 from identification, 3.1-3.2 (ARX), 5.1 and 5.3 (simulations);
+    # 4.2, 4.3 (mpc yd1); 5.9-5.12 (mrac yd2).
+    expected = {"2_01", "2_02", "2_03", "2_04", "3_01", "3_02", "4_02", "4_03", "5_02"}
+    expected |= {"5_01", "5_03"}
     expected |= {"5_09", "5_10", "5_11", "5_12"}
     assert {Path(f).stem.removeprefix("fig_") for f in figs} == expected
     for rel in links:
@@ -142,7 +213,7 @@ def test_html_and_markdown_link_the_same_files(report):
 def test_index_states_rig_parameters_and_verdicts(report):
     _, out = report
     md = out.index_md.read_text(encoding="utf-8")
-    assert "| rig.name | pft1110-sim |" in md and "| seed | 7 |" in md
+    assert "| rig.name | pft1110-sim |" in md and "| trials.seed | 7 |" in md
     assert "## Does it reproduce?" in md
     # mpc yd1: 3.718 % vs 3 % -> within x2; mrac yd1: 2.5 % vs 0.2 % -> does not reproduce.
     assert re.search(
@@ -153,7 +224,10 @@ def test_index_states_rig_parameters_and_verdicts(report):
     )
     # The disagreement is also listed in words.
     assert "thesis 0.2 %, this run 2.5 % — does not reproduce" in md
-    assert "Feedforward error at 30 Hz exceeds 20 %" in md
+    assert "| Table 2.2 follows from Table 2.1 by Eqs. (2.2)-(2.4) |" in md
+    # Table 3.1's coefficients, read from the shipped CSV.
+    assert "0.02623, 0.007647, −0.9549, ±0.01666" in md
+    assert "| AMPC computation time per sample (N_p = 3 / 5) |" not in md  # no AMPC trial
     # MRAC is the best of the two at yd1 (2.5 % < 3.72 %) and at yd2 (0.9 % < 1.1 %).
     assert re.search(r"MRAC has the smallest tracking error \(yd1\) .*\| reproduces \|", md)
     assert "best: mrac (0.9 %); MRAC 0.9 %" in md
@@ -208,7 +282,7 @@ def test_claims_from_table_6_1_verdict_bands(tmp_path):
             {"controller": "mpc_hold", "reference": "yd1", "max_ss_error_percent": 1.0},
         ]
     )
-    frame = table_6_1(m, tmp_path).frame
+    frame = comparison.table_6_1(m.assign(status="ok"))
     v = {c.claim: c.verdict for c in claims_from_table_6_1(frame, factor=2.0)}
     assert v == {
         "pi max steady-state error, yd1": "reproduces",
@@ -232,7 +306,7 @@ def test_mrac_ranking_counts_a_diverged_trial_as_the_worst(tmp_path):
         ("mrac", "yd3", 0.1, "diverged"),
     ]
     m = pd.DataFrame(rows, columns=["controller", "reference", "max_ss_error_percent", "status"])
-    frame = table_6_1(m, tmp_path).frame
+    frame = comparison.table_6_1(m)
     ranked = {c.claim: c for c in claims_from_table_6_1(frame) if c.claim.startswith("MRAC has")}
     yd1 = ranked["MRAC has the smallest tracking error (yd1)"]
     assert yd1.verdict == "does not reproduce"
@@ -244,8 +318,12 @@ def test_mrac_ranking_counts_a_diverged_trial_as_the_worst(tmp_path):
 
 
 def test_write_index_validates(tmp_path):
-    with pytest.raises(ValueError, match="^claims: claim 'x' lacks"):
+    with pytest.raises(ValueError, match="^claims: expected Claim items"):
         write_index(tmp_path, claims=[{"claim": "x", "thesis_value": 1}])
+    with pytest.raises(ValueError, match="^inputs: must be a ReportInputs"):
+        write_report(tmp_path, {"traces": pd.DataFrame()})
+    with pytest.raises(ValueError, match="^traces: must be a pandas DataFrame"):
+        ReportInputs(**{**_inputs({("mpc", "yd1"): _trace(1.0, 50)}).__dict__, "traces": None})
     with pytest.raises(ValueError, match="^tables:"):
         write_index(tmp_path, tables=["table.md"])
     md, html = write_index(tmp_path, parameters={}, claims=[])

@@ -6,22 +6,23 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from workbench import comparison
 from workbench.reference import TABLE_2_1_A, load_table
-from workbench.report.tables import (
-    TABLE_6_1_COLUMNS,
-    TABLE_6_1_ROWS,
+from workbench.reference.catalogue import REFERENCES, VARIANTS, thesis_variants
+from workbench.report.campaign_tables import (
     compute_time_table,
-    markdown_table,
-    parse_markdown_table,
     parse_table_6_1_markdown,
-    table_2_1,
-    table_2_2,
-    table_3_1,
-    table_5_1,
     table_6_1,
 )
+from workbench.report.document import markdown_table
+from workbench.report.table_files import parse_markdown_table
+from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
 
-#: The campaign variants (workbench.campaign) plus one with no thesis row.
+#: Table 6.1's row and column of each thesis variant and reference (the catalogue's).
+TABLE_6_1_ROWS = {v: VARIANTS[v].table_6_1_row for v in thesis_variants()}
+TABLE_6_1_COLUMNS = {r.name: r.table_6_1_column for r in REFERENCES.values()}
+
+#: The catalogue's thesis variants plus one with no thesis row.
 CONTROLLERS = ("feedforward", "pi", "mpc", "ampc_np3", "ampc_np5", "mrac", "mpc_hold")
 REFS = ("yd1", "yd2", "yd3", "yd4")
 
@@ -38,6 +39,10 @@ def _metrics(seed: int = 3) -> pd.DataFrame:
                     # Irrational-looking values, so rounding would show.
                     "max_ss_error_percent": float(rng.uniform(0.05, 25.0)),
                     "compute_mean_ns": float(rng.uniform(800, 9000)),
+                    "compute_median_ns": float(rng.uniform(800, 9000)),
+                    "compute_p99_ns": float(rng.uniform(800, 9000)),
+                    "compute_max_ns": float(rng.uniform(9000, 20000)),
+                    "deadline_misses": int(rng.integers(0, 3)),
                     "status": "ok",
                 }
             )
@@ -46,9 +51,18 @@ def _metrics(seed: int = 3) -> pd.DataFrame:
     return df
 
 
+def _table_6_1(m: pd.DataFrame, out_dir, **kw):
+    """The metrics stage's computation, then the report's rendering."""
+    return table_6_1(comparison.table_6_1(m), out_dir, **kw)
+
+
+def _compute_time(m: pd.DataFrame, out_dir):
+    return compute_time_table(comparison.compute_time_table(m), out_dir)
+
+
 def test_table_6_1_csv_equals_input_metrics_exactly(tmp_path):
     m = _metrics()
-    out = table_6_1(m, tmp_path)
+    out = _table_6_1(m, tmp_path)
     back = pd.read_csv(out.csv_path)
     merged = m.merge(back, on=["controller", "reference"], validate="one_to_one")
     assert len(merged) == len(m) == 28
@@ -68,7 +82,7 @@ def test_table_6_1_csv_equals_input_metrics_exactly(tmp_path):
 
 def test_table_6_1_markdown_shows_the_input_numbers(tmp_path):
     m = _metrics(seed=11)
-    out = table_6_1(m, tmp_path, decimals=2)
+    out = _table_6_1(m, tmp_path, decimals=2)
     parsed = parse_table_6_1_markdown(out.md_path.read_text(encoding="utf-8"))
     merged = m.merge(parsed, on=["controller", "reference"], validate="one_to_one")
     assert len(merged) == 28
@@ -86,16 +100,15 @@ def test_table_6_1_markdown_shows_the_input_numbers(tmp_path):
     assert "text 8" in text and "text 2" in text
 
 
-def test_table_6_1_thesis_mappings_come_from_the_campaign_with_mrac_text_values(tmp_path):
-    from workbench import campaign
-    from workbench.report import tables
-
-    # One source: the report's names are the campaign's mappings (thesis variants only).
-    assert tables.TEXT_VALUES_PERCENT is campaign.THESIS_TEXT_PERCENT
-    assert tables.TABLE_6_1_COLUMNS is campaign.REFERENCES
-    assert TABLE_6_1_ROWS == {v: campaign.CONTROLLER_VARIANTS[v] for v in campaign.THESIS_VARIANTS}
+def test_table_6_1_thesis_values_come_from_the_catalogue_with_mrac_text_values(tmp_path):
     assert list(TABLE_6_1_ROWS) == ["feedforward", "pi", "mpc", "ampc_np3", "ampc_np5", "mrac"]
-    out = table_6_1(_metrics(), tmp_path)
+    table = comparison.table_6_1(_metrics())
+    out = table_6_1(table, tmp_path)
+    # The report renders the artifact's numbers: nothing is recomputed on the way.
+    shown = out.frame.set_index(["controller", "reference"])
+    art = table.set_index(["controller", "reference"]).loc[shown.index]
+    np.testing.assert_array_equal(shown.ours_percent, art.measured_percent)
+    np.testing.assert_array_equal(shown.ratio_ours_to_thesis, art.ratio)
     mrac = out.frame[out.frame.controller == "mrac"].set_index("reference")
     # §5.5: within ±0.02, 0.1, 0.2, 0.05 µm of the 10 µm amplitude, in percent.
     assert mrac.thesis_text_percent.to_dict() == {"yd1": 0.2, "yd2": 1.0, "yd3": 2.0, "yd4": 0.5}
@@ -108,10 +121,13 @@ def test_table_6_1_thesis_mappings_come_from_the_campaign_with_mrac_text_values(
 
 def test_table_6_1_rejects_bad_metrics(tmp_path):
     m = _metrics()
-    with pytest.raises(ValueError, match="^metrics: missing columns"):
-        table_6_1(m.drop(columns=["max_ss_error_percent"]), tmp_path)
-    with pytest.raises(ValueError, match="^metrics: duplicate"):
-        table_6_1(pd.concat([m, m.iloc[:1]]), tmp_path)
+    with pytest.raises(ValueError, match="^metrics: missing column 'max_ss_error_percent'"):
+        comparison.table_6_1(m.drop(columns=["max_ss_error_percent"]))
+    t = comparison.table_6_1(m)
+    with pytest.raises(ValueError, match="^table_6_1: missing columns"):
+        table_6_1(t.drop(columns=["ratio"]), tmp_path)
+    with pytest.raises(ValueError, match="^table_6_1: duplicate"):
+        table_6_1(pd.concat([t, t.iloc[:1]]), tmp_path)
 
 
 def test_table_2_1_beside_thesis(tmp_path):
@@ -174,11 +190,17 @@ def test_table_5_1_flags_errata(tmp_path):
 
 def test_compute_time_table_units(tmp_path):
     m = _metrics()
-    out = compute_time_table(m, tmp_path)
+    out = _compute_time(m, tmp_path)
     f = out.frame.set_index(["controller", "reference"])
     src = m.set_index(["controller", "reference"])
     np.testing.assert_allclose(f.mean_us, src.compute_mean_ns / 1000.0, rtol=1e-12)
-    assert f.loc[("ampc_np3", "yd1"), "thesis_mean_us"] == pytest.approx(364.4, rel=1e-12)
+    np.testing.assert_allclose(f.max_us, src.compute_max_ns / 1000.0, rtol=1e-12)
+    quoted = load_table("other_reported_figures").set_index("quantity")
+    th = float(quoted.loc["ampc_np3_mean_compute_time_1hz", "value"])  # ms, §4.4
+    assert f.loc[("ampc_np3", "yd1"), "thesis_mean_us"] == pytest.approx(1000 * th, rel=1e-12)
+    assert np.isnan(f.loc[("mrac", "yd1"), "thesis_mean_us"])
+    back = pd.read_csv(out.csv_path)
+    np.testing.assert_array_equal(back.mean_us, out.frame.mean_us)
 
 
 def test_markdown_round_trip():
@@ -235,9 +257,9 @@ def test_tables_accept_the_stage_artifact_shapes(tmp_path):
     np.testing.assert_array_equal(ops.r_hat_eq.to_numpy(), cmp.r_hat_computed.to_numpy())
     with pytest.raises(ValueError, match="^inverse:"):
         table_2_2(None, tmp_path)
-    # metrics: the compute_time artifact in µs.
-    ct = pd.DataFrame(
-        {"controller": ["ampc_np5"], "reference": ["yd4"], "mean_us": [3.0], "p99_us": [5.0]}
-    )
+    # metrics: the compute_time artifact in µs, rendered as it is.
+    ct = comparison.compute_time_table(_metrics().iloc[[0]])
     f = compute_time_table(ct, tmp_path).frame
-    assert f.mean_us.iloc[0] == 3.0 and np.isnan(f.thesis_mean_us.iloc[0])
+    assert f.mean_us.iloc[0] == ct.mean_us.iloc[0]
+    with pytest.raises(ValueError, match="^compute_time: missing columns"):
+        compute_time_table(ct.drop(columns=["p99_us"]), tmp_path)

@@ -30,7 +30,6 @@ class TableOutput:
     notes: tuple[str, ...] = field(default_factory=tuple)
 
 
-
 def parse_markdown_table(text: str) -> pd.DataFrame:
     """Parse the first pipe table in ``text`` back into a DataFrame of strings."""
     rows: list[str] = []

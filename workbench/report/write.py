@@ -66,9 +66,7 @@ def run_parameters(inputs: ReportInputs, settings: Mapping[str, Any]) -> dict:
         "rig": inputs.pi_ident_run.attrs.get("meta", {}).get("rig", {}),
         "trials": status.attrs.get("meta", {})
         | {"cases": int(len(status)), "diverged_or_failed": ", ".join(failed) or "none"},
-        "steady_state_start_s": inputs.table_6_1.attrs.get("meta", {}).get(
-            "steady_state_start_s"
-        ),
+        "steady_state_start_s": inputs.table_6_1.attrs.get("meta", {}).get("steady_state_start_s"),
         "report": dict(settings),
     }
 

@@ -1,11 +1,11 @@
-"""The report's computed verdicts (workbench.stages.claims): each rule can go both ways, and
+"""The report's computed verdicts (workbench.report.claims): each rule can go both ways, and
 missing or diverged trials are handled, not hidden."""
 
 from __future__ import annotations
 
 import pandas as pd
 
-from workbench.stages.claims import beyond_claims, chapter_6_claims, timing_claims
+from workbench.report.claims import beyond_claims, chapter_6_claims, timing_claims
 
 REFS = ("yd1", "yd2", "yd3", "yd4")
 
