@@ -126,7 +126,7 @@ def _inputs(trials: dict) -> ReportInputs:
          "rms_error_percent": [1.0, 0.5]}
     )  # fmt: skip
     parts, times, status = [], [], []
-    for i, ((c, r), df) in enumerate(trials.items()):
+    for (c, r), df in trials.items():
         cid = f"{c}-{r}"
         parts.append(df.drop(columns=["compute_ns"]).assign(case_id=cid, controller=c, reference=r))
         times.append(pd.DataFrame({"case_id": cid, "k": df.k, "compute_ns": df.compute_ns}))
@@ -326,6 +326,11 @@ def test_write_index_validates(tmp_path):
         ReportInputs(**{**_inputs({("mpc", "yd1"): _trace(1.0, 50)}).__dict__, "traces": None})
     with pytest.raises(ValueError, match="^tables:"):
         write_index(tmp_path, tables=["table.md"])
+    one = Claim("Feedforward error at 30 Hz exceeds 20 %", ">20 %", "not run", "not run", "§2.5")
+    md, _ = write_index(tmp_path / "one", claims=[one])
+    assert "| Feedforward error at 30 Hz exceeds 20 % | §2.5 | >20 % | not run | not run |" in (
+        md.read_text(encoding="utf-8")
+    )
     md, html = write_index(tmp_path, parameters={}, claims=[])
     assert "No claims were given" in md.read_text(encoding="utf-8")
     assert "No claims were given" in html.read_text(encoding="utf-8")
