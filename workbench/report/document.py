@@ -6,9 +6,9 @@ A :class:`Document` is a list of typed blocks: :class:`Heading` (a section), :cl
 :func:`render_markdown` and :func:`render_html` render the same blocks, so the two pages say the
 same thing; no Markdown library is needed.
 
-:func:`pipe_table` is the workbench's one Markdown table renderer (the report's table files use
-it through :func:`markdown_table`), and :func:`format_value` the one way a number is printed in
-a cell.
+:func:`pipe_table` renders a table of inline cells with the workbench's one Markdown table
+renderer, :func:`workbench.markdown.pipe_table` (the report's table files use it through
+:func:`markdown_table`); :func:`format_value` is the one way a number is printed in a cell.
 """
 
 from __future__ import annotations
@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
+
+from workbench import markdown
 
 
 @dataclass(frozen=True)
@@ -126,15 +128,11 @@ def _inline_html(text: Inline) -> str:
 
 
 def pipe_table(header: Sequence[Inline], rows: Sequence[Sequence[Inline]]) -> str:
-    """A GitHub-flavoured Markdown pipe table ("|" in a cell escaped, newlines as spaces)."""
-
-    def cell(x: Inline) -> str:
-        return _inline_md(x).replace("|", "\\|").replace("\n", " ")
-
-    lines = ["| " + " | ".join(cell(h) for h in header) + " |"]
-    lines.append("|" + "|".join("---" for _ in header) + "|")
-    lines += ["| " + " | ".join(cell(c) for c in r) + " |" for r in rows]
-    return "\n".join(lines)
+    """A Markdown pipe table of inline cells (links as Markdown links), by
+    :func:`workbench.markdown.pipe_table`."""
+    return markdown.pipe_table(
+        [_inline_md(h) for h in header], [[_inline_md(c) for c in r] for r in rows]
+    )
 
 
 def markdown_table(df: pd.DataFrame, *, decimals: Mapping[str, int] | int | None = None) -> str:

@@ -13,6 +13,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 import pandas as pd
 
+from workbench.reference.catalogue import main_campaign
 from workbench.report.render import FigureData
 
 
@@ -128,7 +129,12 @@ def trials_from_artifacts(
         for c in ("case_id", "label"):
             if c not in trial_status.columns:
                 raise ValueError(f"trial_status: missing column {c!r}")
-        keep = set(trial_status.loc[trial_status["label"].fillna("") == label, "case_id"])
+        chosen = (
+            main_campaign(trial_status)
+            if label == ""
+            else trial_status[trial_status["label"] == label]
+        )
+        keep = set(chosen["case_id"])
     if compute_times is not None:
         for c in ("case_id", "k", "compute_ns"):
             if c not in compute_times.columns:

@@ -41,6 +41,7 @@ import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
 
+from workbench.markdown import pipe_table
 from workbench.trace.columns import PART_RE as _PART_RE
 from workbench.trace.columns import model_columns, normalise_trials
 
@@ -350,12 +351,10 @@ class RerunSink:
         self._require_open()
         if not isinstance(parameters, Mapping):
             raise ValueError("parameters: must be a mapping")
-        lines = ["| parameter | value |", "|---|---|"]
-        for k, v in parameters.items():
-            lines.append(f"| {k} | {v} |")
+        table = pipe_table(["parameter", "value"], [[k, str(v)] for k, v in parameters.items()])
         self._rec.log(
             "run/parameters",
-            rr.TextDocument("\n".join(lines), media_type="text/markdown"),
+            rr.TextDocument(table, media_type="text/markdown"),
             static=True,
         )
         self._has_parameters = True
