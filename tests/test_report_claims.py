@@ -5,7 +5,14 @@ from __future__ import annotations
 
 import pandas as pd
 
-from workbench.report.claims import beyond_claims, chapter_6_claims, timing_claims
+from workbench.reference import load_table
+from workbench.reference.catalogue import thesis_number
+from workbench.report.claims import (
+    _table_3_1_text,
+    beyond_claims,
+    chapter_6_claims,
+    timing_claims,
+)
 
 REFS = ("yd1", "yd2", "yd3", "yd4")
 
@@ -81,3 +88,35 @@ def test_beyond_rows_count_references_where_the_variant_wins():
     (c,) = [x for x in beyond_claims(m) if x.claim.startswith("Feedforward + PI")]
     # Beats min(feedforward, pi) at yd1 (0.5 < 1), yd2 (3 < 6) and yd4 (0.5 < 1); not at yd3.
     assert c.verdict == "better at 3 of 4 references"
+
+
+def test_thesis_numbers_in_the_claims_are_read_from_the_shipped_csvs():
+    """The §4.4 times, Table 6.1's cells and Table 3.1's coefficients are printed from the
+    catalogue/CSVs, as the thesis prints them."""
+    quantities = load_table("other_reported_figures")["quantity"]
+    ct = pd.DataFrame(
+        {
+            "controller": ["ampc_np3", "ampc_np5"],
+            "mean_us": [5.0, 6.0],
+            "median_us": [4.0, 5.0],
+        }
+    )
+    per_sample, growth = timing_claims(ct)
+    np3 = pd.Series([1000 * thesis_number(q) for q in quantities if q.startswith("ampc_np3_mean")])
+    np5 = 1000 * thesis_number("ampc_np5_mean_compute_time")
+    assert per_sample.thesis_value == f"{np3.min():.0f}-{np3.max():.0f} / {np5:.0f} µs (mean)"
+    assert per_sample.thesis_value == "364-366 / 379 µs (mean)"
+    assert per_sample.verdict == "faster than the thesis"
+    assert growth.thesis_value == "0.3661 → 0.3794 ms (×1.04)"
+    assert growth.verdict == "reproduces"  # 5.0 > 4.0
+    claims = _by_claim(chapter_6_claims(_metrics(THESIS_LIKE, transient={"mrac": 1.5})))
+    assert claims["PI control is good at 1 Hz and poor at 30 Hz"].thesis_value == (
+        "1 % at 1 Hz, 20 % at 30 Hz"
+    )
+    assert claims["mpc beats PI at high frequency (10 Hz, 30 Hz)"].thesis_value == (
+        "MPC 4, 18 %; AMPC 4, 8 %; PI 6, 20 %"
+    )
+    arx = load_table("table_3_1_arx").set_index("parameter")["value"]
+    text = _table_3_1_text()
+    assert text == "0.02623, 0.007647, −0.9549, ±0.01666"
+    assert text.split(", ")[0] == f"{arx['b1']:g}"
