@@ -1,5 +1,8 @@
 """The rerun sink: the only module of the workbench that imports ``rerun``.
 
+One concept, the boundary to rerun (writing, reading back and viewing recordings), kept in one
+module on purpose so that exactly one file follows rerun's API changes; hence over 500 lines.
+
 rerun's Python API changes from release to release (this module is written against
 rerun-sdk 0.41.0, pinned in ``pyproject.toml``), so everything else in the workbench talks to
 the viewer through :class:`RerunSink`. Parquet artifacts are the permanent record; an ``.rrd``
