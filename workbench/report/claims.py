@@ -332,8 +332,8 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
                 + ("" if "mrac" in tr else "; MRAC does not converge (error > 10 %)"),
                 verdict=_verdict(slowest == "mrac") if "mrac" in tr else "not comparable",
                 where="§5.6",
-                note="transient_s (workbench.trial_metrics): time after which |e| stays within 1.5 × "
-                "the trial's steady-state maximum; the larger of y_d1 and y_d4, counted only "
+                note="transient_s (workbench.trial_metrics): time after which |e| stays within "
+                "1.5 × the trial's steady-state maximum; the larger of y_d1 and y_d4, counted only "
                 "where the steady-state error is ≤ 10 %",
             )
         )
