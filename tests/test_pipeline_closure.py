@@ -213,8 +213,7 @@ HAND_KEPT = {
         "workbench.rigs",
         "workbench.hysteresis",
         "workbench.ident",
-        "workbench.stages.invert",
-    ],
+    ],  # (and workbench.stages.invert, which the trials stage no longer imports since d8ce35f)
     "metrics": ["workbench.metrics", "workbench.campaign"],
     "report": [
         "workbench.report",
