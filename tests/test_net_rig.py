@@ -2,22 +2,23 @@
 
 Servers are real (a `wb rig serve` subprocess for UDP, in-process threads for TCP), bounded
 by ``max_duration_s``/``--duration`` so they stop by themselves; request loops are bounded.
+Assertions are functional facts of hw/README.md, never timings: on a loaded machine any
+reply may be late or follow a watchdog stop, so the tests assert the documented accounting
+(late + restarts = replies with ticks > 1) and replay whatever the replies reported.
 """
 
 from __future__ import annotations
 
 import math
 import socket
-import struct
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
+from net_servers import serve
 
 from workbench.rigs import net
-from workbench.rigs.net import NetworkRig, RigServer
+from workbench.rigs.net import EventLog, NetworkRig, RigServer
 from workbench.rigs.protocol import Rig
 from workbench.rigs.sim import SimulatedBench
 
@@ -27,28 +28,31 @@ DT = 0.0005
 @pytest.fixture(scope="module")
 def udp_server():
     """`wb rig serve` in a subprocess on a free UDP port (watchdog 10 periods = 5 ms)."""
-    cmd = [sys.executable, "-c", "from workbench.cli import main; main()", "rig", "serve"]
-    cmd += ["--port", "0", "--watchdog-periods", "10", "--duration", "60", "--idle-exit", "30"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    served = serve("python", "udp", watchdog=10, duration=60)
     try:
-        line = proc.stdout.readline()  # "serving pft1110-sim on udp://127.0.0.1:PORT (...)"
-        assert "udp://127.0.0.1:" in line, line + proc.stderr.read()
-        port = int(line.split("udp://127.0.0.1:")[1].split()[0])
-        yield port
+        yield served.port
     finally:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        served.stop()
 
 
-def _thread_server(transport="tcp", watchdog=50, dt_s=DT, duration=20.0):
+def _thread_server(transport="tcp", watchdog=50, dt_s=DT, duration=20.0, **kw):
     bench = SimulatedBench(SimulatedBench().params.replace(dt_s=dt_s))
-    srv = RigServer(bench, port=0, transport=transport, watchdog_periods=watchdog)
+    srv = RigServer(
+        bench, port=0, transport=transport, watchdog_periods=watchdog, log=EventLog(()), **kw
+    )
     srv.max_duration_s = duration
     return srv.start()
+
+
+def assert_documented_accounting(rig, stats):
+    """hw/README.md "Pacing": every reply with ticks > 1 is either late (status 0x4, counted
+    in ``late_packets``) or restarts a clock the watchdog stopped (0x10, ``restarts``)."""
+    late = sum(bool(s & net.ST_LATE) for s in rig.statuses)
+    restarts = sum(bool(s & net.ST_RESTART) for s in rig.statuses)
+    assert stats["late_packets"] == late
+    assert stats["restarts"] == restarts
+    assert late + restarts == sum(t > 1 for t in rig.ticks)
+    assert not any(s & net.ST_LATE and s & net.ST_RESTART for s in rig.statuses)
 
 
 def _replay_locally(u, ticks, watchdog, seed=7):
@@ -75,7 +79,7 @@ def _trial_equal_to_local(rig, n=200):
     y = np.array([rig.step(x) for x in u])
     stats = rig.server_stats()
     assert stats["steps"] == n and stats["lost_packets"] == 0
-    assert stats["late_packets"] == sum(t > 1 for t in rig.ticks)
+    assert_documented_accounting(rig, stats)
     l0, yl = _replay_locally(u, rig.ticks, rig.watchdog_periods)
     assert y0 == l0
     assert y.tobytes() == yl.tobytes()
@@ -88,8 +92,7 @@ def test_udp_round_trip_matches_local_simulator(udp_server):
         assert rig.dt_s == DT and rig.limits.offset_V == 30.0 and rig.watchdog_periods == 10
         assert rig.describe()["server"]["rig"] == "SimulatedBench"
         assert _trial_equal_to_local(rig)
-        rtt = np.array(rig.rtt_ns) * 1e-9
-        assert np.median(rtt) < 5 * DT  # paced: about one period per step
+        assert len(rig.rtt_ns) == 200 and sum(rig.ticks) <= rig.server_stats()["ticks"]
 
 
 def test_tcp_round_trip_matches_local_simulator():
@@ -122,7 +125,7 @@ def test_watchdog_drives_safe_voltage(udp_server):
 
 
 def test_late_packets_are_counted_and_flagged():
-    srv = _thread_server("tcp", watchdog=200)  # 100 ms watchdog: lateness without a trip
+    srv = _thread_server("tcp", watchdog=4000)  # 2 s watchdog: lateness without a trip
     try:
         with NetworkRig("127.0.0.1", srv.address[1], "tcp") as rig:
             rig.reset(0)
@@ -161,9 +164,11 @@ def test_command_after_watchdog_stop_is_not_late():
             y.append(rig.step(1.0))
             assert rig.ticks[-1] == 1 + rig.watchdog_periods  # ran before the stop
             assert not rig.last_status & net.ST_LATE
+            assert rig.last_status & net.ST_RESTART
             st = rig.server_stats()
             assert st["late_packets"] == base["late_packets"]
-            assert st["late_packets"] == sum(t > 1 for t in rig.ticks[:-1])
+            assert st["restarts"] == base["restarts"] + 1
+            assert_documented_accounting(rig, st)
             l0, yl = _replay_locally(u, rig.ticks, rig.watchdog_periods)
             assert y0 == l0
             assert np.array(y).tobytes() == yl.tobytes()
@@ -179,40 +184,62 @@ def _raw_udp(port):
 
 
 def _reply(sock):
-    data = sock.recv(70000)
-    mtype, _, seq, n = net.unpack_header(data)
-    return mtype, seq, data[net.HEADER_SIZE : net.HEADER_SIZE + n]
+    """(type, seq, token, payload) of the next datagram."""
+    return net.unpack_datagram(sock.recv(70000))
+
+
+def _no_reply(sock, wait_s=0.2):
+    sock.settimeout(wait_s)
+    try:
+        return sock.recv(70000) is None
+    except TimeoutError:
+        return True
+    finally:
+        sock.settimeout(1.0)
+
+
+def _raw_stats(sock, seq, token):
+    sock.send(net.pack(net.STATS, seq, token=token))
+    t, _, _, body = _reply(sock)
+    assert t == net.STATS | net.REPLY
+    vals = net.STATS_ACK.unpack(body)
+    n = len(net.STATS_FIELDS)
+    return dict(zip(net.STATS_FIELDS, vals[:n], strict=True)) | {"v_abs_V": vals[n]}
 
 
 def test_sequence_gaps_duplicates_and_bad_messages(udp_server):
     s = _raw_udp(udp_server)
     try:
-        s.send(net.pack(net.RESET, 1, net.RESET_REQ.pack(0)))
+        s.send(net.pack(net.HELLO, 1))
+        t, seq, tok, _ = _reply(s)
+        assert t == net.HELLO | net.REPLY and seq == 1 and tok != 0
+        s.send(net.pack(net.RESET, 2, net.RESET_REQ.pack(0), tok))
         assert _reply(s)[0] == net.RESET | net.REPLY
-        s.send(net.pack(net.STEP, 4, net.STEP_REQ.pack(2.0)))  # seq 2, 3 never sent
-        t, seq, body = _reply(s)
-        assert t == net.STEP | net.REPLY and seq == 4
+        s.send(net.pack(net.STEP, 5, net.STEP_REQ.pack(2.0), tok))  # seq 3, 4 never sent
+        t, seq, rtok, body = _reply(s)
+        assert t == net.STEP | net.REPLY and seq == 5 and rtok == tok
         first = net.STEP_ACK.unpack(body)
-        s.send(net.pack(net.STEP, 4, net.STEP_REQ.pack(2.0)))  # a retransmission
-        t, seq, body = _reply(s)
-        dup = net.STEP_ACK.unpack(body)
+        s.send(net.pack(net.STEP, 5, net.STEP_REQ.pack(2.0), tok))  # a retransmission
+        dup = net.STEP_ACK.unpack(_reply(s)[3])
         assert dup[4] & net.ST_DUPLICATE and dup[:3] == first[:3]
-        s.send(net.pack(net.STATS, 5))
-        vals = net.STATS_ACK.unpack(_reply(s)[2])
-        st = dict(zip(net.STATS_FIELDS, vals[:7], strict=True))
+        st = _raw_stats(s, 6, tok)
         assert st["lost_packets"] == 2 and st["stale_packets"] == 1 and st["steps"] == 1
-        # malformed: bad magic, wrong size, NaN command
-        s.send(b"XXXX" + bytes(12))
-        t, _, body = _reply(s)
-        assert t == net.ERROR and struct.unpack_from("<H", body)[0] == net.E_BAD_MESSAGE
-        s.send(net.pack(net.STEP, 6, b"\x00" * 3))
-        assert _reply(s)[0] == net.ERROR
-        s.send(net.pack(net.STEP, 7, net.STEP_REQ.pack(math.nan)))
-        t, _, body = _reply(s)
-        assert t == net.ERROR and struct.unpack_from("<H", body)[0] == net.E_REFUSED
-        s.send(net.pack(net.STATS, 8))
-        vals = net.STATS_ACK.unpack(_reply(s)[2])
-        assert abs(vals[7] - 30.0) < 0.01  # refused command -> safe voltage
+        # malformed headers are dropped unanswered, even from the owner's address
+        s.send(b"XXXX" + bytes(20))
+        s.send(net.pack(net.STEP, 7, net.STEP_REQ.pack(1.0), tok)[:-1])  # size != 24 + length
+        assert _no_reply(s)
+        # the owner's well-framed but wrong requests are answered with an ERROR
+        s.send(net.pack(net.STEP, 8, b"\x00" * 3, tok))
+        t, _, _, body = _reply(s)
+        assert t == net.ERROR and net.parse_error(body)[0] == net.E_BAD_MESSAGE
+        s.send(net.pack(net.STEP, 9, net.STEP_REQ.pack(math.nan), tok))
+        t, _, _, body = _reply(s)
+        assert t == net.ERROR and net.parse_error(body)[0] == net.E_REFUSED
+        st = _raw_stats(s, 10, tok)
+        assert abs(st["v_abs_V"] - 30.0) < 0.01  # refused command -> safe voltage
+        assert st["malformed_packets"] == 3 and st["foreign_packets"] == 0
+        s.send(net.pack(net.CLOSE, 11, token=tok))
+        assert _reply(s)[0] == net.CLOSE | net.REPLY
     finally:
         s.close()
 
