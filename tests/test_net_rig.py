@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from net_servers import serve
+from net_servers import assert_documented_accounting, replay_locally, serve
 
 from workbench.rigs import net
 from workbench.rigs.net import EventLog, NetworkRig, RigServer
@@ -44,32 +44,6 @@ def _thread_server(transport="tcp", watchdog=50, dt_s=DT, duration=20.0, **kw):
     return srv.start()
 
 
-def assert_documented_accounting(rig, stats):
-    """hw/README.md "Pacing": every reply with ticks > 1 is either late (status 0x4, counted
-    in ``late_packets``) or restarts a clock the watchdog stopped (0x10, ``restarts``)."""
-    late = sum(bool(s & net.ST_LATE) for s in rig.statuses)
-    restarts = sum(bool(s & net.ST_RESTART) for s in rig.statuses)
-    assert stats["late_packets"] == late
-    assert stats["restarts"] == restarts
-    assert late + restarts == sum(t > 1 for t in rig.ticks)
-    assert not any(s & net.ST_LATE and s & net.ST_RESTART for s in rig.statuses)
-
-
-def _replay_locally(u, ticks, watchdog, seed=7):
-    """Reproduce the server's real-time record in-process: a reply with ``ticks = t`` means
-    the rig first ran t - 1 missed periods holding the previous command (the safe command
-    from the watchdog-th missed period on), then applied the new one (hw/README.md)."""
-    local = SimulatedBench()
-    y0 = local.reset(seed)
-    held, out = 0.0, []
-    for uk, tk in zip(u, ticks, strict=True):
-        for m in range(tk - 1):
-            local.step(held if m < watchdog - 1 else local.limits.safe_u_V)
-        out.append(local.step(uk))
-        held = uk
-    return y0, np.array(out)
-
-
 def _trial_equal_to_local(rig, n=200):
     """Step a sine through ``rig``; the readings equal the in-process simulator's bitwise
     (replaying any late ticks the reply reported)."""
@@ -80,7 +54,7 @@ def _trial_equal_to_local(rig, n=200):
     stats = rig.server_stats()
     assert stats["steps"] == n and stats["lost_packets"] == 0
     assert_documented_accounting(rig, stats)
-    l0, yl = _replay_locally(u, rig.ticks, rig.watchdog_periods)
+    l0, yl = replay_locally(u, rig.ticks, rig.watchdog_periods)
     assert y0 == l0
     assert y.tobytes() == yl.tobytes()
     return True
@@ -169,7 +143,7 @@ def test_command_after_watchdog_stop_is_not_late():
             assert st["late_packets"] == base["late_packets"]
             assert st["restarts"] == base["restarts"] + 1
             assert_documented_accounting(rig, st)
-            l0, yl = _replay_locally(u, rig.ticks, rig.watchdog_periods)
+            l0, yl = replay_locally(u, rig.ticks, rig.watchdog_periods)
             assert y0 == l0
             assert np.array(y).tobytes() == yl.tobytes()
     finally:
@@ -270,7 +244,7 @@ def test_whole_short_trial_over_the_network(udp_server):
     assert e_net < 1.0  # 10 % of the 10 µm amplitude
     # the trace is the in-process simulator's, replaying any late ticks the replies reported
     u = res.trace["u_V"].to_numpy()
-    y0, y = _replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0)
+    y0, y = replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0)
     y_net = res.trace["y_um"].to_numpy()
     assert y_net[0] == y0
     assert y_net[1:].tobytes() == y[:-1].tobytes()

@@ -190,7 +190,8 @@ class NetworkRig:
             rtype, rseq, n, token = unpack_header(msg)
         except ValueError:
             return None
-        if rseq != seq or len(msg) < HEADER_SIZE + n:
+        connection_error = rtype == ERROR and rseq == 0 and self.transport == "tcp"
+        if (rseq != seq and not connection_error) or len(msg) < HEADER_SIZE + n:
             return None
         if self._token and token != self._token and rtype != ERROR:
             return None

@@ -74,6 +74,8 @@ SAFE_TOL_V = 0.01
 SESSION_TIMEOUT_S = 10.0
 #: At most this many datagrams are read per pass of the loop before the clock is checked.
 DRAIN_BATCH = 256
+#: UDP receive buffer asked for, bytes.
+RCVBUF_BYTES = 1 << 22
 
 
 @dataclass
@@ -182,6 +184,8 @@ class RigServer:
         self._sock.bind((self.host, port))
         if transport == "tcp":
             self._sock.listen(4)
+        else:  # room for a burst of foreign datagrams (the kernel caps it at rmem_max)
+            self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self._sock.setblocking(False)
         self._session: Session | None = None
         self._conn: _Connection | None = None
