@@ -7,7 +7,11 @@ Prints
   the 200,000 steps/s target, plus the per-step (Python call per sample) rate for reference;
 - for the network rig (`wb rig serve` in a subprocess, UDP and TCP, dt = 0.5 ms = 2 kHz):
   median / p99 / max client round-trip time and the deadline-miss rate (periods in which the
-  next command had not arrived by the tick, hw/README.md "Pacing").
+  next command had not arrived by the tick, hw/README.md "Pacing");
+- UDP again while another process floods the server's port with junk at
+  ``--flood-rate`` datagrams/s (default 10,000; half random bytes, half well-formed requests
+  with wrong tokens): the owner's deadline-miss rate (target <= 5 %) and the server's
+  foreign/malformed counters against the number of datagrams sent.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ import argparse
 import statistics
 import subprocess
 import sys
+import textwrap
 import time
 
 import numpy as np
@@ -24,6 +29,37 @@ from workbench.rigs.net import NetworkRig
 from workbench.rigs.sim import SimulatedBench
 
 TARGET_STEPS_PER_S = 200_000
+FLOOD_TARGET_MISS_PERCENT = 5.0
+
+#: The flooder: a separate process sending junk at a paced rate until killed; prints its count.
+FLOODER = textwrap.dedent(
+    """
+    import signal, socket, sys, time
+    import numpy as np
+    from workbench.rigs import net
+    port, rate = int(sys.argv[1]), float(sys.argv[2])
+    s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    rng = np.random.default_rng(0)
+    sent, stop = 0, False
+    def _stop(*_):
+        global stop
+        stop = True
+    signal.signal(signal.SIGTERM, _stop)
+    t0 = time.perf_counter()
+    while not stop:
+        due = int((time.perf_counter() - t0) * rate)
+        while sent < due:
+            if sent % 2:
+                data = b"J" + rng.bytes(int(rng.integers(0, 64)))
+            else:
+                tok = int(rng.integers(1, 2**63))
+                data = net.pack(net.STEP, sent, net.STEP_REQ.pack(110.0), tok)
+            s.sendto(data, ("127.0.0.1", port))
+            sent += 1
+        time.sleep(0.0005)
+    print(sent, flush=True)
+    """
+)
 
 
 def bench_sim(repeats: int, n: int = 200_000) -> None:
@@ -51,10 +87,11 @@ def bench_sim(repeats: int, n: int = 200_000) -> None:
     print(f"simulator per-step (Python loop): {m / (time.perf_counter() - t0):,.0f} steps/s")
 
 
-def bench_net(transport: str, steps: int) -> None:
+def bench_net(transport: str, steps: int, flood_rate: float = 0.0) -> None:
     cmd = [sys.executable, "-c", "from workbench.cli import main; main()", "rig", "serve"]
     cmd += ["--port", "0", "--transport", transport, "--duration", "120", "--idle-exit", "20"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    flooder = None
     try:
         line = proc.stdout.readline()
         port = int(line.split("127.0.0.1:")[1].split()[0])
@@ -62,26 +99,54 @@ def bench_net(transport: str, steps: int) -> None:
         rig.reset(0)
         for _ in range(200):  # warm-up
             rig.step(0.0)
+        if flood_rate:
+            flooder = subprocess.Popen(
+                [sys.executable, "-c", FLOODER, str(port), str(flood_rate)],
+                stdout=subprocess.PIPE,
+                text=True,
+            )
+            time.sleep(0.5)  # the flood is running before the trial starts
         rig.reset(0)
         u = 10 * np.sin(2 * np.pi * np.arange(steps) * rig.dt_s)
         t0 = time.perf_counter()
         for x in u:
             rig.step(float(x))
         wall = time.perf_counter() - t0
+        stats = rig.server_stats()
+        sent = None
+        if flooder is not None:
+            flooder.terminate()
+            sent = int(flooder.communicate(timeout=10)[0].split()[-1])
+            flooder = None
+            time.sleep(0.2)
+            after = rig.server_stats()
         rtt_us = np.array(rig.rtt_ns) / 1e3
         ticks = np.array(rig.ticks)
         missed = int((ticks - 1).sum())
-        stats = rig.server_stats()
         rig.close()
+        label = f"network rig {transport}" + (f" + flood {flood_rate:,.0f}/s" if flood_rate else "")
+        pct = 100 * missed / ticks.sum()
         print(
-            f"network rig {transport} @ {1 / rig.dt_s:.0f} Hz, {steps} steps: "
+            f"{label} @ {1 / rig.dt_s:.0f} Hz, {steps} steps: "
             f"rate {steps / wall:,.0f} steps/s; RTT median {np.median(rtt_us):.0f} us, "
             f"p99 {np.percentile(rtt_us, 99):.0f} us, max {rtt_us.max():.0f} us; "
-            f"deadline misses {missed}/{int(ticks.sum())} periods = "
-            f"{100 * missed / ticks.sum():.2f} % (late packets {stats['late_packets']}, "
-            f"lost {stats['lost_packets']})"
+            f"deadline misses {missed}/{int(ticks.sum())} periods = {pct:.2f} % "
+            f"(late packets {stats['late_packets']}, restarts {stats['restarts']}, "
+            f"watchdog trips {stats['watchdog_trips']}, lost {stats['lost_packets']})"
         )
+        if sent is not None:
+            dropped = after["foreign_packets"] + after["malformed_packets"]
+            verdict = "meets" if pct <= FLOOD_TARGET_MISS_PERCENT else "misses"
+            print(
+                f"  flood: {sent} datagrams sent, server dropped {dropped} "
+                f"(foreign {after['foreign_packets']}, malformed {after['malformed_packets']}; "
+                f"the rest were lost by the kernel or sent before the last RESET); "
+                f"{verdict} the <= {FLOOD_TARGET_MISS_PERCENT:g} % miss target"
+            )
     finally:
+        if flooder is not None:
+            flooder.kill()
+            flooder.wait(10)
         proc.terminate()
         proc.wait(10)
 
@@ -90,10 +155,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--net-steps", type=int, default=4000)
+    ap.add_argument("--flood-rate", type=float, default=10_000.0)
+    ap.add_argument("--net-only", action="store_true", help="Skip the simulator benchmark.")
     args = ap.parse_args()
-    bench_sim(args.repeats)
+    if not args.net_only:
+        bench_sim(args.repeats)
     for tr in ("udp", "tcp"):
         bench_net(tr, args.net_steps)
+    bench_net("udp", args.net_steps, flood_rate=args.flood_rate)
 
 
 if __name__ == "__main__":

@@ -588,10 +588,19 @@ def read_recording_series(path: str | Path, entity: str) -> tuple[np.ndarray, np
     return t[order], v[order]
 
 
-def open_viewer(path: str | Path, *, web: bool = False, executable: str | None = None) -> int:
+def open_viewer(
+    path: str | Path,
+    *,
+    web: bool = False,
+    bind: str = "127.0.0.1",
+    ports: tuple[int, int] | None = None,
+    executable: str | None = None,
+) -> int:
     """Open an ``.rrd`` file in the rerun viewer (``rerun <file>``, or ``--web-viewer``).
 
-    Blocks until the viewer exits and returns its exit code.
+    The viewer's servers (gRPC, and HTTP with ``web``) listen on ``bind`` only (rerun's
+    ``--bind``, whose own default is all interfaces); ``ports`` = (gRPC, web) ports, default
+    rerun's (9876, 9090). Blocks until the viewer exits and returns its exit code.
     """
     import shutil
     import subprocess
@@ -602,8 +611,13 @@ def open_viewer(path: str | Path, *, web: bool = False, executable: str | None =
         raise ValueError(f"path: no such recording {str(p)!r}")
     exe = executable or shutil.which("rerun")
     cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
+    cmd += ["--bind", bind]
+    if ports is not None:
+        cmd += ["--port", str(ports[0])]
     if web:
         cmd.append("--web-viewer")
+        if ports is not None:
+            cmd += ["--web-viewer-port", str(ports[1])]
     cmd.append(str(p))
     return subprocess.call(cmd)
 
