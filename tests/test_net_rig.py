@@ -15,7 +15,13 @@ import time
 
 import numpy as np
 import pytest
-from net_servers import assert_documented_accounting, replay_locally, serve
+from net_servers import (
+    SERVER_KINDS,
+    assert_documented_accounting,
+    local_plant,
+    replay_locally,
+    serve,
+)
 
 from workbench.rigs import net
 from workbench.rigs.net import EventLog, NetworkRig, RigServer
@@ -25,14 +31,25 @@ from workbench.rigs.sim import SimulatedBench
 DT = 0.0005
 
 
-@pytest.fixture(scope="module")
-def udp_server():
-    """`wb rig serve` in a subprocess on a free UDP port (watchdog 10 periods = 5 ms)."""
-    served = serve("python", "udp", watchdog=10, duration=60)
+#: What each server says it serves in its HELLO description (the only difference a client
+#: can see).
+DESCRIBED_RIG = {"python": "SimulatedBench", "c": "bench-server"}
+
+
+@pytest.fixture(scope="module", params=SERVER_KINDS)
+def udp_served(request):
+    """A server (`wb rig serve`, or the C bench server) on a free UDP port, watchdog 10
+    periods = 5 ms."""
+    served = serve(request.param, "udp", watchdog=10, duration=90)
     try:
-        yield served.port
+        yield served
     finally:
         served.stop()
+
+
+@pytest.fixture
+def udp_server(udp_served):
+    return udp_served.port
 
 
 def _thread_server(transport="tcp", watchdog=50, dt_s=DT, duration=20.0, **kw):
@@ -45,7 +62,7 @@ def _thread_server(transport="tcp", watchdog=50, dt_s=DT, duration=20.0, **kw):
 
 
 def _trial_equal_to_local(rig, n=200):
-    """Step a sine through ``rig``; the readings equal the in-process simulator's bitwise
+    """Step a sine through ``rig``; the readings equal the in-process plant's bitwise
     (replaying any late ticks the reply reported)."""
     u = 8 * np.sin(np.arange(n) * 0.05)
     y0 = rig.reset(7)
@@ -54,30 +71,32 @@ def _trial_equal_to_local(rig, n=200):
     stats = rig.server_stats()
     assert stats["steps"] == n and stats["lost_packets"] == 0
     assert_documented_accounting(rig, stats)
-    l0, yl = replay_locally(u, rig.ticks, rig.watchdog_periods)
+    l0, yl = replay_locally(u, rig.ticks, rig.watchdog_periods, plant=local_plant(rig))
     assert y0 == l0
     assert y.tobytes() == yl.tobytes()
     return True
 
 
-def test_udp_round_trip_matches_local_simulator(udp_server):
-    with NetworkRig("127.0.0.1", udp_server, "udp") as rig:
+def test_udp_round_trip_matches_local_simulator(udp_served):
+    with NetworkRig("127.0.0.1", udp_served.port, "udp") as rig:
         assert isinstance(rig, Rig)
         assert rig.dt_s == DT and rig.limits.offset_V == 30.0 and rig.watchdog_periods == 10
-        assert rig.describe()["server"]["rig"] == "SimulatedBench"
+        assert rig.describe()["server"]["rig"] == DESCRIBED_RIG[udp_served.kind]
         assert _trial_equal_to_local(rig)
         assert len(rig.rtt_ns) == 200 and sum(rig.ticks) <= rig.server_stats()["ticks"]
 
 
-def test_tcp_round_trip_matches_local_simulator():
-    srv = _thread_server("tcp")
+@pytest.mark.parametrize("kind", SERVER_KINDS)
+def test_tcp_round_trip_matches_local_simulator(kind):
+    served = serve(kind, "tcp", watchdog=50, duration=30)
     try:
-        with NetworkRig("127.0.0.1", srv.address[1], "tcp") as rig:
+        with NetworkRig("127.0.0.1", served.port, "tcp") as rig:
+            assert rig.describe()["server"]["rig"] == DESCRIBED_RIG[kind]
             assert _trial_equal_to_local(rig)
             rig.step(500.0)  # clipped at the rig boundary
             assert rig.last_step.clipped and rig.last_step.v_abs_V == 150.0
     finally:
-        srv.stop()
+        served.stop()
 
 
 def test_watchdog_drives_safe_voltage(udp_server):
@@ -244,11 +263,12 @@ def test_whole_short_trial_over_the_network(udp_server):
     assert e_net < 1.0  # 10 % of the 10 µm amplitude
     # the trace is the in-process simulator's, replaying any late ticks the replies reported
     u = res.trace["u_V"].to_numpy()
-    y0, y = replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0)
+    y0, y = replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0, plant=local_plant(rig))
     y_net = res.trace["y_um"].to_numpy()
     assert y_net[0] == y0
     assert y_net[1:].tobytes() == y[:-1].tobytes()
-    if all(k == 1 for k in rig.ticks):  # no late tick: exactly the in-process trial
+    python_server = rig.server_describe["rig"] == DESCRIBED_RIG["python"]
+    if python_server and all(k == 1 for k in rig.ticks):  # exactly the in-process trial
         local = run_trial(SimulatedBench(), PIController(), ref, seed=0)
         np.testing.assert_array_equal(res.trace["y_um"], local.trace["y_um"])
 

@@ -5,7 +5,8 @@ owner's token), malformed datagrams, a stranger's HELLO and a flood of junk from
 socket change neither the owner's applied commands nor where replies go: the owner's trial
 completes and its readings equal the in-process simulator's for the owner's own commands,
 and the server's foreign and malformed counters are exact. All on loopback, bounded in time;
-assertions are functional facts, not timings.
+assertions are functional facts, not timings. Every test runs against both servers, the
+Python one (`wb rig serve`) and the C reference server (hw/bench-server).
 """
 
 from __future__ import annotations
@@ -16,18 +17,23 @@ import time
 
 import numpy as np
 import pytest
-from net_servers import assert_documented_accounting, replay_locally, serve
+from net_servers import (
+    SERVER_KINDS,
+    assert_documented_accounting,
+    local_plant,
+    replay_locally,
+    serve,
+)
 
 from workbench.rigs import net
-from workbench.rigs.net import EventLog, NetworkRig, RigError, RigServer
-from workbench.rigs.sim import SimulatedBench
+from workbench.rigs.net import NetworkRig, RigError
 
 N_STEPS = 200
 
 
-@pytest.fixture(scope="module")
-def udp_port():
-    served = serve("python", "udp", watchdog=10, duration=90)
+@pytest.fixture(scope="module", params=SERVER_KINDS)
+def udp_port(request):
+    served = serve(request.param, "udp", watchdog=10, duration=90)
     try:
         yield served.port
     finally:
@@ -60,7 +66,7 @@ def _owner_trial(rig, between):
         y.append(rig.step(float(x)))
         assert rig.last_step.u_cmd_V == float(x)  # the reply is for the owner's command
     stats = rig.server_stats()
-    l0, yl = replay_locally(u, rig.ticks, rig.watchdog_periods)
+    l0, yl = replay_locally(u, rig.ticks, rig.watchdog_periods, plant=local_plant(rig))
     assert y0 == l0 and np.array(y).tobytes() == yl.tobytes()
     assert stats["steps"] == N_STEPS and stats["lost_packets"] == 0
     assert_documented_accounting(rig, stats)
@@ -152,10 +158,11 @@ def test_junk_flood_from_another_socket(udp_port):
     stranger.close()
 
 
-def test_silent_owner_expires_then_a_new_hello_opens_a_session(tmp_path):
+@pytest.mark.parametrize("kind", SERVER_KINDS)
+def test_silent_owner_expires_then_a_new_hello_opens_a_session(kind, tmp_path):
     log_file = tmp_path / "rig.log"
     served = serve(
-        "python", "udp", watchdog=10, session_timeout=0.5, duration=20,
+        kind, "udp", watchdog=10, session_timeout=0.5, duration=20,
         extra=("--log", str(log_file)),
     )  # fmt: skip
     try:
@@ -194,39 +201,35 @@ def test_silent_owner_expires_then_a_new_hello_opens_a_session(tmp_path):
 
 
 # --------------------------------------------------------------------------- TCP
-def _tcp_server(**kw):
-    srv = RigServer(SimulatedBench(), port=0, transport="tcp", log=EventLog(()), **kw)
-    srv.max_duration_s = 20.0
-    return srv.start()
-
-
-def test_tcp_second_client_gets_busy():
-    srv = _tcp_server(watchdog_periods=50)
+@pytest.mark.parametrize("kind", SERVER_KINDS)
+def test_tcp_second_client_gets_busy(kind):
+    served = serve(kind, "tcp", watchdog=50, duration=20)
     try:
-        with NetworkRig("127.0.0.1", srv.address[1], "tcp") as owner:
+        with NetworkRig("127.0.0.1", served.port, "tcp") as owner:
             owner.reset(0)
             owner.step(1.0)
             with pytest.raises(RigError) as exc:
-                NetworkRig("127.0.0.1", srv.address[1], "tcp", timeout_s=2.0)
+                NetworkRig("127.0.0.1", served.port, "tcp", timeout_s=2.0)
             assert exc.value.code == net.E_BUSY
             owner.step(2.0)
             assert owner.last_step.u_cmd_V == 2.0
             assert owner.server_stats()["foreign_packets"] == 1
     finally:
-        srv.stop()
+        served.stop()
 
 
-def test_tcp_idle_owner_times_out():
-    srv = _tcp_server(watchdog_periods=50, session_timeout_s=0.3)
+@pytest.mark.parametrize("kind", SERVER_KINDS)
+def test_tcp_idle_owner_times_out(kind):
+    served = serve(kind, "tcp", watchdog=50, session_timeout=0.3, duration=20)
     try:
-        idle = NetworkRig("127.0.0.1", srv.address[1], "tcp", timeout_s=2.0)
+        idle = NetworkRig("127.0.0.1", served.port, "tcp", timeout_s=2.0)
         idle.reset(0)
         idle.step(10.0)
         new = None
         for _ in range(40):  # bounded
             time.sleep(0.05)
             try:
-                new = NetworkRig("127.0.0.1", srv.address[1], "tcp", timeout_s=2.0)
+                new = NetworkRig("127.0.0.1", served.port, "tcp", timeout_s=2.0)
                 break
             except RigError as exc:
                 assert exc.code == net.E_BUSY
@@ -235,28 +238,30 @@ def test_tcp_idle_owner_times_out():
         with pytest.raises(ConnectionError):
             idle.step(1.0)
         new.close()
-        assert any("session close: expired" in ln for ln in srv.log.lines)
     finally:
-        srv.stop()
+        log = served.stop()
+    assert "session close: expired" in log
 
 
-def test_tcp_malformed_header_drives_safe_voltage_at_once():
-    srv = _tcp_server(watchdog_periods=4000)  # a 2 s watchdog: the safe voltage is not its doing
+@pytest.mark.parametrize("kind", SERVER_KINDS)
+def test_tcp_malformed_header_drives_safe_voltage_at_once(kind):
+    served = serve(kind, "tcp", watchdog=4000, duration=20)  # 2 s: not the watchdog's doing
     try:
-        owner = NetworkRig("127.0.0.1", srv.address[1], "tcp", timeout_s=2.0)
+        owner = NetworkRig("127.0.0.1", served.port, "tcp", timeout_s=2.0)
         owner.reset(0)
         owner.step(50.0)
         assert owner.last_step.v_abs_V == 80.0
         owner._sock.sendall(b"XXXX" + bytes(20))
         with pytest.raises((RigError, ConnectionError)):
             owner.step(50.0)
-        with NetworkRig("127.0.0.1", srv.address[1], "tcp", timeout_s=2.0) as new:
+        with NetworkRig("127.0.0.1", served.port, "tcp", timeout_s=2.0) as new:
             st = new.server_stats()
         assert abs(st["v_abs_V"] - 30.0) < 0.01
         assert st["watchdog_trips"] == 0 and st["malformed_packets"] == 1
         owner.close()
     finally:
-        srv.stop()
+        log = served.stop()
+    assert "session close: malformed header" in log
 
 
 def test_absurd_settings_get_one_line():
