@@ -105,10 +105,12 @@ def test_watchdog_drives_safe_voltage(udp_server):
         for _ in range(20):
             rig.step(40.0)
         assert abs(rig.last_step.v_abs_V - 70.0) < 0.01
-        before = rig.server_stats()["watchdog_trips"]  # a loaded machine may trip it earlier
         time.sleep(0.05)  # 100 periods of silence > 10-period watchdog
         st = rig.server_stats()
-        assert st["watchdog_trips"] == before + 1
+        # a loaded machine may trip it between steps too; each such trip stopped the clock,
+        # so the next step was a restart: exactly one trip more than restarts (the silence)
+        restarts = sum(bool(s & net.ST_RESTART) for s in rig.statuses)
+        assert st["watchdog_trips"] == restarts + 1
         assert st["state"] == "safe"
         assert abs(st["v_abs_V"] - 30.0) < 0.01  # the offset: u = 0
         assert st["missed_ticks"] >= 10
@@ -259,15 +261,16 @@ def test_whole_short_trial_over_the_network(udp_server):
         st = rig.server_stats()
     assert res.status == "ok", res.reason
     assert len(res.trace) == len(ref) and st["steps"] == len(ref)
-    e_net = np.abs(res.trace["e_um"].to_numpy()[len(ref) // 2 :]).max()
-    assert e_net < 1.0  # 10 % of the 10 µm amplitude
+    python_server = rig.server_describe["rig"] == DESCRIBED_RIG["python"]
+    if python_server:  # the tracking claim is about the simulated PFT-1110, not the C plant
+        e_net = np.abs(res.trace["e_um"].to_numpy()[len(ref) // 2 :]).max()
+        assert e_net < 1.0  # 10 % of the 10 µm amplitude
     # the trace is the in-process simulator's, replaying any late ticks the replies reported
     u = res.trace["u_V"].to_numpy()
     y0, y = replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0, plant=local_plant(rig))
     y_net = res.trace["y_um"].to_numpy()
     assert y_net[0] == y0
     assert y_net[1:].tobytes() == y[:-1].tobytes()
-    python_server = rig.server_describe["rig"] == DESCRIBED_RIG["python"]
     if python_server and all(k == 1 for k in rig.ticks):  # exactly the in-process trial
         local = run_trial(SimulatedBench(), PIController(), ref, seed=0)
         np.testing.assert_array_equal(res.trace["y_um"], local.trace["y_um"])

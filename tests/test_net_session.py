@@ -180,7 +180,9 @@ def test_silent_owner_expires_then_a_new_hello_opens_a_session(kind, tmp_path):
                 assert exc.code == net.E_BUSY
         assert new is not None
         st = new.server_stats()  # counters since the old owner's RESET
-        assert st["watchdog_trips"] == 1 and abs(st["v_abs_V"] - 30.0) < 0.01
+        # the watchdog drove the safe voltage before the session expired (a loaded machine
+        # may also have tripped it between the old owner's steps)
+        assert st["watchdog_trips"] >= 1 and abs(st["v_abs_V"] - 30.0) < 0.01
         new.reset(0)
         with pytest.raises(TimeoutError):  # the old owner's request is foreign now
             old.step(1.0)

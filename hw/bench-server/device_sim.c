@@ -7,8 +7,9 @@
 
 #include "device.h"
 
-/* Plant parameters (assumptions, not thesis numbers: a 15 um stroke over 150 V). */
-#define SIM_GAIN_UM_PER_V 0.1
+/* Plant parameters (assumptions, not thesis numbers: a 150 um stroke over 150 V, the order
+ * of the simulated PFT-1110's calibrated gain in workbench.rigs.sim). */
+#define SIM_GAIN_UM_PER_V 1.0
 #define SIM_TAU_S 0.002
 #define SIM_PLAY_HALF_WIDTH_V 2.0
 
