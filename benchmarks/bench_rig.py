@@ -11,7 +11,8 @@ Prints
 - UDP again while another process floods the server's port with junk at
   ``--flood-rate`` datagrams/s (default 10,000; half random bytes, half well-formed requests
   with wrong tokens): the owner's deadline-miss rate (target <= 5 %) and the server's
-  foreign/malformed counters against the number of datagrams sent.
+  foreign/malformed counters against the number of datagrams sent;
+- with ``--c-server PATH``, the same UDP runs against the C reference server.
 """
 
 from __future__ import annotations
@@ -87,9 +88,18 @@ def bench_sim(repeats: int, n: int = 200_000) -> None:
     print(f"simulator per-step (Python loop): {m / (time.perf_counter() - t0):,.0f} steps/s")
 
 
-def bench_net(transport: str, steps: int, flood_rate: float = 0.0) -> None:
-    cmd = [sys.executable, "-c", "from workbench.cli import main; main()", "rig", "serve"]
-    cmd += ["--port", "0", "--transport", transport, "--duration", "120", "--idle-exit", "20"]
+def server_cmd(server: str, transport: str) -> list[str]:
+    """`wb rig serve`, or the C reference server (``--c-server PATH``, built with make)."""
+    if server == "python":
+        cmd = [sys.executable, "-c", "from workbench.cli import main; main()", "rig", "serve"]
+        cmd += ["--idle-exit", "20"]
+    else:
+        cmd = [server]
+    return cmd + ["--port", "0", "--transport", transport, "--duration", "120"]
+
+
+def bench_net(transport: str, steps: int, flood_rate: float = 0.0, server: str = "python"):
+    cmd = server_cmd(server, transport)
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     flooder = None
     try:
@@ -124,7 +134,8 @@ def bench_net(transport: str, steps: int, flood_rate: float = 0.0) -> None:
         ticks = np.array(rig.ticks)
         missed = int((ticks - 1).sum())
         rig.close()
-        label = f"network rig {transport}" + (f" + flood {flood_rate:,.0f}/s" if flood_rate else "")
+        label = f"network rig {transport}" + (" (C server)" if server != "python" else "")
+        label += f" + flood {flood_rate:,.0f}/s" if flood_rate else ""
         pct = 100 * missed / ticks.sum()
         print(
             f"{label} @ {1 / rig.dt_s:.0f} Hz, {steps} steps: "
@@ -143,6 +154,7 @@ def bench_net(transport: str, steps: int, flood_rate: float = 0.0) -> None:
                 f"the rest were lost by the kernel or sent before the last RESET); "
                 f"{verdict} the <= {FLOOD_TARGET_MISS_PERCENT:g} % miss target"
             )
+        return pct
     finally:
         if flooder is not None:
             flooder.kill()
@@ -157,12 +169,24 @@ def main() -> None:
     ap.add_argument("--net-steps", type=int, default=4000)
     ap.add_argument("--flood-rate", type=float, default=10_000.0)
     ap.add_argument("--net-only", action="store_true", help="Skip the simulator benchmark.")
+    ap.add_argument(
+        "--c-server",
+        default=None,
+        help="Also time hw/bench-server (path to its binary: make -C hw/bench-server).",
+    )
     args = ap.parse_args()
     if not args.net_only:
         bench_sim(args.repeats)
-    for tr in ("udp", "tcp"):
-        bench_net(tr, args.net_steps)
-    bench_net("udp", args.net_steps, flood_rate=args.flood_rate)
+    servers = ["python"] + ([args.c_server] if args.c_server else [])
+    bench_net("tcp", args.net_steps)
+    for server in servers:
+        quiet = bench_net("udp", args.net_steps, server=server)
+        flooded = bench_net("udp", args.net_steps, flood_rate=args.flood_rate, server=server)
+        name = "C server" if server != "python" else "wb rig serve"
+        print(
+            f"  {name}: deadline misses {quiet:.2f} % quiet, {flooded:.2f} % under the flood "
+            f"(ratio {flooded / quiet if quiet else float('inf'):.2f})"
+        )
 
 
 if __name__ == "__main__":

@@ -1,7 +1,9 @@
 """The network rig on loopback: round trip, watchdog, late/lost/stale accounting, a trial.
 
-Servers are real (a `wb rig serve` subprocess for UDP, in-process threads for TCP), bounded
-by ``max_duration_s``/``--duration`` so they stop by themselves; request loops are bounded.
+Servers are real and bounded by ``--duration``/``max_duration_s``, so they stop by themselves:
+subprocesses of both kinds (`wb rig serve` and the C reference server, hw/bench-server) for
+the protocol tests, in-process threads for the pacing details of the Python server. Request
+loops are bounded.
 Assertions are functional facts of hw/README.md, never timings: on a loaded machine any
 reply may be late or follow a watchdog stop, so the tests assert the documented accounting
 (late + restarts = replies with ticks > 1) and replay whatever the replies reported.
