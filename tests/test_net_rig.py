@@ -121,6 +121,25 @@ def test_watchdog_drives_safe_voltage(udp_server):
         assert abs(rig.last_step.v_abs_V - 31.0) < 0.01
 
 
+def test_every_tick_moves_the_grid_by_exactly_one_period():
+    """hw/README.md "Pacing": ticks at t0 + j·dt, j = 1, 2, ...: an applied command and a
+    missed tick each advance the grid by one period (driven tick by tick, no sockets)."""
+    replies = []
+    bench = net.PacedBench(
+        SimulatedBench(), 1000, 10.0, EventLog(()), lambda t, q, p: replies.append((t, q))
+    )
+    bench.handle(net.RESET, 1, net.RESET_REQ.pack(0))
+    bench.handle(net.STEP, 2, net.STEP_REQ.pack(1.0))  # starts the clock
+    t1 = bench.t_next
+    for k in range(1, 6):
+        if k % 2:
+            bench.handle(net.STEP, 2 + k, net.STEP_REQ.pack(1.0))
+        bench.tick()
+        assert bench.t_next == pytest.approx(t1 + k * DT, abs=1e-12)
+    assert bench.stats.ticks == 5 and bench.stats.steps == 3 and bench.stats.missed_ticks == 2
+    assert [t for t, _ in replies] == [net.RESET | net.REPLY] + [net.STEP | net.REPLY] * 3
+
+
 def test_late_packets_are_counted_and_flagged():
     srv = _thread_server("tcp", watchdog=4000)  # 2 s watchdog: lateness without a trip
     try:

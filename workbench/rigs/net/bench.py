@@ -139,6 +139,7 @@ class PacedBench:
         self.safe_mode = False
 
     def tick(self) -> None:
+        """Run the sample period due at :attr:`t_next`; the next is due one period later."""
         st = self.stats
         st.ticks += 1
         if self._pending is not None:
@@ -170,6 +171,7 @@ class PacedBench:
         self._advance()
 
     def _apply_pending(self) -> None:
+        """Apply the pending command at this tick and answer it (the caller advances)."""
         st = self.stats
         seq, u = self._pending
         self._pending = None
@@ -182,7 +184,6 @@ class PacedBench:
         except Exception as exc:  # the rig refused: report it, hold safe
             self.drive_safe_now()
             self.send(ERROR, seq, error_payload(E_RIG, f"rig: {exc}"))
-            self._advance()
             return
         ticks = 1 + self._missed_since_reply
         self._missed_since_reply = 0
@@ -204,9 +205,9 @@ class PacedBench:
         self._last_reply = payload
         self._last_step_seq = seq
         self.send(STEP | REPLY, seq, payload)
-        self._advance()
 
     def _advance(self) -> None:
+        """The next tick: exactly one period later on the grid t0 + j·dt."""
         self._j += 1
         self.t_next = self._t0 + self._j * self.dt_s
 
