@@ -1,6 +1,7 @@
 """Rig speed: simulator throughput and the network rig's timing at 2 kHz on loopback.
 
-Run:  python benchmarks/bench_rig.py [--repeats 5] [--net-steps 4000]
+Run:  python benchmarks/bench_rig.py [--repeats 5] [--net-steps 4000] [--net-repeats 3]
+      [--c-server hw/bench-server/build/bench-server] [--net-only]
 
 Prints
 - the simulated bench's whole-sequence rate (steps/s, median over repeats) and its ratio to
@@ -10,8 +11,9 @@ Prints
   next command had not arrived by the tick, hw/README.md "Pacing");
 - UDP again while another process floods the server's port with junk at
   ``--flood-rate`` datagrams/s (default 10,000; half random bytes, half well-formed requests
-  with wrong tokens): the owner's deadline-miss rate (target <= 5 %) and the server's
-  foreign/malformed counters against the number of datagrams sent;
+  with wrong tokens): the server's foreign/malformed counters against the number of
+  datagrams sent, and the median over ``--net-repeats`` interleaved runs of the owner's
+  deadline-miss rate quiet and flooded, with their ratio (target <= 5 % under the flood);
 - with ``--c-server PATH``, the same UDP runs against the C reference server.
 """
 
@@ -147,12 +149,10 @@ def bench_net(transport: str, steps: int, flood_rate: float = 0.0, server: str =
         )
         if sent is not None:
             dropped = after["foreign_packets"] + after["malformed_packets"]
-            verdict = "meets" if pct <= FLOOD_TARGET_MISS_PERCENT else "misses"
             print(
                 f"  flood: {sent} datagrams sent, server dropped {dropped} "
                 f"(foreign {after['foreign_packets']}, malformed {after['malformed_packets']}; "
-                f"the rest were lost by the kernel or sent before the last RESET); "
-                f"{verdict} the <= {FLOOD_TARGET_MISS_PERCENT:g} % miss target"
+                f"the rest were lost by the kernel or sent before the last RESET)"
             )
         return pct
     finally:
@@ -168,6 +168,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--net-steps", type=int, default=4000)
     ap.add_argument("--flood-rate", type=float, default=10_000.0)
+    ap.add_argument("--net-repeats", type=int, default=3)
     ap.add_argument("--net-only", action="store_true", help="Skip the simulator benchmark.")
     ap.add_argument(
         "--c-server",
@@ -180,12 +181,20 @@ def main() -> None:
     servers = ["python"] + ([args.c_server] if args.c_server else [])
     bench_net("tcp", args.net_steps)
     for server in servers:
-        quiet = bench_net("udp", args.net_steps, server=server)
-        flooded = bench_net("udp", args.net_steps, flood_rate=args.flood_rate, server=server)
+        quiet, flooded = [], []
+        for _ in range(args.net_repeats):  # interleaved, so both see the same machine load
+            quiet.append(bench_net("udp", args.net_steps, server=server))
+            flooded.append(
+                bench_net("udp", args.net_steps, flood_rate=args.flood_rate, server=server)
+            )
+        q, f = statistics.median(quiet), statistics.median(flooded)
         name = "C server" if server != "python" else "wb rig serve"
+        verdict = "meets" if f <= FLOOD_TARGET_MISS_PERCENT else "misses"
         print(
-            f"  {name}: deadline misses {quiet:.2f} % quiet, {flooded:.2f} % under the flood "
-            f"(ratio {flooded / quiet if quiet else float('inf'):.2f})"
+            f"{name}: median deadline misses over {args.net_repeats} runs: {q:.2f} % quiet, "
+            f"{f:.2f} % under a {args.flood_rate:,.0f}/s flood (ratio "
+            f"{f / q if q else float('inf'):.2f}; {verdict} the "
+            f"<= {FLOOD_TARGET_MISS_PERCENT:g} % target)"
         )
 
 

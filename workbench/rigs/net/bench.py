@@ -107,6 +107,11 @@ class PacedBench:
         self._last_reply: bytes | None = None
         self._last_step_seq: int | None = None
 
+    @property
+    def has_pending(self) -> bool:
+        """Whether the command for the next tick has arrived."""
+        return self._pending is not None
+
     def end(self) -> None:
         """Safe voltage and the clock stopped (the session is over, or the server stops)."""
         self.drive_safe_now()

@@ -28,6 +28,7 @@ from workbench.rigs.net.wire import (
     HEADER_SIZE,
     HELLO,
     LOOPBACK,
+    MAGIC,
     MAX_DATAGRAM,
     UINT32_MAX,
     check_loopback,
@@ -186,8 +187,13 @@ class RigServer:
                 self._expire(now)
                 self.dropped.flush()
                 bench = self.bench
-                timeout = max(0.0, bench.t_next - now) if bench.running else 0.02
-                self._wait_and_read(min(timeout, 0.02))
+                if bench.running and bench.has_pending:
+                    # the next tick's command is here: nothing to wait for but the tick
+                    # (a flood of junk queues meanwhile and is drained after it)
+                    time.sleep(max(0.0, min(bench.t_next - now, 0.02)))
+                else:
+                    timeout = max(0.0, bench.t_next - now) if bench.running else 0.02
+                    self._wait_and_read(min(timeout, 0.02))
                 if bench.running and time.perf_counter() >= bench.t_next:
                     bench.tick()
         finally:
@@ -275,6 +281,9 @@ class RigServer:
 
     def _on_datagram(self, data: bytes, addr: tuple) -> None:
         """Route one datagram: the owner's is handled; nothing else touches any state."""
+        if data[:4] != MAGIC:  # the cheap test first: junk is dropped without parsing
+            self._drop("malformed", _source(addr), "message: bad magic")
+            return
         try:
             mtype, seq, token, payload = unpack_datagram(data)
         except ValueError as exc:
