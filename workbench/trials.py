@@ -32,23 +32,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from workbench.controllers.base import CommandLimits
+from workbench.controllers.base import CommandLimits, Controller
+from workbench.frames import TRACE_UNITS
+from workbench.rigs.protocol import Rig
+from workbench.signals import Signal
 from workbench.validation import check_int, check_positive
 
-__all__ = ["TRACE_UNITS", "TrialResult", "command_limits_of", "run_trial"]
-
-#: Units of the fixed trace columns (``est_*`` columns carry the controller's own units).
-TRACE_UNITS = {
-    "k": "sample",
-    "t_s": "s",
-    "yd_um": "um",
-    "y_um": "um",
-    "e_um": "um",
-    "u_V": "V (relative to the driver offset)",
-    "v_abs_V": "V (absolute, applied)",
-    "clipped": "bool",
-    "compute_ns": "ns",
-}
+__all__ = ["TRACE_UNITS", "TrialResult", "command_limits", "run_trial"]
 
 #: |y| beyond this bound (µm) counts as divergence: the actuator's range is ≥ 83 µm
 #: (Table 1.1), so a larger measured displacement means the loop has left the physical range.
@@ -102,29 +92,16 @@ class TrialResult:
         return len(self.trace)
 
 
-def command_limits_of(rig: Any) -> CommandLimits:
-    """Controller-side command limits implied by ``rig.limits`` (absolute limits − offset).
+def command_limits(rig: Rig) -> CommandLimits:
+    """The controller-side command limits of ``rig``: its absolute drive limits minus the
+    driver offset (``rig.limits``, a :class:`~workbench.rigs.protocol.VoltageLimits`; default
+    [0, 150] V − 30 V = [−30, 120] V, Table 1.1 and §2.4)."""
+    return CommandLimits(rig.limits.u_min_V, rig.limits.u_max_V)
 
-    Falls back to the default [−30, 120] V (absolute [0, 150] V, offset 30 V, §2.4) when the
-    rig does not expose its limits.
-    """
-    lim = getattr(rig, "limits", None)
-    if lim is None:
-        return CommandLimits()
-    # Accept a CommandLimits, or an absolute-limits object with an offset.
-    if isinstance(lim, CommandLimits):
-        return lim
-    for lo_name, hi_name in (("v_min_V", "v_max_V"), ("min_V", "max_V"), ("lo_V", "hi_V")):
-        lo = getattr(lim, lo_name, None)
-        hi = getattr(lim, hi_name, None)
-        if lo is not None and hi is not None:
-            off = getattr(lim, "offset_V", 30.0)
-            return CommandLimits(float(lo) - float(off), float(hi) - float(off))
-    u_lo = getattr(lim, "u_min_V", None)
-    u_hi = getattr(lim, "u_max_V", None)
-    if u_lo is not None and u_hi is not None:
-        return CommandLimits(float(u_lo), float(u_hi))
-    return CommandLimits()
+
+#: Bridge for code written against the former name (other branches in flight); use
+#: :func:`command_limits`.
+command_limits_of = command_limits
 
 
 def _diag_column(key: str) -> str:
@@ -132,9 +109,9 @@ def _diag_column(key: str) -> str:
 
 
 def run_trial(
-    rig: Any,
-    controller: Any,
-    reference: Any,
+    rig: Rig,
+    controller: Controller,
+    reference: Signal,
     *,
     seed: int | None = 0,
     stop_on_saturation_s: float = 0.5,
@@ -149,11 +126,11 @@ def run_trial(
     Parameters
     ----------
     rig : Rig
-        Object with ``reset(seed) -> y_um``, ``step(u_V) -> y_um``, ``last_step`` (with
-        ``v_abs_V`` and ``clipped``) and optionally ``dt_s``, ``limits``, ``describe()``.
+        The :class:`~workbench.rigs.protocol.Rig` protocol: ``dt_s``, ``limits``,
+        ``reset(seed) -> y_um``, ``step(u_V) -> y_um``, ``last_step``, ``describe()``.
     controller : Controller
-        Object with ``name``, ``preview``, ``reset()``, ``step(y_um, yd_preview_um, k)`` and
-        ``diagnostics`` (workbench.controllers.base).
+        The :class:`~workbench.controllers.base.Controller` protocol: ``name``, ``preview``,
+        ``reset()``, ``step(y_um, yd_preview_um, k)``, ``diagnostics``, ``describe()``.
     reference : Signal
         Reference y_d in µm (``t_s``, ``values``, ``name``); its sampling period must match
         ``rig.dt_s`` when the rig exposes one.
@@ -166,7 +143,7 @@ def run_trial(
         Stop as "diverged" when |y| exceeds this, µm; default 200 µm (twice the actuator's
         ≥ 83 µm range, Table 1.1).
     limits : CommandLimits, optional
-        Command limits relative to the offset; default from ``rig.limits``, else [−30, 120] V.
+        Command limits relative to the offset; default :func:`command_limits` of the rig.
     record_diagnostics : bool, optional
         Record ``controller.diagnostics`` as ``est_*`` columns (default True).
     warmup_steps : int, optional
@@ -182,13 +159,16 @@ def run_trial(
     -------
     TrialResult
     """
-    for name, obj, attrs in (
-        ("rig", rig, ("reset", "step")),
-        ("controller", controller, ("reset", "step")),
-    ):
-        for a in attrs:
-            if not callable(getattr(obj, a, None)):
-                raise ValueError(f"{name}: has no callable {a}()")
+    if not isinstance(rig, Rig):
+        raise ValueError(
+            "rig: does not implement the Rig protocol (dt_s, limits, reset, step, close, "
+            "last_step, describe)"
+        )
+    if not isinstance(controller, Controller):
+        raise ValueError(
+            "controller: does not implement the Controller protocol (name, preview, reset, "
+            "step, diagnostics, describe)"
+        )
     try:
         t_ref = np.asarray(reference.t_s, dtype=np.float64)
         yd = np.asarray(reference.values, dtype=np.float64)
@@ -200,23 +180,20 @@ def run_trial(
         raise ValueError("reference: values must be finite")
     stop_on_saturation_s = check_positive(stop_on_saturation_s, "stop_on_saturation_s")
     y_bound_um = check_positive(y_bound_um, "y_bound_um")
-    preview = check_int(getattr(controller, "preview", 0), "controller.preview", minimum=0)
+    preview = check_int(controller.preview, "controller.preview", minimum=0)
     warmup_steps = check_int(warmup_steps, "warmup_steps", minimum=0)
-    lim = limits if limits is not None else command_limits_of(rig)
+    lim = limits if limits is not None else command_limits(rig)
     if not isinstance(lim, CommandLimits):
         raise ValueError("limits: must be a CommandLimits")
 
     n = yd.size
-    dt_ref = float(t_ref[1] - t_ref[0]) if n > 1 else float(getattr(rig, "dt_s", 0.0005))
-    dt_rig = getattr(rig, "dt_s", None)
-    if dt_rig is not None and n > 1 and not math.isclose(float(dt_rig), dt_ref, rel_tol=1e-6):
-        raise ValueError(
-            f"reference: sampling period {dt_ref} s does not match rig.dt_s = {dt_rig} s"
-        )
-    dt = float(dt_rig) if dt_rig is not None else dt_ref
+    dt = float(rig.dt_s)
+    dt_ref = float(t_ref[1] - t_ref[0]) if n > 1 else dt
+    if not math.isclose(dt, dt_ref, rel_tol=1e-6):
+        raise ValueError(f"reference: sampling period {dt_ref} s does not match rig.dt_s = {dt} s")
     n_sat_max = max(1, int(round(stop_on_saturation_s / dt)))
     ref_name = str(getattr(reference, "label", "") or getattr(reference, "name", "reference"))
-    ctrl_name = str(getattr(controller, "name", type(controller).__name__))
+    ctrl_name = str(controller.name)
 
     yd_pad = np.concatenate([yd, np.full(preview, yd[-1])]) if preview else yd
     y_arr = np.empty(n)
@@ -283,12 +260,8 @@ def run_trial(
             except Exception as exc:  # noqa: BLE001 - recorded, the run must go on
                 status, reason = "failed", f"rig raised {type(exc).__name__}: {exc} at k = {k}"
                 break
-            rec = getattr(rig, "last_step", None)
-            if rec is not None:
-                v_abs = float(getattr(rec, "v_abs_V", math.nan))
-                rig_clipped = bool(getattr(rec, "clipped", False))
-            else:
-                v_abs, rig_clipped = math.nan, False
+            rec = rig.last_step
+            v_abs, rig_clipped = float(rec.v_abs_V), bool(rec.clipped)
             y_arr[k] = y
             u_arr[k] = u
             v_arr[k] = v_abs
@@ -344,9 +317,8 @@ def run_trial(
         data[cname] = col[:done].copy()
         units[cname] = "controller diagnostic"
     trace = pd.DataFrame(data)
-    describe = getattr(rig, "describe", None)
     try:
-        rig_info = describe() if callable(describe) else {}
+        rig_info = rig.describe()
     except Exception as exc:  # noqa: BLE001
         rig_info = {"describe_error": f"{type(exc).__name__}: {exc}"}
     info = {

@@ -71,12 +71,13 @@ def serve(
     Events (start, session open and close, watchdog trips, dropped foreign or malformed
     traffic) are logged one line each to stderr, and to ``--log FILE`` if given.
     """
+    from workbench.rigs import load_rig
     from workbench.rigs.net import EventLog, RigServer
-    from workbench.rigs.sim import SimulatedBench
+    from workbench.rigs.sim import DEFAULT_RIG_FILE
 
     log_stream = None
     try:
-        bench = SimulatedBench.default(rig_file)
+        bench = load_rig(rig_file or DEFAULT_RIG_FILE)
         if log_file is not None:
             try:
                 log_stream = open(log_file, "a", encoding="utf-8")  # noqa: SIM115 (closed below)

@@ -31,15 +31,17 @@ from typing import Any
 import numpy as np
 
 from workbench.controllers.base import CommandLimits
+from workbench.controllers.saturation import saturate
+from workbench.reference.catalogue import thesis_number
 from workbench.validation import check_finite_scalar, check_positive
 
 DISCRETISATIONS = ("ts", "per_sample")
 ANTI_WINDUP_MODES = ("conditional", "none")
 
-#: Thesis §3.4 gains and the chapter 2-5 sampling period.
-KP_THESIS = 0.926
-KI_THESIS_PER_S = 1819.0
-TS_THESIS_S = 0.0005
+#: Thesis §3.4 gains and the chapter 2-5 sampling period (other_reported_figures.csv).
+KP_THESIS = thesis_number("pi_gains_kp")
+KI_THESIS_PER_S = thesis_number("pi_gains_ki")
+TS_THESIS_S = thesis_number("sampling_period")
 
 
 @dataclass(frozen=True)
@@ -101,7 +103,7 @@ class PIController:
         integration.
     """
 
-    name = "pi_control"
+    name = "pi"
     preview = 0
 
     def __init__(self, params: PIParams | None = None) -> None:
@@ -155,13 +157,7 @@ class PIController:
                 held = 1.0
         self._sum = s_new
         u = u_unsat
-        sat = 0.0
-        if u > self._u_max:
-            u = self._u_max
-            sat = 1.0
-        elif u < self._u_min:
-            u = self._u_min
-            sat = -1.0
+        u, sat = saturate(u, self._u_min, self._u_max)
         if not math.isfinite(u_unsat):
             # The per-sample reading can overflow the sum with anti_windup="none".
             u = self._u_max if u_unsat > 0 else self._u_min
