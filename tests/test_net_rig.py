@@ -1,73 +1,70 @@
 """The network rig on loopback: round trip, watchdog, late/lost/stale accounting, a trial.
 
-Servers are real (a `wb rig serve` subprocess for UDP, in-process threads for TCP), bounded
-by ``max_duration_s``/``--duration`` so they stop by themselves; request loops are bounded.
+Servers are real and bounded by ``--duration``/``max_duration_s``, so they stop by themselves:
+subprocesses of both kinds (`wb rig serve` and the C reference server, hw/bench-server) for
+the protocol tests, in-process threads for the pacing details of the Python server. Request
+loops are bounded.
+Assertions are functional facts of hw/README.md, never timings: on a loaded machine any
+reply may be late or follow a watchdog stop, so the tests assert the documented accounting
+(late + restarts = replies with ticks > 1) and replay whatever the replies reported.
 """
 
 from __future__ import annotations
 
 import math
 import socket
-import struct
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
+from net_servers import (
+    SERVER_KINDS,
+    assert_documented_accounting,
+    local_plant,
+    replay_locally,
+    serve,
+)
 
 from workbench.rigs import net
-from workbench.rigs.net import NetworkRig, RigServer
+from workbench.rigs.net import EventLog, NetworkRig, RigServer
 from workbench.rigs.protocol import Rig
 from workbench.rigs.sim import SimulatedBench
 
 DT = 0.0005
 
 
-@pytest.fixture(scope="module")
-def udp_server():
-    """`wb rig serve` in a subprocess on a free UDP port (watchdog 10 periods = 5 ms)."""
-    cmd = [sys.executable, "-c", "from workbench.cli import main; main()", "rig", "serve"]
-    cmd += ["--port", "0", "--watchdog-periods", "10", "--duration", "60", "--idle-exit", "30"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+#: What each server says it serves in its HELLO description (the only difference a client
+#: can see).
+DESCRIBED_RIG = {"python": "SimulatedBench", "c": "bench-server"}
+
+
+@pytest.fixture(scope="module", params=SERVER_KINDS)
+def udp_served(request):
+    """A server (`wb rig serve`, or the C bench server) on a free UDP port, watchdog 10
+    periods = 5 ms."""
+    served = serve(request.param, "udp", watchdog=10, duration=90)
     try:
-        line = proc.stdout.readline()  # "serving pft1110-sim on udp://127.0.0.1:PORT (...)"
-        assert "udp://127.0.0.1:" in line, line + proc.stderr.read()
-        port = int(line.split("udp://127.0.0.1:")[1].split()[0])
-        yield port
+        yield served
     finally:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(5)
+        served.stop()
 
 
-def _thread_server(transport="tcp", watchdog=50, dt_s=DT, duration=20.0):
+@pytest.fixture
+def udp_server(udp_served):
+    return udp_served.port
+
+
+def _thread_server(transport="tcp", watchdog=50, dt_s=DT, duration=20.0, **kw):
     bench = SimulatedBench(SimulatedBench().params.replace(dt_s=dt_s))
-    srv = RigServer(bench, port=0, transport=transport, watchdog_periods=watchdog)
+    srv = RigServer(
+        bench, port=0, transport=transport, watchdog_periods=watchdog, log=EventLog(()), **kw
+    )
     srv.max_duration_s = duration
     return srv.start()
 
 
-def _replay_locally(u, ticks, watchdog, seed=7):
-    """Reproduce the server's real-time record in-process: a reply with ``ticks = t`` means
-    the rig first ran t - 1 missed periods holding the previous command (the safe command
-    from the watchdog-th missed period on), then applied the new one (hw/README.md)."""
-    local = SimulatedBench()
-    y0 = local.reset(seed)
-    held, out = 0.0, []
-    for uk, tk in zip(u, ticks, strict=True):
-        for m in range(tk - 1):
-            local.step(held if m < watchdog - 1 else local.limits.safe_u_V)
-        out.append(local.step(uk))
-        held = uk
-    return y0, np.array(out)
-
-
 def _trial_equal_to_local(rig, n=200):
-    """Step a sine through ``rig``; the readings equal the in-process simulator's bitwise
+    """Step a sine through ``rig``; the readings equal the in-process plant's bitwise
     (replaying any late ticks the reply reported)."""
     u = 8 * np.sin(np.arange(n) * 0.05)
     y0 = rig.reset(7)
@@ -75,32 +72,33 @@ def _trial_equal_to_local(rig, n=200):
     y = np.array([rig.step(x) for x in u])
     stats = rig.server_stats()
     assert stats["steps"] == n and stats["lost_packets"] == 0
-    assert stats["late_packets"] == sum(t > 1 for t in rig.ticks)
-    l0, yl = _replay_locally(u, rig.ticks, rig.watchdog_periods)
+    assert_documented_accounting(rig, stats)
+    l0, yl = replay_locally(u, rig.ticks, rig.watchdog_periods, plant=local_plant(rig))
     assert y0 == l0
     assert y.tobytes() == yl.tobytes()
     return True
 
 
-def test_udp_round_trip_matches_local_simulator(udp_server):
-    with NetworkRig("127.0.0.1", udp_server, "udp") as rig:
+def test_udp_round_trip_matches_local_simulator(udp_served):
+    with NetworkRig("127.0.0.1", udp_served.port, "udp") as rig:
         assert isinstance(rig, Rig)
         assert rig.dt_s == DT and rig.limits.offset_V == 30.0 and rig.watchdog_periods == 10
-        assert rig.describe()["server"]["rig"] == "SimulatedBench"
+        assert rig.describe()["server"]["rig"] == DESCRIBED_RIG[udp_served.kind]
         assert _trial_equal_to_local(rig)
-        rtt = np.array(rig.rtt_ns) * 1e-9
-        assert np.median(rtt) < 5 * DT  # paced: about one period per step
+        assert len(rig.rtt_ns) == 200 and sum(rig.ticks) <= rig.server_stats()["ticks"]
 
 
-def test_tcp_round_trip_matches_local_simulator():
-    srv = _thread_server("tcp")
+@pytest.mark.parametrize("kind", SERVER_KINDS)
+def test_tcp_round_trip_matches_local_simulator(kind):
+    served = serve(kind, "tcp", watchdog=50, duration=30)
     try:
-        with NetworkRig("127.0.0.1", srv.address[1], "tcp") as rig:
+        with NetworkRig("127.0.0.1", served.port, "tcp") as rig:
+            assert rig.describe()["server"]["rig"] == DESCRIBED_RIG[kind]
             assert _trial_equal_to_local(rig)
             rig.step(500.0)  # clipped at the rig boundary
             assert rig.last_step.clipped and rig.last_step.v_abs_V == 150.0
     finally:
-        srv.stop()
+        served.stop()
 
 
 def test_watchdog_drives_safe_voltage(udp_server):
@@ -109,10 +107,12 @@ def test_watchdog_drives_safe_voltage(udp_server):
         for _ in range(20):
             rig.step(40.0)
         assert abs(rig.last_step.v_abs_V - 70.0) < 0.01
-        before = rig.server_stats()["watchdog_trips"]  # a loaded machine may trip it earlier
         time.sleep(0.05)  # 100 periods of silence > 10-period watchdog
         st = rig.server_stats()
-        assert st["watchdog_trips"] == before + 1
+        # a loaded machine may trip it between steps too; each such trip stopped the clock,
+        # so the next step was a restart: exactly one trip more than restarts (the silence)
+        restarts = sum(bool(s & net.ST_RESTART) for s in rig.statuses)
+        assert st["watchdog_trips"] == restarts + 1
         assert st["state"] == "safe"
         assert abs(st["v_abs_V"] - 30.0) < 0.01  # the offset: u = 0
         assert st["missed_ticks"] >= 10
@@ -121,8 +121,27 @@ def test_watchdog_drives_safe_voltage(udp_server):
         assert abs(rig.last_step.v_abs_V - 31.0) < 0.01
 
 
+def test_every_tick_moves_the_grid_by_exactly_one_period():
+    """hw/README.md "Pacing": ticks at t0 + j·dt, j = 1, 2, ...: an applied command and a
+    missed tick each advance the grid by one period (driven tick by tick, no sockets)."""
+    replies = []
+    bench = net.PacedBench(
+        SimulatedBench(), 1000, 10.0, EventLog(()), lambda t, q, p: replies.append((t, q))
+    )
+    bench.handle(net.RESET, 1, net.RESET_REQ.pack(0))
+    bench.handle(net.STEP, 2, net.STEP_REQ.pack(1.0))  # starts the clock
+    t1 = bench.t_next
+    for k in range(1, 6):
+        if k % 2:
+            bench.handle(net.STEP, 2 + k, net.STEP_REQ.pack(1.0))
+        bench.tick()
+        assert bench.t_next == pytest.approx(t1 + k * DT, abs=1e-12)
+    assert bench.stats.ticks == 5 and bench.stats.steps == 3 and bench.stats.missed_ticks == 2
+    assert [t for t, _ in replies] == [net.RESET | net.REPLY] + [net.STEP | net.REPLY] * 3
+
+
 def test_late_packets_are_counted_and_flagged():
-    srv = _thread_server("tcp", watchdog=200)  # 100 ms watchdog: lateness without a trip
+    srv = _thread_server("tcp", watchdog=4000)  # 2 s watchdog: lateness without a trip
     try:
         with NetworkRig("127.0.0.1", srv.address[1], "tcp") as rig:
             rig.reset(0)
@@ -161,10 +180,12 @@ def test_command_after_watchdog_stop_is_not_late():
             y.append(rig.step(1.0))
             assert rig.ticks[-1] == 1 + rig.watchdog_periods  # ran before the stop
             assert not rig.last_status & net.ST_LATE
+            assert rig.last_status & net.ST_RESTART
             st = rig.server_stats()
             assert st["late_packets"] == base["late_packets"]
-            assert st["late_packets"] == sum(t > 1 for t in rig.ticks[:-1])
-            l0, yl = _replay_locally(u, rig.ticks, rig.watchdog_periods)
+            assert st["restarts"] == base["restarts"] + 1
+            assert_documented_accounting(rig, st)
+            l0, yl = replay_locally(u, rig.ticks, rig.watchdog_periods)
             assert y0 == l0
             assert np.array(y).tobytes() == yl.tobytes()
     finally:
@@ -179,40 +200,62 @@ def _raw_udp(port):
 
 
 def _reply(sock):
-    data = sock.recv(70000)
-    mtype, _, seq, n = net.unpack_header(data)
-    return mtype, seq, data[net.HEADER_SIZE : net.HEADER_SIZE + n]
+    """(type, seq, token, payload) of the next datagram."""
+    return net.unpack_datagram(sock.recv(70000))
+
+
+def _no_reply(sock, wait_s=0.2):
+    sock.settimeout(wait_s)
+    try:
+        return sock.recv(70000) is None
+    except TimeoutError:
+        return True
+    finally:
+        sock.settimeout(1.0)
+
+
+def _raw_stats(sock, seq, token):
+    sock.send(net.pack(net.STATS, seq, token=token))
+    t, _, _, body = _reply(sock)
+    assert t == net.STATS | net.REPLY
+    vals = net.STATS_ACK.unpack(body)
+    n = len(net.STATS_FIELDS)
+    return dict(zip(net.STATS_FIELDS, vals[:n], strict=True)) | {"v_abs_V": vals[n]}
 
 
 def test_sequence_gaps_duplicates_and_bad_messages(udp_server):
     s = _raw_udp(udp_server)
     try:
-        s.send(net.pack(net.RESET, 1, net.RESET_REQ.pack(0)))
+        s.send(net.pack(net.HELLO, 1))
+        t, seq, tok, _ = _reply(s)
+        assert t == net.HELLO | net.REPLY and seq == 1 and tok != 0
+        s.send(net.pack(net.RESET, 2, net.RESET_REQ.pack(0), tok))
         assert _reply(s)[0] == net.RESET | net.REPLY
-        s.send(net.pack(net.STEP, 4, net.STEP_REQ.pack(2.0)))  # seq 2, 3 never sent
-        t, seq, body = _reply(s)
-        assert t == net.STEP | net.REPLY and seq == 4
+        s.send(net.pack(net.STEP, 5, net.STEP_REQ.pack(2.0), tok))  # seq 3, 4 never sent
+        t, seq, rtok, body = _reply(s)
+        assert t == net.STEP | net.REPLY and seq == 5 and rtok == tok
         first = net.STEP_ACK.unpack(body)
-        s.send(net.pack(net.STEP, 4, net.STEP_REQ.pack(2.0)))  # a retransmission
-        t, seq, body = _reply(s)
-        dup = net.STEP_ACK.unpack(body)
+        s.send(net.pack(net.STEP, 5, net.STEP_REQ.pack(2.0), tok))  # a retransmission
+        dup = net.STEP_ACK.unpack(_reply(s)[3])
         assert dup[4] & net.ST_DUPLICATE and dup[:3] == first[:3]
-        s.send(net.pack(net.STATS, 5))
-        vals = net.STATS_ACK.unpack(_reply(s)[2])
-        st = dict(zip(net.STATS_FIELDS, vals[:7], strict=True))
+        st = _raw_stats(s, 6, tok)
         assert st["lost_packets"] == 2 and st["stale_packets"] == 1 and st["steps"] == 1
-        # malformed: bad magic, wrong size, NaN command
-        s.send(b"XXXX" + bytes(12))
-        t, _, body = _reply(s)
-        assert t == net.ERROR and struct.unpack_from("<H", body)[0] == net.E_BAD_MESSAGE
-        s.send(net.pack(net.STEP, 6, b"\x00" * 3))
-        assert _reply(s)[0] == net.ERROR
-        s.send(net.pack(net.STEP, 7, net.STEP_REQ.pack(math.nan)))
-        t, _, body = _reply(s)
-        assert t == net.ERROR and struct.unpack_from("<H", body)[0] == net.E_REFUSED
-        s.send(net.pack(net.STATS, 8))
-        vals = net.STATS_ACK.unpack(_reply(s)[2])
-        assert abs(vals[7] - 30.0) < 0.01  # refused command -> safe voltage
+        # malformed headers are dropped unanswered, even from the owner's address
+        s.send(b"XXXX" + bytes(20))
+        s.send(net.pack(net.STEP, 7, net.STEP_REQ.pack(1.0), tok)[:-1])  # size != 24 + length
+        assert _no_reply(s)
+        # the owner's well-framed but wrong requests are answered with an ERROR
+        s.send(net.pack(net.STEP, 8, b"\x00" * 3, tok))
+        t, _, _, body = _reply(s)
+        assert t == net.ERROR and net.parse_error(body)[0] == net.E_BAD_MESSAGE
+        s.send(net.pack(net.STEP, 9, net.STEP_REQ.pack(math.nan), tok))
+        t, _, _, body = _reply(s)
+        assert t == net.ERROR and net.parse_error(body)[0] == net.E_REFUSED
+        st = _raw_stats(s, 10, tok)
+        assert abs(st["v_abs_V"] - 30.0) < 0.01  # refused command -> safe voltage
+        assert st["malformed_packets"] == 3 and st["foreign_packets"] == 0
+        s.send(net.pack(net.CLOSE, 11, token=tok))
+        assert _reply(s)[0] == net.CLOSE | net.REPLY
     finally:
         s.close()
 
@@ -239,15 +282,17 @@ def test_whole_short_trial_over_the_network(udp_server):
         st = rig.server_stats()
     assert res.status == "ok", res.reason
     assert len(res.trace) == len(ref) and st["steps"] == len(ref)
-    e_net = np.abs(res.trace["e_um"].to_numpy()[len(ref) // 2 :]).max()
-    assert e_net < 1.0  # 10 % of the 10 µm amplitude
+    python_server = rig.server_describe["rig"] == DESCRIBED_RIG["python"]
+    if python_server:  # the tracking claim is about the simulated PFT-1110, not the C plant
+        e_net = np.abs(res.trace["e_um"].to_numpy()[len(ref) // 2 :]).max()
+        assert e_net < 1.0  # 10 % of the 10 µm amplitude
     # the trace is the in-process simulator's, replaying any late ticks the replies reported
     u = res.trace["u_V"].to_numpy()
-    y0, y = _replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0)
+    y0, y = replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0, plant=local_plant(rig))
     y_net = res.trace["y_um"].to_numpy()
     assert y_net[0] == y0
     assert y_net[1:].tobytes() == y[:-1].tobytes()
-    if all(k == 1 for k in rig.ticks):  # no late tick: exactly the in-process trial
+    if python_server and all(k == 1 for k in rig.ticks):  # exactly the in-process trial
         local = run_trial(SimulatedBench(), PIController(), ref, seed=0)
         np.testing.assert_array_equal(res.trace["y_um"], local.trace["y_um"])
 

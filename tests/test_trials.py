@@ -8,14 +8,8 @@ import pickle
 import numpy as np
 import pytest
 
-from workbench.campaign import (
-    CampaignCase,
-    compute_time_table,
-    run_case,
-    table_6_1,
-    table_6_1_markdown,
-    thesis_campaign,
-)
+from workbench.campaign import CampaignCase, run_case, thesis_campaign
+from workbench.comparison import compute_time_table, table_6_1
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.mrac import MRACController, table_5_1_settings
 from workbench.controllers.pi import PIController, PIParams
@@ -278,7 +272,6 @@ def test_campaign_with_an_unstable_case_completes():
     assert {"measured_percent", "thesis_percent", "ratio"} <= set(tab.columns)
     row = tab[(tab.controller == "mrac") & (tab.reference == "yd2")].iloc[0]
     assert row["thesis_percent"] == 1.0  # Table 6.1, MRAC at 10 Hz
-    assert "| controller |" in table_6_1_markdown(tab)
     ct = compute_time_table(m)
     amp = ct[ct.controller == "ampc_np3"].iloc[0]
     assert amp["thesis_mean_us"] == pytest.approx(364.4)  # §4.4, 1 Hz

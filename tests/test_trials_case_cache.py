@@ -8,9 +8,9 @@ from pathlib import Path
 import pytest
 
 from workbench.campaign.case_cache import CaseCache, case_key
-from workbench.code_closure import import_closure
+from workbench.code_closure import closure_files
+from workbench.pipeline.context import StageContext
 from workbench.pipeline.executors import LocalPoolExecutor
-from workbench.pipeline.runner import StageContext
 from workbench.rigs import load_rig_spec
 from workbench.stages.trials import build_cases, trials
 
@@ -96,10 +96,8 @@ def test_the_key_follows_what_a_case_depends_on():
     assert all(longer[i] != base[i] for i in base)
 
 
-def test_the_import_closure_reaches_the_loop_and_the_controllers():
-    names = dict(
-        import_closure(("workbench.campaign.variants", "workbench.campaign.runner"), (str(ROOT),))
-    )
+def test_the_code_part_of_the_key_reaches_the_loop_and_the_controllers():
+    names = dict(closure_files(("workbench.campaign.variants", "workbench.campaign.runner")))
     for m in (
         "workbench.controllers.mrac",
         "workbench.trials",

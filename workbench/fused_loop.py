@@ -150,7 +150,7 @@ def _loop_for(cstep: Any, rstep: Any) -> Any:
 
     cmod, cname = cstep.py_func.__module__, cstep.py_func.__name__
     rmod, rname = rstep.py_func.__module__, rstep.py_func.__name__
-    digest = closure_hash((cmod, rmod, __name__))[:16]
+    digest = closure_hash((__name__, cmod, rmod))[:16]
     stem = f"{cmod}.{cname}__{rmod}.{rname}".replace(".", "_")
     path = _DRIVER_DIR / f"{stem}_{digest}.py"
     if not path.is_file():

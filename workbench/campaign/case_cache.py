@@ -8,10 +8,9 @@ it, a case whose key is already stored is not run again (issue 15, item 3). The 
   ``mrac_gain_scale`` or the model a feedforward inverts reaches the key only through the
   variants it changes); for an external variant also the knobs;
 - the **code**: the source of every module in the import closure of the variant's build
-  module and of :mod:`workbench.campaign.runner` (the loop, the rigs, the metrics), found by
-  an AST scan of ``import`` statements, transitively, limited to modules under the project
-  root and the case's ``python_path`` (:func:`workbench.code_closure.import_closure`; the
-  pipeline engine's own scanner was not on main when this was written);
+  module (an external ``package.module:Factory`` included) and of
+  :mod:`workbench.campaign.runner` (the loop, the rigs, the metrics), by the pipeline
+  engine's scanner (:func:`workbench.code_closure.closure_files`);
 - the **rig**: kind, source, overrides and resolved parameters (a model rig: its file's
   bytes);
 - the **models** the case takes (their pickled bytes) and the **reference**, duration,
@@ -38,7 +37,7 @@ import pyarrow.parquet as pq
 
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.variants import BuildContext, build_controller, merge_options
-from workbench.code_closure import PROJECT_ROOT, import_closure
+from workbench.code_closure import closure_files
 from workbench.trials import command_limits
 
 __all__ = ["CaseCache", "case_key"]
@@ -79,13 +78,12 @@ def case_key(case: CampaignCase) -> str:
     finally:
         rig.close()
     build_module = v.build.partition(":")[0]
-    roots = (str(PROJECT_ROOT),) + tuple(case.python_path)
     parts = {
         "variant": v.to_dict(),
         "options": options,
         "describe": describe,
         "knobs": dataclasses.asdict(case.knobs) if v.origin == "external" else None,
-        "code": import_closure((build_module,) + _LOOP_MODULES, roots),
+        "code": closure_files((build_module,) + _LOOP_MODULES),
         "rig": _rig_part(case),
         "models": hashlib.sha256(pickle.dumps(case.models, protocol=5)).hexdigest(),
         "reference": case.reference,

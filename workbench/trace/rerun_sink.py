@@ -1,5 +1,8 @@
 """The rerun sink: the only module of the workbench that imports ``rerun``.
 
+One concept, the boundary to rerun (writing, reading back and viewing recordings), kept in one
+module on purpose so that exactly one file follows rerun's API changes; hence over 500 lines.
+
 rerun's Python API changes from release to release (this module is written against
 rerun-sdk 0.41.0, pinned in ``pyproject.toml``), so everything else in the workbench talks to
 the viewer through :class:`RerunSink`. Parquet artifacts are the permanent record; an ``.rrd``
@@ -41,8 +44,9 @@ import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
 
-from workbench.trace import PART_RE as _PART_RE
-from workbench.trace import model_columns, normalise_trials
+from workbench.markdown import pipe_table
+from workbench.trace.columns import PART_RE as _PART_RE
+from workbench.trace.columns import model_columns, normalise_trials
 
 #: Application id of every recording the workbench writes.
 APPLICATION_ID = "piezo-workbench"
@@ -350,12 +354,10 @@ class RerunSink:
         self._require_open()
         if not isinstance(parameters, Mapping):
             raise ValueError("parameters: must be a mapping")
-        lines = ["| parameter | value |", "|---|---|"]
-        for k, v in parameters.items():
-            lines.append(f"| {k} | {v} |")
+        table = pipe_table(["parameter", "value"], [[k, str(v)] for k, v in parameters.items()])
         self._rec.log(
             "run/parameters",
-            rr.TextDocument("\n".join(lines), media_type="text/markdown"),
+            rr.TextDocument(table, media_type="text/markdown"),
             static=True,
         )
         self._has_parameters = True
@@ -588,10 +590,19 @@ def read_recording_series(path: str | Path, entity: str) -> tuple[np.ndarray, np
     return t[order], v[order]
 
 
-def open_viewer(path: str | Path, *, web: bool = False, executable: str | None = None) -> int:
+def open_viewer(
+    path: str | Path,
+    *,
+    web: bool = False,
+    bind: str = "127.0.0.1",
+    ports: tuple[int, int] | None = None,
+    executable: str | None = None,
+) -> int:
     """Open an ``.rrd`` file in the rerun viewer (``rerun <file>``, or ``--web-viewer``).
 
-    Blocks until the viewer exits and returns its exit code.
+    The viewer's servers (gRPC, and HTTP with ``web``) listen on ``bind`` only (rerun's
+    ``--bind``, whose own default is all interfaces); ``ports`` = (gRPC, web) ports, default
+    rerun's (9876, 9090). Blocks until the viewer exits and returns its exit code.
     """
     import shutil
     import subprocess
@@ -602,8 +613,13 @@ def open_viewer(path: str | Path, *, web: bool = False, executable: str | None =
         raise ValueError(f"path: no such recording {str(p)!r}")
     exe = executable or shutil.which("rerun")
     cmd = [exe] if exe else [sys.executable, "-m", "rerun"]
+    cmd += ["--bind", bind]
+    if ports is not None:
+        cmd += ["--port", str(ports[0])]
     if web:
         cmd.append("--web-viewer")
+        if ports is not None:
+            cmd += ["--web-viewer-port", str(ports[1])]
     cmd.append(str(p))
     return subprocess.call(cmd)
 
