@@ -117,22 +117,29 @@ def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
     return run_case(case)
 
 
-def _run_streaming(ctx, cases: list[CampaignCase], address: str) -> list:
-    """Run the cases a batch (one per core) at a time and stream each finished trial to the
-    rerun viewer at ``address``. Results are the same as ``ctx.map`` (item order)."""
+def _log_trial(sink, case: CampaignCase, trace: pd.DataFrame) -> None:
+    if not trace.empty:
+        label = case.controller + (f"_{case.label}" if case.label else "")
+        sink.log_trial(label, case.reference, trace)
+
+
+def _run_streaming(ctx, cases: list[CampaignCase], address: str, cached: list) -> list:
+    """Stream the ``cached`` ``(case, trace)`` pairs to the rerun viewer at ``address``, then
+    run ``cases`` a batch (one per core) at a time, streaming each finished trial. Results
+    are the same as ``ctx.map`` (item order)."""
     from workbench.trace.rerun_sink import RerunSink
 
     sink = RerunSink().connect(address)
     batch = max(1, os.cpu_count() or 1)
     results: list = []
     try:
+        for case, trace in cached:
+            _log_trial(sink, case, trace)
         for i in range(0, len(cases), batch):
             chunk = cases[i : i + batch]
             done = ctx.map(_run, chunk, what=f"trials {i + 1}-{i + len(chunk)}/{len(cases)}")
             for case, (trace, _row) in zip(chunk, done, strict=True):
-                if not trace.empty:
-                    label = case.controller + (f"_{case.label}" if case.label else "")
-                    sink.log_trial(label, case.reference, trace)
+                _log_trial(sink, case, trace)
             results.extend(done)
         sink.send_blueprint()
     finally:
@@ -151,7 +158,11 @@ def _cached_run(ctx, cases: list[CampaignCase]) -> list:
     todo = [i for i, r in enumerate(results) if r is None]
     run = [cases[i] for i in todo]
     address = getattr(ctx, "rerun_connect", None)
-    fresh = _run_streaming(ctx, run, address) if address else ctx.map(_run, run, "trials")
+    if address:
+        hits = [(c, r[0]) for c, r in zip(cases, results, strict=True) if r is not None]
+        fresh = _run_streaming(ctx, run, address, hits)
+    else:
+        fresh = ctx.map(_run, run, "trials")
     for i, res in zip(todo, fresh, strict=True):
         results[i] = res
         if cache is not None:
