@@ -24,11 +24,15 @@ Readings of the thesis (each one a setting of :class:`MRACSettings`, see ERRATA.
   - ``a_m`` (reference-model pole of Eq. 5.11) and the reference input: the sinusoidal
     reference y_d is turned into r(k) = y_d(k) − a_m y_d(k−1) (as in the proof of Theorem 1),
     so that the reference model output equals y_d and the error obeys
-    ε(k) = e(k) − a_m e(k−1). Default ``a_m = 0.97``: the reference model then asks for error
-    dynamics no faster than the actuator's own dominant pole (z ≈ 0.972, τ ≈ 17.6 ms, of the
-    Table 3.1 ARX model with a₂ = −0.01666, ERRATA 2). ``a_m = 0`` is the dead-beat reading
-    (ŷ(k) = y_d(k) in one step); on a plant with that 17.6 ms lag it makes the loop burst
-    (docs/chapter6.md has the sensitivity to a_m on the simulated rig).
+    ε(k) = e(k) − a_m e(k−1). Rule: the reference model asks for error dynamics no faster
+    than the actuator's own dominant linear pole, a_m = exp(−T_s/τ). The earlier default 0.97
+    took that pole from Table 3.1 (z ≈ 0.972, τ ≈ 17.6 ms), but that pole is hysteresis and
+    creep absorbed by the ARX fit, not a driver lag (issue 10). On the derived rig
+    (hw/pft1110-sim.toml, τ = R·C from §3.4's Z–N gain, workbench.rigs.derivation) the pole
+    is exp(−0.5 ms / 0.013 ms) ≈ 0 (the 1 kHz sensor's is 0.04), so the default is
+    ``a_m = 0``: the dead-beat reading (ŷ(k) = y_d(k) in one step, Eq. 5.15).
+    tests/test_rig_derivation.py checks the default against the rig file. On a slow rig
+    (hw/pft1110-slow.toml, τ = 11.9 ms) the same rule gives a_m ≈ 0.96.
   - Γ (``gain``) for the §5.4 simulation, which the thesis does not print:
     :func:`section_5_4_settings` uses Γ = 0.5 (any 0 < Γ < 2 is admissible, Lemma 1).
   - ``recursion``: whether (5.22a)/(5.24a) continue from the projected estimates α̂(k−1),
@@ -47,7 +51,7 @@ Readings of the thesis (each one a setting of :class:`MRACSettings`, see ERRATA.
 
 Note on Lemma 1: the projection (5.24b) moves γ̂ alone onto −|β̂|; it is not the orthogonal
 projection onto {γ ≤ −|β|}, so L(k) = α̃² + β̃² + γ̃² (5.25) can grow while it is active (in
-the §5.4 simulation with the default a_m, L rises from 0.79 to 2.4 before it converges to 0).
+the §5.4 simulation with a_m = 0.97, L rises from 0.79 to 2.4 before it converges to 0).
 The estimates stay bounded there; the monotone bound (5.26) holds only between projections.
 
 Indexing on the rig (``target``): in Eq. (5.10) y(k) is the output *after* u(k) is applied,
@@ -90,7 +94,7 @@ __all__ = [
 TABLE_5_1_LAMBDA = 0.9995
 TABLE_5_1_VARTHETA = 0.9995
 #: Default reference-model pole (ERRATA 6; module docstring).
-DEFAULT_A_M = 0.97
+DEFAULT_A_M = 0.0
 #: §5.5: sampling time 0.0005 s (ERRATA 8 for y_d3, y_d4).
 THESIS_DT_S = 0.0005
 
@@ -123,8 +127,8 @@ class MRACSettings:
     alpha0 : float
         α₀ of Eq. (5.22b), the lower bound on α̂ (ERRATA 6); default 1e-4.
     a_m : float
-        Reference-model pole of Eq. (5.11), |a_m| < 1 (ERRATA 6); default 0.97 (module
-        docstring).
+        Reference-model pole of Eq. (5.11), |a_m| < 1 (ERRATA 6); default 0, the derived
+        driver pole exp(−T_s/τ) (module docstring).
     recursion : {"projected", "printed"}
         Whether (5.22a)/(5.24a) continue from the projected estimates (default) or from the
         unprojected ones as printed (ERRATA 6).

@@ -30,23 +30,23 @@ from workbench.validation import as_1d_finite, check_increasing, check_int, chec
 #: The default rig file shipped in the repository.
 DEFAULT_RIG_FILE = Path(__file__).resolve().parents[2] / "hw" / "pft1110-sim.toml"
 
-#: Thresholds of the truth hysteresis (absolute drive, V): a smooth grid, denser at small r.
-_THR = (0.0, 1.5, 3.0, 5.0, 7.5, 10.5, 14.0, 18.0, 23.0, 30.0, 40.0, 55.0)
-#: Weights, µm/V, from the density μ(r) ∝ exp(-r / 6 V), Σμ = 0.74 µm/V (calibrated so the
-#: §2.2 loop is 15 % wide with 1.2 µm/V, docs/acquisition.md).
+#: Thresholds of the truth hysteresis (absolute drive, V): a smooth grid, denser at small r
+#: (the identity r = 0 operator is part of a0).
+_THR = (1.5, 3.0, 5.0, 7.5, 10.5, 14.0, 18.0, 23.0, 30.0, 40.0, 55.0)
+#: Weights, µm/V: 1.919 × the density μ(r) ∝ exp(−r / 6 V), derived so that the Table 1.1
+#: loop is 15 % wide at Table 3.1's DC gain (workbench.rigs.derivation, hw/pft1110-sim.toml).
 _WTS = (
-    0.2141,
-    0.1667,
-    0.1298,
-    0.093,
-    0.0613,
-    0.0372,
-    0.0208,
-    0.0107,
-    0.0046,
-    0.0014,
-    0.0003,
-    0.0001,
+    0.3199,
+    0.2491,
+    0.1785,
+    0.1176,
+    0.0714,
+    0.0399,
+    0.0205,
+    0.0088,
+    0.0027,
+    0.0006,
+    0.0002,
 )
 
 
@@ -69,8 +69,8 @@ class BenchParams:
     max_substep_s : float
         Longest integration sub-step, s (n_sub = ceil(dt / max_substep)).
     driver_R_ohm : float
-        Driver output resistance, Ω; R·C is the drive low-pass (assumption: 1100 Ω, τ = 11.9 ms,
-        near the Table 3.1 dominant pole, τ ≈ 17.6 ms; see hw/pft1110-sim.toml); 0 = ideal.
+        Driver output resistance, Ω; R·C is the drive low-pass (derived: 1.205 Ω, τ = 0.013 ms,
+        from §3.4's Z–N K_u = K_p / 0.45; workbench.rigs.derivation); 0 = ideal.
     capacitance_uF : float
         Stack capacitance, µF (Table 1.1: 10.8 µF).
     resonance_Hz : float
@@ -78,7 +78,8 @@ class BenchParams:
     damping_ratio : float
         ζ of the mechanical resonance (assumption).
     a0_um_per_V : float
-        Linear (elastic) part of the hysteresis, µm/V.
+        Linear (elastic) part of the hysteresis, µm/V (derived: 0.5529, the Table 3.1 DC gain
+        at a 15 % loop; workbench.rigs.derivation).
     thresholds_V, weights_um_per_V : tuple of float
         Play thresholds (absolute drive) and weights of the truth PI part.
     envelope_xsat_um : float
@@ -104,11 +105,11 @@ class BenchParams:
     limits: VoltageLimits = field(default_factory=VoltageLimits)
     dac_bits: int = 16
     max_substep_s: float = 20e-6
-    driver_R_ohm: float = 1100.0
+    driver_R_ohm: float = 1.205
     capacitance_uF: float = 10.8
     resonance_Hz: float = 5000.0
     damping_ratio: float = 0.05
-    a0_um_per_V: float = 0.74
+    a0_um_per_V: float = 0.5529
     thresholds_V: tuple[float, ...] = _THR
     weights_um_per_V: tuple[float, ...] = _WTS
     envelope_xsat_um: float = 140.0
