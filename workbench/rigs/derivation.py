@@ -45,8 +45,8 @@ of the final bracket from the sign changes of d over the second half (two per pe
 The amplitude matters because the hysteresis makes the loop amplitude dependent: with the
 0.1 µm step the drive stays inside the smallest play threshold (1.5 V), so K_u is the
 small-signal ultimate gain, the one at which a Z–N experiment sees the oscillation start
-from small perturbations; it is unchanged to 1 % for steps of 0.01–1 µm on the derived rig
-and falls for 3 µm. :func:`ultimate_gain` is checked against a linear first-order lag
+from small perturbations; on the derived rig it is 2.058–2.063 for steps of 0.01–1 µm
+and falls to 1.64 for 3 µm. :func:`ultimate_gain` is checked against a linear first-order lag
 (K_u = (1 + a)/b, P_u = 2 samples) and the same lag with one more sample of delay
 (K_u = 1/b, P_u = 2π / arccos(a/2) samples, Jury) in tests/test_rig_derivation.py.
 
@@ -91,6 +91,7 @@ __all__ = [
     "BASE_THRESHOLDS_V",
     "BASE_WEIGHTS_UM_PER_V",
     "DerivedRig",
+    "DriverDerivation",
     "HysteresisScale",
     "UltimateGain",
     "derive_driver_R",
@@ -174,7 +175,17 @@ def quiet(params: BenchParams) -> BenchParams:
 # ------------------------------------------------------------------ Z–N ultimate gain
 @dataclass(frozen=True)
 class UltimateGain:
-    """Result of :func:`ultimate_gain`: K_u (V/µm), P_u (s and samples), evaluations."""
+    """Result of :func:`ultimate_gain`.
+
+    Attributes
+    ----------
+    k_u : float
+        Ultimate gain, V/µm (centre of the final bracket).
+    p_u_s, p_u_samples : float
+        Ultimate period, s and samples (NaN if the loop grew at the first gain tried).
+    n_evaluations : int
+        P-loop runs made.
+    """
 
     k_u: float
     p_u_s: float
@@ -269,7 +280,8 @@ def ultimate_gain_of(params: BenchParams, **kw) -> UltimateGain:
 
 @dataclass(frozen=True)
 class DriverDerivation:
-    """Result of :func:`derive_driver_R`."""
+    """Result of :func:`derive_driver_R`: R (Ω), τ = R·C (s), the target, K_u at R, and
+    whether R sits on the R = 0 bound."""
 
     R_ohm: float
     tau_s: float
