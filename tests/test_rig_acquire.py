@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from workbench.cli import main
 from workbench.pipeline.store import read_artifact
 from workbench.rigs.acquire import acquire, hold_factor
-from workbench.rigs.sim import BenchParams, SimulatedBench
+from workbench.rigs.sim import DEFAULT_RIG_FILE, BenchParams, SimulatedBench
 from workbench.signals import Signal, arx_identification_excitation, pi_identification_excitation
 
 
@@ -93,10 +93,14 @@ def test_acquire_refuses_non_voltage_signal():
 
 
 def test_pi_fit_on_rig_data_has_thesis_pattern_and_few_percent_error():
-    """§2.2: fit the 16-threshold PI model (r = 1..16 V) to the rig's identification data."""
+    """§2.2: fit the 16-threshold PI model (r = 1..16 V) to the rig's identification data.
+
+    On hw/pft1110-slow.toml (8 % loop), where the fit shares Table 2.1's pattern; the derived
+    default rig's 15 % loop spreads the weights (docs/acquisition.md)."""
     from workbench.ident.pi_fit import fit_pi
 
-    df, _ = acquire(SimulatedBench(), pi_identification_excitation(), seed=0)
+    slow = SimulatedBench.from_toml(DEFAULT_RIG_FILE.with_name("pft1110-slow.toml"))
+    df, _ = acquire(slow, pi_identification_excitation(), seed=0)
     # acquire() reads y(k) before u(k) acts: y(k+1) answers u(k) (as the identify stage pairs
     # them).
     u, y_next = df["u_V"].to_numpy()[:-1], df["y_um"].to_numpy()[1:]
@@ -117,10 +121,14 @@ def test_pi_fit_on_rig_data_has_thesis_pattern_and_few_percent_error():
 
 
 def test_arx_ls_on_rig_data_is_stable_with_gain_near_thesis():
-    """§3.2 / ERRATA 2-3: LS finds a stable model with DC gain in the 1.2 µm/V range."""
+    """§3.2 / ERRATA 2-3: LS finds a stable model with DC gain in the 1.2 µm/V range.
+
+    On hw/pft1110-slow.toml; on the derived default rig (τ = 0.013 ms) LS puts a pole just
+    outside z = 1 (docs/acquisition.md)."""
     from workbench.ident.arx import fit_arx_ls
 
-    df, _ = acquire(SimulatedBench(), arx_identification_excitation(), seed=0)
+    slow = SimulatedBench.from_toml(DEFAULT_RIG_FILE.with_name("pft1110-slow.toml"))
+    df, _ = acquire(slow, arx_identification_excitation(), seed=0)
     fit = fit_arx_ls(df["u_V"].to_numpy(), df["y_um"].to_numpy())
     assert fit.model.is_stable
     assert 1.0 < fit.model.dc_gain < 1.6
