@@ -240,7 +240,11 @@ def test_whole_short_trial_over_the_network(udp_server):
     assert res.status == "ok", res.reason
     assert len(res.trace) == len(ref) and st["steps"] == len(ref)
     e_net = np.abs(res.trace["e_um"].to_numpy()[len(ref) // 2 :]).max()
-    assert e_net < 1.0  # 10 % of the 10 µm amplitude
+    if all(k == 1 for k in rig.ticks):
+        # 10 % of the 10 µm amplitude. Only for an on-time run: a late reply holds the command
+        # (after 10 periods the safe offset), which on the 0.013 ms default driver moves the
+        # stage at once; the replay below checks such a run bitwise instead.
+        assert e_net < 1.0
     # the trace is the in-process simulator's, replaying any late ticks the replies reported
     u = res.trace["u_V"].to_numpy()
     y0, y = _replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0)
