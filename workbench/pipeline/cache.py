@@ -243,12 +243,13 @@ class KeyBuilder:
         missing = [a for a in spec.inputs if a not in input_hashes]
         if missing:  # pragma: no cover - guarded by closure()
             raise MissingInputError(f"stage '{spec.name}': inputs not available: {missing}")
+        params = spec.params if spec.overrides is None else {**spec.params, "--set": spec.overrides}
         return StageKey(
             fn=spec.fn_ref,
             code=self.code(spec),
-            params=copy.deepcopy(spec.params),
+            params=copy.deepcopy(params),
             seed=spec.seed,
-            params_hash=hash_params(spec.params, spec.seed),
+            params_hash=hash_params(params, spec.seed),
             inputs={a: input_hashes[a] for a in spec.inputs},
             deps=deps,
         )

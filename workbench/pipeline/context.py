@@ -43,6 +43,10 @@ class StageContext:
     rerun_connect : str, optional
         ``host:port`` of a running rerun viewer to stream to (``wb pipeline --rerun-connect``),
         or None. A live view only: it is not part of the stage's cache key.
+    overrides : dict
+        The run's ``--set`` overrides, key (``"stage.param"``) -> type-checked value, for a
+        stage that declares ``uses_overrides = true`` (they are then part of its cache key);
+        empty for every other stage.
     """
 
     stage: str
@@ -53,6 +57,7 @@ class StageContext:
     root: Path
     reporter: Reporter | None = None
     rerun_connect: str | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
 
     def rng(self, *extra: int) -> np.random.Generator:
         """``numpy.random.default_rng([seed, *extra])``: independent streams per ``extra``."""

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .closure import ModuleFinder
-from .config import apply_overrides
+from .config import apply_overrides, lookup, split_override
 from .errors import ConfigError
 from .spec import CheckSpec, OutputSpec, Pipeline, StageSpec, SweepSpec, project_relative
 
@@ -35,6 +35,7 @@ _STAGE_KEYS = {
     "path_params",
     "files_dir",
     "description",
+    "uses_overrides",
 }
 _PIPELINE_KEYS = {"name", "seed", "data_dir", "code", "report_stage", "description", "checks"}
 _SWEEP_KEYS = {"collect", "until"}
@@ -153,6 +154,8 @@ def parse_pipeline(raw: dict[str, Any], path: Path, overrides: Iterable[str] = (
     src = str(path)
     overrides = tuple(overrides)
     raw = apply_overrides(copy.deepcopy(raw), overrides)
+    # The type-checked value of each --set key (the last one wins), for uses_overrides stages.
+    typed = {k: lookup(raw, k) for k in (split_override(t)[0] for t in overrides)}
     head = raw.get("pipeline", {})
     if not isinstance(head, dict):
         raise ConfigError(f"{src}: [pipeline] must be a table")
@@ -203,6 +206,9 @@ def parse_pipeline(raw: dict[str, Any], path: Path, overrides: Iterable[str] = (
         files_dir = body.get("files_dir")
         if files_dir is not None and not isinstance(files_dir, str):
             raise ConfigError(f"{where}.files_dir: must be a string path")
+        uses_overrides = body.get("uses_overrides", False)
+        if not isinstance(uses_overrides, bool):
+            raise ConfigError(f"{where}.uses_overrides: must be true or false")
         spec = StageSpec(
             name=sname,
             fn_ref=fn_ref,
@@ -214,6 +220,7 @@ def parse_pipeline(raw: dict[str, Any], path: Path, overrides: Iterable[str] = (
             deps=_deps_with_path_params(body, params, root, where),
             files_dir=files_dir,
             description=str(body.get("description", "")),
+            overrides=copy.deepcopy(typed) if uses_overrides else None,
         )
         if not spec.outputs and not spec.files_dir:
             raise ConfigError(f"{where}: declares no outputs and no files_dir; nothing to build")

@@ -397,6 +397,7 @@ class Runner:
                 root=self.pipeline.root,
                 reporter=self.reporter,
                 rerun_connect=self.rerun_connect,
+                overrides=copy.deepcopy(spec.overrides or {}),
             )
             t0 = time.perf_counter()
             try:

@@ -9,6 +9,7 @@ both pages are rendered from it.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -160,6 +161,16 @@ def _figures_section(doc: Document, figures: FigureReport | None, run_dir: Path)
         )
 
 
+def _run_settings_section(doc: Document, overrides: Mapping[str, Any]) -> None:
+    """The run's ``--set`` overrides as given on the command line (after type checking)."""
+    doc.add(Heading("Run settings"))
+    if not overrides:
+        doc.add(Paragraph("--set overrides: none (the pipeline file as written)."))
+        return
+    doc.add(Paragraph("--set overrides of this run:"))
+    doc.add(Bullets(tuple(f"{k}={json.dumps(v)}" for k, v in overrides.items())))
+
+
 def build_index_document(
     run_dir: Path,
     *,
@@ -170,6 +181,7 @@ def build_index_document(
     figures: FigureReport | None,
     tables: Sequence[TableOutput],
     recording: Path | None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> Document:
     """The index as a :class:`~workbench.report.document.Document`."""
     doc = Document(title)
@@ -182,6 +194,7 @@ def build_index_document(
         )
     )
     _claims_section(doc, claims)
+    _run_settings_section(doc, overrides or {})
     doc.add(Heading("Rig and parameters"))
     prow = flatten_parameters(parameters)
     if prow:
@@ -217,6 +230,7 @@ def write_index(
     recording: str | Path | None = None,
     title: str | None = None,
     run_name: str | None = None,
+    overrides: Mapping[str, Any] | None = None,
 ) -> tuple[Path, Path]:
     """Write ``index.md`` and ``index.html`` in ``run_dir`` (``reports/<run>``).
 
@@ -237,6 +251,9 @@ def write_index(
     run_name : str, optional
         The run's name (for the title and the ``wb view <run>`` hint); default the name of
         ``run_dir`` (give it when writing into a scratch directory that is moved later).
+    overrides : mapping, optional
+        The run's ``--set`` overrides (key -> type-checked value), listed under "Run
+        settings" ("none" when empty or not given).
 
     Returns
     -------
@@ -265,6 +282,7 @@ def write_index(
         figures=figures,
         tables=list(tables),
         recording=rec,
+        overrides=overrides,
     )
     md = rd / "index.md"
     ht = rd / "index.html"

@@ -38,12 +38,15 @@ class ReportOptions:
         ``run_dir`` (links are relative, so ``run_dir`` may be a scratch directory).
     settings : mapping
         The report stage's parameters, listed under ``report.`` in the index.
+    overrides : mapping
+        The run's ``--set`` overrides (``ctx.overrides``), listed under "Run settings".
     """
 
     formats: tuple[str, ...] = ("png",)
     recording: bool = True
     run_name: str | None = None
     settings: Mapping[str, Any] = field(default_factory=dict)
+    overrides: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -139,6 +142,7 @@ def write_report(
         tables=tables,
         recording=recording,
         run_name=options.run_name,
+        overrides=options.overrides,
     )
     return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims))
 

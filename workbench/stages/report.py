@@ -37,7 +37,9 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     (Figs. 2.1-5.20), Tables 2.1, 2.2, 3.1, 5.1 and 6.1 beside the thesis's, the rerun
     recording of every trial and identification run, and index.md/index.html with the
     "Does it reproduce?" section. The figures (most of the stage's time) are drawn one family
-    per task through ``ctx.map``. Returns the list of written files.
+    per task through ``ctx.map``. The index lists the run's ``--set`` overrides
+    (``ctx.overrides``; the stage declares ``uses_overrides = true``, so they are part of its
+    cache key). Returns the list of written files.
     """
     from workbench.report.inputs import ReportInputs
     from workbench.report.write import ReportOptions, write_report
@@ -51,6 +53,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             recording=bool(params["recording"]),
             run_name=ctx.pipeline,
             settings=dict(params),
+            overrides=dict(ctx.overrides),
         ),
         map_fn=lambda fn, items: ctx.map(fn, items, what="figure families"),
     )
