@@ -3,16 +3,26 @@ missing or diverged trials are handled, not hidden."""
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 import pandas as pd
 
+from workbench import comparison
 from workbench.reference import load_table
 from workbench.reference.catalogue import thesis_number
 from workbench.report.claims import (
+    NOT_MEASURED,
+    THESIS_ROWS,
     _table_3_1_text,
     beyond_claims,
+    cell_verdict,
     chapter_6_claims,
+    claims_from_table_6_1,
+    judged_error,
     timing_claims,
 )
+from workbench.trial_metrics import trial_metrics
 
 REFS = ("yd1", "yd2", "yd3", "yd4")
 
@@ -120,3 +130,71 @@ def test_thesis_numbers_in_the_claims_are_read_from_the_shipped_csvs():
     text = _table_3_1_text()
     assert text == "0.02623, 0.007647, −0.9549, ±0.01666"
     assert text.split(", ")[0] == f"{arx['b1']:g}"
+
+
+def _short_trial_metrics(controller: str, reference: str) -> dict:
+    """trial_metrics of a 0.5 s trace with the default 5 s steady-state start: the window is
+    empty, so the error is NaN although the trial ran ok (issue 11 item 2)."""
+    t = np.arange(1000) * 0.0005
+    trace = pd.DataFrame({"t_s": t, "e_um": 0.1 * np.sin(t), "compute_ns": np.full(t.size, 4e3)})
+    out = trial_metrics(trace, amplitude_um=10.0)
+    assert out["n_ss_samples"] == 0 and math.isnan(out["max_ss_error_percent"])
+    return {"controller": controller, "reference": reference, "label": "", "status": "ok", **out}
+
+
+def test_nan_measurements_get_no_verdict_and_no_rank():
+    # yd1: every trial ran ok but none has a steady state. yd2: MRAC diverged, the others
+    # were measured, so MRAC still ranks worst there.
+    rows = [_short_trial_metrics(c, "yd1") for c in THESIS_ROWS]
+    rows += [
+        {
+            "controller": c,
+            "reference": "yd2",
+            "label": "",
+            "status": "ok",
+            "transient_s": 0.1,
+            "max_ss_error_percent": float(e),
+        }
+        for c, e in zip(THESIS_ROWS, (15, 6, 4, 4, 4, 1), strict=True)
+        if c != "mrac"
+    ]
+    rows.append(
+        {
+            "controller": "mrac",
+            "reference": "yd2",
+            "label": "",
+            "status": "diverged",
+            "max_ss_error_percent": float("nan"),
+            "transient_s": 0.1,
+        }
+    )
+    m = pd.DataFrame(rows)
+    cells = _by_claim(claims_from_table_6_1(comparison.table_6_1(m)))
+    yd1 = {k: c.verdict for k, c in cells.items() if k.endswith(", yd1")}
+    assert set(yd1.values()) == {NOT_MEASURED} and len(yd1) == len(THESIS_ROWS)
+    assert cells["mrac max steady-state error, yd2"].verdict == "diverged"
+    assert cells["pi max steady-state error, yd2"].verdict == "reproduces"
+    rank1 = cells["MRAC has the smallest tracking error (yd1)"]
+    assert rank1.verdict == NOT_MEASURED and "mrac" in rank1.our_value
+    rank2 = cells["MRAC has the smallest tracking error (yd2)"]
+    assert rank2.verdict == "does not reproduce" and rank2.our_value.endswith("MRAC diverged")
+    worst = _by_claim(chapter_6_claims(m))["Feedforward is the worst controller"]
+    # yd1 is not ranked at all; at yd2 the diverged MRAC is the worst.
+    assert worst.verdict == "does not reproduce"
+    assert worst.our_value.startswith("worst: yd2 mrac;") and "yd1 not measured" in worst.our_value
+
+
+def test_all_nan_ranking_is_not_measured():
+    m = pd.DataFrame([_short_trial_metrics(c, r) for c in THESIS_ROWS for r in REFS])
+    worst = _by_claim(chapter_6_claims(m))["Feedforward is the worst controller"]
+    assert worst.verdict == NOT_MEASURED and "worst:" not in worst.our_value
+    claims = claims_from_table_6_1(comparison.table_6_1(m))
+    assert {c.verdict for c in claims} == {NOT_MEASURED}
+
+
+def test_the_rule_itself():
+    assert judged_error("diverged", 0.01) == math.inf
+    assert math.isnan(judged_error("ok", math.nan))
+    assert cell_verdict("failed", 1.0, 2.0) == "failed"
+    assert cell_verdict("ok", math.nan, 2.0) == NOT_MEASURED
+    assert cell_verdict("ok", 3.0, 2.0) == "does not reproduce"

@@ -36,6 +36,52 @@ HIGH_FREQ: tuple[str, ...] = tuple(
 THESIS_ROWS: tuple[str, ...] = thesis_variants()
 
 
+#: The verdict of a cell whose trial ran ok but whose measurement is NaN (an empty
+#: steady-state window, a missing trial): no data, so no verdict and no rank.
+NOT_MEASURED = "not measured"
+
+
+def judged_error(status: str, error: float) -> float:
+    """The error a trial is judged and ranked by: the one rule of every verdict and ranking
+    (issue 11 item 2, issue 10 item 6).
+
+    A diverged or failed trial (``status`` not ``"ok"``) counts as the worst: ``inf``, whatever
+    number its metrics hold. A trial that ran ok with a NaN measurement was not measured:
+    ``nan``, which is never "does not reproduce", never "diverged", and never ranks a
+    controller (:func:`rank_by_error` leaves it out). Otherwise the error itself.
+    """
+    if str(status) != "ok":
+        return math.inf
+    return float(error)
+
+
+def rank_by_error(
+    frame: pd.DataFrame, error_col: str, status_col: str = "status"
+) -> tuple[pd.DataFrame, list[str]]:
+    """``frame``'s rows ranked by :func:`judged_error`, best first (a stable sort), and the
+    controllers left out because they were not measured. A ranking claim built on a group
+    with any such controller is "not measured" (the missing one might win or lose)."""
+    status = frame[status_col] if status_col in frame.columns else pd.Series("ok", frame.index)
+    judged = [judged_error(s, e) for s, e in zip(status, frame[error_col], strict=True)]
+    g = frame.assign(_rank=judged)
+    missing = g[g["_rank"].isna()]
+    return g[g["_rank"].notna()].sort_values("_rank", kind="stable"), list(missing.controller)
+
+
+def cell_verdict(status: str, ratio: float, factor: float) -> str:
+    """A Table 6.1 cell's verdict from ours ÷ thesis (``ratio``): the trial's status when it
+    diverged or failed, :data:`NOT_MEASURED` when the ratio is NaN, else "reproduces" within
+    ``factor`` either way, "better than the thesis" or "does not reproduce" beyond it."""
+    judged = judged_error(status, ratio)
+    if math.isinf(judged) and str(status) != "ok":
+        return str(status)
+    if math.isnan(judged):
+        return NOT_MEASURED
+    if 1.0 / factor <= judged <= factor:
+        return "reproduces"
+    return "better than the thesis" if judged < 1.0 / factor else "does not reproduce"
+
+
 @dataclass(frozen=True)
 class Claim:
     """One thesis claim and what the run found.
@@ -99,15 +145,7 @@ def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[C
             continue
         ours = float(rec["measured_percent"])
         ratio = float(rec["ratio"])
-        status = str(rec.get("status", "ok"))
-        if status != "ok":
-            verdict = status
-        elif 1.0 / factor <= ratio <= factor:
-            verdict = "reproduces"
-        elif ratio < 1.0 / factor:
-            verdict = "better than the thesis"
-        else:
-            verdict = "does not reproduce"
+        verdict = cell_verdict(str(rec.get("status", "ok")), ratio, factor)
         note = f"ours ÷ thesis = {ratio:.3g}; agreement band ×{factor:g}"
         text = rec.get("thesis_text_percent", float("nan"))
         if text is not None and math.isfinite(float(text)) and float(text) != th:
@@ -123,39 +161,39 @@ def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[C
                 note=note,
             )
         )
-    # Every controller the thesis tabulates (both AMPC horizons), not variants beyond it.
-    # A diverged or failed trial ranks as the worst: its error counts as infinite (the rule
-    # of workbench.stages.claims._ranked), whatever number its metrics hold.
-    main = frame[np.isfinite(frame.thesis_percent.astype(float))].copy()
-    status = main["status"] if "status" in main.columns else pd.Series("ok", index=main.index)
-    err = main.measured_percent.astype(float)
-    main["_rank"] = err.where((status.astype(str) == "ok") & np.isfinite(err), math.inf)
+    # Every controller the thesis tabulates (both AMPC horizons), not variants beyond it,
+    # ranked by judged_error: a diverged or failed trial is the worst, a NaN is not ranked.
+    main = frame[np.isfinite(frame.thesis_percent.astype(float))]
 
     def said(r) -> str:
         st = str(r.get("status", "ok"))
-        return f"{r.measured_percent:.3g} %" if st == "ok" else st
+        return st if st != "ok" else format_claim_value(float(r.measured_percent), "%")
 
     for ref, g in main.groupby("reference", sort=True):
         if "mrac" not in set(g.controller) or len(g) < 2:
             continue
-        g = g.sort_values("_rank", kind="stable")
-        best = g.iloc[0]
+        ranked, missing = rank_by_error(g, "measured_percent")
         m = g[g.controller == "mrac"].iloc[0]
-        if not math.isfinite(float(best["_rank"])):
+        if missing:
+            ours = f"not measured: {', '.join(missing)}"
+            verdict = NOT_MEASURED
+        elif not math.isfinite(float(ranked.iloc[0]["_rank"])):
             ours = f"no controller ran ok; MRAC {said(m)}"
-            wins = False
+            verdict = "does not reproduce"
         else:
+            best = ranked.iloc[0]
             ours = f"best: {best.controller} ({best.measured_percent:.3g} %); MRAC {said(m)}"
-            wins = best.controller == "mrac"
+            verdict = "reproduces" if best.controller == "mrac" else "does not reproduce"
         claims.append(
             Claim(
                 claim=f"MRAC has the smallest tracking error ({ref})",
                 thesis_value="MRAC best",
                 our_value=ours,
-                verdict="reproduces" if wins else "does not reproduce",
+                verdict=verdict,
                 where="§6.1, Table 6.1",
                 note="rule: smallest max steady-state error among the thesis's controllers "
-                "(a diverged or failed trial counts as the worst)",
+                "(a diverged or failed trial counts as the worst; a reference where one was "
+                "not measured is not ranked)",
             )
         )
     return claims
@@ -229,12 +267,12 @@ def _table_3_1_text() -> str:
     return f"{b1}, {b2}, {a1}, ±{abs(float(p['a2'])):g}"
 
 
-def _ranked(m: pd.DataFrame, reference: str) -> pd.DataFrame:
-    """The thesis's controllers on one reference, worst last; a diverged or failed trial
-    ranks as the worst (its error counts as infinite)."""
-    g = m[m["controller"].isin(THESIS_ROWS) & (m["reference"] == reference)].copy()
-    g["_rank"] = g["max_ss_error_percent"].where(g["status"] == "ok", math.inf)
-    return g.sort_values("_rank")
+def _ranked(m: pd.DataFrame, reference: str) -> tuple[pd.DataFrame, list[str]]:
+    """The thesis's controllers on one reference, worst last, and those not measured
+    (:func:`rank_by_error`)."""
+    g = m[m["controller"].isin(THESIS_ROWS) & (m["reference"] == reference)]
+    ranked, missing = rank_by_error(g, "max_ss_error_percent")
+    return ranked, missing
 
 
 def _high_frequency_text() -> str:
@@ -251,23 +289,32 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
     controllers or references were not run are left out."""
     m = main_campaign(metrics)
     ok = m[m["status"] == "ok"]
-    refs = [r for r in sorted(set(m["reference"])) if not _ranked(m, r).empty]
+    ranked = {r: _ranked(m, r) for r in sorted(set(m["reference"]))}
+    unranked = {r: miss for r, (_, miss) in ranked.items() if miss}
+    refs = [r for r, (g, miss) in ranked.items() if not miss and not g.empty]
     err = "max_ss_error_percent"
     out = []
-    if refs:
-        worst = {r: _ranked(m, r).iloc[-1]["controller"] for r in refs}
+    if refs or unranked:
+        worst = {r: ranked[r][0].iloc[-1]["controller"] for r in refs}
         n_ff = sum(w == "feedforward" for w in worst.values())
+        shown = ["worst: " + ", ".join(f"{r} {w}" for r, w in worst.items())] if refs else []
+        shown += [f"{r} not measured: {', '.join(miss)}" for r, miss in unranked.items()]
         out.append(
             Claim(
                 claim="Feedforward is the worst controller",
                 thesis_value="worst at every reference (Table 6.1)",
-                our_value="worst: " + ", ".join(f"{r} {w}" for r, w in worst.items()),
-                verdict="reproduces"
-                if n_ff == len(refs)
-                else ("partly" if n_ff else "does not reproduce"),
+                our_value="; ".join(shown),
+                verdict=NOT_MEASURED
+                if not refs
+                else (
+                    "reproduces"
+                    if n_ff == len(refs) and not unranked
+                    else ("partly" if n_ff else "does not reproduce")
+                ),
                 where="§6.1, Table 6.1",
                 note="rule: highest max steady-state error among the thesis's controllers "
-                "(a diverged trial counts as the worst)",
+                "(a diverged trial counts as the worst; a reference where one was not "
+                "measured is not ranked)",
             )
         )
     pi1, pi3 = _cell(ok, "pi", "yd1", err), _cell(ok, "pi", "yd3", err)
@@ -481,6 +528,10 @@ def beyond_claims(metrics: pd.DataFrame) -> list[Claim]:
         if variant not in set(m["controller"]):
             continue
         rows = [(r, _cell(m, variant, r, err), [_cell(m, p, r, err) for p in parts]) for r in refs]
+        # Only references where the variant and every part were measured are compared.
+        rows = [(r, a, b) for r, a, b in rows if not (math.isnan(a) or any(map(math.isnan, b)))]
+        if not rows:
+            continue
         n_better = sum(a < min(b) for _, a, b in rows)
         shown = "; ".join(
             f"{r}: {a:.3g} vs "
@@ -520,7 +571,11 @@ def report_claims(inputs: ReportInputs, *, factor: float = 2.0) -> list[Claim]:
 
 
 __all__ = [
+    "NOT_MEASURED",
     "Claim",
+    "cell_verdict",
+    "judged_error",
+    "rank_by_error",
     "asymmetric_fit_claims",
     "beyond_claims",
     "chapter_6_claims",
