@@ -148,7 +148,11 @@ def load_rig_spec(
     if kind == "model":
         _model_builder()
         return RigSpec("model", source, str(resolved), None, overrides)
-    params = _apply_overrides(params_from_toml(resolved, skip=("kind",)), overrides, source)
+    try:
+        from_file = params_from_toml(resolved, skip=("kind",))
+    except ValueError as exc:  # a bad value or section: name the file it is in
+        raise ValueError(f"rig: {source}: {exc}") from None
+    params = _apply_overrides(from_file, overrides, source)
     return RigSpec("simulated", source, str(resolved), params, overrides)
 
 
