@@ -165,9 +165,9 @@ def _run_settings_section(doc: Document, overrides: Mapping[str, Any]) -> None:
     """The run's ``--set`` overrides as given on the command line (after type checking)."""
     doc.add(Heading("Run settings"))
     if not overrides:
-        doc.add(Paragraph("--set overrides: none (the pipeline file as written)."))
+        doc.add(Paragraph("This run's --set overrides: none (the pipeline file as written)."))
         return
-    doc.add(Paragraph("--set overrides of this run:"))
+    doc.add(Paragraph("This run's --set overrides:"))
     doc.add(Bullets(tuple(f"{k}={json.dumps(v)}" for k, v in overrides.items())))
 
 
