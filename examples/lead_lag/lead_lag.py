@@ -41,10 +41,16 @@ class LeadLagParams:
         Integral corner ω_i / 2π, Hz.
     dt_s : float
         Sampling period, s.
+
+    The defaults keep the high-frequency gain K·pole/zero = 0.8 V/µm under the ultimate gain
+    of the default rig's P loop (K_u = 2.06, ``workbench.rigs.derivation``); a short sweep of
+    (K, zero) on ``hw/pft1110-sim.toml`` and ``hw/pft1110-slow.toml`` found them stable on
+    both (the earlier 0.5 V/µm with a 30 Hz zero, 5 V/µm at high frequency, diverges on the
+    default rig). They are an example's settings, not tuned for accuracy.
     """
 
-    k_V_per_um: float = 0.5
-    zero_hz: float = 30.0
+    k_V_per_um: float = 0.4
+    zero_hz: float = 150.0
     pole_hz: float = 300.0
     integral_hz: float = 60.0
     dt_s: float = 0.0005
