@@ -283,9 +283,13 @@ def test_whole_short_trial_over_the_network(udp_server):
     assert res.status == "ok", res.reason
     assert len(res.trace) == len(ref) and st["steps"] == len(ref)
     python_server = rig.server_describe["rig"] == DESCRIBED_RIG["python"]
-    if python_server:  # the tracking claim is about the simulated PFT-1110, not the C plant
-        e_net = np.abs(res.trace["e_um"].to_numpy()[len(ref) // 2 :]).max()
-        assert e_net < 1.0  # 10 % of the 10 µm amplitude
+    e_net = np.abs(res.trace["e_um"].to_numpy()[len(ref) // 2 :]).max()
+    if python_server and all(k == 1 for k in rig.ticks):
+        # The tracking claim is about the simulated PFT-1110 (not the C plant), and only for an
+        # on-time run: a late reply holds the command (after 10 periods the safe offset), which
+        # on the 0.013 ms default driver moves the stage at once; the replay below checks such
+        # a run bitwise instead. 1 µm = 10 % of the 10 µm amplitude.
+        assert e_net < 1.0
     # the trace is the in-process simulator's, replaying any late ticks the replies reported
     u = res.trace["u_V"].to_numpy()
     y0, y = replay_locally(u, rig.ticks, rig.watchdog_periods, seed=0, plant=local_plant(rig))

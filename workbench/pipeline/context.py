@@ -47,6 +47,10 @@ class StageContext:
         ``<pipeline data_dir>/<stage>``: the stage's directory in the pipeline's own store,
         shared by every sweep variant, for a stage's per-item caches (the trials stage's
         ``cases/``); ``wb pipeline clean`` removes it with the stage's artifacts.
+    overrides : dict
+        The run's ``--set`` overrides, key (``"stage.param"``) -> type-checked value, for a
+        stage that declares ``uses_overrides = true`` (they are then part of its cache key);
+        empty for every other stage.
     """
 
     stage: str
@@ -58,6 +62,7 @@ class StageContext:
     reporter: Reporter | None = None
     rerun_connect: str | None = None
     cache_dir: Path | None = None
+    overrides: dict[str, Any] = field(default_factory=dict)
 
     def rng(self, *extra: int) -> np.random.Generator:
         """``numpy.random.default_rng([seed, *extra])``: independent streams per ``extra``."""

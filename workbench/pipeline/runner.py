@@ -398,6 +398,7 @@ class Runner:
                 reporter=self.reporter,
                 rerun_connect=self.rerun_connect,
                 cache_dir=Path(self.pipeline.data_dir) / spec.name,
+                overrides=copy.deepcopy(spec.overrides or {}),
             )
             t0 = time.perf_counter()
             try:
