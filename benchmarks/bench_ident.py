@@ -21,7 +21,9 @@ import numpy as np
 import scipy.signal
 
 from workbench.hysteresis import PIModel, pi_output
-from workbench.ident.arx import ARXModel, arx_regressors, fit_arx_ls, refine_output_error
+from workbench.ident.arx import ARXModel
+from workbench.ident.arx_fit import arx_regressors, fit_arx_ls
+from workbench.ident.arx_output_error import refine_output_error
 from workbench.ident.pi_fit import fit_pi
 from workbench.ident.rls import RLS, rls_run, rls_update_kernel
 from workbench.signals import arx_identification_excitation, pi_identification_excitation

@@ -6,12 +6,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from workbench.ident.arx import (
-    ARXModel,
-    arx_regressors,
-    fit_arx_ls,
-    validate_arx,
-)
+from workbench.ident.arx import ARXModel
+from workbench.ident.arx_fit import arx_regressors, fit_arx_ls, validate_arx
 
 # (na, nb, nk, a, b): stable true models of several orders and delays.
 TRUE_MODELS = [

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from workbench.ident.arx import ARXModel, fit_arx_ls, refine_output_error, validate_arx
+from workbench.ident.arx import ARXModel
+from workbench.ident.arx_fit import fit_arx_ls, validate_arx
+from workbench.ident.arx_output_error import refine_output_error
 from workbench.ident.fit_metrics import rmse
 
 SIGMA_UM = 0.05

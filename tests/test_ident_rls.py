@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from workbench.ident.arx import ARXModel, arx_regressors, fit_arx_ls
+from workbench.ident.arx import ARXModel
+from workbench.ident.arx_fit import arx_regressors, fit_arx_ls
 from workbench.ident.rls import RLS, rls_run
 
 

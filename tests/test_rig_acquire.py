@@ -125,7 +125,7 @@ def test_arx_ls_on_rig_data_is_stable_with_gain_near_thesis():
 
     On hw/pft1110-slow.toml; on the derived default rig (τ = 0.013 ms) LS puts a pole just
     outside z = 1 (docs/acquisition.md)."""
-    from workbench.ident.arx import fit_arx_ls
+    from workbench.ident.arx_fit import fit_arx_ls
 
     slow = SimulatedBench.from_toml(DEFAULT_RIG_FILE.with_name("pft1110-slow.toml"))
     df, _ = acquire(slow, arx_identification_excitation(), seed=0)

@@ -161,7 +161,9 @@ def _arx_row(label: str, model: ARXModel, val) -> dict:
 
 
 def _arx_outputs(run: pd.DataFrame) -> dict[str, pd.DataFrame]:
-    from workbench.ident.arx import ARXModel, fit_arx_ls, refine_output_error, validate_arx
+    from workbench.ident.arx import ARXModel
+    from workbench.ident.arx_fit import fit_arx_ls, validate_arx
+    from workbench.ident.arx_output_error import refine_output_error
 
     require_columns(run, "arx_ident_run", ["t_s", "u_V", "y_um"])
     t = run["t_s"].to_numpy()
