@@ -68,9 +68,15 @@ def test_external_variant_is_traced_and_described_in_metadata(built: Path):
     assert v.build == "lead_lag:LeadLag"
 
 
-def test_report_and_recording_exist(built: Path):
+def test_report_and_recording_show_the_external_variant(built: Path):
+    from workbench.trace.rerun_sink import read_recording_summary, trial_entity
+
     reports = built / "reports" / "lead_lag_example"
-    assert (reports / "index.md").is_file() and (reports / "recording.rrd").is_file()
+    index = (reports / "index.md").read_text(encoding="utf-8")
+    assert "lead-lag + integral (example)" in index  # its label, from the catalogue
+    samples = read_recording_summary(reports / "recording.rrd")  # rerun's own reader
+    base = trial_entity("lead_lag", "yd1")
+    assert any(entity.startswith(base) and n > 0 for entity, n in samples.items())
 
 
 def test_unknown_factory_is_a_named_error():
