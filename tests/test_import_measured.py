@@ -162,14 +162,18 @@ def test_parquet_non_numeric_column_refused(tmp_path):
         import_measured(src)
 
 
-def test_metres_and_millivolts(tmp_path):
+def test_metres_and_millivolts_from_name_suffixes(tmp_path):
     ref = _frame()
     src = tmp_path / "m.csv"
-    pd.DataFrame({"t_s": ref["t_s"], "u_V": ref["u_V"] * 1e3, "y_um": ref["y_um"] * 1e-6}).to_csv(
-        src, index=False, float_format="%.17g"
-    )
-    df, meta = import_measured(src, y_unit="m", u_unit="mV")
+    pd.DataFrame(
+        {"t_ms": ref["t_s"] * 1e3, "u_mV": ref["u_V"] * 1e3, "y_m": ref["y_um"] * 1e-6}
+    ).to_csv(src, index=False, float_format="%.17g")
+    df, meta = import_measured(src)  # the suffixes say the units: no option needed
+    np.testing.assert_allclose(df["t_s"], ref["t_s"], rtol=1e-12)
     np.testing.assert_allclose(df["y_um"], ref["y_um"], rtol=1e-12)
     np.testing.assert_allclose(df["u_V"], ref["u_V"], rtol=1e-12)
-    assert meta["units_in"] == {"time": "s", "u": "mV", "y": "m"}
-    assert meta["dt_s"] == pytest.approx(DT, rel=1e-12)
+    assert meta["units_in"] == {"time": "ms", "u": "mV", "y": "m"}
+    assert meta["columns"] == {"t_s": "t_ms", "u_V": "u_mV", "y_um": "y_m"}
+    assert meta["dt_s"] == pytest.approx(DT, rel=1e-9)
+    df2, _ = import_measured(src, y_unit="m", u_unit="mV", time_unit="ms")  # agreeing options
+    pd.testing.assert_frame_equal(df, df2)
