@@ -123,7 +123,7 @@ def test_bad_input_names_the_argument(table_2_1_data):
         fit_pi(u, y, r, method="gauss-newton")
     with pytest.raises(ValueError, match="^u:"):
         fit_pi(u[:10], y[:10], r)  # fewer samples than parameters
-    with pytest.raises(ValueError, match="^u:"):
+    with pytest.raises(ValueError, match="^thresholds: .*rank deficient.*r = 3 V never moves"):
         fit_pi(0.1 * u, 0.1 * y, r)  # amplitude 2.2 V never reaches r >= 3: rank deficient
     with pytest.raises(ValueError, match="^w0:"):
         fit_pi(u, y, r, w0=np.zeros(3))

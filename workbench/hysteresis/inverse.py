@@ -35,6 +35,18 @@ and for any state reached by driving the operators); :func:`inverse_initial_stat
 implements (*). Zero forward states map to zero inverse states (the default everywhere). For
 the other order (PI after PI^-1) apply (*) to the inverse model: the forward state is
 ``inverse_initial_state(inverse_pi(model), q)``.
+
+Bias (beyond the thesis)
+------------------------
+A forward model with an output offset b (``PIModel.bias``) is inverted by inverting the
+model without it on ``y - b``. The play operator commutes with a shift (F_r[y - b; q] =
+F_r[y; q + b] - b), so the inverse is again a PI model, with the thresholds and weights of
+(2.2)-(2.4), the bias
+
+    b_hat = -b (A_hat + sum_j mu_hat_j) = -b / S_N,
+
+and play states shifted by b: the states matching the forward model's zero state are all b,
+not 0. :func:`inverse_initial_state` includes that shift. With b = 0 nothing changes.
 """
 
 from __future__ import annotations
@@ -100,7 +112,8 @@ def inverse_pi(model: PIModel, *, require_nonnegative_weights: bool = True) -> P
         [np.dot(mu[: j + 1], r[j] - r[: j + 1]) for j in range(r.size)], dtype=np.float64
     )
     mu_hat = -mu / (s[1:] * s[:-1])  # (2.4)
-    return PIModel(thresholds=r_hat, weights=mu_hat, A=1.0 / model.A)  # (2.3)
+    bias_hat = -model.bias / s[-1] if model.bias != 0.0 else 0.0  # module docstring
+    return PIModel(thresholds=r_hat, weights=mu_hat, A=1.0 / model.A, bias=bias_hat)  # (2.3)
 
 
 def inverse_table(model: PIModel, *, require_nonnegative_weights: bool = True) -> pd.DataFrame:
@@ -120,6 +133,8 @@ def inverse_table(model: PIModel, *, require_nonnegative_weights: bool = True) -
         }
     )
     df.attrs["A_hat"] = inv.A
+    if inv.bias != 0.0:
+        df.attrs["bias_hat"] = inv.bias
     df.attrs["source"] = "computed by Eqs. (2.2)-(2.4)"
     return df
 
@@ -129,7 +144,8 @@ def inverse_initial_state(
 ) -> np.ndarray:
     """Initial states of the inverse's plays that match the forward model's states, Eq. (*).
 
-    ``q_j = S_{j-1} p_j + sum_{i>=j} mu_i p_i`` (module docstring). With these states
+    ``q_j = S_{j-1} p_j + sum_{i>=j} mu_i p_i`` (module docstring), plus the model's bias b
+    when it has one (module docstring, "Bias"). With these states
     ``pi_output(inverse_pi(model), pi_output(model, u, w0), q0) == u`` up to rounding.
 
     Parameters
@@ -158,7 +174,8 @@ def inverse_initial_state(
             )
     mu = np.asarray(model.weights)
     tail = np.cumsum((mu * p)[::-1])[::-1]  # sum_{i>=j} mu_i p_i
-    return s[:-1] * p + tail
+    q = s[:-1] * p + tail
+    return q + model.bias if model.bias != 0.0 else q
 
 
 def thesis_table_2_2_as_printed(sign: int = -1) -> PIModel:

@@ -4,6 +4,11 @@
 
 with F_r the play operator of Eqs. (1.7)-(1.8) (:mod:`workbench.hysteresis.play`).
 
+Beyond the thesis, an optional output offset (bias) b, µm: ``y(k) = (1.10) + b``. A measured
+displacement is rarely zeroed exactly at the state the model starts in, so a fit to a
+measured record needs one (docs/measured-data.md). ``b = 0`` (the default) is Eq. (1.10) as
+printed, computed by exactly the same operations.
+
 Two forms that agree bitwise (same operations in the same order):
 
 - :func:`pi_output` -- whole sequence, a numba kernel;
@@ -40,6 +45,8 @@ class PIModel:
         weights are allowed here because the inverse model of Eq. (2.4) has them.
     A : float
         The linear gain A of Eq. (1.10), in µm/V.
+    bias : float, default 0.0
+        Output offset b added to Eq. (1.10), µm (beyond the thesis; 0 = Eq. 1.10 as printed).
 
     Notes
     -----
@@ -50,6 +57,7 @@ class PIModel:
     thresholds: np.ndarray
     weights: np.ndarray
     A: float
+    bias: float = 0.0
 
     def __post_init__(self) -> None:
         r = check_thresholds(self.thresholds, "thresholds").copy()
@@ -64,6 +72,7 @@ class PIModel:
         object.__setattr__(self, "thresholds", r)
         object.__setattr__(self, "weights", mu)
         object.__setattr__(self, "A", a)
+        object.__setattr__(self, "bias", check_finite_scalar(self.bias, "bias"))
 
     @property
     def n_operators(self) -> int:
@@ -111,6 +120,8 @@ class PIModel:
             }
         )
         df.attrs["A"] = self.A
+        if self.bias != 0.0:
+            df.attrs["bias"] = self.bias
         return df
 
     @classmethod
@@ -137,6 +148,7 @@ class PIModel:
                     thresholds=df[rc].to_numpy(dtype=np.float64),
                     weights=df[mc].to_numpy(dtype=np.float64),
                     A=A,
+                    bias=float(df.attrs.get("bias", 0.0)),
                 )
         raise ValueError(
             "df: needs columns (r, mu), (r_hat, mu_hat) or (threshold_r, weight_mu), "
@@ -150,13 +162,15 @@ class PIModel:
             and bool(np.allclose(self.thresholds, other.thresholds, rtol=rtol, atol=atol))
             and bool(np.allclose(self.weights, other.weights, rtol=rtol, atol=atol))
             and bool(np.isclose(self.A, other.A, rtol=rtol, atol=atol))
+            and bool(np.isclose(self.bias, other.bias, rtol=rtol, atol=atol))
         )
 
     def __repr__(self) -> str:
         return (
             f"PIModel(N={self.n_operators}, A={self.A!r}, "
             f"thresholds={np.array2string(self.thresholds, precision=4)}, "
-            f"weights={np.array2string(self.weights, precision=4)})"
+            f"weights={np.array2string(self.weights, precision=4)}"
+            + (f", bias={self.bias!r})" if self.bias != 0.0 else ")")
         )
 
 
@@ -211,13 +225,15 @@ def pi_output(model: PIModel, u: ArrayLike, w0: ArrayLike | float | None = None)
     Returns
     -------
     numpy.ndarray, shape (n,)
-        y(k) in µm.
+        y(k) in µm (with the model's bias added when it is not 0).
     """
     m = _check_model(model)
     uu = as_1d_finite(u, "u")
     w = initial_states(w0, m.n_operators)
     y = np.empty_like(uu)
     _pi_kernel(uu, m.thresholds, m.weights, m.A, w, y)
+    if m.bias != 0.0:
+        y += m.bias
     return y
 
 
@@ -259,6 +275,8 @@ class PIStepper:
         """Advance one sample with input ``u`` (V); return y (µm)."""
         u = check_finite_scalar(u, "u")
         y = pi_step_kernel(float(u), self._r, self._mu, self._a, self._w)
+        if self.model.bias != 0.0:
+            y += self.model.bias
         self.y = y
         return y
 
