@@ -7,7 +7,14 @@ The displacement comes from a model that is *not* the PI model the workbench fit
 continuous Bouc-Wen model (thesis Eqs. 5.1-5.2, :func:`workbench.hysteresis.bouc_wen.simulate_bouc_wen`)
 plus a little creep (a slow first-order mode, 2 % of the linear gain, time constant 1 s) and
 white sensor noise (5 nm RMS). The parameters are plausible for a 150 V stack (about 0.1 µm/V,
-hysteresis of the order of 10 % of the stroke); they were set once, before any fit was run.
+hysteresis of the order of 10 % of the stroke).
+
+Sign convention: a piezo stack's loop lags its input, with the small slope just after a
+reversal (play-like). Bouc-Wen with positive alpha, beta, gamma gives the opposite, stop-like
+loop (steepest at a reversal). The piezo form is y = d u - h (Low and Guo, 1995); in the
+notation of Eqs. (5.1)-(5.2) that is z = -h, i.e. alpha_m < 0 and gamma_m < 0 with
+beta_m > 0. (A first version had all three positive: its loop had the wrong curvature
+for a piezo, which no PI model with non-negative weights can follow.)
 
 Usage: ``python tests/measured_record.py rec.csv`` writes the record (seed 0).
 """
@@ -26,7 +33,7 @@ STEP_AT_S, STEP_V = 0.2, 60.0
 SINE_AT_S, SINE_V, SINE_HZ = 1.0, 150.0, 1.0
 DURATION_S = 6.0
 #: Bouc-Wen (Eqs. 5.1-5.2): k in µm/V, beta and gamma in 1/V, n = 1.
-BOUC_WEN = {"mu": 0.5, "k": 0.1, "alpha_m": 1.0, "beta_m": 0.008, "gamma_m": 0.002, "n": 1.0}
+BOUC_WEN = {"mu": 0.8, "k": 0.1, "alpha_m": -1.0, "beta_m": 0.008, "gamma_m": -0.002, "n": 1.0}
 #: Creep: a first-order mode of gain CREEP_FRACTION * k and time constant CREEP_TAU_S.
 CREEP_FRACTION, CREEP_TAU_S = 0.02, 1.0
 #: Sensor noise, µm RMS.

@@ -99,7 +99,11 @@ def test_bad_input_names_the_argument():
     with pytest.raises(ValueError, match="^weights"):
         AsymmetricPIModel(R, -np.ones(16), np.array([0.3]))
     with pytest.raises(ValueError, match="^poly"):
-        asym_pi_inverse(AsymmetricPIModel(R, np.zeros(16), np.array([0.2, -0.01])), [1.0])
+        asym_pi_inverse(
+            AsymmetricPIModel(R, np.zeros(16), np.array([0.2, -0.01])), [1.0], (-30.0, 120.0)
+        )
+    with pytest.raises(ValueError, match="^u_range_V: the model carries no fitted"):
+        asym_pi_inverse(ASYM, [1.0])  # no range given, none fitted
     with pytest.raises(ValueError, match="^u_range_V"):
         asym_pi_inverse(ASYM, [1.0], (5.0, -5.0))
     with pytest.raises(ValueError, match="^yd"):

@@ -17,8 +17,13 @@ the inverse is a one-dimensional root find, done here by bisection to 1e-12 V on
 range, followed by the operators' update with the root: the composition with the forward
 model is the identity to that tolerance wherever y_d is reachable within the range.
 
+An optional output offset (bias) b, µm, is added to y; the inverse solves for ``y_d - b``.
+A fitted model carries the command range it was fitted on (``u_range_V``); its inverse
+searches that range unless told otherwise (issue 12: a ±150 V record inverted on the thesis's
+−30..120 V would silently saturate at 120 V).
+
 Units: u in V (relative to the 30 V offset, §2.4), thresholds in V, μ_i and c_1 in µm/V,
-c_j in µm/V^j, y in µm.
+c_j in µm/V^j, y and b in µm.
 """
 
 from __future__ import annotations
@@ -39,7 +44,7 @@ INVERSE_TOL_V = 1e-12
 
 @dataclass(frozen=True, eq=False)
 class AsymmetricPIModel:
-    """Polynomial-input PI model. ``poly = (c_1, ..., c_d)``; no constant term (y(0) = 0).
+    """Polynomial-input PI model. ``poly = (c_1, ..., c_d)``; the constant is ``bias``.
 
     Parameters
     ----------
@@ -49,11 +54,18 @@ class AsymmetricPIModel:
         μ_i ≥ 0, µm/V (the inverse needs a monotone model).
     poly : array_like, shape (d,)
         c_1 .. c_d of P(u), µm/V^j; d ≥ 1.
+    bias : float, default 0.0
+        Output offset b, µm.
+    u_range_V : (float, float) or None
+        The command range the model was fitted on (and is invertible on), V; the default
+        search range of its inverse. None: not known (the inverse then needs a range).
     """
 
     thresholds: np.ndarray
     weights: np.ndarray
     poly: np.ndarray
+    bias: float = 0.0
+    u_range_V: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         r = check_thresholds(self.thresholds, "thresholds").copy()
@@ -68,6 +80,9 @@ class AsymmetricPIModel:
         object.__setattr__(self, "thresholds", r)
         object.__setattr__(self, "weights", mu)
         object.__setattr__(self, "poly", c)
+        object.__setattr__(self, "bias", check_finite_scalar(self.bias, "bias"))
+        if self.u_range_V is not None:
+            object.__setattr__(self, "u_range_V", _range_pair(self.u_range_V))
 
     @classmethod
     def from_pi(cls, model: PIModel) -> AsymmetricPIModel:
@@ -165,16 +180,32 @@ def asym_pi_output(
     w = initial_states(w0, m.n_operators)
     y = np.empty_like(uu)
     _forward_kernel(uu, m.thresholds, m.weights, m.poly, w, y)
+    if m.bias != 0.0:
+        y += m.bias
     return y
 
 
-def _check_range(model: AsymmetricPIModel, u_range_V: tuple[float, float]) -> tuple[float, float]:
+def _range_pair(u_range_V) -> tuple[float, float]:
     try:
         lo, hi = (check_finite_scalar(v, "u_range_V") for v in u_range_V)
-    except TypeError:
-        raise ValueError("u_range_V: must be a pair (u_min_V, u_max_V)") from None
+    except (TypeError, ValueError):
+        raise ValueError("u_range_V: must be a pair (u_min_V, u_max_V) of numbers") from None
     if not lo < hi:
         raise ValueError(f"u_range_V: must be increasing, got ({lo}, {hi})")
+    return lo, hi
+
+
+def _check_range(
+    model: AsymmetricPIModel, u_range_V: tuple[float, float] | None
+) -> tuple[float, float]:
+    if u_range_V is None:
+        if model.u_range_V is None:
+            raise ValueError(
+                "u_range_V: the model carries no fitted command range; give the range to "
+                "search (e.g. the command limits)"
+            )
+        u_range_V = model.u_range_V
+    lo, hi = _range_pair(u_range_V)
     if model.slope_min(lo, hi) <= 0.0:
         raise ValueError(
             f"poly: P(u) is not strictly increasing on [{lo}, {hi}] V, so the model has no "
@@ -186,17 +217,20 @@ def _check_range(model: AsymmetricPIModel, u_range_V: tuple[float, float]) -> tu
 def asym_pi_inverse(
     model: AsymmetricPIModel,
     yd: ArrayLike,
-    u_range_V: tuple[float, float] = (-30.0, 120.0),
+    u_range_V: tuple[float, float] | None = None,
     w0: ArrayLike | float | None = None,
 ) -> np.ndarray:
     """Commands u (V) that make the forward model output ``yd`` (µm), sample by sample.
 
-    ``u_range_V`` bounds the search (default the command limits [−30, 120] V, §2.4 and
-    Table 1.1); a ``yd`` outside the reachable range gives the nearest end.
+    ``u_range_V`` bounds the search (default the model's fitted range ``model.u_range_V``;
+    a controller passes its command limits, e.g. [−30, 120] V, §2.4 and Table 1.1); a ``yd``
+    outside the reachable range gives the nearest end.
     """
     m = _check(model)
     lo, hi = _check_range(m, u_range_V)
     y = as_1d_finite(yd, "yd")
+    if m.bias != 0.0:
+        y = y - m.bias
     w = initial_states(w0, m.n_operators)
     u = np.empty_like(y)
     _inverse_kernel(y, m.thresholds, m.weights, m.poly, w, lo, hi, INVERSE_TOL_V, u)
@@ -219,7 +253,8 @@ class AsymmetricPIStepper:
         """Output (µm) for input ``u`` (V)."""
         m = self.model
         u = check_finite_scalar(u, "u")
-        return float(asym_step_kernel(u, m.thresholds, m.weights, m.poly, self._w))
+        y = float(asym_step_kernel(u, m.thresholds, m.weights, m.poly, self._w))
+        return y + m.bias if m.bias != 0.0 else y
 
     @property
     def state(self) -> np.ndarray:
@@ -233,7 +268,7 @@ class AsymmetricPIInverseStepper:
     def __init__(
         self,
         model: AsymmetricPIModel,
-        u_range_V: tuple[float, float] = (-30.0, 120.0),
+        u_range_V: tuple[float, float] | None = None,
         w0: ArrayLike | float | None = None,
     ) -> None:
         self.model = _check(model)
@@ -250,6 +285,8 @@ class AsymmetricPIInverseStepper:
         m = self.model
         lo, hi = self.u_range_V
         yd = check_finite_scalar(yd, "yd")
+        if m.bias != 0.0:
+            yd -= m.bias
         return float(
             inverse_step_kernel(yd, m.thresholds, m.weights, m.poly, self._w, lo, hi, INVERSE_TOL_V)
         )
