@@ -18,6 +18,7 @@ _COMMANDS: dict[str, str] = {
     "sweep": "workbench.cli.pipeline:sweep",
     "report": "workbench.cli.pipeline:report",
     "acquire": "workbench.cli.acquire:acquire",
+    "identify": "workbench.cli.identify:identify",
     "rig": "workbench.cli.rig:rig",
     "view": "workbench.cli.view:view",
 }

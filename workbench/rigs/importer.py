@@ -463,3 +463,49 @@ def import_measured(
         "units": dict(UNITS),
     }
     return out, meta
+
+
+def load_acquisition(path: str | Path, max_bytes: int = DEFAULT_MAX_BYTES) -> pd.DataFrame:
+    """Read an acquisition Parquet file (``wb acquire`` output) for identification.
+
+    The same bounds as :func:`import_measured` (a regular file, at most ``max_bytes``).
+    ``df.attrs`` gets ``workbench`` (the file's metadata), as
+    :func:`workbench.pipeline.store.read_artifact` gives it.
+
+    Raises
+    ------
+    ValueError
+        ``path: ...`` for a file that is not a readable Parquet file with finite numeric
+        ``t_s``, ``u_V`` and ``y_um`` columns (a CSV must be imported first).
+    """
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from workbench.pipeline.store import META_KEY
+
+    p = Path(path)
+    raw = _read_bytes(p, max_bytes)
+    if raw[:4] != b"PAR1":
+        raise ValueError(
+            f"path: {p.name} is not a Parquet acquisition; import it first with "
+            "`wb acquire --from FILE --out M.parquet`"
+        )
+    try:
+        table = pq.read_table(io.BytesIO(raw))
+    except (pa.ArrowException, OSError, ValueError) as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise ValueError(f"path: not a readable Parquet file {p.name}: {msg}") from None
+    raw_meta = (table.schema.metadata or {}).get(META_KEY)
+    try:
+        meta = json.loads(raw_meta) if raw_meta else {}
+    except ValueError:
+        meta = {}
+    df = table.to_pandas().reset_index(drop=True)
+    for col in ("t_s", "u_V", "y_um"):
+        if col not in df.columns:
+            raise ValueError(f"path: {p.name} has no column {col!r} (columns: {list(df.columns)})")
+        _numeric(df, col, "path", "", 1.0)
+    df.attrs = {"workbench": meta if isinstance(meta, dict) else {}}
+    return df
