@@ -119,13 +119,22 @@ def noise_rms_um(y: np.ndarray) -> float:
     return float(MAD_TO_SIGMA * np.median(np.abs(d2 - np.median(d2))) / np.sqrt(6.0))
 
 
-def aligned_record(df: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """(t_s, u_V, y_um, delay): the record with y(k + delay) paired to u(k) (module docstring)."""
+def aligned_record(
+    df: pd.DataFrame, delay: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """(t_s, u_V, y_um, delay): the record with y(k + delay) paired to u(k).
+
+    ``delay`` None: 1 for a workbench acquisition (``attrs["workbench"]["kind"]``), else 0
+    (module docstring).
+    """
     for c in ("t_s", "u_V", "y_um"):
         if c not in df.columns:
             raise ValueError(f"record: missing column {c!r} (columns: {list(df.columns)})")
-    kind = (df.attrs.get("workbench") or {}).get("kind")
-    delay = 1 if kind == "acquisition" else 0
+    if delay is None:
+        kind = (df.attrs.get("workbench") or {}).get("kind")
+        delay = 1 if kind == "acquisition" else 0
+    elif delay not in (0, 1):
+        raise ValueError(f"delay: must be 0 or 1 sample, got {delay!r}")
     t = df["t_s"].to_numpy(dtype=float)
     u = df["u_V"].to_numpy(dtype=float)
     y = df["y_um"].to_numpy(dtype=float)
@@ -239,6 +248,7 @@ def fit_record(
     bias: bool = True,
     constrained: bool = True,
     degree: int = 2,
+    delay: int | None = None,
 ) -> RecordFit:
     """Fit ``model`` to the record ``df`` by the rules of the module docstring.
 
@@ -258,6 +268,8 @@ def fit_record(
         Module docstring.
     degree : int
         Degree of P(u) for ``asym_pi``.
+    delay : {0, 1} or None
+        Samples from u to the y it is fitted to; None: from the metadata (module docstring).
 
     Returns
     -------
@@ -265,7 +277,7 @@ def fit_record(
     """
     if model not in MODELS:
         raise ValueError(f"model: must be one of {MODELS}, got {model!r}")
-    t, u, y, delay = aligned_record(df)
+    t, u, y, delay = aligned_record(df, delay)
     i0, i1, n = window_rows(t, float(start_s), holdout_s)
     caught: list[str] = []
     info: dict = {"alignment_delay_samples": delay, "bias": bool(bias)}
