@@ -110,3 +110,62 @@ def test_bad_input_names_the_argument():
         asym_pi_inverse(ASYM, [1.0, np.nan], RANGE)
     with pytest.raises(ValueError, match="^table"):
         FeedforwardParams(model=ASYM, table="printed")
+
+
+# --- issue 12: bias, invertible by construction, the inverse's range from the fit --------
+
+
+def test_bias_forward_and_inverse():
+    m = AsymmetricPIModel(R, ASYM.weights, ASYM.poly, bias=2.5, u_range_V=RANGE)
+    u = _decaying_sine()
+    u = np.clip(u, *RANGE)
+    np.testing.assert_allclose(asym_pi_output(m, u), asym_pi_output(ASYM, u) + 2.5, atol=1e-12)
+    y = asym_pi_output(m, u)
+    assert np.max(np.abs(asym_pi_inverse(m, y) - u)) < 1e-9  # the fitted range by default
+    s = AsymmetricPIStepper(m)
+    assert np.array_equal([s.step(x) for x in u], y)
+    inv = AsymmetricPIInverseStepper(m)
+    assert np.array_equal([inv.step(x) for x in y], asym_pi_inverse(m, y))
+
+
+def _bad_curvature_record():
+    """A record whose least-squares P bends over inside the measured range (P' < 0 there)."""
+    u = 150.0 * np.sin(2 * np.pi * np.arange(6000) / 2000.0)
+    y = 0.1 * u - 4e-4 * np.abs(u) * u + 0.02 * np.sin(u / 7.0)  # P' = 0.1 - 8e-4 |u|
+    return u, y
+
+
+def test_default_fit_is_invertible_where_the_old_fit_is_not():
+    from workbench.ident.pi_fit import NonInvertibleFitWarning
+
+    u, y = _bad_curvature_record()
+    r = np.arange(1, 17) * 300.0 / 34.0
+    with pytest.warns(NonInvertibleFitWarning, match="not increasing"):
+        old = fit_asymmetric_pi(u, y, r, degree=3, constraint="none")
+    assert not old.invertible and old.min_slope_um_per_V < 0
+    fit = fit_asymmetric_pi(u, y, r, degree=3)
+    assert fit.invertible and fit.constraint == "monotone"
+    assert fit.model.u_range_V == pytest.approx((u.min(), u.max()))
+    assert fit.min_slope_um_per_V > 0
+    # the inverse searches the fitted ±150 V range, not the thesis's -30..120 V
+    yd = asym_pi_output(fit.model, u)
+    assert np.max(np.abs(asym_pi_inverse(fit.model, yd) - u)) < 1e-6
+
+
+def test_monotone_fit_keeps_a_feasible_least_squares_solution_unchanged():
+    sig = pi_identification_excitation()
+    y = asym_pi_output(ASYM, sig.values)
+    a = fit_asymmetric_pi(sig.values, y, R, degree=2)
+    b = fit_asymmetric_pi(sig.values, y, R, degree=2, constraint="none")
+    assert np.array_equal(a.model.poly, b.model.poly)
+    assert np.array_equal(a.model.weights, b.model.weights)
+
+
+def test_asymmetric_fit_with_bias_and_window():
+    m = AsymmetricPIModel(R, ASYM.weights, ASYM.poly, bias=-1.5)
+    u = _decaying_sine()
+    y = asym_pi_output(m, u)
+    fit = fit_asymmetric_pi(u, y, R, bias=True, start=1000, stop=5000)
+    assert fit.model.bias == pytest.approx(-1.5, abs=1e-8)
+    np.testing.assert_allclose(fit.model.poly, ASYM.poly, atol=1e-9)
+    assert fit.rms_error_percent < 1e-7 and (fit.start, fit.stop) == (1000, 5000)

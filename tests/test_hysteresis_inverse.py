@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hypothesis import given, settings
+from hypothesis import strategies as st
 from hysteresis_strategies import decaying_sine, pi_models, piecewise_monotone
 
 from workbench.hysteresis.inverse import (
@@ -183,3 +184,29 @@ def test_inverse_validation():
         inverse_pi({"A": 1.0})
     with pytest.raises(ValueError, match=r"^model:"):
         compare_to_printed(PIModel([1.0, 2.0], [0.1, 0.1], A=1.0))
+
+
+# --- the bias (output offset) term, beyond the thesis ----------------------------------
+
+
+@settings(max_examples=40, deadline=None)
+@given(model=pi_models(), bias=st.floats(-5.0, 5.0), u=piecewise_monotone())
+def test_inverse_with_bias_is_the_identity_both_ways(model, bias, u):
+    m = PIModel(model.thresholds, model.weights, model.A, bias=bias)
+    inv = inverse_pi(m)
+    assert inv.bias == pytest.approx(-bias / m.cumulative_slopes()[-1], rel=1e-12, abs=1e-15)
+    y = pi_output(m, u)
+    q0 = inverse_initial_state(m)  # the zero forward state: every inverse play at b
+    np.testing.assert_allclose(q0, np.full(m.n_operators, bias), rtol=0, atol=1e-12)
+    scale = 1.0 + np.max(np.abs(u))
+    assert np.max(np.abs(pi_output(inv, y, q0) - u)) < 1e-9 * scale
+
+
+def test_zero_bias_changes_nothing():
+    m = PIModel.table_2_1()
+    inv = inverse_pi(m)
+    assert inv.bias == 0.0 and "bias_hat" not in inverse_table(m).attrs
+    assert "bias" not in m.to_frame().attrs
+    with_b = PIModel(m.thresholds, m.weights, m.A, bias=0.25)
+    assert PIModel.from_frame(with_b.to_frame()).allclose(with_b)
+    assert not with_b.allclose(m)

@@ -135,3 +135,104 @@ def test_bad_input_names_the_argument(table_2_1_data):
         fit_pi(u, y, r, method="lm", x0=x0)
     with pytest.raises(ValueError, match="^lm_nonnegative:"):
         fit_pi(u, y, r, method="lm", lm_nonnegative="abs")
+
+
+# --- beyond the thesis (issue 12): bias, invertibility by construction, honest errors -----
+
+R16 = np.arange(1.0, 17.0)
+
+
+def _sine(amp=20.0, n=4000):
+    k = np.arange(n)
+    return amp * (1 - 0.5 * k / n) * np.sin(2 * np.pi * k / 1000.0)
+
+
+def test_bias_is_recovered_exactly_on_noise_free_data():
+    plant = PIModel(R16, PIModel.table_2_1().weights, 0.5, bias=3.0)
+    u = _sine()
+    y = pi_output(plant, u)
+    fit = fit_pi(u, y, R16, bias=True)
+    assert fit.model.bias == pytest.approx(3.0, abs=1e-9)
+    np.testing.assert_allclose(_x(fit.model), _x(plant), rtol=0, atol=1e-9)
+    assert fit.rms_error_um < 1e-9 and fit.invertible
+    without = fit_pi(u, y, R16)
+    assert without.model.bias == 0.0 and without.rms_error_um > 0.1
+
+
+def test_nnls_gain_floor_makes_the_fit_invertible_and_zero_floor_warns():
+    """A plant whose best non-negative fit has A = 0 (issue 12: "returns A = 0 without a
+    word"): with the default floor A sits exactly on it; with min_A = 0 the fit is not
+    invertible and says so."""
+    from workbench.hysteresis.inverse import inverse_pi
+    from workbench.ident.pi_fit import MIN_GAIN_FRACTION, NonInvertibleFitWarning
+
+    plant = PIModel(R16, PIModel.table_2_1().weights + 0.05, -0.05)
+    u = _sine()
+    y = pi_output(plant, u)
+    with pytest.warns(NonInvertibleFitWarning, match="no inverse"):
+        plain = fit_pi(u, y, R16, min_A=0.0)
+    assert plain.model.A == 0.0 and not plain.invertible
+    floor = MIN_GAIN_FRACTION * np.ptp(y) / np.ptp(u)
+    fit = fit_pi(u, y, R16)
+    assert fit.model.A == pytest.approx(floor, rel=1e-12)
+    assert fit.invertible and fit.info["min_A"] == pytest.approx(floor)
+    inverse_pi(fit.model)  # has an inverse
+    assert fit.rms_error_um >= plain.rms_error_um  # the constraint costs a little fit
+
+
+def test_unconstrained_fit_stays_available_and_warns_when_not_invertible():
+    from workbench.ident.pi_fit import NonInvertibleFitWarning
+
+    plant = PIModel(R16, PIModel.table_2_1().weights + 0.05, -0.05)
+    u = _sine()
+    y = pi_output(plant, u)
+    with pytest.warns(NonInvertibleFitWarning):
+        free = fit_pi(u, y, R16, method="ls")
+    assert free.model.A == pytest.approx(-0.05, abs=1e-9) and not free.invertible
+    with pytest.warns(NonInvertibleFitWarning):
+        biased = fit_pi(u, y, R16, method="ls", bias=True)  # A < 0 is what the data say
+    assert not biased.invertible and biased.model.bias == pytest.approx(0.0, abs=1e-9)
+
+
+def test_rank_deficiency_names_each_offending_threshold_and_why():
+    u = 150.0 * np.sin(2 * np.pi * np.arange(5000) / 1000.0)
+    y = pi_output(PIModel(R16, PIModel.table_2_1().weights, 0.5), u / 10)
+    with pytest.raises(ValueError) as err:
+        fit_pi(u, y, np.linspace(0.0, 150.0, 16), bias=True)
+    msg = str(err.value)
+    assert msg.startswith("thresholds: the regressors are rank deficient")
+    assert "r = 0 V duplicates the linear term" in msg
+    assert "r = 150 V never moves in the fit window" in msg
+    assert "r beyond half the range is never excited" in msg
+    assert "r = 10 V" not in msg and "\n" not in msg
+
+
+def test_fit_window_carries_the_operator_states_in():
+    from workbench.ident.pi_fit import play_states_at
+
+    plant = PIModel(R16, PIModel.table_2_1().weights, 0.5, bias=-1.0)
+    u = _sine()
+    y = pi_output(plant, u) + 0.01 * np.random.default_rng(3).standard_normal(u.size)
+    i0, i1 = 1000, 3100  # u = 0 rising: the carried states differ from zeros
+    win = fit_pi(u, y, R16, bias=True, start=i0, stop=i1)
+    w0 = play_states_at(u, R16, i0)
+    sliced = fit_pi(u[i0:i1], y[i0:i1], R16, bias=True, w0=w0)
+    np.testing.assert_allclose(_x(win.model), _x(sliced.model), rtol=0, atol=1e-10)
+    assert win.model.bias == pytest.approx(sliced.model.bias, abs=1e-10)
+    assert (win.start, win.stop) == (i0, i1) and win.residuals_um.size == i1 - i0
+    cold = fit_pi(u[i0:i1], y[i0:i1], R16, bias=True)  # the states forgotten: a worse fit
+    assert cold.rms_error_um > win.rms_error_um
+    with pytest.raises(ValueError, match="^stop:"):
+        fit_pi(u, y, R16, start=10, stop=5)
+
+
+def test_auto_thresholds_rule():
+    from workbench.ident.pi_fit import auto_thresholds
+
+    u = 150.0 * np.sin(np.linspace(0, 20, 3000))
+    r = auto_thresholds(u)
+    np.testing.assert_allclose(r, np.arange(1, 17) * np.ptp(u) / 34.0, rtol=1e-12)
+    assert 0 < r[0] and r[-1] < np.ptp(u) / 2
+    assert auto_thresholds(u + 40.0).tolist() == r.tolist()  # the range, not the level
+    with pytest.raises(ValueError, match="^u: the input is constant"):
+        auto_thresholds(np.ones(10))
