@@ -5,8 +5,9 @@ s at 5 kHz, displacement in µm and voltage in V over ±150 V; a step, then a 1 
 
 The displacement comes from a model that is *not* the PI model the workbench fits: the
 continuous Bouc-Wen model (thesis Eqs. 5.1-5.2,
-:func:`workbench.hysteresis.bouc_wen.simulate_bouc_wen`) plus a little creep (a slow first-order mode, 2 % of the linear gain, time constant 1 s) and
-white sensor noise (5 nm RMS). The parameters are plausible for a 150 V stack (about 0.1 µm/V,
+:func:`workbench.hysteresis.bouc_wen.simulate_bouc_wen`) plus a little creep (a slow
+first-order mode, 2 % of the linear gain, time constant 1 s) and white sensor noise (5 nm
+RMS). The parameters are plausible for a 150 V stack (about 0.1 µm/V,
 hysteresis of the order of 10 % of the stroke).
 
 Sign convention: a piezo stack's loop lags its input, with the small slope just after a

@@ -58,7 +58,7 @@ def _summary_lines(fit, source: str, out: Path, written: list[Path]) -> list[str
         lines.append(
             f"  thresholds: {info['thresholds_rule'].split(':')[0]} ({r.size}, "
             f"{r[0]:.4g}..{r[-1]:.4g} V); bias {m.bias:.4g} µm"
-            + (f"; A {m.A:.4g} µm/V" if fit.kind == "pi" else f"; poly {[float(c) for c in m.poly]}")
+            + (f"; A {m.A:.4g} µm/V" if fit.kind == "pi" else f"; poly {m.poly.tolist()}")
         )
     else:
         lines.append(f"  a = {list(m.a)}, b = {list(m.b)}, nk = {m.nk}")
