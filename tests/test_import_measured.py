@@ -388,3 +388,9 @@ def test_csv_field_over_128_kb_refused_on_one_line(tmp_path):
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert res.exit_code != 0 and len(lines) == 1, res.output
     assert "field larger than field limit" in lines[0] and not out.exists()
+
+
+def test_a_headerless_file_read_with_a_header_gets_a_hint(tmp_path):
+    src, _ = _headerless(tmp_path)
+    with pytest.raises(ValueError, match="a headerless file\\? use --no-header --columns"):
+        import_measured(src)

@@ -174,4 +174,4 @@ def acquire(
         raise click.ClickException(_one_line(exc)) from None
     n_clip = int(df["clipped"].sum())
     dt = meta.get("dt_s", meta.get("signal", {}).get("dt_s"))
-    click.echo(f"wrote {out}: {len(df)} samples, dt {dt} s, {n_clip} clipped")
+    click.echo(f"wrote {out}: {len(df)} samples, dt {dt:.6g} s, {n_clip} clipped")

@@ -276,7 +276,19 @@ def _find_column(df: pd.DataFrame, role: str, given: str | None, path: Path) -> 
     if len(found) == 1:
         return str(found[0])
     detail = f"several candidates {found}" if found else f"columns: {have}"
+    if not found and _looks_like_data(df.columns):
+        detail += "; the first row looks like data: a headerless file? use --no-header --columns"
     raise ValueError(f"{arg}: column {role!r} not in {path.name} ({detail})")
+
+
+def _looks_like_data(names) -> bool:
+    """True when every non-empty column name parses as a number (a data row as header)."""
+    named = [str(n).strip() for n in names if str(n).strip()]
+    try:
+        [float(n) for n in named]
+    except ValueError:
+        return False
+    return bool(named)
 
 
 def _numeric(df: pd.DataFrame, col: str, arg: str, unit: str, factor: float) -> np.ndarray:
