@@ -391,6 +391,9 @@ def test_csv_field_over_128_kb_refused_on_one_line(tmp_path):
 
 
 def test_a_headerless_file_read_with_a_header_gets_a_hint(tmp_path):
-    src, _ = _headerless(tmp_path)
-    with pytest.raises(ValueError, match="a headerless file\\? use --no-header --columns"):
+    src, _ = _headerless(tmp_path)  # first row 0,0,0: duplicate names
+    with pytest.raises(ValueError, match="duplicate .*a headerless file\\? use --no-header"):
+        import_measured(src)
+    src.write_text(",0,0.1,0.2\n,0.0005,0.2,0.3\n")  # distinct numbers as names
+    with pytest.raises(ValueError, match="looks like data: a headerless file\\? use --no-header"):
         import_measured(src)
