@@ -71,6 +71,12 @@ def test_two_runs_then_a_changed_file(project: Path):
     doc = json.loads(res.stdout)
     assert doc["holdout_rms_percent_of_range"] == summary["holdout_rms_percent_of_range"]
 
+    # the asymmetric model: the record is cached, identify and what follows re-run
+    asym = _pipeline(project, "rec.csv", "--set", 'identify.model="asym_pi"')
+    assert asym.exit_code == 0 and "3 ran, 1 cached" in asym.output, asym.output
+    inv = read_artifact(data / "invert" / "inverse_model.parquet")
+    assert inv["u_min_V"].iloc[0] == pytest.approx(-150.0, abs=0.1)  # the fitted range
+
     # a different file (its hash is a dependency) re-runs every stage
     other = _pipeline(project, "rec2.csv")
     assert other.exit_code == 0 and "4 ran, 0 cached" in other.output, other.output
