@@ -223,3 +223,33 @@ def test_bad_rig_files_refused_on_one_line(tmp_path):
         assert needle in str(err.value) and "\n" not in str(err.value)
     with pytest.raises(ValueError, match="file not found"):
         rig_from_toml(tmp_path / "nope.toml")
+
+
+def test_a_model_rig_at_the_campaign_period(measured, tmp_path):
+    """``--rig-dt-s 0.0005``: the twin at the thesis campaign's 0.5 ms (§2.4); the lag keeps
+    its time constant, so the same rig resampled by the ``dt_s`` override is the same rig."""
+    import tomllib
+
+    from workbench.rigs.model_rig import resample_pole, rig_from_toml
+
+    fast, slow = tmp_path / "fast.toml", tmp_path / "slow.toml"
+    base = ["--start-s", "2", "--out", str(tmp_path / "o")]
+    _identify_json(measured, tmp_path / "o", *base[2:], "--rig-out", str(fast))
+    _identify_json(
+        measured, tmp_path / "o", *base[2:], "--rig-out", str(slow), "--rig-dt-s", "5e-4"
+    )
+    f, s = (tomllib.loads(p.read_text()) for p in (fast, slow))
+    assert s["dt_s"] == 5e-4
+    assert s["dynamics"]["pole"] == pytest.approx(
+        resample_pole(f["dynamics"]["pole"], f["dt_s"], 5e-4), rel=1e-12
+    )
+    assert s["hysteresis"] == f["hysteresis"]
+    a, b = rig_from_toml(slow), rig_from_toml(fast, {"dt_s": 5e-4})
+    assert a.dt_s == b.dt_s == 5e-4
+    u = 100 * np.sin(np.linspace(0, 6, 400))
+    a.reset(2), b.reset(2)
+    assert np.allclose([a.step(x) for x in u], [b.step(x) for x in u], rtol=0, atol=1e-12)
+    res = _wb(
+        "identify", "--from", str(measured), "--rig-dt-s", "5e-4", "--out", str(tmp_path / "x")
+    )
+    assert res.exit_code != 0 and "needs --rig-out" in res.output

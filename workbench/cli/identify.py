@@ -129,6 +129,12 @@ def _summary_lines(fit, source: str, out: Path, written: list[Path]) -> list[str
     default=None,
     help="Also write a model rig file (TOML, kind = 'model') of the fitted plant.",
 )
+@click.option(
+    "--rig-dt-s",
+    type=float,
+    default=None,
+    help="The model rig's sample period, s [default: the record's; the campaign runs at 0.0005].",
+)
 @click.option("--json", "as_json", is_flag=True, help="Print one JSON object instead.")
 def identify(
     from_file,
@@ -141,6 +147,7 @@ def identify(
     degree,
     out_dir,
     rig_out,
+    rig_dt_s,
     as_json,
 ) -> None:
     """Fit a model to a measured record; write the model, a fit summary and figures."""
@@ -175,7 +182,9 @@ def identify(
                 degree=degree,
             )
         source = Path(from_file).name
-        spec = rig_spec(fit, _limits_of(meta), source) if rig_out is not None else None
+        if rig_dt_s is not None and rig_out is None:
+            raise ValueError("rig_dt_s: --rig-dt-s needs --rig-out FILE")
+        spec = rig_spec(fit, _limits_of(meta), source, rig_dt_s) if rig_out is not None else None
         provenance = {
             "kind": "identify",
             "source": source,

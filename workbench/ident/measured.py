@@ -458,11 +458,20 @@ def trace_frame(fit: RecordFit) -> pd.DataFrame:
     return df
 
 
-def rig_spec(fit: RecordFit, limits: dict, source: str = "") -> dict:
+def rig_spec(fit: RecordFit, limits: dict, source: str = "", dt_s: float | None = None) -> dict:
     """A ``kind = "model"`` rig description of the fitted plant (see
-    :func:`workbench.rigs.model_rig.rig_from_toml`): hysteresis, first-order lag, noise."""
+    :func:`workbench.rigs.model_rig.rig_from_toml`): hysteresis, first-order lag, noise.
+
+    ``dt_s`` (default the record's period): the rig's sample period; the lag keeps its time
+    constant (:func:`workbench.rigs.model_rig.resample_pole`).
+    """
+    from workbench.rigs.model_rig import resample_pole
+    from workbench.validation import check_positive
+
     if fit.kind == "arx":
         raise ValueError("model: a rig needs a hysteresis model (pi or asym_pi), not arx")
+    dt = fit.info["dt_s"] if dt_s is None else check_positive(dt_s, "rig_dt_s")
+    pole = resample_pole(float(fit.info["lag_pole"]), fit.info["dt_s"], dt)
     m = fit.model
     hyst: dict = {
         "type": fit.kind,
@@ -478,9 +487,9 @@ def rig_spec(fit: RecordFit, limits: dict, source: str = "") -> dict:
     return {
         "kind": "model",
         "name": f"twin of {source}" if source else "model twin",
-        "dt_s": fit.info["dt_s"],
+        "dt_s": dt,
         "hysteresis": hyst,
-        "dynamics": {"type": "first_order_lag", "pole": float(fit.info["lag_pole"])},
+        "dynamics": {"type": "first_order_lag", "pole": pole},
         "noise": {"sensor_rms_um": float(fit.info["noise_rms_um"])},
         "limits": {k: float(v) for k, v in limits.items()},
     }

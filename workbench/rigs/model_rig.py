@@ -176,7 +176,12 @@ class LaggedHysteresis:
 
 
 #: Keys :func:`rig_from_toml` accepts in ``overrides``.
-OVERRIDE_KEYS = ("sensor_noise_um", "sensor_noise_scale")
+OVERRIDE_KEYS = ("sensor_noise_um", "sensor_noise_scale", "dt_s")
+
+
+def resample_pole(pole: float, dt_s: float, new_dt_s: float) -> float:
+    """The lag's pole at another sample period, same time constant: ``pole ** (new/old)``."""
+    return float(pole ** (new_dt_s / dt_s)) if pole > 0 else 0.0
 
 
 def _section(doc: dict, key: str, where: str) -> dict:
@@ -218,8 +223,10 @@ def rig_from_toml(path: str | Path, overrides: Mapping[str, Any] | None = None) 
     path : path-like
         The rig file.
     overrides : mapping, optional
-        ``sensor_noise_um`` (replaces the file's noise level, µm) and/or
-        ``sensor_noise_scale`` (multiplies it); nothing else.
+        ``sensor_noise_um`` (replaces the file's noise level, µm), ``sensor_noise_scale``
+        (multiplies it), ``dt_s`` (another sample period, s: the hysteresis is rate
+        independent, the lag keeps its time constant by :func:`resample_pole`, the noise
+        stays per reading); nothing else.
 
     Raises
     ------
@@ -248,21 +255,26 @@ def rig_from_toml(path: str | Path, overrides: Mapping[str, Any] | None = None) 
         raise ValueError(f"{where}: [dynamics] type must be 'first_order_lag'")
     lim = _section(doc, "limits", where)
     try:
-        stepper = LaggedHysteresis(hyst, float(dyn.get("pole", 0.0)))
+        ov = dict(overrides or {})
+        dt = float(doc["dt_s"])
+        pole = float(dyn.get("pole", 0.0))
+        if "dt_s" in ov:
+            new_dt = check_positive(ov["dt_s"], "dt_s")
+            pole, dt = resample_pole(pole, check_positive(dt, "dt_s"), new_dt), new_dt
+        stepper = LaggedHysteresis(hyst, pole)
         limits = VoltageLimits(
             v_min_V=float(lim["v_min_V"]),
             v_max_V=float(lim["v_max_V"]),
             offset_V=float(lim["offset_V"]),
         )
         noise = float(_section(doc, "noise", where).get("sensor_rms_um", 0.0))
-        ov = dict(overrides or {})
         if "sensor_noise_um" in ov:
             noise = float(ov["sensor_noise_um"])
         if "sensor_noise_scale" in ov:
             noise *= float(ov["sensor_noise_scale"])
         return ModelRig(
             stepper,
-            dt_s=float(doc["dt_s"]),
+            dt_s=dt,
             y0_um=stepper.rest_output(),
             limits=limits,
             name=str(doc.get("name", p.stem)),
