@@ -253,3 +253,14 @@ def test_a_model_rig_at_the_campaign_period(measured, tmp_path):
         "identify", "--from", str(measured), "--rig-dt-s", "5e-4", "--out", str(tmp_path / "x")
     )
     assert res.exit_code != 0 and "needs --rig-out" in res.output
+
+
+def test_no_bias_and_degree_options(measured, tmp_path):
+    plain = _identify_json(measured, tmp_path / "a", "--start-s", "2", "--no-bias")
+    assert plain["bias_um"] == 0.0
+    biased = _identify_json(measured, tmp_path / "b", "--start-s", "2")
+    assert biased["bias_um"] != 0.0
+    assert biased["rms_percent_of_range"] <= plain["rms_percent_of_range"]  # one more parameter
+    cubic = _identify_json(measured, tmp_path / "c", "--model", "asym_pi", "--degree", "3")
+    meta = read_artifact(tmp_path / "c" / "model.parquet").attrs["meta"]
+    assert len(meta["poly"]) == 3 and cubic["invertible"] is True
