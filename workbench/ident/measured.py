@@ -23,7 +23,7 @@ Rules (docs/measured-data.md)
   floor on the fitted range; ``constrained=False`` gives the plain least-squares fit.
 - **Bias** (an output offset) on by default.
 - **Scores.** RMS and max |y − y_model| as % of the output range of the same window
-  (:func:`workbench.ident.metrics.error_percent_of_range`).
+  (:func:`workbench.ident.fit_metrics.error_percent_of_range`).
 - **Inverse check.** The inverse model driven by the measured y over the scored rows; its
   error against the measured u as % of the input range.
 - **Noise level.** ``1.4826 MAD(Δ²y) / √6``: the second difference of a smooth signal
@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from workbench.ident.metrics import error_percent_of_range
+from workbench.ident.fit_metrics import error_percent_of_range
 
 MODELS = ("pi", "asym_pi", "arx")
 
