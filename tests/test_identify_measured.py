@@ -169,7 +169,7 @@ def test_a_model_rig_runs_a_short_campaign(measured, tmp_path):
     from workbench.ident.measured import model_from_frame
     from workbench.rigs.model_rig import rig_from_toml
     from workbench.signals import reference
-    from workbench.trials import command_limits_of, run_trial
+    from workbench.trials import command_limits, run_trial
 
     rig_file = tmp_path / "twin.toml"
     out = tmp_path / "pi"
@@ -179,7 +179,7 @@ def test_a_model_rig_runs_a_short_campaign(measured, tmp_path):
     desc = rig.describe()
     assert desc["kind"] == "model" and desc["noise_rms_um"] == pytest.approx(doc["noise_rms_um"])
     assert rig.dt_s == pytest.approx(2e-4, rel=1e-9)
-    limits = command_limits_of(rig)
+    limits = command_limits(rig)
     assert (limits.u_min_V, limits.u_max_V) == (-150.0, 150.0)  # the record's bench
     model = model_from_frame(read_artifact(out / "model.parquet"))
     ref = reference("yd1", dt_s=rig.dt_s, duration_s=2.0)

@@ -10,6 +10,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 from measured_record import write_record
@@ -65,7 +66,7 @@ def test_two_runs_then_a_changed_file(project: Path):
     assert acq.exit_code == 0, acq.output
     res = CliRunner().invoke(
         main,
-        ["identify", "--from", str(project / "m.parquet"), "--start-s", "2"]
+        ["identify", "--from", str(project / "m.parquet"), "--start-s", "auto"]
         + ["--holdout-s", "4", "--json", "--out", str(out)],
     )
     doc = json.loads(res.stdout)
@@ -87,3 +88,60 @@ def test_missing_file_refused_on_one_line(project: Path):
     assert res.exit_code != 0
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and "nope.csv" in lines[0], res.output
+
+
+#: A short thesis campaign (the lead-lag example's shortening): 1 s trials, steady state from
+#: 0.5 s, two controllers on one reference, 3 s identification runs.
+SHORT_CAMPAIGN = [
+    "trials.duration_s=1.0",
+    "metrics.steady_state_start_s=0.5",
+    'trials.controllers=["feedforward", "pi"]',
+    'trials.references=["yd1"]',
+    "trials.extra=[]",
+    "acquire.pi_duration_s=3.0",
+    "acquire.arx_duration_s=3.0",
+    "simulate.sec_5_4_samples=4000",
+    "report.recording=false",
+]
+
+
+def test_a_model_rig_from_identify_runs_the_thesis_campaign(tmp_path: Path):
+    """``wb identify --rig-out`` then the thesis pipeline with ``acquire.rig`` and
+    ``trials.rig`` set to the twin: Table 6.1 gets its cells, and the artifacts record the
+    model rig without any absolute path (issue 11, item 5)."""
+    root = tmp_path / "proj"
+    (root / "pipelines").mkdir(parents=True)
+    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
+    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
+    write_record(root / "rec.csv", seed=0)
+    run = CliRunner().invoke
+    acq = run(
+        main,
+        ["acquire", "--from", str(root / "rec.csv"), "--no-header", "--columns"]
+        + ["-,t_s,y_um,u_V", "--offset-V", "0", "--limits-V", "-150,150"]
+        + ["--out", str(root / "m.parquet")],
+    )
+    assert acq.exit_code == 0, acq.output
+    ident = run(
+        main,
+        ["identify", "--from", str(root / "m.parquet"), "--start-s", "auto", "--holdout-s"]
+        + ["4", "--out", str(root / "m_pi"), "--rig-out", str(root / "twin.toml")]
+        + ["--rig-dt-s", "0.0005"],
+    )
+    assert ident.exit_code == 0, ident.output
+    sets = ["acquire.rig=twin.toml", "trials.rig=twin.toml", *SHORT_CAMPAIGN]
+    cfg = ["--config", str(root / "pipelines" / "thesis.toml")]
+    res = run(main, ["pipeline", *cfg, "metrics", *[x for s in sets for x in ("--set", s)]])
+    assert res.exit_code == 0, res.output
+    data = root / "data" / "thesis"
+    t61 = read_artifact(data / "metrics" / "table_6_1.parquet")
+    cells = t61.set_index(["controller", "reference"])["measured_percent"]
+    assert set(cells.index) == {("feedforward", "yd1"), ("pi", "yd1")}
+    assert np.isfinite(cells.to_numpy()).all()
+    status = read_artifact(data / "trials" / "trial_status.parquet")
+    assert set(status["status"]) == {"ok"}
+    for name in ("pi_ident_run", "arx_ident_run"):
+        frame = read_artifact(data / "acquire" / f"{name}.parquet")
+        meta = frame.attrs["workbench"]["meta"]
+        assert meta["rig"]["kind"] == "model" and meta["rig"]["dt_s"] == 0.0005
+        assert str(tmp_path) not in json.dumps(meta, default=str)

@@ -19,6 +19,20 @@ import click
 from workbench.cli.acquire import _one_line
 
 
+class StartTime(click.ParamType):
+    """``--start-s``: a time in s or ``auto`` (:func:`workbench.ident.measured.periodic_start_s`)."""
+
+    name = "S|auto"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, float) or value == "auto":
+            return value
+        try:
+            return float(value)
+        except ValueError:
+            self.fail(f"must be a time in s or 'auto', got {value!r}", param, ctx)
+
+
 def _default_out(from_file: str, model: str) -> Path:
     p = Path(from_file)
     return p.with_name(f"{p.stem}_{model}")
@@ -52,6 +66,8 @@ def _summary_lines(fit, source: str, out: Path, written: list[Path]) -> list[str
         f"{fit.kind} model of {source}: fit {fw[0]:.4g}..{fw[1]:.4g} s "
         f"({fit.fit_rows[1] - fit.fit_rows[0]} samples)"
     ]
+    if info["start_rule"] != "given":
+        lines.append(f"  start:      {info['start_rule']}")
     m = fit.model
     if fit.kind != "arx":
         r = m.thresholds
@@ -99,7 +115,13 @@ def _summary_lines(fit, source: str, out: Path, written: list[Path]) -> list[str
 @click.option(
     "--model", type=click.Choice(["pi", "asym_pi", "arx"]), default="pi", show_default=True
 )
-@click.option("--start-s", type=float, default=0.0, show_default=True, help="Fit from here, s.")
+@click.option(
+    "--start-s",
+    type=StartTime(),
+    default="0",
+    show_default=True,
+    help="Fit from here, s; 'auto': one period after the input's periodic part begins.",
+)
 @click.option(
     "--holdout-s", type=float, default=None, help="Fit on [start, H), score on [H, end], s."
 )
@@ -226,6 +248,7 @@ def identify(
             "invertible": bool(fit.invertible),
             **{k: (v if math.isfinite(v) else None) for k, v in fit.scores.items()},
             "fit_window_s": fit.info["fit_window_s"],
+            "start_rule": fit.info["start_rule"],
             "holdout_window_s": fit.info["holdout_window_s"],
             "noise_rms_um": fit.info["noise_rms_um"],
             "summary": str(out / "fit_summary.parquet"),

@@ -13,7 +13,8 @@ Rules (docs/measured-data.md)
   workbench acquisition (metadata ``kind = "acquisition"``) reads y(k) before u(k) acts
   (:mod:`workbench.rigs.acquire`): y(k + 1) is fitted to u(k) there.
 - **Windows.** The fit uses ``[start_s, holdout_s)`` and the score on ``[holdout_s, end]`` is
-  held out (without ``holdout_s`` the fit runs to the end). The play operators run over the
+  held out (without ``holdout_s`` the fit runs to the end). ``start_s="auto"``: one full
+  period after the periodic part of the input begins (:func:`periodic_start_s`). The play operators run over the
   whole record from its start, so the fit window starts in the state the record left them
   in (:func:`workbench.ident.pi_fit.fit_pi`, ``start``).
 - **Thresholds.** ``"auto"``: :func:`workbench.ident.pi_fit.auto_thresholds` on the fit
@@ -143,6 +144,91 @@ def aligned_record(
     return t, u, y, delay
 
 
+#: ``periodic_start_s``: the Schmitt band around the input's mid level, as a fraction of its range.
+CROSSING_BAND = 0.25
+#: ``periodic_start_s``: an RMS of u(t) - u(t + T) at or below this fraction of the input
+#: range is periodic ...
+PERIODIC_TOLERANCE = 0.02
+#: ... over windows of T / PERIODIC_WINDOW.
+PERIODIC_WINDOW = 20
+
+
+def input_period_s(t: np.ndarray, u: np.ndarray) -> float:
+    """The input's period, s: the median spacing of its upward crossings of the mid level.
+
+    Mid level m = (max u + min u) / 2, range R = max u − min u. An upward crossing counts
+    when u goes from at or below m − ``CROSSING_BAND`` R to at or above m + ``CROSSING_BAND`` R
+    (a Schmitt trigger, so sensor noise near m does not count); its time is the last sample
+    at or below m before that. Needs at least three crossings (two periods).
+
+    Raises
+    ------
+    ValueError
+        ``start_s: ...`` when the input has fewer than three such crossings.
+    """
+    lo, hi = float(np.min(u)), float(np.max(u))
+    mid, band = 0.5 * (lo + hi), CROSSING_BAND * (hi - lo)
+    times, armed, below_at = [], False, None
+    for k in range(u.size):
+        if u[k] <= mid:
+            below_at = k
+        if u[k] <= mid - band:
+            armed = True
+        elif armed and u[k] >= mid + band:
+            times.append(float(t[below_at]))
+            armed = False
+    if len(times) < 3:
+        raise ValueError(
+            f"start_s: 'auto' needs a periodic input with at least two full periods; found "
+            f"{max(len(times) - 1, 0)} (upward crossings of {mid:.4g} V from below "
+            f"{mid - band:.4g} V to above {mid + band:.4g} V); give --start-s in s"
+        )
+    return float(np.median(np.diff(times)))
+
+
+def periodic_start_s(t: np.ndarray, u: np.ndarray) -> float:
+    """The ``start_s = "auto"`` rule: one full period after the periodic part of u begins, s.
+
+    - The period T is :func:`input_period_s`.
+    - The periodic part begins at t₀, the first sample after the last t whose window
+      [t, t + T/``PERIODIC_WINDOW``) has an RMS of u(·) − u(· + T) above
+      ``PERIODIC_TOLERANCE`` × (max u − min u) (u(· + T) interpolated; windows inside the
+      record; the RMS over a window keeps the input's own noise from counting): from t₀ on,
+      the input repeats itself.
+    - The fit starts at t₀ + T. The first period after whatever came before (a step, a
+      rest) is a start-up transient of the actuator that a rate-independent model cannot
+      follow; a full period of the periodic part, which reaches its extremes, also wipes
+      out the PI model's memory of what came before, so the fit starts in a state set by
+      the periodic input alone.
+
+    The rule reads the input only, never a fit score.
+
+    Raises
+    ------
+    ValueError
+        ``start_s: ...`` when no periodic part with a full period after t₀ is found.
+    """
+    t = np.asarray(t, dtype=float)
+    u = np.asarray(u, dtype=float)
+    period = input_period_s(t, u)
+    m = t + period <= t[-1]
+    d2 = (u[m] - np.interp(t[m] + period, t, u)) ** 2
+    w = max(1, int(np.sum(t[m] < t[0] + period / PERIODIC_WINDOW)))
+    c = np.concatenate(([0.0], np.cumsum(d2)))
+    window_rms = np.sqrt((c[w:] - c[:-w]) / w)  # window starting at each sample
+    tol = PERIODIC_TOLERANCE * float(np.ptp(u))
+    bad = np.flatnonzero(window_rms > tol)
+    t0 = float(t[0]) if bad.size == 0 else float(t[min(int(bad[-1]) + 1, t.size - 1)])
+    start = t0 + period
+    if start + period > t[-1]:
+        raise ValueError(
+            f"start_s: 'auto' found the periodic part (period {period:.4g} s) from "
+            f"{t0:.6g} s, which leaves less than one period after skipping the first one "
+            f"(the record ends at {t[-1]:.6g} s); give --start-s in s"
+        )
+    return start
+
+
 def window_rows(t: np.ndarray, start_s: float, holdout_s: float | None) -> tuple[int, int, int]:
     """Rows (i0, i1, n) of the fit window [start_s, holdout_s) and the held-out [holdout_s, end]."""
     n = t.size
@@ -242,7 +328,7 @@ def fit_record(
     df: pd.DataFrame,
     model: str = "pi",
     *,
-    start_s: float = 0.0,
+    start_s: float | str = 0.0,
     holdout_s: float | None = None,
     thresholds: str | list | np.ndarray = "auto",
     bias: bool = True,
@@ -262,6 +348,7 @@ def fit_record(
         ARX model of Eq. (3.1) (na = nb = 2, nk = 1).
     start_s, holdout_s : float
         Fit window ``[start_s, holdout_s)``; scores held out on ``[holdout_s, end]``.
+        ``start_s="auto"``: :func:`periodic_start_s` of the record's input.
     thresholds : "auto", "r1,r2,..." or sequence
         Play thresholds, V.
     bias, constrained : bool
@@ -278,9 +365,18 @@ def fit_record(
     if model not in MODELS:
         raise ValueError(f"model: must be one of {MODELS}, got {model!r}")
     t, u, y, delay = aligned_record(df, delay)
+    info: dict = {"alignment_delay_samples": delay, "bias": bool(bias)}
+    if isinstance(start_s, str):
+        if start_s != "auto":
+            raise ValueError(f"start_s: must be a time in s or 'auto', got {start_s!r}")
+        start_s = periodic_start_s(t, u)
+        info["start_rule"] = (
+            f"auto: one period ({input_period_s(t, u):.6g} s) after the periodic part begins"
+        )
+    else:
+        info["start_rule"] = "given"
     i0, i1, n = window_rows(t, float(start_s), holdout_s)
     caught: list[str] = []
-    info: dict = {"alignment_delay_samples": delay, "bias": bool(bias)}
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
         if model == "arx":

@@ -58,7 +58,7 @@ def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
 def identify(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """Fit ``model`` ("pi" | "asym_pi") on ``[start_s, holdout_s)``, score on the rest.
 
-    Parameters: ``model``, ``start_s``, ``holdout_s`` (s, or "none"), ``thresholds``
+    Parameters: ``model``, ``start_s`` (s, or "auto"), ``holdout_s`` (s, or "none"), ``thresholds``
     ("auto" or a list of volts), ``bias`` (default true here; the thesis pipeline keeps
     Eq. 1.10 as printed), ``constrained`` (invertible by construction), ``degree``.
     """
@@ -71,7 +71,7 @@ def identify(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     fit = fit_record(
         record,
         params["model"],
-        start_s=float(params["start_s"]),
+        start_s=params["start_s"] if params["start_s"] == "auto" else float(params["start_s"]),
         holdout_s=_holdout(params["holdout_s"]),
         thresholds=thresholds if isinstance(thresholds, str) else list(thresholds),
         bias=bool(params["bias"]),
