@@ -20,7 +20,8 @@ from workbench.cli.acquire import _one_line
 
 
 class StartTime(click.ParamType):
-    """``--start-s``: a time in s or ``auto`` (:func:`workbench.ident.measured.periodic_start_s`)."""
+    """``--start-s``: a time in s, or ``auto``
+    (:func:`workbench.ident.measured.periodic_start_s`)."""
 
     name = "S|auto"
 

@@ -14,9 +14,9 @@ Rules (docs/measured-data.md)
   (:mod:`workbench.rigs.acquire`): y(k + 1) is fitted to u(k) there.
 - **Windows.** The fit uses ``[start_s, holdout_s)`` and the score on ``[holdout_s, end]`` is
   held out (without ``holdout_s`` the fit runs to the end). ``start_s="auto"``: one full
-  period after the periodic part of the input begins (:func:`periodic_start_s`). The play operators run over the
-  whole record from its start, so the fit window starts in the state the record left them
-  in (:func:`workbench.ident.pi_fit.fit_pi`, ``start``).
+  period after the periodic part of the input begins (:func:`periodic_start_s`). The play
+  operators run over the whole record from its start, so the fit window starts in the
+  state the record left them in (:func:`workbench.ident.pi_fit.fit_pi`, ``start``).
 - **Thresholds.** ``"auto"``: :func:`workbench.ident.pi_fit.auto_thresholds` on the fit
   window's input (16 thresholds equally spaced inside (0, R/2)); or an explicit list, V.
 - **Constraints.** By default invertible by construction: PI: μ ≥ 0 and A above the floor
