@@ -20,10 +20,10 @@ from workbench.cli import main
 from workbench.pipeline.store import read_artifact
 
 ACQUIRE = ["--no-header", "--columns", "-,t_s,y_um,u_V", "--offset-V", "0", "--limits-V"]
-#: Fit window: after the step and the first sine period (the start-up transient, which no
-#: rate-independent model follows; cf. the thesis pipeline's identify.skip_s), two periods
-#: fitted, the last two held out.
-START_S, HOLDOUT_S = "2", "4"
+#: Fit window: ``auto`` starts one period after the input's periodic part begins
+#: (workbench.ident.measured.periodic_start_s: here the sine from 1 s, so at 2 s, after the
+#: start-up transient that no rate-independent model follows); the last two periods held out.
+START_S, HOLDOUT_S = "auto", "4"
 
 
 def _wb(*args: str):
@@ -148,6 +148,7 @@ def test_refusals_write_nothing(measured, tmp_path):
         (["--start-s", "3", "--holdout-s", "2"], "holdout_s"),
         (["--thresholds", "5,3"], "thresholds"),
         (["--thresholds", "a,b"], "thresholds"),
+        (["--start-s", "soon"], "start_s"),
     ]
     for extra, needle in cases:
         res = _wb("identify", "--from", str(measured), "--out", str(out), *extra)
@@ -206,6 +207,54 @@ def test_a_model_rig_runs_a_short_campaign(measured, tmp_path):
         rig_from_toml(rig_file, {"sensor_noise_gain": 2.0})
     quiet = rig_from_toml(rig_file, {"sensor_noise_scale": 0.0})
     assert "noise_rms_um" not in quiet.describe()
+
+
+def test_start_auto_is_one_period_after_the_periodic_part_begins(measured, tmp_path):
+    """The rule reads the input only: the sine starts at 1 s with a 1 s period."""
+    doc = _identify_json(measured, tmp_path / "a", "--start-s", "auto", "--holdout-s", "4")
+    assert doc["fit_window_s"][0] == pytest.approx(2.0, abs=0.002)
+    assert doc["start_rule"].startswith("auto: one period (1 s)")
+    given = _identify_json(measured, tmp_path / "b", "--start-s", "2", "--holdout-s", "4")
+    assert given["start_rule"] == "given"
+
+
+def test_periodic_start_rule():
+    from workbench.ident.measured import input_period_s, periodic_start_s
+
+    t = np.arange(15000) / 5000.0
+    sine = 10.0 * np.sin(2 * np.pi * 2.0 * t)  # 2 Hz from t = 0: periodic from the start
+    assert input_period_s(t, sine) == pytest.approx(0.5, abs=2e-4)
+    assert periodic_start_s(t, sine) == pytest.approx(0.5, abs=2e-4)
+    # a rest, then the sine from 0.7 s, with input noise of 1 % of the range
+    late = np.where(t >= 0.7, 10.0 * np.sin(2 * np.pi * 2.0 * (t - 0.7)), 3.0)
+    noisy = late + np.random.default_rng(0).normal(0.0, 0.2, t.size)
+    assert periodic_start_s(t, noisy) == pytest.approx(1.2, abs=0.01)
+    # not periodic (a ramp), or too little of it: one line naming start_s
+    with pytest.raises(ValueError, match="^start_s: 'auto' needs a periodic input"):
+        periodic_start_s(t, t)
+    with pytest.raises(ValueError, match="^start_s: 'auto' needs a periodic input.*found 0"):
+        periodic_start_s(t, np.where(t >= 2.0, sine, 0.0))  # one crossing counted: no period
+    glitch = np.where((t >= 2.6) & (t < 2.7), 3.0, sine)  # periodic only after 2.5 s
+    with pytest.raises(ValueError, match="^start_s: 'auto' found the periodic part"):
+        periodic_start_s(t, glitch)
+
+
+def test_wb_acquire_runs_the_excitations_on_a_model_rig(measured, tmp_path):
+    """``wb acquire --rig`` takes the twin (``kind = "model"``) through the rig loader."""
+    rig_file = tmp_path / "twin.toml"
+    doc = _identify_json(
+        measured, tmp_path / "pi", "--rig-out", str(rig_file), "--rig-dt-s", "0.0005"
+    )
+    gain = read_artifact(Path(doc["model"])).attrs["meta"]["A_um_per_V"]
+    for signal, dt in (("pi", 0.001), ("arx", 0.0005)):
+        out = tmp_path / f"{signal}.parquet"
+        res = _wb("acquire", "--rig", str(rig_file), "--signal", signal, "--out", str(out))
+        assert res.exit_code == 0, res.output
+        run = read_artifact(out)
+        meta = run.attrs["workbench"]
+        assert meta["rig"]["kind"] == "model" and meta["signal"]["dt_s"] == dt
+        # the twin moves at least with its linear gain A (the play weights are >= 0)
+        assert np.ptp(run["y_um"]) >= 0.9 * gain * np.ptp(run["v_abs_V"])
 
 
 def test_bad_rig_files_refused_on_one_line(tmp_path):

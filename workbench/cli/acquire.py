@@ -41,7 +41,8 @@ def _bench_options(offset_V, limits_V, max_bytes) -> dict:
     "rig_file",
     type=click.Path(dir_okay=False),
     default=None,
-    help="Rig file (TOML) of the simulated bench [default: hw/pft1110-sim.toml].",
+    help="Rig file (TOML): the simulated bench, or a model rig (kind = 'model', from "
+    "wb identify --rig-out) [default: hw/pft1110-sim.toml].",
 )
 @click.option(
     "--signal",

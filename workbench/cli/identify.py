@@ -19,19 +19,17 @@ import click
 from workbench.cli.acquire import _one_line
 
 
-class StartTime(click.ParamType):
+def _start_time(value: str) -> float | str:
     """``--start-s``: a time in s, or ``auto``
     (:func:`workbench.ident.measured.periodic_start_s`)."""
-
-    name = "S|auto"
-
-    def convert(self, value, param, ctx):
-        if isinstance(value, float) or value == "auto":
-            return value
-        try:
-            return float(value)
-        except ValueError:
-            self.fail(f"must be a time in s or 'auto', got {value!r}", param, ctx)
+    if value == "auto":
+        return value
+    try:
+        return float(value)
+    except ValueError:
+        raise ValueError(
+            f"start_s: --start-s must be a time in s or 'auto', got {value!r}"
+        ) from None
 
 
 def _default_out(from_file: str, model: str) -> Path:
@@ -118,7 +116,6 @@ def _summary_lines(fit, source: str, out: Path, written: list[Path]) -> list[str
 )
 @click.option(
     "--start-s",
-    type=StartTime(),
     default="0",
     show_default=True,
     help="Fit from here, s; 'auto': one period after the input's periodic part begins.",
@@ -190,6 +187,7 @@ def identify(
     try:
         if out.exists() and not out.is_dir():
             raise ValueError(f"out: {out} exists and is not a directory")
+        start_s = _start_time(start_s)
         df = load_acquisition(from_file)
         meta = df.attrs["workbench"]
         with warnings.catch_warnings(record=True) as seen:

@@ -185,7 +185,9 @@ def acquire_from_rig_file(
 ) -> tuple[pd.DataFrame, dict]:
     """Load the rig of a rig file (default ``hw/pft1110-sim.toml``) and acquire.
 
-    A missing file raises ``FileNotFoundError`` (:func:`workbench.rigs.load_rig`)."""
+    The file's ``kind`` chooses the rig (:func:`workbench.rigs.load_rig`): the simulated
+    bench, or a model rig (``kind = "model"``, :func:`workbench.rigs.model_rig.rig_from_toml`,
+    as ``wb identify --rig-out`` writes it). A missing file raises ``FileNotFoundError``."""
     from workbench.rigs.loader import load_rig
     from workbench.rigs.sim import DEFAULT_RIG_FILE
 

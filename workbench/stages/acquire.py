@@ -12,7 +12,9 @@ def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """Acquire the PI (§2.2, 1 ms) and ARX (§3.2, 0.5 ms) identification runs.
 
     Parameters (``[stages.acquire.params]``): ``rig`` (rig TOML file, relative to the
-    project root, read once by :func:`workbench.rigs.load_rig_spec`), ``rig_overrides``
+    project root, read once by :func:`workbench.rigs.load_rig_spec`: the simulated bench or
+    a model rig of ``kind = "model"``, e.g. a twin from ``wb identify --rig-out``; its
+    period must divide 1 ms and 0.5 ms, so write it with ``--rig-dt-s 0.0005``), ``rig_overrides``
     (optional, e.g. from a sweep), ``pi_duration_s``,
     ``arx_duration_s`` (the thesis does not state the durations; default 15 s each, see
     :func:`workbench.signals.pi_identification_excitation`).
