@@ -66,7 +66,7 @@ def _summary_lines(fit, source: str, out: Path, written: list[Path]) -> list[str
         f"({fit.fit_rows[1] - fit.fit_rows[0]} samples)"
     ]
     if info["start_rule"] != "given":
-        lines.append(f"  start:      {info['start_rule']}")
+        lines.append(f"  start:    {info['start_rule']}")
     m = fit.model
     if fit.kind != "arx":
         r = m.thresholds
