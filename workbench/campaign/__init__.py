@@ -11,40 +11,19 @@ The models a case carries are decoded from the identify stage's artifacts by
 :mod:`workbench.artifact_models` (outside this package, so that the invert stage can use it
 without depending on the controllers).
 
-The comparison tables (:func:`table_6_1`, :func:`compute_time_table`,
-:func:`table_6_1_markdown`, :func:`frame_markdown`) are re-exported from a temporary bridge
-(:mod:`workbench.campaign._bridge_tables`) until the metrics stage and the report own them.
+The comparison tables (Table 6.1 and §4.4 beside the thesis) are the metrics stage's:
+:mod:`workbench.comparison`.
 """
 
-from workbench.campaign._bridge_tables import (
-    CONTROLLER_VARIANTS,
-    REFERENCES,
-    THESIS_COMPUTE_MS,
-    THESIS_TEXT_PERCENT,
-    THESIS_VARIANTS,
-    compute_time_table,
-    frame_markdown,
-    table_6_1,
-    table_6_1_markdown,
-)
 from workbench.campaign.cases import CampaignCase, thesis_campaign
 from workbench.campaign.runner import run_case
 from workbench.campaign.variants import BuildContext, Knobs, build_controller
 
 __all__ = [
-    "CONTROLLER_VARIANTS",
-    "REFERENCES",
-    "THESIS_COMPUTE_MS",
-    "THESIS_TEXT_PERCENT",
-    "THESIS_VARIANTS",
     "BuildContext",
     "CampaignCase",
     "Knobs",
     "build_controller",
-    "compute_time_table",
-    "frame_markdown",
     "run_case",
-    "table_6_1",
-    "table_6_1_markdown",
     "thesis_campaign",
 ]
