@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from workbench.stages._frames import with_units
+from workbench.frames import with_units
 
 
 def _holdout(value) -> float | None:
