@@ -1,7 +1,9 @@
-"""TEST-ONLY toy stages for the engine's own tests and docs (not part of the thesis pipeline).
+"""Toy stages for the engine's own tests and docs (not part of the thesis pipeline).
 
-They live in the installed package only so that worker processes (process pool, Dask) and
-``wb`` subprocesses can import them by name. ``tests/pipeline_toy/toy.toml`` wires them:
+Worker processes (process pool, Dask) and ``wb`` subprocesses import them by name as
+``pipeline_toy.toy``: pytest puts ``tests/`` on ``sys.path`` and
+:class:`pipeline_toy.project.ToyProject` passes it on in ``PYTHONPATH``.
+``tests/pipeline_toy/toy.toml`` wires them:
 
     make -> raw -> square -> squared, timing -> summarize -> summary -> report -> files
 """
@@ -15,16 +17,18 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .declaration import stage
+from workbench.pipeline import stage
 
 
 @stage(inputs=[], outputs=["raw"], params=["n", "scale"])
 def make(inputs, params, ctx):
     """Random samples ``y_um = scale * N(0, 1)`` on ``t_s = k * dt_s`` (seeded by ``ctx.seed``).
 
-    Optional params: ``sleep_s`` (sleep first, for interruption tests), ``started_flag`` (path
-    of a file to create once the stage has started), ``release_flag`` (with it, sleep only
-    until that file exists, at most ``sleep_s``), ``fail`` (raise ValueError).
+    ``rig`` is a path parameter (``path_params``): the stage reads the file and records its
+    path with ``ctx.relative``. Optional params: ``sleep_s`` (sleep first, for interruption
+    tests), ``started_flag`` (path of a file to create once the stage has started),
+    ``release_flag`` (with it, sleep only until that file exists, at most ``sleep_s``),
+    ``fail`` (raise ValueError).
     """
     n = params["n"]
     if params.get("started_flag"):
@@ -38,6 +42,8 @@ def make(inputs, params, ctx):
     if params.get("fail", False) or n <= 0:
         raise ValueError(f"n: must be positive, got {n}")
     rng = ctx.rng()
+    rig = ctx.root / params["rig"]  # a path parameter: hashed, and given relative to the root
+    rig_text = rig.read_text()
     dt_s = params.get("dt_s", 0.001)
     df = pd.DataFrame(
         {
@@ -47,7 +53,11 @@ def make(inputs, params, ctx):
         }
     )
     df.attrs["units"] = {"t_s": "s", "y_um": "um"}
-    df.attrs["meta"] = {"generator": "standard_normal"}
+    df.attrs["meta"] = {
+        "generator": "standard_normal",
+        "rig": ctx.relative(rig),
+        "rig_lines": len(rig_text.splitlines()),
+    }
     return {"raw": df}
 
 
@@ -60,6 +70,14 @@ def square_chunk(item: tuple[int, np.ndarray, int]) -> tuple[int, np.ndarray, in
     return idx, out, time.perf_counter_ns() - t0
 
 
+def hold_chunk(item: tuple[str, float]) -> int:
+    """Worker: write ``<dir>/<pid>`` (so a test sees which workers started), then sleep."""
+    directory, sleep_s = item
+    Path(directory, str(os.getpid())).write_text("started")
+    time.sleep(sleep_s)
+    return os.getpid()
+
+
 def fail_chunk(item):
     """Worker that rejects negative items (tests error propagation through executors)."""
     if item < 0:
@@ -69,7 +87,13 @@ def fail_chunk(item):
 
 @stage(inputs=["raw"], outputs=["squared", "timing"], params=["chunks"])
 def square(inputs, params, ctx):
-    """Square ``y_um`` chunk by chunk through ``ctx.map`` (fan-out), plus per-chunk timings."""
+    """Square ``y_um`` chunk by chunk through ``ctx.map`` (fan-out), plus per-chunk timings.
+
+    Optional params: ``hold_s`` and ``hold_dir``: first hold every worker for ``hold_s``
+    seconds (:func:`hold_chunk`), for shutdown tests.
+    """
+    if params.get("hold_s", 0.0) > 0:
+        ctx.map(hold_chunk, [(params["hold_dir"], params["hold_s"])] * params["chunks"])
     raw = inputs["raw"]
     y = raw["y_um"].to_numpy()
     pieces = np.array_split(y, params["chunks"])
@@ -100,3 +124,10 @@ def report(inputs, params, ctx):
     (ctx.output_dir / "data").mkdir()
     s.to_csv(ctx.output_dir / "data" / "summary.csv", index=False)
     return {}
+
+
+def enough_samples_per_chunk(params: dict[str, dict]) -> None:
+    """A ``[[pipeline.checks]]`` function: ``make.n`` must give every square chunk a sample."""
+    n, chunks = params["make"]["n"], params["square"]["chunks"]
+    if n < chunks:
+        raise ValueError(f"make.n: {n} samples cannot fill square.chunks = {chunks} chunks")
