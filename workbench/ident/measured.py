@@ -380,7 +380,7 @@ def fit_record(
     with warnings.catch_warnings(record=True) as seen:
         warnings.simplefilter("always")
         if model == "arx":
-            from workbench.ident.arx import fit_arx_ls
+            from workbench.ident.arx_fit import fit_arx_ls
 
             dt = float(np.median(np.diff(t)))
             arx = fit_arx_ls(u[i0:i1], y[i0:i1], na=2, nb=2, nk=1, dt_s=dt).model
