@@ -1,0 +1,215 @@
+"""Iterative learning control laws: the update of a feedforward from one trial to the next.
+
+Beyond the thesis (§6.3 future work). The four references of §2.4 are periodic and known in
+advance, so a trial can be repeated and the feedforward command learned from the previous
+trial's error (Arimoto et al. 1984; Bristow, Tharayil and Alleyne, IEEE CSM 2006, the review
+whose notation this follows). With ``u_j`` the command sequence of iteration j and
+``e_j = y_d - y_j`` its measured error,
+
+    u_{j+1} = Q [ u_j + L[e_j] ],                                                   (ILC)
+
+where ``Q`` is a **zero-phase** low-pass (a Butterworth filter run forwards and backwards,
+:func:`scipy.signal.filtfilt`, cut-off ``q_cutoff_hz``) and ``L`` one of:
+
+- :class:`PTypeILC` (P/PD type): ``L[e](k) = k_p e(k+d) + k_d (e(k+d) - e(k+d-1))``, d the
+  plant delay (the phase lead that makes the law causal on the plant's response).
+- :class:`InverseModelILC`: ``L[e] = γ Ĝ⁻¹[e]``, the stable inverse (ZPETC,
+  :mod:`workbench.controllers.zpetc`) of an identified linear model Ĝ. For a linear plant G
+  the error then contracts at every frequency ω by
+
+      ρ(ω) = |Q(ω)| · |1 - γ G(ω) / Ĝ(ω)|                                 (:func:`contraction`)
+
+  (Bristow et al. 2006, Eq. 18), i.e. by ``|1 - γ|`` when Ĝ = G and Q = 1.
+
+The learned command is clipped to the command limits after every update (a projection, the
+ILC form of anti-windup on the total command: what the rig cannot apply is never learned).
+
+Defaults (ONE set, both rigs): ``γ = 0.5`` and ``Q`` at 950 Hz (4th-order Butterworth run
+forwards and backwards), chosen on the slow rig ``hw/pft1110-sim.toml`` (τ = 11.9 ms;
+calibration) and validated unchanged on ``hw/pft1110-fast.toml`` (τ = 1.0 ms). The model is
+a first-order lag with static gain identified on each rig by least squares (Eqs. 3.2-3.5,
+:func:`workbench.learning.identify_lag`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.signal import butter, filtfilt
+
+from workbench.controllers.zpetc import zpetc_filter, zpetc_sequence
+from workbench.ident.arx import ARXModel
+from workbench.validation import as_1d_finite, check_int, check_positive
+
+#: Defaults of the learning laws (module docstring: tuned on the slow rig).
+DEFAULT_GAIN = 0.5
+DEFAULT_Q_CUTOFF_HZ = 950.0
+DEFAULT_Q_ORDER = 4
+
+
+@dataclass(frozen=True)
+class QFilter:
+    """Zero-phase Butterworth low-pass ``Q`` (forwards and backwards: |Q| = |H|², phase 0).
+
+    ``cutoff_hz = None`` or at/above Nyquist disables it (Q = 1).
+    """
+
+    cutoff_hz: float | None = DEFAULT_Q_CUTOFF_HZ
+    order: int = DEFAULT_Q_ORDER
+    dt_s: float = 0.0005
+
+    def __post_init__(self) -> None:
+        if self.cutoff_hz is not None:
+            check_positive(self.cutoff_hz, "q_cutoff_hz")
+        check_int(self.order, "q_order", minimum=1)
+        check_positive(self.dt_s, "dt_s")
+
+    @property
+    def active(self) -> bool:
+        return self.cutoff_hz is not None and self.cutoff_hz < 0.5 / self.dt_s
+
+    def _ba(self) -> tuple[np.ndarray, np.ndarray]:
+        return butter(self.order, self.cutoff_hz, fs=1.0 / self.dt_s)
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """Filter ``x`` with zero phase (scipy filtfilt, odd padding)."""
+        if not self.active:
+            return np.asarray(x, dtype=np.float64).copy()
+        b, a = self._ba()
+        return filtfilt(b, a, x)
+
+    def gain(self, omega_rad: ArrayLike) -> np.ndarray:
+        """|Q(ω)| at ``omega_rad`` (rad/sample): the squared Butterworth magnitude."""
+        w = np.asarray(omega_rad, dtype=np.float64)
+        if not self.active:
+            return np.ones_like(w)
+        b, a = self._ba()
+        zi = np.exp(-1j * w)
+        h = np.polyval(b[::-1], zi) / np.polyval(a[::-1], zi)
+        return np.abs(h) ** 2
+
+
+def _clip(u: np.ndarray, limits: tuple[float, float]) -> np.ndarray:
+    return np.clip(u, limits[0], limits[1])
+
+
+def _advance(e: np.ndarray, d: int) -> np.ndarray:
+    """``e(k+d)``; zero beyond the end (the last d commands act after the trial: no update)."""
+    if d == 0:
+        return e.copy()
+    return np.concatenate([e[d:], np.zeros(d)])
+
+
+@dataclass(frozen=True)
+class PTypeILC:
+    """P/PD-type law ``u_{j+1} = Q[u_j + k_p e_j(k+d) + k_d Δe_j(k+d)]`` (module docstring).
+
+    ``k_p`` in V/µm: a guessed gain, not a model (default ``γ / 1.2 µm/V``, the static gain of
+    Table 2.1's PI model). ``k_d`` (V/µm) adds the derivative term (PD type; default 0).
+    """
+
+    kp_V_per_um: float = DEFAULT_GAIN / 1.2
+    kd_V_per_um: float = 0.0
+    delay: int = 1
+    q: QFilter = field(default_factory=QFilter)
+    limits: tuple[float, float] = (-30.0, 120.0)
+    name: str = "ilc_p"
+
+    def initial(self, yd_um: np.ndarray) -> np.ndarray:
+        """The first iteration's command: the P-law applied to the reference (u_0 = 0)."""
+        return self.update(np.zeros_like(yd_um), yd_um)
+
+    def update(self, u_V: np.ndarray, e_um: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """``u_{j+1}`` from ``u_j`` and ``e_j`` (same length); ``scale`` multiplies the gains."""
+        e = _advance(as_1d_finite(e_um, "e_um"), self.delay)
+        de = np.diff(e, prepend=e[0])
+        step = self.kp_V_per_um * e + self.kd_V_per_um * de
+        return _clip(u_V + self.q.apply(scale * step), self.limits)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "law": self.name,
+            "kp_V_per_um": self.kp_V_per_um,
+            "kd_V_per_um": self.kd_V_per_um,
+            "delay": self.delay,
+            "q_cutoff_hz": self.q.cutoff_hz,
+            "q_order": self.q.order,
+        }
+
+
+@dataclass(frozen=True)
+class InverseModelILC:
+    """Inverse-model law ``u_{j+1} = Q[u_j + γ Ĝ⁻¹ e_j]`` with ZPETC as the stable inverse."""
+
+    model: ARXModel
+    gain: float = DEFAULT_GAIN
+    q: QFilter = field(default_factory=QFilter)
+    limits: tuple[float, float] = (-30.0, 120.0)
+    name: str = "ilc_inverse"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.model, ARXModel):
+            raise ValueError("model: must be an ARXModel")
+        g = check_positive(self.gain, "gain")
+        if g >= 2.0:
+            raise ValueError(f"gain: must be in (0, 2) for |1 - gain| < 1, got {g}")
+
+    def inverse(self, e_um: np.ndarray, future: str = "zero") -> np.ndarray:
+        """``Ĝ⁻¹ e`` by ZPETC (non-causal by the preview; zero phase if Ĝ has NMP zeros).
+
+        Beyond the end the error is taken as zero (not measured; the last ``preview``
+        commands act after the trial), so those commands are never updated from it.
+        """
+        return zpetc_sequence(zpetc_filter(self.model), e_um, future=future)
+
+    def initial(self, yd_um: np.ndarray) -> np.ndarray:
+        """The first iteration's command: the full model inverse of the reference."""
+        return _clip(self.q.apply(self.inverse(yd_um, future="hold")), self.limits)
+
+    def update(self, u_V: np.ndarray, e_um: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        """``u_{j+1}`` from ``u_j`` and ``e_j``; ``scale`` multiplies ``γ``."""
+        e = as_1d_finite(e_um, "e_um")
+        return _clip(u_V + self.q.apply(scale * self.gain * self.inverse(e)), self.limits)
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "law": self.name,
+            "gain": self.gain,
+            "model_a": list(self.model.a),
+            "model_b": list(self.model.b),
+            "model_nk": self.model.nk,
+            "model_source": self.model.source,
+            "q_cutoff_hz": self.q.cutoff_hz,
+            "q_order": self.q.order,
+        }
+
+
+def frequency_response(model: ARXModel, omega_rad: ArrayLike) -> np.ndarray:
+    """``G(e^{jω})`` of an ARX model (Eq. 3.1) at ``omega_rad`` (rad/sample)."""
+    w = np.asarray(omega_rad, dtype=np.float64)
+    zi = np.exp(-1j * w)
+    num = np.polyval(np.asarray(model.b)[::-1], zi) * zi ** int(model.nk)
+    den = np.polyval(np.concatenate([[1.0], model.a])[::-1], zi)
+    return num / den
+
+
+def contraction(law: InverseModelILC, plant: ARXModel, omega_rad: ArrayLike) -> np.ndarray:
+    """Predicted per-iteration error contraction ρ(ω) = |Q| |1 - γ G/Ĝ| on a linear plant."""
+    w = np.asarray(omega_rad, dtype=np.float64)
+    zinv = frequency_response(law.model, w)
+    ratio = frequency_response(plant, w) / zinv
+    return law.q.gain(w) * np.abs(1.0 - law.gain * ratio)
+
+
+__all__ = [
+    "DEFAULT_GAIN",
+    "DEFAULT_Q_CUTOFF_HZ",
+    "InverseModelILC",
+    "PTypeILC",
+    "QFilter",
+    "contraction",
+    "frequency_response",
+]

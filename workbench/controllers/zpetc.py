@@ -1,0 +1,350 @@
+"""Dynamics-inverting feedforward with preview: ZPETC composed with the inverse PI model.
+
+Beyond the thesis (§6.3 future work: "a combination of feedback control and feedforward
+compensation"). The composite of :mod:`workbench.controllers.ff_feedback` inverts the
+hysteresis but not the dynamics; this one inverts both.
+
+**Zero-phase-error tracking controller** (Tomizuka 1987). An identified linear model (the ARX
+model of Eq. 3.1, ``y(k) = -Σ a_i y(k-i) + Σ b_j u(k-d-j+1)``, d = ``nk``)
+
+    G(q⁻¹) = q⁻ᵈ B(q⁻¹) / A(q⁻¹),       B = B_s B_u,
+
+is split into the zeros that can be cancelled (B_s, ``|z| < zero_radius``) and those that
+cannot (B_u: non-minimum-phase zeros, or zeros too close to the unit circle). With
+``s = deg B_u`` and the reversed polynomial ``B_u*(q⁻¹) = q⁻ˢ B_u(q)``,
+
+    u(k) = A(q⁻¹) B_u*(q⁻¹) / (B_s(q⁻¹) B_u(1)²) · y_d(k + d + s)                  (ZPETC)
+
+so that G·ZPETC = B_u(q⁻¹) B_u(q) / B_u(1)²: zero phase at every frequency and unit gain at
+DC (exactly the inverse when B_u = 1). It needs ``preview = d + s`` samples of the reference,
+which the Controller protocol provides (``yd_preview_um[j] = y_d(k+j)``).
+
+**Composition with the hysteresis inverse** (Hammerstein reading: hysteresis, then linear
+dynamics). The dynamics are used with unit DC gain, ``G_n = G / G(1)``, because the static
+gain is the hysteresis model's; then
+
+    w_d(k) = ZPETC{G_n}[y_d](k)          (µm: what the hysteresis must output)
+    u_ff(k) = PI⁻¹[w_d](k)               (V: Eqs. 2.1-2.4, :func:`inverse_pi`)
+
+Which identified model: the identify stage's ``arx_models`` artifact holds ``least_squares``,
+``output_error`` and Table 3.1. The default here is ``least_squares`` (Eqs. 3.2-3.5 on the
+rig's own §3.2 record): it is the rig's own data (Table 3.1 belongs to the thesis's bench),
+and on the slow rig the output-error refinement has a non-minimum-phase zero (b₁ < 0) whose
+ZPETC approximation loses gain at high frequency. The choice was made on the slow rig
+(``hw/pft1110-sim.toml``, calibration) and validated unchanged on ``hw/pft1110-fast.toml``
+(see benchmarks/bench_learning.py).
+
+**Feedback.** :class:`ZPETCFeedforwardPI` adds the §3.4 PI (K_p = 0.926, K_i = 1819 1/s,
+ERRATA 4) through :meth:`PIController.step_biased`, so the limits and the conditional-
+integration anti-windup act on the total command.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike
+
+from workbench.controllers.base import CommandLimits
+from workbench.controllers.pi import PIController, PIParams
+from workbench.hysteresis.inverse import inverse_pi
+from workbench.hysteresis.pi_model import PIModel, pi_step_kernel
+from workbench.ident.arx import ARXModel
+from workbench.validation import as_1d_finite, check_positive
+
+#: Zeros with |z| >= this are not cancelled (the default keeps every zero strictly inside).
+DEFAULT_ZERO_RADIUS = 1.0
+
+
+@dataclass(frozen=True)
+class ZPETCFilter:
+    """The ZPETC polynomials of one linear model (all in powers of q⁻¹, index = power).
+
+    Attributes
+    ----------
+    a : ndarray
+        ``A(q⁻¹) = 1 + a_1 q⁻¹ + ...``.
+    bs : ndarray
+        ``B_s(q⁻¹)``, the cancelled part of the numerator (carries the gain).
+    c : ndarray
+        ``B_u*(q⁻¹) / B_u(1)²``: the reversed uncancelled zeros, normalised.
+    preview : int
+        ``d + s`` samples of reference the filter reads ahead.
+    """
+
+    a: np.ndarray
+    bs: np.ndarray
+    c: np.ndarray
+    preview: int
+
+    def frequency_response(self, omega_rad: ArrayLike) -> np.ndarray:
+        """The filter's response ``u/y_d`` at ``omega_rad`` (rad/sample), preview included."""
+        w = np.asarray(omega_rad, dtype=np.float64)
+        zi = np.exp(-1j * w)  # q⁻¹ on the unit circle
+        num = np.polyval(self.a[::-1], zi) * np.polyval(self.c[::-1], zi)
+        return num / np.polyval(self.bs[::-1], zi) * np.exp(1j * w * self.preview)
+
+
+def zpetc_filter(
+    model: ARXModel, *, unit_dc_gain: bool = False, zero_radius: float = DEFAULT_ZERO_RADIUS
+) -> ZPETCFilter:
+    """ZPETC polynomials for ``model`` (module docstring).
+
+    Parameters
+    ----------
+    model : ARXModel
+        Identified linear dynamics (Eq. 3.1), u in V, y in µm.
+    unit_dc_gain : bool
+        Invert ``G / G(1)`` instead of ``G`` (for composition with the hysteresis inverse).
+    zero_radius : float
+        Zeros with modulus ``>= zero_radius`` are treated as uncancellable (default 1.0).
+    """
+    if not isinstance(model, ARXModel):
+        raise ValueError(f"model: must be an ARXModel, got {type(model).__name__}")
+    zero_radius = check_positive(zero_radius, "zero_radius")
+    b = np.asarray(model.b, dtype=np.float64)
+    nz = np.flatnonzero(b)
+    if nz.size == 0:
+        raise ValueError("model: numerator b is all zero; the model cannot be inverted")
+    lead = int(nz[0])  # leading zero coefficients are extra delay
+    b = b[lead:]
+    zeros = np.roots(b) if b.size > 1 else np.zeros(0)
+    unstable = zeros[np.abs(zeros) >= zero_radius]
+    stable = zeros[np.abs(zeros) < zero_radius]
+    bu = np.real(np.poly(unstable)) if unstable.size else np.ones(1)
+    bs = b[0] * (np.real(np.poly(stable)) if stable.size else np.ones(1))
+    bu1 = float(np.sum(bu))
+    if abs(bu1) < 1e-12:
+        raise ValueError("model: a zero at z = 1 (no DC gain); the model cannot be inverted")
+    c = bu[::-1] / bu1**2
+    a = np.concatenate([[1.0], np.asarray(model.a, dtype=np.float64)])
+    if unit_dc_gain:
+        dc = float(model.dc_gain)
+        if not math.isfinite(dc) or abs(dc) < 1e-12:
+            raise ValueError(f"model: DC gain {dc} cannot be normalised")
+        bs = bs / dc
+    preview = int(model.nk) + lead + int(unstable.size)
+    return ZPETCFilter(a=a, bs=bs, c=c, preview=preview)
+
+
+def zpetc_sequence(filt: ZPETCFilter, x: ArrayLike, *, future: str = "hold") -> np.ndarray:
+    """Apply ``filt`` to a whole sequence ``x``.
+
+    Runs :class:`ZPETCStepper` over ``x`` (so the two agree sample by sample): the past of
+    ``x`` and of the output is at rest at the steady state of ``x(preview)``. Beyond the end,
+    ``future="hold"`` holds the last value (a reference that stops); ``"zero"`` reads zeros (an
+    error that is not measured there, as in learning control: the last ``preview`` commands
+    act after the trial ends, so nothing can be learned for them).
+    """
+    x = as_1d_finite(x, "x")
+    if future not in ("hold", "zero"):
+        raise ValueError(f"future: must be 'hold' or 'zero', got {future!r}")
+    p = filt.preview
+    xp = np.concatenate([x, np.full(p, x[-1] if future == "hold" else 0.0)])
+    st = ZPETCStepper(filt)
+    return np.array([st.step(xp[k : k + p + 1]) for k in range(x.size)])
+
+
+@numba.njit(cache=True)
+def zpetc_step_kernel(window, c, a, bs, v_hist, u_hist):  # pragma: no cover - numba
+    """One ZPETC sample: ``window[j] = x(k+j)``; ``v_hist``/``u_hist`` hold past v and u
+    (index 0 = newest) and are shifted in place. Returns u(k)."""
+    p = window.shape[0] - 1
+    v = 0.0
+    for i in range(c.shape[0]):
+        v += c[i] * window[p - i]
+    xi = v
+    for i in range(1, a.shape[0]):
+        xi += a[i] * v_hist[i - 1]
+    acc = xi
+    for i in range(1, bs.shape[0]):
+        acc -= bs[i] * u_hist[i - 1]
+    u = acc / bs[0]
+    for i in range(v_hist.shape[0] - 1, 0, -1):
+        v_hist[i] = v_hist[i - 1]
+    if v_hist.shape[0] > 0:
+        v_hist[0] = v
+    for i in range(u_hist.shape[0] - 1, 0, -1):
+        u_hist[i] = u_hist[i - 1]
+    if u_hist.shape[0] > 0:
+        u_hist[0] = u
+    return u
+
+
+class ZPETCStepper:
+    """Per-sample form of :func:`zpetc_sequence` (same initial rest, same outputs)."""
+
+    def __init__(self, filt: ZPETCFilter) -> None:
+        self.filt = filt
+        self._v = np.zeros(max(filt.a.size - 1, 0))
+        self._u = np.zeros(max(filt.bs.size - 1, 0))
+        self._started = False
+
+    def reset(self) -> None:
+        """Forget the past (the next sample sets the rest state)."""
+        self._started = False
+
+    def step(self, window: np.ndarray) -> float:
+        """``window[j] = x(k+j)``, ``j = 0..preview``; returns the filter output at k."""
+        f = self.filt
+        if not self._started:
+            x0 = float(window[f.preview])
+            v0 = x0 * float(np.sum(f.c))
+            self._v[:] = v0
+            self._u[:] = v0 * float(np.sum(f.a)) / float(np.sum(f.bs))
+            self._started = True
+        return zpetc_step_kernel(window, f.c, f.a, f.bs, self._v, self._u)
+
+
+@dataclass(frozen=True)
+class ZPETCParams:
+    """Parameters of the dynamics-inverting feedforward.
+
+    Attributes
+    ----------
+    dynamics : ARXModel
+        Identified linear dynamics (default: none given -> Table 3.1 with a₂ = -0.01666,
+        ERRATA 2; pass the rig's ``least_squares`` row of ``arx_models``, module docstring).
+    hysteresis : PIModel or None
+        Forward PI model whose inverse (Eqs. 2.2-2.4) follows the dynamics inverse; ``None``
+        inverts the dynamics alone, with their own DC gain (no hysteresis compensation).
+    zero_radius : float
+        Zeros with ``|z| >= zero_radius`` are not cancelled (default 1.0).
+    limits : CommandLimits
+        Command limits relative to the offset, V (default [-30, 120] V).
+    """
+
+    dynamics: ARXModel = field(default_factory=lambda: ARXModel.table_3_1(a2_sign=-1))
+    hysteresis: PIModel | None = None
+    zero_radius: float = DEFAULT_ZERO_RADIUS
+    limits: CommandLimits = field(default_factory=CommandLimits)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.dynamics, ARXModel):
+            raise ValueError("dynamics: must be an ARXModel")
+        if self.hysteresis is not None and not isinstance(self.hysteresis, PIModel):
+            raise ValueError("hysteresis: must be a PIModel or None")
+        if not isinstance(self.limits, CommandLimits):
+            raise ValueError("limits: must be a CommandLimits")
+
+
+class ZPETCFeedforward:
+    """Open-loop ``u_ff = PI⁻¹[ZPETC{G_n}[y_d]]`` with ``preview = d + s`` (module docstring)."""
+
+    name = "zpetc_ff"
+
+    def __init__(self, params: ZPETCParams | None = None) -> None:
+        self.params = p = params if params is not None else ZPETCParams()
+        self.filter = zpetc_filter(
+            p.dynamics, unit_dc_gain=p.hysteresis is not None, zero_radius=p.zero_radius
+        )
+        self.preview = self.filter.preview
+        self._zp = ZPETCStepper(self.filter)
+        if p.hysteresis is not None:
+            inv = inverse_pi(p.hysteresis)
+            self._r = np.array(inv.thresholds, dtype=np.float64)
+            self._mu = np.array(inv.weights, dtype=np.float64)
+            self._a_hat = float(inv.A)
+            self._w = np.zeros(self._r.size)
+        self._u_min, self._u_max = p.limits.u_min_V, p.limits.u_max_V
+        self.reset()
+
+    def reset(self) -> None:
+        """Rest state: filter history and the inverse's plays at zero (centred, Eq. 1.7)."""
+        self._zp.reset()
+        if self.params.hysteresis is not None:
+            self._w[:] = 0.0
+        self._wd = 0.0
+        self._u = 0.0
+        self._e = 0.0
+
+    def feedforward(self, yd_preview_um: np.ndarray) -> float:
+        """The unclipped feedforward command u_ff(k), V."""
+        window = np.asarray(yd_preview_um, dtype=np.float64)
+        if window.shape[0] < self.preview + 1:
+            raise ValueError(f"yd_preview_um: needs {self.preview + 1} samples (preview)")
+        wd = self._zp.step(window[: self.preview + 1])
+        self._wd = wd
+        if self.params.hysteresis is None:
+            return wd
+        return pi_step_kernel(wd, self._r, self._mu, self._a_hat, self._w)
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """Return the clipped feedforward command u(k), V (``y_um`` only for diagnostics)."""
+        u = self.feedforward(yd_preview_um)
+        self._e = float(yd_preview_um[0]) - float(y_um)
+        self._u = min(max(u, self._u_min), self._u_max)
+        return self._u
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """``wd_um`` (dynamics-inverted reference), ``e_um`` (tracking error)."""
+        return {"wd_um": self._wd, "e_um": self._e}
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for trace metadata."""
+        f = self.filter
+        return {
+            "controller": self.name,
+            "dynamics_a": list(self.params.dynamics.a),
+            "dynamics_b": list(self.params.dynamics.b),
+            "dynamics_source": self.params.dynamics.source,
+            "zpetc_bs": f.bs.tolist(),
+            "zpetc_c": f.c.tolist(),
+            "preview": self.preview,
+            "hysteresis_inverse": self.params.hysteresis is not None,
+            "u_min_V": self._u_min,
+            "u_max_V": self._u_max,
+        }
+
+
+class ZPETCFeedforwardPI:
+    """ZPETC + inverse-PI feedforward plus §3.4 PI feedback; anti-windup on the total."""
+
+    name = "zpetc_ff_pi"
+
+    def __init__(self, params: ZPETCParams | None = None, feedback: PIParams | None = None):
+        self._ff = ZPETCFeedforward(params)
+        fb = feedback if feedback is not None else PIParams(limits=self._ff.params.limits)
+        self._fb = PIController(fb)
+        self.preview = self._ff.preview
+        self._u_ff = 0.0
+
+    def reset(self) -> None:
+        """Reset both parts."""
+        self._ff.reset()
+        self._fb.reset()
+        self._u_ff = 0.0
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """``u(k) = u_ff(k) + u_PI(k)``, limited, with conditional integration on the total."""
+        self._u_ff = self._ff.feedforward(yd_preview_um)
+        return self._fb.step_biased(y_um, yd_preview_um, k, self._u_ff)
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """``u_ff_V`` and the PI's diagnostics."""
+        return {"u_ff_V": self._u_ff} | self._fb.diagnostics
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for trace metadata."""
+        return {
+            "controller": self.name,
+            "feedforward": self._ff.describe(),
+            "feedback": self._fb.describe(),
+        }
+
+
+__all__ = [
+    "ZPETCFeedforward",
+    "ZPETCFeedforwardPI",
+    "ZPETCFilter",
+    "ZPETCParams",
+    "ZPETCStepper",
+    "zpetc_filter",
+    "zpetc_sequence",
+]
