@@ -1,0 +1,213 @@
+"""Repetitive control within one trial: learning from the previous period, without RESET.
+
+Beyond the thesis (§6.3). For a reference of period ``T`` (``N = T / T_s`` samples) a
+correction of the reference, learned one period earlier, is fed to a base closed loop
+(Tomizuka, Tsao and Chew 1989, the prototype repetitive controller, in its plug-in form at the
+reference):
+
+    y_d'(t) = y_d(t) + r(t)                                     (the base loop tracks y_d')
+    r(t)    = r(t-N) + γ Σ_{i=-M..M} q_i e(t-N+i),   e = y_d - y     (correction, µm)
+    u(k)    = base.step(y(k), [y_d'(k), ..., y_d'(k+P)], k)
+
+- The base is the open-loop dynamics-inverting feedforward of
+  :mod:`workbench.controllers.zpetc` (:class:`ZPETCFeedforward`, ZPETC of the lag then the
+  inverse PI model): its map ``T`` from y_d' to y is close to 1 over the band of the
+  references, and the base itself is the learning filter (its ZPETC inverse and preview P are
+  the phase lead). For a linear plant the error contracts from period to period by
+  ``|1 - γ Q(ω) T(ω)|``. A base with feedback also works in principle, but with the §3.4 PI
+  its closed loop is lightly damped on the slow rig (a peak near 60 Hz, where
+  ``|1 - γT| > 1``), and learning through it grew the error there; so the default base is
+  open loop.
+- The stabilising filter ``q`` is a zero-phase (symmetric) FIR low-pass, by default
+  ``[1/4, 1/2, 1/4]`` (``|Q(ω)| = cos²(ω/2)``: 0.998 at 30 Hz, 1/2 at 500 Hz, 0 at Nyquist),
+  which keeps the unmodelled sensor lag and stage resonance out of the learning. ``r(t)``
+  needs ``e`` up to ``t - N + M``; the base reads ``r`` P samples ahead, so ``N >= P + M``.
+- The command limits are the base's: it clips the total command, and because the correction
+  is a reference correction nothing beyond the limits is integrated.
+- The error before ``learn_after_s`` (default 0.1 s: the start-up transient, e.g. y_d4's
+  initial 3 µm, is not periodic) is not learned.
+
+**Period.** From the catalogue (``REFERENCES[name].period_s``; y_d4's is 2 s). When ``T/T_s``
+is not an integer (y_d3: 66.7 samples), the smallest multiple ``m T`` (``m <= 100``) that is
+an integer number of samples is used (y_d3: 3 periods, 200 samples). A reference with no
+period, a period that is no whole number of samples within 100 periods, or one longer than
+:data:`MAX_PERIOD_SAMPLES` (the memory limit: two buffers of N floats) is refused with one
+``ValueError`` line.
+
+Defaults (``γ = 1``, q above), one set for both rigs: chosen on the slow rig
+``hw/pft1110-sim.toml`` (calibration), validated unchanged on ``hw/pft1110-fast.toml``.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numba
+import numpy as np
+
+from workbench.validation import as_1d_finite, check_positive
+
+#: Memory limit of the period buffers, samples (two float64 buffers of this length: 16 MB).
+MAX_PERIOD_SAMPLES = 1_000_000
+#: Largest multiple of the period tried to get a whole number of samples.
+MAX_PERIOD_MULTIPLE = 100
+DEFAULT_GAIN = 1.0
+DEFAULT_Q_TAPS = (0.25, 0.5, 0.25)
+#: The start-up transient (not periodic) is not learned: e counts as 0 before this time, s.
+DEFAULT_LEARN_AFTER_S = 0.1
+
+
+def period_samples(period_s: float | None, dt_s: float) -> int:
+    """Samples per (multiple of the) period; ``ValueError`` naming ``period_s`` otherwise."""
+    dt_s = check_positive(dt_s, "dt_s")
+    if period_s is None or not isinstance(period_s, int | float) or not math.isfinite(period_s):
+        raise ValueError(f"period_s: the reference has no period ({period_s!r}); cannot repeat")
+    if period_s <= 0:
+        raise ValueError(f"period_s: must be > 0, got {period_s}")
+    for m in range(1, MAX_PERIOD_MULTIPLE + 1):
+        n = m * period_s / dt_s
+        if abs(n - round(n)) < 1e-6 * max(1.0, n):
+            n = int(round(n))
+            if n > MAX_PERIOD_SAMPLES:
+                raise ValueError(
+                    f"period_s: {m} x {period_s} s = {n} samples exceeds the memory limit "
+                    f"{MAX_PERIOD_SAMPLES} samples"
+                )
+            return n
+        if n > MAX_PERIOD_SAMPLES:
+            break
+    raise ValueError(
+        f"period_s: {period_s} s is no whole number of {dt_s} s samples within "
+        f"{MAX_PERIOD_MULTIPLE} periods (or exceeds {MAX_PERIOD_SAMPLES} samples)"
+    )
+
+
+@numba.njit(cache=True)
+def rc_step_kernel(e_now, k, n, p, gain, q, e_buf, r_buf, out):  # pragma: no cover - numba
+    """Store e(k), compute r(k+p) into the ring ``r_buf``; write r(k..k+p) into ``out``."""
+    size = e_buf.shape[0]
+    e_buf[k % size] = e_now
+    m = (q.shape[0] - 1) // 2
+    t = k + p
+    acc = 0.0
+    for i in range(-m, m + 1):
+        ti = t - n + i
+        if ti >= 0:
+            acc += q[i + m] * e_buf[ti % size]
+    prev = r_buf[(t - n) % size] if t >= n else 0.0
+    r_buf[t % size] = prev + gain * acc
+    for j in range(p + 1):
+        out[j] = r_buf[(k + j) % size]
+
+
+class RepetitiveController:
+    """Plug-in repetitive controller on a base closed loop (module docstring).
+
+    Parameters
+    ----------
+    period_s : float
+        Period of the reference, s (from the catalogue).
+    base : Controller
+        The base loop (default use: :class:`ZPETCFeedforward`); it sees y_d + r.
+    gain : float
+        Learning gain γ in (0, 2).
+    q_taps : sequence of float
+        Symmetric FIR taps of the stabilising filter (odd length, sum 1).
+    dt_s : float
+        Sampling period, s.
+    learn_after_s : float
+        The error before this time (the start-up transient, not periodic) is not learned.
+    """
+
+    name = "repetitive"
+
+    def __init__(
+        self,
+        period_s: float | None,
+        base: Any,
+        *,
+        gain: float = DEFAULT_GAIN,
+        q_taps: tuple[float, ...] = DEFAULT_Q_TAPS,
+        dt_s: float = 0.0005,
+        learn_after_s: float = DEFAULT_LEARN_AFTER_S,
+    ) -> None:
+        self.n = period_samples(period_s, dt_s)
+        self._k_learn = int(
+            round(check_positive(learn_after_s, "learn_after_s", allow_zero=True) / dt_s)
+        )
+        self.period_s = float(period_s)
+        for attr in ("reset", "step"):
+            if not callable(getattr(base, attr, None)):
+                raise ValueError(f"base: must have a callable {attr}()")
+        g = check_positive(gain, "gain")
+        if g >= 2.0:
+            raise ValueError(f"gain: must be in (0, 2), got {g}")
+        self.gain = g
+        q = as_1d_finite(q_taps, "q_taps")
+        if q.size % 2 == 0 or not np.allclose(q, q[::-1]) or not math.isclose(q.sum(), 1.0):
+            raise ValueError("q_taps: must be symmetric, of odd length and sum to 1")
+        self.q = q
+        self.base = base
+        self.preview = int(getattr(base, "preview", 0))
+        if self.n < self.preview + (q.size - 1) // 2:
+            raise ValueError(f"period_s: {self.n} samples is shorter than preview + filter")
+        size = self.n + self.preview + q.size + 1
+        self._e = np.zeros(size)
+        self._r = np.zeros(size)
+        self._win = np.zeros(self.preview + 1)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the learned correction and the base's state."""
+        self._e[:] = 0.0
+        self._r[:] = 0.0
+        self.base.reset()
+        self._err = 0.0
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """Return the base's u(k) for the corrected reference y_d + r, V."""
+        y = float(y_um)
+        if not math.isfinite(y):
+            raise ValueError(f"y_um: must be finite, got {y_um}")
+        yd = np.asarray(yd_preview_um, dtype=np.float64)
+        e = float(yd[0]) - y
+        learned = e if k >= self._k_learn else 0.0
+        rc_step_kernel(
+            learned, int(k), self.n, self.preview, self.gain, self.q, self._e, self._r, self._win
+        )
+        self._err = e
+        return self.base.step(y, yd[: self.preview + 1] + self._win, k)
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """``r_um`` (reference correction), ``e_um`` and the base's diagnostics."""
+        return {"r_um": float(self._win[0]), "e_um": self._err} | dict(self.base.diagnostics)
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for trace metadata."""
+        describe = getattr(self.base, "describe", None)
+        return {
+            "controller": self.name,
+            "period_s": self.period_s,
+            "period_samples": self.n,
+            "gain": self.gain,
+            "q_taps": self.q.tolist(),
+            "base": describe() if callable(describe) else type(self.base).__name__,
+        }
+
+
+def for_reference(name: str, base: Any, **kwargs: Any) -> RepetitiveController:
+    """A repetitive controller with the period of catalogue reference ``name``."""
+    from workbench.reference.catalogue import reference_info
+
+    return RepetitiveController(reference_info(name).period_s, base, **kwargs)
+
+
+__all__ = [
+    "MAX_PERIOD_SAMPLES",
+    "RepetitiveController",
+    "for_reference",
+    "period_samples",
+    "rc_step_kernel",
+]
