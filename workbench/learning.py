@@ -316,7 +316,7 @@ def learn(
                 f"final max error {last:.3g} um <= {floor_factor} x sensor floor {floor_um:.3g} um"
             )
         elif rms_hist.size > patience and rms_hist[-1] > (1.0 - stall_improvement) * np.min(
-            rms_hist[: -patience]
+            rms_hist[:-patience]
         ):
             status = "stalled"
             reason = (

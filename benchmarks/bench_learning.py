@@ -1,0 +1,206 @@
+"""Learning control at the sensor floor: ILC across trials, repetitive and ZPETC within one.
+
+For each rig (``hw/pft1110-sim.toml``, the slow rig, τ = 11.9 ms: the rig the defaults were
+chosen on, "calibration"; ``hw/pft1110-fast.toml``, τ = 1.0 ms: "validation", defaults
+unchanged) this script
+
+1. measures the sensor floor (:func:`workbench.learning.sensor_floor`: max |y - mean y| over
+   5 s at the safe command after RESET and a 5 s settle);
+2. identifies the models on the rig: the PI model and the ``arx_models`` of the identify stage
+   (same function, same pipeline parameters) and the broadband first-order lag
+   (:func:`workbench.learning.identify_lag`);
+3. runs the inverse-model ILC (:class:`workbench.controllers.ilc.InverseModelILC`, defaults)
+   for ``--iterations`` (default 20) on every reference, printing the max steady-state error
+   (t >= 5 s, % of 10 µm) per iteration, the first iteration at <= 0.1 %, the final one
+   against the floor (ratio), a replay of the learned command on an unseen seed, the true
+   displacement's error, and the status; the P-type law for comparison;
+4. runs the single-trial controllers (ZPETC + inverse PI + PI feedback with the broadband lag
+   and with the ``least_squares`` ARX model; repetitive control);
+5. repeats 3-4 with sensor noise x 3 (``BenchParams.sensor_noise_um``) and checks that no
+   command left the limits.
+
+Run::
+
+    python benchmarks/bench_learning.py                    # both rigs, 20 iterations
+    python benchmarks/bench_learning.py --rigs hw/pft1110-fast.toml --refs yd3 --iterations 10
+    python benchmarks/bench_learning.py --out /tmp/ilc     # also write the learned Parquet
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from workbench.controllers.ilc import InverseModelILC, PTypeILC
+from workbench.controllers.repetitive import for_reference
+from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCFeedforwardPI, ZPETCParams
+from workbench.ident.arx import ARXModel
+from workbench.learning import (
+    identify_lag,
+    learn,
+    read_feedforward,
+    replay,
+    sensor_floor,
+    write_feedforward,
+)
+from workbench.reference.catalogue import REFERENCES
+from workbench.rigs.acquire import acquire
+from workbench.rigs.sim import SimulatedBench, params_from_toml
+from workbench.signals import arx_identification_excitation, pi_identification_excitation
+from workbench.signals import reference as make_reference
+from workbench.stages.identify import identify
+from workbench.stages.invert import pi_model_from_frame
+from workbench.trials import command_limits_of, run_trial
+
+ROOT = Path(__file__).resolve().parents[1]
+ROLE = {"hw/pft1110-sim.toml": "slow rig, calibration", "hw/pft1110-fast.toml": "validation"}
+TARGET_PERCENT = 0.1
+FLOOR_FACTOR = 1.5
+
+
+def identified_models(rig: SimulatedBench):
+    """The identify stage's PI model and ARX models, on this rig's §2.2/§3.2 records."""
+    params = tomllib.loads((ROOT / "pipelines/thesis.toml").read_text())["stages"]["identify"]
+    pi_run, _ = acquire(rig, pi_identification_excitation())
+    arx_run, _ = acquire(rig, arx_identification_excitation())
+    out = identify({"pi_ident_run": pi_run, "arx_ident_run": arx_run}, params["params"], None)
+    arx = {
+        r.model: ARXModel(a=(r.a1, r.a2), b=(r.b1, r.b2), source=f"arx_models {r.model}")
+        for r in out["arx_models"].itertuples()
+    }
+    return pi_model_from_frame(out["pi_model"]), arx
+
+
+def steady_percent(trace) -> float:
+    e = trace["e_um"].to_numpy()[trace["t_s"].to_numpy() >= 5.0]
+    return float(100.0 * np.max(np.abs(e)) / 10.0) if e.size else float("nan")
+
+
+def within_limits(u: np.ndarray, lim) -> bool:
+    return bool(np.all(u >= lim.u_min_V - 1e-12) and np.all(u <= lim.u_max_V + 1e-12))
+
+
+def run_ilc(rig, lag, refs, iterations, floor, out_dir, tag):
+    lim = command_limits_of(rig)
+    limits = (lim.u_min_V, lim.u_max_V)
+    summary = []
+    for name in refs:
+        ref = make_reference(name, rig.dt_s)
+        law = InverseModelILC(lag, limits=limits)
+        res = learn(rig, ref, law, iterations=iterations, floor_um=floor)
+        h = res.history
+        pct = h["max_error_percent"].to_numpy()
+        hit = np.flatnonzero(pct <= TARGET_PERCENT)
+        first = int(h["iteration"].iloc[hit[0]]) if hit.size else None
+        rep = replay(rig, res.u_V, ref, seed=900_000)
+        ratio = float(h["max_error_um"].iloc[-1]) / floor
+        print(f"  {name}: max error % per iteration: " + " ".join(f"{p:.3f}" for p in pct))
+        print(
+            f"    first <= {TARGET_PERCENT} %: iteration {first}; final (it {len(pct)}) "
+            f"{pct[-1]:.3f} % = {ratio:.2f} x floor; replay (unseen seed) "
+            f"{rep['max_error_percent']:.3f} %; true displacement {h['max_true_error_percent'].iloc[-1]:.3f} %"
+            f" (replay {rep['max_true_error_percent']:.3f} %); limits kept: "
+            f"{within_limits(res.u_V, lim)}; status {res.status}: {res.reason}"
+        )
+        if out_dir is not None:
+            path = Path(out_dir) / f"ilc_{tag}_{name}.parquet"
+            write_feedforward(path, res, ref)
+            df, _ = read_feedforward(path)
+            again = replay(rig, df["u_ff_V"].to_numpy(), ref, seed=900_000)
+            print(f"    wrote {path}; replay from Parquet {again['max_error_percent']:.3f} %")
+        summary.append((name, first, pct[-1], ratio, res.status))
+    return summary
+
+
+def run_ptype(rig, refs, iterations):
+    lim = command_limits_of(rig)
+    for name in refs:
+        ref = make_reference(name, rig.dt_s)
+        res = learn(rig, ref, PTypeILC(limits=(lim.u_min_V, lim.u_max_V)), iterations=iterations)
+        pct = res.history["max_error_percent"].to_numpy()
+        print(f"  P-type {name}: " + " ".join(f"{p:.2f}" for p in pct) + f" | status {res.status}")
+
+
+def run_single(rig, pim, arx, lag, refs):
+    lim = command_limits_of(rig)
+    rows = []
+    for name in refs:
+        ref = make_reference(name, rig.dt_s)
+        cases = {
+            "zpetc_ff_pi (lag)": ZPETCFeedforwardPI(
+                ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim)
+            ),
+            "zpetc_ff_pi (arx least_squares)": ZPETCFeedforwardPI(
+                ZPETCParams(dynamics=arx["least_squares"], hysteresis=pim, limits=lim)
+            ),
+            "repetitive": for_reference(
+                name, ZPETCFeedforward(ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim))
+            ),
+        }
+        for label, ctrl in cases.items():
+            tr = run_trial(rig, ctrl, ref)
+            ok = within_limits(tr.trace["u_V"].to_numpy(), lim)
+            med_us = float(np.median(tr.trace["compute_ns"])) / 1e3
+            rows.append((label, name, steady_percent(tr.trace), tr.status, ok, med_us))
+    for label in dict.fromkeys(r[0] for r in rows):
+        cells = [
+            f"{r[1]} {r[2]:.3f} %{'' if r[3] == 'ok' else ' ' + r[3]}"
+            for r in rows
+            if r[0] == label
+        ]
+        kept = all(r[4] for r in rows if r[0] == label)
+        print(f"  {label}: " + " | ".join(cells) + f" | limits kept: {kept}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--rigs", nargs="+", default=list(ROLE))
+    ap.add_argument("--refs", nargs="+", default=list(REFERENCES))
+    ap.add_argument("--iterations", type=int, default=20)
+    ap.add_argument("--ptype-iterations", type=int, default=10)
+    ap.add_argument("--out", default=None, help="directory for the learned Parquet files")
+    ap.add_argument("--no-noise3", action="store_true", help="skip the sensor noise x 3 runs")
+    args = ap.parse_args()
+    if args.out is not None:
+        Path(args.out).mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    for rig_file in args.rigs:
+        base = params_from_toml(ROOT / rig_file)
+        for scale in (1.0,) if args.no_noise3 else (1.0, 3.0):
+            rig = SimulatedBench(base.replace(sensor_noise_um=base.sensor_noise_um * scale))
+            tag = f"{Path(rig_file).stem}_noise{scale:g}"
+            floor = sensor_floor(rig)
+            lag = identify_lag(rig)
+            pim, arx = identified_models(rig)
+            tau_ms = -1e3 * rig.dt_s / np.log(-lag.a[0])
+            print(
+                f"\n== {rig_file} ({ROLE.get(rig_file, '')}), driver tau "
+                f"{1e3 * base.driver_tau_s:.1f} ms, sensor noise x {scale:g} "
+                f"({base.sensor_noise_um * scale * 1e3:.0f} nm RMS)"
+            )
+            print(
+                f"  sensor floor {floor * 1e3:.2f} nm = {100 * floor / 10:.4f} % of 10 um; "
+                f"identified lag: a = {lag.a[0]:.4f}, b = {lag.b[0]:.4f} um/V, "
+                f"gain {lag.dc_gain:.3f} um/V, tau {tau_ms:.2f} ms"
+            )
+            print(f"  inverse-model ILC (defaults), {args.iterations} iterations")
+            summ = run_ilc(rig, lag, args.refs, args.iterations, floor, args.out, tag)
+            met10 = all(s[1] is not None and s[1] <= 10 for s in summ)
+            met_floor = all(s[3] <= FLOOR_FACTOR for s in summ)
+            print(
+                f"  => <= {TARGET_PERCENT} % within 10 iterations at every reference: {met10}; "
+                f"final within {FLOOR_FACTOR} x floor at every reference: {met_floor}"
+            )
+            if scale == 1.0:
+                run_ptype(rig, args.refs, args.ptype_iterations)
+            print("  single trial (no learning across trials), max steady-state error:")
+            run_single(rig, pim, arx, lag, args.refs)
+    print(f"\ntotal wall time {time.perf_counter() - t0:.0f} s")
+
+
+if __name__ == "__main__":
+    main()

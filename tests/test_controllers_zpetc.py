@@ -1,0 +1,147 @@
+"""ZPETC feedforward (workbench.controllers.zpetc): against a direct frequency-domain inverse,
+zero phase for non-minimum-phase zeros, per-step = whole-sequence, and closed loops on a model
+plant within the command limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from workbench.controllers.base import CommandLimits
+from workbench.controllers.ilc import frequency_response
+from workbench.controllers.zpetc import (
+    ZPETCFeedforward,
+    ZPETCFeedforwardPI,
+    ZPETCParams,
+    zpetc_filter,
+    zpetc_sequence,
+)
+from workbench.hysteresis.pi_model import PIModel
+from workbench.ident.arx import ARXModel
+from workbench.rigs.model_rig import ModelRig
+from workbench.trials import run_trial
+from workbench.signals import Signal
+
+DT = 0.0005
+LAG = ARXModel(a=(-0.959,), b=(0.041 * 1.2,))  # 11.9 ms driver lag, 1.2 um/V
+NMP = ARXModel(a=(-1.5, 0.56), b=(-0.2, 0.26))  # zero at z = 1.3 (non-minimum phase)
+
+
+class ARXStepper:
+    """An ARX model (Eq. 3.1) as a per-sample plant: step(u(k)) returns y(k+1)."""
+
+    def __init__(self, model: ARXModel) -> None:
+        self.a = np.asarray(model.a)
+        self.b = np.concatenate([np.zeros(model.nk - 1), model.b])
+        self.reset()
+
+    def reset(self) -> None:
+        self.y = np.zeros(self.a.size)
+        self.u = np.zeros(self.b.size)
+
+    def step(self, u: float) -> float:
+        self.u = np.roll(self.u, 1)
+        self.u[0] = u
+        y = -self.a @ self.y + self.b @ self.u
+        self.y = np.roll(self.y, 1)
+        if self.y.size:
+            self.y[0] = y
+        return float(y)
+
+
+def _periodic(n_per: int, periods: int, harmonics=(1, 3, 7)) -> np.ndarray:
+    k = np.arange(n_per * periods)
+    return sum(np.sin(2 * np.pi * h * k / n_per + h) for h in harmonics)
+
+
+def test_minimum_phase_zpetc_is_the_exact_inverse_in_the_frequency_domain():
+    """Independent computation: U = FFT(y_d) / G(e^{jω}) over one period of a periodic y_d."""
+    n_per = 400
+    yd = _periodic(n_per, 6)
+    u = zpetc_sequence(zpetc_filter(LAG), yd)
+    one = yd[:n_per]
+    w = 2 * np.pi * np.fft.rfftfreq(n_per)
+    u_fft = np.fft.irfft(np.fft.rfft(one) / frequency_response(LAG, w), n_per)
+    steady = u[3 * n_per : 4 * n_per]  # periodic steady state, away from both ends
+    np.testing.assert_allclose(steady, u_fft, atol=1e-9 * np.max(np.abs(u_fft)))
+
+
+def test_nonminimum_phase_zpetc_has_zero_phase_and_unit_dc_gain():
+    f = zpetc_filter(NMP)
+    assert f.preview == 2  # d = 1 plus one uncancelled zero
+    w = np.linspace(0.0, np.pi * 0.99, 50)
+    loop = frequency_response(NMP, w) * f.frequency_response(w)
+    np.testing.assert_allclose(loop.imag, 0.0, atol=1e-12)
+    assert loop.real[0] == pytest.approx(1.0)
+    # time domain: the model driven by the ZPETC of a sine gives a sine with no phase lag
+    n_per = 400
+    yd = _periodic(n_per, 5, harmonics=(2,))
+    plant = ARXStepper(NMP)
+    u = zpetc_sequence(f, yd)
+    y = np.array([0.0] + [plant.step(v) for v in u[:-1]])
+    s = slice(3 * n_per, 4 * n_per)
+    gain = np.dot(y[s], yd[s]) / np.dot(yd[s], yd[s])
+    resid = y[s] - gain * yd[s]
+    assert np.max(np.abs(resid)) < 1e-9
+    w0 = np.array([2 * np.pi * 2 / n_per])
+    expected = (frequency_response(NMP, w0) * f.frequency_response(w0)).real[0]
+    assert gain == pytest.approx(expected, rel=1e-6)
+    assert expected > 1.0  # ZPETC's known high-frequency gain error, |B_u|^2 / B_u(1)^2
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    pole=st.floats(0.0, 0.98),
+    zero=st.floats(-2.0, 2.0).filter(lambda z: abs(abs(z) - 1.0) > 0.05),
+    seed=st.integers(0, 1000),
+)
+def test_stepper_equals_whole_sequence_and_inverts_the_model(pole, zero, seed):
+    model = ARXModel(a=(-pole,), b=(1.0, -zero))
+    f = zpetc_filter(model)
+    x = np.cumsum(np.random.default_rng(seed).standard_normal(300)) * 0.1
+    u = zpetc_sequence(f, x)
+    ff = ZPETCFeedforward(ZPETCParams(dynamics=model, limits=CommandLimits(-1e9, 1e9)))
+    xp = np.concatenate([x, np.full(ff.preview, x[-1])])
+    stepped = [ff.step(0.0, xp[k : k + ff.preview + 1], k) for k in range(x.size)]
+    np.testing.assert_allclose(stepped, u, rtol=1e-12, atol=1e-12)
+    if abs(zero) < 1.0:  # minimum phase: the model reproduces x exactly (one-sample delay)
+        plant = ARXStepper(model)
+        plant.y[:] = x[1]  # the steady state the filter starts from (x(preview), preview = 1)
+        plant.u[:] = x[1] * (1.0 - pole) / (1.0 - zero)
+        y = [plant.step(v) for v in u[:-1]]  # y(1) .. y(n-1)
+        np.testing.assert_allclose(y, x[1:], atol=1e-8 * (1 + np.max(np.abs(x))))
+
+
+def _sine_reference(f_hz: float, seconds: float, amp: float = 10.0) -> Signal:
+    t = np.arange(int(round(seconds / DT))) * DT
+    return Signal("yd", t, amp * np.sin(2 * np.pi * f_hz * t), "um", label="test")
+
+
+def test_zpetc_with_pi_tracks_a_model_plant_and_keeps_the_limits():
+    rig = ModelRig(ARXStepper(LAG), DT)
+    ctrl = ZPETCFeedforwardPI(ZPETCParams(dynamics=LAG))
+    res = run_trial(rig, ctrl, _sine_reference(30.0, 1.0))
+    assert res.ok
+    e = np.abs(res.trace["e_um"].to_numpy())
+    # exact model, no noise: after the start-up transient (the filter starts at the steady
+    # state of y_d(1), the plant at rest) the feedforward does everything
+    assert np.max(e[1000:]) < 1e-7 < np.max(e[:50])
+    # with a hysteresis model in front and narrow limits the command still stays inside
+    pim = PIModel(thresholds=[0.0, 2.0, 5.0], weights=[0.2, 0.1, 0.05], A=0.85)
+    lim = CommandLimits(-5.0, 5.0)
+    ctrl = ZPETCFeedforwardPI(ZPETCParams(dynamics=LAG, hysteresis=pim, limits=lim))
+    res = run_trial(rig, ctrl, _sine_reference(30.0, 0.3), stop_on_saturation_s=10.0)
+    u = res.trace["u_V"].to_numpy()
+    assert np.all((u >= -5.0) & (u <= 5.0)) and np.any(np.abs(u) == 5.0)
+
+
+def test_bad_models_are_refused_in_one_line():
+    with pytest.raises(ValueError, match="model: numerator"):
+        zpetc_filter(ARXModel(a=(-0.5,), b=(0.0, 0.0)))
+    with pytest.raises(ValueError, match="model: a zero at z = 1"):
+        zpetc_filter(ARXModel(a=(-0.5,), b=(1.0, -1.0)))
+    ff = ZPETCFeedforward(ZPETCParams(dynamics=NMP))
+    with pytest.raises(ValueError, match="yd_preview_um: needs 3 samples"):
+        ff.step(0.0, np.zeros(2), 0)
