@@ -108,8 +108,8 @@ def test_stepper_equals_whole_sequence_and_inverts_the_model(pole, zero, seed):
     np.testing.assert_allclose(stepped, u, rtol=1e-12, atol=1e-12)
     if abs(zero) < 1.0:  # minimum phase: the model reproduces x exactly (one-sample delay)
         plant = ARXStepper(model)
-        plant.y[:] = x[1]  # the steady state the filter starts from (x(preview), preview = 1)
-        plant.u[:] = x[1] * (1.0 - pole) / (1.0 - zero)
+        plant.y[:] = x[0]  # the steady state the filter starts from (x(0) held before)
+        plant.u[:] = x[0] * (1.0 - pole) / (1.0 - zero)
         y = [plant.step(v) for v in u[:-1]]  # y(1) .. y(n-1)
         np.testing.assert_allclose(y, x[1:], atol=1e-8 * (1 + np.max(np.abs(x))))
 
@@ -125,9 +125,7 @@ def test_zpetc_with_pi_tracks_a_model_plant_and_keeps_the_limits():
     res = run_trial(rig, ctrl, _sine_reference(30.0, 1.0))
     assert res.ok
     e = np.abs(res.trace["e_um"].to_numpy())
-    # exact model, no noise: after the start-up transient (the filter starts at the steady
-    # state of y_d(1), the plant at rest) the feedforward does everything
-    assert np.max(e[1000:]) < 1e-7 < np.max(e[:50])
+    assert np.max(e) < 1e-9  # exact model, no noise: the feedforward does everything
     # with a hysteresis model in front and narrow limits the command still stays inside
     pim = PIModel(thresholds=[0.0, 2.0, 5.0], weights=[0.2, 0.1, 0.05], A=0.85)
     lim = CommandLimits(-5.0, 5.0)

@@ -135,7 +135,8 @@ def zpetc_sequence(filt: ZPETCFilter, x: ArrayLike, *, future: str = "hold") -> 
     """Apply ``filt`` to a whole sequence ``x``.
 
     Runs :class:`ZPETCStepper` over ``x`` (so the two agree sample by sample): the past of
-    ``x`` and of the output is at rest at the steady state of ``x(preview)``. Beyond the end,
+    ``x`` and of the output is at rest at the steady state of ``x(0)`` (held before the
+    start). Beyond the end,
     ``future="hold"`` holds the last value (a reference that stops); ``"zero"`` reads zeros (an
     error that is not measured there, as in learning control: the last ``preview`` commands
     act after the trial ends, so nothing can be learned for them).
@@ -192,7 +193,7 @@ class ZPETCStepper:
         """``window[j] = x(k+j)``, ``j = 0..preview``; returns the filter output at k."""
         f = self.filt
         if not self._started:
-            x0 = float(window[f.preview])
+            x0 = float(window[0])
             v0 = x0 * float(np.sum(f.c))
             self._v[:] = v0
             self._u[:] = v0 * float(np.sum(f.a)) / float(np.sum(f.bs))

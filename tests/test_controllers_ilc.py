@@ -1,0 +1,118 @@
+"""ILC laws (workbench.controllers.ilc): the predicted contraction on a model plant, the
+zero-phase Q-filter against scipy's own response, robustness to a 30 % wrong lag model."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.signal import butter, freqz
+
+from workbench.controllers.ilc import InverseModelILC, PTypeILC, QFilter, contraction
+from workbench.ident.arx import ARXModel
+from workbench.learning import learn
+from workbench.rigs.model_rig import ModelRig
+from workbench.rigs.sim import SimulatedBench
+from workbench.signals import Signal, reference
+
+DT = 0.0005
+PLANT = ARXModel(a=(-0.959,), b=(0.041 * 1.2,))  # 11.9 ms lag, 1.2 um/V (the slow driver)
+
+
+class LagStepper:
+    """First-order lag y(k+1) = -a y(k) + b u(k) as a per-sample model."""
+
+    def __init__(self, model: ARXModel) -> None:
+        self.a, self.b = float(model.a[0]), float(model.b[0])
+        self.reset()
+
+    def reset(self) -> None:
+        self.y = 0.0
+
+    def step(self, u: float) -> float:
+        self.y = -self.a * self.y + self.b * u
+        return self.y
+
+
+def _ref(seconds: float = 0.5) -> Signal:
+    t = np.arange(int(round(seconds / DT))) * DT
+    return Signal("yd", t, 10 * np.sin(2 * np.pi * 10 * t) + 3 * np.sin(2 * np.pi * 70 * t), "um")
+
+
+def _rms_ratios(history) -> np.ndarray:
+    r = history["rms_error_um"].to_numpy()
+    return r[1:] / r[:-1]
+
+
+@pytest.mark.parametrize("gain_error", [0.7, 1.3])
+def test_inverse_model_ilc_contracts_at_the_predicted_rate(gain_error):
+    """Model gain off by a factor: G/Ĝ = 1/gain_error at every ω, so with Q = 1 the error
+    contracts by exactly |1 - γ/gain_error| per iteration (Bristow et al. 2006, Eq. 18)."""
+    model = ARXModel(a=PLANT.a, b=(PLANT.b[0] * gain_error,))
+    law = InverseModelILC(model, gain=0.5, q=QFilter(cutoff_hz=None))
+    w = np.linspace(0.01, np.pi, 64)
+    predicted = contraction(law, PLANT, w)
+    np.testing.assert_allclose(predicted, abs(1 - 0.5 / gain_error), rtol=1e-12)
+    rig = ModelRig(LagStepper(PLANT), DT)
+    res = learn(rig, _ref(), law, iterations=6, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
+    np.testing.assert_allclose(_rms_ratios(res.history), predicted[0], rtol=1e-6)
+
+
+def test_wrong_lag_contraction_is_bounded_by_the_worst_frequency():
+    """30 % wrong lag (τ̂ = 1.3 τ): ρ(ω) varies with ω; the observed contraction of a
+    two-tone error lies inside [min ρ, max ρ] and the law converges."""
+    tau = -DT / np.log(0.959)
+    a_hat = np.exp(-DT / (1.3 * tau))
+    model = ARXModel(a=(-a_hat,), b=(1.2 * (1 - a_hat),))
+    law = InverseModelILC(model, q=QFilter(cutoff_hz=None))
+    rho = contraction(law, PLANT, np.linspace(1e-3, np.pi, 2000))
+    assert rho.max() < 1.0
+    rig = ModelRig(LagStepper(PLANT), DT)
+    res = learn(rig, _ref(), law, iterations=8, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
+    ratios = _rms_ratios(res.history)
+    assert np.all(ratios <= rho.max() + 1e-6) and np.all(ratios >= rho.min() - 1e-6)
+    assert res.status in ("running", "converged")
+
+
+def test_p_type_on_a_static_gain_plant_contracts_by_one_minus_kp_b():
+    plant = ARXModel(a=(0.0,), b=(1.2,))  # y(k+1) = 1.2 u(k)
+    law = PTypeILC(kp_V_per_um=0.5, q=QFilter(cutoff_hz=None))
+    rig = ModelRig(LagStepper(plant), DT)
+    res = learn(rig, _ref(), law, iterations=5, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
+    np.testing.assert_allclose(_rms_ratios(res.history), abs(1 - 0.5 * 1.2), rtol=1e-6)
+
+
+def test_q_filter_is_zero_phase_with_the_squared_butterworth_gain():
+    q = QFilter(cutoff_hz=200.0, order=4, dt_s=DT)
+    b, a = butter(4, 200.0, fs=1 / DT)
+    w, h = freqz(b, a, worN=np.linspace(0.01, 3.0, 40))
+    np.testing.assert_allclose(q.gain(w), np.abs(h) ** 2, rtol=1e-10)
+    k = np.arange(8000)
+    f = 150.0
+    x = np.sin(2 * np.pi * f * k * DT)
+    y = q.apply(x)[2000:6000]
+    g = q.gain(np.array([2 * np.pi * f * DT]))[0]
+    np.testing.assert_allclose(y, g * x[2000:6000], atol=1e-6)  # no phase shift
+
+
+@pytest.mark.parametrize("tau_factor", [0.7, 1.3])
+def test_thirty_percent_wrong_lag_on_the_simulated_rig_never_diverges(tau_factor):
+    """The default law with a lag model 30 % off on the slow simulated rig: converges or stops
+    with a stated status; no iteration's error exceeds the first one's."""
+    rig = SimulatedBench.from_toml("hw/pft1110-sim.toml")
+    tau = rig.params.driver_tau_s * tau_factor
+    a_hat = np.exp(-DT / tau)
+    model = ARXModel(a=(-a_hat,), b=(1.2 * (1 - a_hat),))
+    ref = reference("yd3", DT, duration_s=1.0)
+    res = learn(rig, ref, InverseModelILC(model), iterations=6, floor_um=0.004, steady_start_s=0.5)
+    pct = res.history["max_error_percent"].to_numpy()
+    assert res.status in ("running", "converged", "stalled", "stopped") and res.reason
+    assert np.all(pct <= pct[0])
+    if res.status != "stopped":
+        assert pct[-1] < 0.25 * pct[0]
+
+
+def test_gains_outside_the_convergent_range_are_refused():
+    with pytest.raises(ValueError, match="gain: must be in"):
+        InverseModelILC(PLANT, gain=2.0)
+    with pytest.raises(ValueError, match="model: must be an ARXModel"):
+        InverseModelILC("lag")
