@@ -1,0 +1,89 @@
+"""Repetitive control (workbench.controllers.repetitive): periods from the catalogue, refusals,
+the predicted period-to-period contraction on a model plant, and a run on the simulated rig."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.controllers.repetitive import (
+    MAX_PERIOD_SAMPLES,
+    RepetitiveController,
+    for_reference,
+    period_samples,
+)
+from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCParams
+from workbench.ident.arx import ARXModel
+from workbench.learning import identify_lag
+from workbench.rigs.model_rig import ModelRig
+from workbench.rigs.sim import SimulatedBench
+from workbench.signals import Signal, reference
+from workbench.trials import run_trial
+
+DT = 0.0005
+PLANT = ARXModel(a=(-0.959,), b=(0.041 * 1.2,))
+
+
+class LagStepper:
+    def __init__(self, model: ARXModel) -> None:
+        self.a, self.b = float(model.a[0]), float(model.b[0])
+        self.reset()
+
+    def reset(self) -> None:
+        self.y = 0.0
+
+    def step(self, u: float) -> float:
+        self.y = -self.a * self.y + self.b * u
+        return self.y
+
+
+def test_periods_come_from_the_catalogue():
+    assert period_samples(1.0, DT) == 2000
+    assert for_reference("yd4", ZPETCFeedforward()).n == 4000  # y_d4: 2 s
+    assert for_reference("yd3", ZPETCFeedforward()).n == 200  # 3 x (1/30 s)
+
+
+@pytest.mark.parametrize(
+    ("period", "match"),
+    [
+        (None, "period_s: the reference has no period"),
+        (float("nan"), "period_s: the reference has no period"),
+        (-1.0, "period_s: must be > 0"),
+        ((MAX_PERIOD_SAMPLES + 2) * DT, "exceeds the memory limit"),
+        (np.pi / 100, "no whole number"),
+    ],
+)
+def test_a_reference_without_a_usable_period_is_refused_in_one_line(period, match):
+    with pytest.raises(ValueError, match=match) as info:
+        RepetitiveController(period, ZPETCFeedforward())
+    assert "\n" not in str(info.value)
+
+
+def test_period_to_period_contraction_matches_the_theory():
+    """Base = ZPETC of a model whose gain is 30 % high: T = 1/1.3 at every frequency, so with
+    γ = 1 and Q ≈ 1 at 20 Hz the error shrinks by |1 - Q T| per period."""
+    wrong = ARXModel(a=PLANT.a, b=(PLANT.b[0] * 1.3,))
+    base = ZPETCFeedforward(ZPETCParams(dynamics=wrong))
+    ctrl = RepetitiveController(0.05, base, learn_after_s=0.0)
+    t = np.arange(1000) * DT
+    ref = Signal("yd", t, 10 * np.sin(2 * np.pi * 20 * t), "um")
+    res = run_trial(ModelRig(LagStepper(PLANT), DT), ctrl, ref)
+    e = res.trace["e_um"].to_numpy().reshape(-1, 100)  # one row per period
+    w = 2 * np.pi * 20 * DT
+    amp = np.abs(e @ np.exp(-1j * w * np.arange(100)))  # the 20 Hz component per period
+    predicted = abs(1 - np.cos(w / 2) ** 2 / 1.3)  # |1 - γ Q(ω) T(ω)|
+    # (the last period is left out: there the preview reads past the end of the reference)
+    np.testing.assert_allclose(amp[1:-1] / amp[:-2], predicted, rtol=2e-3)
+
+
+def test_repetitive_control_learns_within_one_trial_on_the_fast_rig():
+    rig = SimulatedBench.from_toml("hw/pft1110-fast.toml")
+    lag = identify_lag(rig)
+    ctrl = for_reference("yd2", ZPETCFeedforward(ZPETCParams(dynamics=lag)))
+    res = run_trial(rig, ctrl, reference("yd2", DT, duration_s=1.0))
+    assert res.ok
+    e = np.abs(res.trace["e_um"].to_numpy()).reshape(-1, 200)
+    first, last = e[0].max(), e[-1].max()
+    assert last < 0.1 * first
+    u = res.trace["u_V"].to_numpy()
+    assert np.all((u >= -30.0) & (u <= 120.0))
