@@ -1,4 +1,5 @@
-"""Per-sample compute time of the feedforward, PI, MPC and AMPC controllers (thesis §4.4).
+"""Per-sample compute time of the feedforward, PI, MPC and AMPC controllers (thesis §4.4),
+and of the beyond-the-thesis ZPETC, repetitive and ILC-replay controllers (issue 13).
 
 Each controller runs in closed loop on the Table 3.1 ARX plant (a2 = -0.01666, ERRATA 2), or
 with ``--rig`` on the default simulated bench (``hw/pft1110-sim.toml``), and every call to
@@ -29,7 +30,10 @@ from workbench.controllers.ampc import AMPC, AMPCParams
 from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
 from workbench.controllers.mpc import MPC, MPCParams
 from workbench.controllers.pi import PIController
+from workbench.controllers.repetitive import for_reference
+from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCFeedforwardPI, ZPETCParams
 from workbench.ident.arx import ARXModel
+from workbench.learning import LearnedFeedforward
 from workbench.signals import reference
 
 #: §4.4 mean computation times, ms (other_reported_figures.csv).
@@ -50,7 +54,22 @@ def controllers():
         ("ampc N_p=3", lambda: AMPC()),
         ("ampc N_p=5", lambda: AMPC(AMPCParams(n_p=5))),
         ("ampc N_p=3 hold", lambda: AMPC(AMPCParams(reference="hold"))),
+        # beyond the thesis (issue 13): dynamics-inverting feedforward, repetitive, ILC replay
+        ("zpetc_ff (T3.1 + Table 2.1)", lambda: ZPETCFeedforward(_zpetc_params())),
+        ("zpetc_ff_pi", lambda: ZPETCFeedforwardPI(_zpetc_params())),
+        (
+            "repetitive (yd1 period)",
+            lambda: for_reference("yd1", ZPETCFeedforward(_zpetc_params())),
+        ),
+        ("ilc_replay", lambda: LearnedFeedforward(np.zeros(200_000))),
     ]
+
+
+def _zpetc_params() -> ZPETCParams:
+    """ZPETC of the Table 3.1 model (a2 = -0.01666) composed with Table 2.1's inverse."""
+    from workbench.hysteresis.pi_model import PIModel
+
+    return ZPETCParams(dynamics=ARXModel.table_3_1(a2_sign=-1), hysteresis=PIModel.table_2_1())
 
 
 class ARXPlant:

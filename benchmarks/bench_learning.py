@@ -97,12 +97,13 @@ def run_ilc(rig, lag, refs, iterations, floor, out_dir, tag):
         hit = np.flatnonzero(pct <= TARGET_PERCENT)
         first = int(h["iteration"].iloc[hit[0]]) if hit.size else None
         rep = replay(rig, res.u_V, ref, seed=900_000)
+        true_final = h["max_true_error_percent"].iloc[-1]
         ratio = float(h["max_error_um"].iloc[-1]) / floor
         print(f"  {name}: max error % per iteration: " + " ".join(f"{p:.3f}" for p in pct))
         print(
             f"    first <= {TARGET_PERCENT} %: iteration {first}; final (it {len(pct)}) "
             f"{pct[-1]:.3f} % = {ratio:.2f} x floor; replay (unseen seed) "
-            f"{rep['max_error_percent']:.3f} %; true displacement {h['max_true_error_percent'].iloc[-1]:.3f} %"
+            f"{rep['max_error_percent']:.3f} %; true displacement {true_final:.3f} %"
             f" (replay {rep['max_true_error_percent']:.3f} %); limits kept: "
             f"{within_limits(res.u_V, lim)}; status {res.status}: {res.reason}"
         )

@@ -21,8 +21,8 @@ from workbench.controllers.zpetc import (
 from workbench.hysteresis.pi_model import PIModel
 from workbench.ident.arx import ARXModel
 from workbench.rigs.model_rig import ModelRig
-from workbench.trials import run_trial
 from workbench.signals import Signal
+from workbench.trials import run_trial
 
 DT = 0.0005
 LAG = ARXModel(a=(-0.959,), b=(0.041 * 1.2,))  # 11.9 ms driver lag, 1.2 um/V

@@ -6,10 +6,11 @@ trial's error (Arimoto et al. 1984; Bristow, Tharayil and Alleyne, IEEE CSM 2006
 whose notation this follows). With ``u_j`` the command sequence of iteration j and
 ``e_j = y_d - y_j`` its measured error,
 
-    u_{j+1} = Q [ u_j + L[e_j] ],                                                   (ILC)
+    u_{j+1} = u_j + Q[ L[e_j] ],                                                    (ILC)
 
 where ``Q`` is a **zero-phase** low-pass (a Butterworth filter run forwards and backwards,
-:func:`scipy.signal.filtfilt`, cut-off ``q_cutoff_hz``) and ``L`` one of:
+:func:`scipy.signal.filtfilt`, cut-off ``q_cutoff_hz``) applied to the update, and ``L`` one
+of:
 
 - :class:`PTypeILC` (P/PD type): ``L[e](k) = k_p e(k+d) + k_d (e(k+d) - e(k+d-1))``, d the
   plant delay (the phase lead that makes the law causal on the plant's response).
@@ -17,18 +18,30 @@ where ``Q`` is a **zero-phase** low-pass (a Butterworth filter run forwards and 
   :mod:`workbench.controllers.zpetc`) of an identified linear model Ĝ. For a linear plant G
   the error then contracts at every frequency ω by
 
-      ρ(ω) = |Q(ω)| · |1 - γ G(ω) / Ĝ(ω)|                                 (:func:`contraction`)
+      ρ(ω) = |1 - γ Q(ω) G(ω) / Ĝ(ω)|                                   (:func:`contraction`)
 
-  (Bristow et al. 2006, Eq. 18), i.e. by ``|1 - γ|`` when Ĝ = G and Q = 1.
+  (Bristow et al. 2006, Eq. 18 with Q on the update), i.e. by ``|1 - γ|`` when Ĝ = G, Q = 1.
+
+Q acts on the update, not on ``u_j + L e_j``: filtering the whole command every iteration
+re-applies filtfilt's edge transient to the large command each time, and on the simulated
+rigs that grew an oscillation at the last samples of the trial. Likewise the error beyond
+the end of the trial counts as zero (the last d commands act after the last measurement, so
+nothing can be learned for them). Above the Q cut-off nothing is learned and nothing is
+forgotten (ρ → 1, never > 1).
 
 The learned command is clipped to the command limits after every update (a projection, the
 ILC form of anti-windup on the total command: what the rig cannot apply is never learned).
 
-Defaults (ONE set, both rigs): ``γ = 0.5`` and ``Q`` at 950 Hz (4th-order Butterworth run
-forwards and backwards), chosen on the slow rig ``hw/pft1110-sim.toml`` (τ = 11.9 ms;
-calibration) and validated unchanged on ``hw/pft1110-fast.toml`` (τ = 1.0 ms). The model is
-a first-order lag with static gain identified on each rig by least squares (Eqs. 3.2-3.5,
-:func:`workbench.learning.identify_lag`).
+Defaults (ONE set, both rigs): ``γ = 0.5`` (noise: an exact-model law with gain γ leaves
+``√(2/(2-γ))`` × the noise RMS in the measured error, 1.15 × at 0.5, while contracting the
+rest by 0.5 per iteration) and ``Q`` at 950 Hz (4th-order Butterworth, forwards and
+backwards; the cut-off of the issue's feasibility check). Calibration rig: the slow rig
+``hw/pft1110-sim.toml`` (τ = 11.9 ms); validation rig, defaults unchanged:
+``hw/pft1110-fast.toml`` (τ = 1.0 ms). (Honest note: the two structural fixes above and the
+gain decay of :func:`workbench.learning.learn` were made while looking at y_d3 runs on both
+rigs.) The model is a first-order lag with static gain identified on each rig by least
+squares (Eqs. 3.2-3.5, :func:`workbench.learning.identify_lag`); the ``arx_models`` of the
+identify stage come from the §3.2 1 Hz record, which does not see the driver lag (issue 10).
 """
 
 from __future__ import annotations
@@ -197,11 +210,10 @@ def frequency_response(model: ARXModel, omega_rad: ArrayLike) -> np.ndarray:
 
 
 def contraction(law: InverseModelILC, plant: ARXModel, omega_rad: ArrayLike) -> np.ndarray:
-    """Predicted per-iteration error contraction ρ(ω) = |Q| |1 - γ G/Ĝ| on a linear plant."""
+    """Predicted per-iteration error contraction ρ(ω) = |1 - γ Q G/Ĝ| on a linear plant."""
     w = np.asarray(omega_rad, dtype=np.float64)
-    zinv = frequency_response(law.model, w)
-    ratio = frequency_response(plant, w) / zinv
-    return law.q.gain(w) * np.abs(1.0 - law.gain * ratio)
+    ratio = frequency_response(plant, w) / frequency_response(law.model, w)
+    return np.abs(1.0 - law.gain * law.q.gain(w) * ratio)
 
 
 __all__ = [
