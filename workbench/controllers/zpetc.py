@@ -26,13 +26,15 @@ gain is the hysteresis model's; then
     w_d(k) = ZPETC{G_n}[y_d](k)          (µm: what the hysteresis must output)
     u_ff(k) = PI⁻¹[w_d](k)               (V: Eqs. 2.1-2.4, :func:`inverse_pi`)
 
-Which identified model: the identify stage's ``arx_models`` artifact holds ``least_squares``,
-``output_error`` and Table 3.1. The default here is ``least_squares`` (Eqs. 3.2-3.5 on the
-rig's own §3.2 record): it is the rig's own data (Table 3.1 belongs to the thesis's bench),
-and on the slow rig the output-error refinement has a non-minimum-phase zero (b₁ < 0) whose
-ZPETC approximation loses gain at high frequency. The choice was made on the slow rig
-(``hw/pft1110-sim.toml``, calibration) and validated unchanged on ``hw/pft1110-fast.toml``
-(see benchmarks/bench_learning.py).
+Which identified model. The identify stage's ``arx_models`` artifact holds ``least_squares``,
+``output_error`` and Table 3.1, all fitted to (or for) the §3.2 record: one decaying 1 Hz
+sine, in which the rate-independent hysteresis makes most of the phase lag (issue 10), so
+their dominant pole is not the driver's. Composed with the PI inverse they count that lag
+twice, and on the slow rig the output-error model has a zero at z = 1.04 (b₁ < 0) whose
+ZPETC gain error is large. The recommended model is the broadband first-order lag of
+:func:`workbench.learning.identify_lag` (least squares, Eqs. 3.2-3.5, on a PRBS record of the
+same rig); benchmarks/bench_learning.py runs both it and ``arx_models`` ``least_squares``.
+Without a model the default is Table 3.1 (a₂ = -0.01666, ERRATA 2), for model-plant use.
 
 **Feedback.** :class:`ZPETCFeedforwardPI` adds the §3.4 PI (K_p = 0.926, K_i = 1819 1/s,
 ERRATA 4) through :meth:`PIController.step_biased`, so the limits and the conditional-
@@ -208,8 +210,8 @@ class ZPETCParams:
     Attributes
     ----------
     dynamics : ARXModel
-        Identified linear dynamics (default: none given -> Table 3.1 with a₂ = -0.01666,
-        ERRATA 2; pass the rig's ``least_squares`` row of ``arx_models``, module docstring).
+        Identified linear dynamics (default Table 3.1 with a₂ = -0.01666, ERRATA 2; on a rig
+        pass :func:`workbench.learning.identify_lag`'s model, module docstring).
     hysteresis : PIModel or None
         Forward PI model whose inverse (Eqs. 2.2-2.4) follows the dynamics inverse; ``None``
         inverts the dynamics alone, with their own DC gain (no hysteresis compensation).
