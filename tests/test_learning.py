@@ -121,3 +121,25 @@ def test_identify_lag_finds_a_stable_first_order_lag(rig):
     m = identify_lag(rig)
     assert isinstance(m, ARXModel) and len(m.a) == 1
     assert -1.0 < m.a[0] < 0.0 and 0.8 < m.dc_gain < 1.5
+
+
+def test_the_learned_command_never_leaves_the_rig_limits():
+    """A reference that needs ~8.3 V on a rig limited to ±5 V: the law learns up to the limits
+    (projection after every update) and never beyond."""
+    from workbench.rigs.model_rig import ModelRig
+    from workbench.rigs.protocol import VoltageLimits
+
+    class Lag:
+        def reset(self):
+            self.y = 0.0
+
+        def step(self, u):
+            self.y = 0.959 * self.y + 0.041 * 1.2 * u
+            return self.y
+
+    rig = ModelRig(Lag(), DT, limits=VoltageLimits(v_min_V=-5.0, v_max_V=5.0, offset_V=0.0))
+    law = InverseModelILC(ARXModel(a=(-0.959,), b=(0.041 * 1.2,)), limits=(-1e3, 1e3))
+    ref = reference("yd1", DT, duration_s=1.0)
+    res = learn(rig, ref, law, iterations=4, floor_um=0.004, steady_start_s=0.0)
+    assert np.all(np.abs(res.u_V) <= 5.0) and np.isclose(np.max(np.abs(res.u_V)), 5.0)
+    assert res.status in ("stalled", "running")  # 10 um is out of reach: stated, not hidden

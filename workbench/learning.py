@@ -258,7 +258,8 @@ def learn(
         raise ValueError(f"reference: sampling period does not match rig.dt_s = {rig.dt_s} s")
     if floor_um is None:
         floor_um = sensor_floor(rig, seed=max(seed - 1, 0))
-    u = law.initial(yd)
+    lo, hi = _limits(rig)
+    u = np.clip(law.initial(yd), lo, hi)  # what the rig cannot apply is never learned
     rows: list[dict] = []
     status, reason = "running", f"{iterations} iterations done, still improving"
     y = x = np.zeros(0)
@@ -297,7 +298,7 @@ def learn(
         rows[-1]["gain_scale"] = scale
         if j == iterations - 1:
             break
-        u = law.update(u, e, scale)
+        u = np.clip(law.update(u, e, scale), lo, hi)
     hist = pd.DataFrame(rows)
     hist.attrs["units"] = {
         "max_error_um": "um",
