@@ -31,7 +31,12 @@ from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardP
 from workbench.controllers.mpc import MPC, MPCParams
 from workbench.controllers.pi import PIController
 from workbench.controllers.repetitive import for_reference
-from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCFeedforwardPI, ZPETCParams
+from workbench.controllers.zpetc import (
+    ZPETCFeedforward,
+    ZPETCFeedforwardAMPC,
+    ZPETCFeedforwardPI,
+    ZPETCParams,
+)
 from workbench.ident.arx import ARXModel
 from workbench.learning import LearnedFeedforward
 from workbench.signals import reference
@@ -57,6 +62,7 @@ def controllers():
         # beyond the thesis (issue 13): dynamics-inverting feedforward, repetitive, ILC replay
         ("zpetc_ff (T3.1 + Table 2.1)", lambda: ZPETCFeedforward(_zpetc_params())),
         ("zpetc_ff_pi", lambda: ZPETCFeedforwardPI(_zpetc_params())),
+        ("zpetc_ff_ampc", lambda: ZPETCFeedforwardAMPC(_zpetc_params())),
         (
             "repetitive (yd1 period)",
             lambda: for_reference("yd1", ZPETCFeedforward(_zpetc_params())),

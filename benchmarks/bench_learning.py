@@ -15,7 +15,8 @@ unchanged) this script
    against the floor (ratio), a replay of the learned command on an unseen seed, the true
    displacement's error, and the status; the P-type law for comparison;
 4. runs the single-trial controllers (ZPETC + inverse PI + PI feedback with the broadband lag
-   and with the ``least_squares`` ARX model; repetitive control);
+   and with the ``least_squares`` ARX model; the same feedforward with AMPC feedback, with the
+   fraction of samples whose RLS estimate the AMPC guard rejected; repetitive control);
 5. repeats 3-4 with sensor noise x 3 (``BenchParams.sensor_noise_um``) and checks that no
    command left the limits.
 
@@ -37,7 +38,12 @@ import numpy as np
 
 from workbench.controllers.ilc import InverseModelILC, PTypeILC
 from workbench.controllers.repetitive import for_reference
-from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCFeedforwardPI, ZPETCParams
+from workbench.controllers.zpetc import (
+    ZPETCFeedforward,
+    ZPETCFeedforwardAMPC,
+    ZPETCFeedforwardPI,
+    ZPETCParams,
+)
 from workbench.ident.arx import ARXModel
 from workbench.learning import (
     identify_lag,
@@ -138,6 +144,9 @@ def run_single(rig, pim, arx, lag, refs):
             "zpetc_ff_pi (arx least_squares)": ZPETCFeedforwardPI(
                 ZPETCParams(dynamics=arx["least_squares"], hysteresis=pim, limits=lim)
             ),
+            "zpetc_ff_ampc (lag)": ZPETCFeedforwardAMPC(
+                ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim)
+            ),
             "repetitive": for_reference(
                 name, ZPETCFeedforward(ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim))
             ),
@@ -146,7 +155,9 @@ def run_single(rig, pim, arx, lag, refs):
             tr = run_trial(rig, ctrl, ref)
             ok = within_limits(tr.trace["u_V"].to_numpy(), lim)
             med_us = float(np.median(tr.trace["compute_ns"])) / 1e3
-            rows.append((label, name, steady_percent(tr.trace), tr.status, ok, med_us))
+            deg = tr.trace.get("est_degenerate")
+            frozen = float(deg.mean()) if deg is not None else float("nan")
+            rows.append((label, name, steady_percent(tr.trace), tr.status, ok, med_us, frozen))
     for label in dict.fromkeys(r[0] for r in rows):
         cells = [
             f"{r[1]} {r[2]:.3f} %{'' if r[3] == 'ok' else ' ' + r[3]}"
@@ -154,7 +165,11 @@ def run_single(rig, pim, arx, lag, refs):
             if r[0] == label
         ]
         kept = all(r[4] for r in rows if r[0] == label)
-        print(f"  {label}: " + " | ".join(cells) + f" | limits kept: {kept}")
+        frozen = [r[6] for r in rows if r[0] == label]
+        note = ""
+        if np.isfinite(frozen).any():
+            note = " | AMPC estimate rejected: " + " ".join(f"{100 * f:.0f} %" for f in frozen)
+        print(f"  {label}: " + " | ".join(cells) + f" | limits kept: {kept}{note}")
 
 
 def main() -> None:

@@ -143,3 +143,17 @@ def test_bad_models_are_refused_in_one_line():
     ff = ZPETCFeedforward(ZPETCParams(dynamics=NMP))
     with pytest.raises(ValueError, match="yd_preview_um: needs 3 samples"):
         ff.step(0.0, np.zeros(2), 0)
+
+
+def test_zpetc_with_ampc_leaves_an_exact_feedforward_alone_and_keeps_the_limits():
+    from workbench.controllers.zpetc import ZPETCFeedforwardAMPC
+
+    rig = ModelRig(ARXStepper(LAG), DT)
+    res = run_trial(rig, ZPETCFeedforwardAMPC(ZPETCParams(dynamics=LAG)), _sine_reference(10, 0.5))
+    assert res.ok
+    assert np.max(np.abs(res.trace["e_um"].to_numpy())) < 1e-6  # no deviation to regulate
+    lim = CommandLimits(-5.0, 5.0)
+    ctrl = ZPETCFeedforwardAMPC(ZPETCParams(dynamics=LAG, limits=lim))
+    res = run_trial(rig, ctrl, _sine_reference(30.0, 0.3), stop_on_saturation_s=10.0)
+    u = res.trace["u_V"].to_numpy()
+    assert np.all((u >= -5.0) & (u <= 5.0)) and np.any(np.abs(u) == 5.0)

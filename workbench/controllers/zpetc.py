@@ -342,8 +342,63 @@ class ZPETCFeedforwardPI:
         }
 
 
+class ZPETCFeedforwardAMPC:
+    """ZPETC + inverse-PI feedforward plus AMPC feedback on the feedforward's deviation.
+
+    The AMPC of §4.3 (RLS + MPC, :class:`workbench.controllers.ampc.AMPC`) regulates the
+    deviation ``y(k) - y_d(k)`` to zero with the correction ``v(k)``, and the rig receives
+    ``u(k) = sat(u_ff(k) + v(k))``. With a good feedforward, ``v -> y - y_d`` is the plant's
+    incremental (locally linear) dynamics, the model class the AMPC's RLS identifies (Eq. 4.10);
+    its reference preview is then zero. Limits: the total is clipped to ``limits``; the AMPC's
+    own command (its ``u(k-1)``, incremental form) is limited to ±(u_max - u_min), so a
+    clipped total cannot wind it up beyond one command range.
+    """
+
+    name = "zpetc_ff_ampc"
+
+    def __init__(self, params: ZPETCParams | None = None, feedback: Any = None) -> None:
+        from workbench.controllers.ampc import AMPC, AMPCParams
+
+        self._ff = ZPETCFeedforward(params)
+        lim = self._ff.params.limits
+        span = lim.u_max_V - lim.u_min_V
+        fb = feedback if feedback is not None else AMPCParams(limits=CommandLimits(-span, span))
+        self._fb = AMPC(fb)
+        self.preview = max(self._ff.preview, self._fb.preview)
+        self._zeros = np.zeros(self._fb.preview + 1)
+        self._u_min, self._u_max = lim.u_min_V, lim.u_max_V
+        self._u_ff = 0.0
+        self._v = 0.0
+
+    def reset(self) -> None:
+        """Reset both parts."""
+        self._ff.reset()
+        self._fb.reset()
+        self._u_ff = self._v = 0.0
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """``u(k) = sat(u_ff(k) + v(k))``, v the AMPC's command on the deviation."""
+        self._u_ff = self._ff.feedforward(yd_preview_um)
+        self._v = self._fb.step(float(y_um) - float(yd_preview_um[0]), self._zeros, k)
+        return min(max(self._u_ff + self._v, self._u_min), self._u_max)
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """``u_ff_V``, ``v_V`` (the AMPC's correction) and the AMPC's diagnostics."""
+        return {"u_ff_V": self._u_ff, "v_V": self._v} | dict(self._fb.diagnostics)
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for trace metadata."""
+        return {
+            "controller": self.name,
+            "feedforward": self._ff.describe(),
+            "feedback": self._fb.describe(),
+        }
+
+
 __all__ = [
     "ZPETCFeedforward",
+    "ZPETCFeedforwardAMPC",
     "ZPETCFeedforwardPI",
     "ZPETCFilter",
     "ZPETCParams",
