@@ -8,7 +8,7 @@ feedforward command between iterations with a law from :mod:`workbench.controlle
         prepare:  y = rig.reset(seed_j); hold the safe command for settle_s
                   (``prepare="wipe"``: then a decaying sine, :func:`wiping_excitation`)
         run:      y_j = rig response to u_j (open loop), e_j = y_d - y_j
-        u_{j+1} = law.update(u_j, e_j)
+        u_{j+1} = clip(law.update(u_j, e_j), rig limits)   (never learns beyond the limits)
 
 - Every iteration sees new sensor noise: ``seed_j = seed + j`` (otherwise the law learns the
   noise and appears to beat the floor).
