@@ -54,7 +54,8 @@ from numba import njit
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.mpc import validate_horizon
 from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
-from workbench.ident.rls import _rls_update  # helper B's njit RLS kernel (Eqs. 4.20-4.21)
+from workbench.controllers.saturation import saturate_nb
+from workbench.ident.rls import rls_update_kernel  # the njit RLS kernel (Eqs. 4.20-4.21)
 from workbench.validation import as_1d_finite, check_finite_scalar, check_in_range, check_positive
 
 _F64 = np.dtype(np.float64)
@@ -101,7 +102,7 @@ def ampc_step_kernel(
         phi[3] = hist[_U2]
         work = z  # z is free until the gain is rebuilt (length >= 4 guaranteed by caller)
         diag = bak[24:27]
-        finite = _rls_update(theta, P, phi, y, lam, work, diag)
+        finite = rls_update_kernel(theta, P, phi, y, lam, work, diag)
         pred_err = diag[0] if finite else np.nan
         for i in range(4):
             if not np.isfinite(theta[i]):
@@ -132,13 +133,7 @@ def ampc_step_kernel(
         return np.nan  # non-finite reference: leave the loop state as it was
     u_unsat = hist[_U1] + du
     u = u_unsat
-    sat = 0.0
-    if u > hi:
-        u = hi
-        sat = 1.0
-    elif u < lo:
-        u = lo
-        sat = -1.0
+    u, sat = saturate_nb(u, lo, hi)
     out[_O_U] = u
     out[_O_DU] = u - hist[_U1]
     out[_O_UUNSAT] = u_unsat
@@ -226,16 +221,17 @@ class AMPC:
 
     Notes
     -----
-    :attr:`name` is ``"ampc"`` for ``N_p = 3`` and ``"ampc_np<N>"`` otherwise, so that the
-    §4.3.2.1 and §4.3.2.2 runs can sit side by side in one results table.
+    :attr:`name` is ``"ampc"`` whatever ``N_p`` (the variants ``ampc_np3``/``ampc_np5`` of
+    the catalogue tell the §4.3.2.1 and §4.3.2.2 runs apart).
     """
+
+    name = "ampc"
 
     def __init__(self, params: AMPCParams | None = None) -> None:
         self.params = params if params is not None else AMPCParams()
         p = self.params
         n = p.n_p
         self.n_p = n
-        self.name = "ampc" if n == 3 else f"ampc_np{n}"
         self._hold = p.reference == "hold"
         self.preview = 0 if self._hold else n
         self._need = self.preview + 1

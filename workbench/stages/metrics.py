@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import pandas as pd
 
-from workbench.stages._frames import require_columns, with_units
+from workbench.frames import require_columns, with_units
 
 
 def _per_case(
     traces: pd.DataFrame, times: pd.DataFrame, status: pd.DataFrame, params: dict
 ) -> pd.DataFrame:
-    from workbench.metrics import trial_metrics
     from workbench.signals import reference_amplitude_um
+    from workbench.trial_metrics import trial_metrics
 
     rows = []
     dt_s = float(traces.attrs.get("meta", {}).get("dt_s", 0.0005))
