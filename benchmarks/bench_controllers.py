@@ -32,13 +32,14 @@ from workbench.controllers.mpc import MPC, MPCParams
 from workbench.controllers.pi import PIController
 from workbench.controllers.repetitive import for_reference
 from workbench.controllers.zpetc import (
+    ZPETCFeedbackParams,
     ZPETCFeedforward,
     ZPETCFeedforwardAMPC,
     ZPETCFeedforwardPI,
     ZPETCParams,
 )
 from workbench.ident.arx import ARXModel
-from workbench.learning import LearnedFeedforward
+from workbench.learning import LearnedFeedforward, LearnedFeedforwardParams
 from workbench.signals import reference
 
 #: §4.4 mean computation times, ms (other_reported_figures.csv).
@@ -61,13 +62,13 @@ def controllers():
         ("ampc N_p=3 hold", lambda: AMPC(AMPCParams(reference="hold"))),
         # beyond the thesis (issue 13): dynamics-inverting feedforward, repetitive, ILC replay
         ("zpetc_ff (T3.1 + Table 2.1)", lambda: ZPETCFeedforward(_zpetc_params())),
-        ("zpetc_ff_pi", lambda: ZPETCFeedforwardPI(_zpetc_params())),
-        ("zpetc_ff_ampc", lambda: ZPETCFeedforwardAMPC(_zpetc_params())),
+        ("zpetc_ff_pi", lambda: ZPETCFeedforwardPI(ZPETCFeedbackParams(_zpetc_params()))),
+        ("zpetc_ff_ampc", lambda: ZPETCFeedforwardAMPC(ZPETCFeedbackParams(_zpetc_params()))),
         (
             "repetitive (yd1 period)",
-            lambda: for_reference("yd1", ZPETCFeedforward(_zpetc_params())),
+            lambda: for_reference("yd1", _zpetc_params()),
         ),
-        ("ilc_replay", lambda: LearnedFeedforward(np.zeros(200_000))),
+        ("ilc_replay", lambda: LearnedFeedforward(LearnedFeedforwardParams(np.zeros(200_000)))),
     ]
 
 

@@ -39,7 +39,7 @@ import numpy as np
 from workbench.controllers.ilc import InverseModelILC, PTypeILC
 from workbench.controllers.repetitive import for_reference
 from workbench.controllers.zpetc import (
-    ZPETCFeedforward,
+    ZPETCFeedbackParams,
     ZPETCFeedforwardAMPC,
     ZPETCFeedforwardPI,
     ZPETCParams,
@@ -139,16 +139,18 @@ def run_single(rig, pim, arx, lag, refs):
         ref = make_reference(name, rig.dt_s)
         cases = {
             "zpetc_ff_pi (lag)": ZPETCFeedforwardPI(
-                ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim)
+                ZPETCFeedbackParams(ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim))
             ),
             "zpetc_ff_pi (arx least_squares)": ZPETCFeedforwardPI(
-                ZPETCParams(dynamics=arx["least_squares"], hysteresis=pim, limits=lim)
+                ZPETCFeedbackParams(
+                    ZPETCParams(dynamics=arx["least_squares"], hysteresis=pim, limits=lim)
+                )
             ),
             "zpetc_ff_ampc (lag)": ZPETCFeedforwardAMPC(
-                ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim)
+                ZPETCFeedbackParams(ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim))
             ),
             "repetitive": for_reference(
-                name, ZPETCFeedforward(ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim))
+                name, ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim)
             ),
         }
         for label, ctrl in cases.items():

@@ -9,10 +9,11 @@ import pytest
 from workbench.controllers.repetitive import (
     MAX_PERIOD_SAMPLES,
     RepetitiveController,
+    RepetitiveParams,
     for_reference,
     period_samples,
 )
-from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCParams
+from workbench.controllers.zpetc import ZPETCParams
 from workbench.ident.arx import ARXModel
 from workbench.learning import identify_lag
 from workbench.rigs.model_rig import ModelRig
@@ -39,8 +40,8 @@ class LagStepper:
 
 def test_periods_come_from_the_catalogue():
     assert period_samples(1.0, DT) == 2000
-    assert for_reference("yd4", ZPETCFeedforward()).n == 4000  # y_d4: 2 s
-    assert for_reference("yd3", ZPETCFeedforward()).n == 200  # 3 x (1/30 s)
+    assert for_reference("yd4", ZPETCParams()).n == 4000  # y_d4: 2 s
+    assert for_reference("yd3", ZPETCParams()).n == 200  # 3 x (1/30 s)
 
 
 @pytest.mark.parametrize(
@@ -55,7 +56,7 @@ def test_periods_come_from_the_catalogue():
 )
 def test_a_reference_without_a_usable_period_is_refused_in_one_line(period, match):
     with pytest.raises(ValueError, match=match) as info:
-        RepetitiveController(period, ZPETCFeedforward())
+        RepetitiveController(RepetitiveParams(period))
     assert "\n" not in str(info.value)
 
 
@@ -63,8 +64,9 @@ def test_period_to_period_contraction_matches_the_theory():
     """Base = ZPETC of a model whose gain is 30 % high: T = 1/1.3 at every frequency, so with
     γ = 1 and Q ≈ 1 at 20 Hz the error shrinks by |1 - Q T| per period."""
     wrong = ARXModel(a=PLANT.a, b=(PLANT.b[0] * 1.3,))
-    base = ZPETCFeedforward(ZPETCParams(dynamics=wrong))
-    ctrl = RepetitiveController(0.05, base, learn_after_s=0.0)
+    ctrl = RepetitiveController(
+        RepetitiveParams(0.05, ZPETCParams(dynamics=wrong), learn_after_s=0.0)
+    )
     t = np.arange(1000) * DT
     ref = Signal("yd", t, 10 * np.sin(2 * np.pi * 20 * t), "um")
     res = run_trial(ModelRig(LagStepper(PLANT), DT), ctrl, ref)
@@ -79,7 +81,7 @@ def test_period_to_period_contraction_matches_the_theory():
 def test_repetitive_control_learns_within_one_trial_on_the_fast_rig():
     rig = SimulatedBench.from_toml("hw/pft1110-fast.toml")
     lag = identify_lag(rig)
-    ctrl = for_reference("yd2", ZPETCFeedforward(ZPETCParams(dynamics=lag)))
+    ctrl = for_reference("yd2", ZPETCParams(dynamics=lag))
     res = run_trial(rig, ctrl, reference("yd2", DT, duration_s=1.0))
     assert res.ok
     e = np.abs(res.trace["e_um"].to_numpy()).reshape(-1, 200)

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.ilc import frequency_response
 from workbench.controllers.zpetc import (
+    ZPETCFeedbackParams,
     ZPETCFeedforward,
     ZPETCFeedforwardPI,
     ZPETCParams,
@@ -121,7 +122,7 @@ def _sine_reference(f_hz: float, seconds: float, amp: float = 10.0) -> Signal:
 
 def test_zpetc_with_pi_tracks_a_model_plant_and_keeps_the_limits():
     rig = ModelRig(ARXStepper(LAG), DT)
-    ctrl = ZPETCFeedforwardPI(ZPETCParams(dynamics=LAG))
+    ctrl = ZPETCFeedforwardPI(ZPETCFeedbackParams(ZPETCParams(dynamics=LAG)))
     res = run_trial(rig, ctrl, _sine_reference(30.0, 1.0))
     assert res.ok
     e = np.abs(res.trace["e_um"].to_numpy())
@@ -129,7 +130,9 @@ def test_zpetc_with_pi_tracks_a_model_plant_and_keeps_the_limits():
     # with a hysteresis model in front and narrow limits the command still stays inside
     pim = PIModel(thresholds=[0.0, 2.0, 5.0], weights=[0.2, 0.1, 0.05], A=0.85)
     lim = CommandLimits(-5.0, 5.0)
-    ctrl = ZPETCFeedforwardPI(ZPETCParams(dynamics=LAG, hysteresis=pim, limits=lim))
+    ctrl = ZPETCFeedforwardPI(
+        ZPETCFeedbackParams(ZPETCParams(dynamics=LAG, hysteresis=pim, limits=lim))
+    )
     res = run_trial(rig, ctrl, _sine_reference(30.0, 0.3), stop_on_saturation_s=10.0)
     u = res.trace["u_V"].to_numpy()
     assert np.all((u >= -5.0) & (u <= 5.0)) and np.any(np.abs(u) == 5.0)
@@ -149,11 +152,15 @@ def test_zpetc_with_ampc_leaves_an_exact_feedforward_alone_and_keeps_the_limits(
     from workbench.controllers.zpetc import ZPETCFeedforwardAMPC
 
     rig = ModelRig(ARXStepper(LAG), DT)
-    res = run_trial(rig, ZPETCFeedforwardAMPC(ZPETCParams(dynamics=LAG)), _sine_reference(10, 0.5))
+    res = run_trial(
+        rig,
+        ZPETCFeedforwardAMPC(ZPETCFeedbackParams(ZPETCParams(dynamics=LAG))),
+        _sine_reference(10, 0.5),
+    )
     assert res.ok
     assert np.max(np.abs(res.trace["e_um"].to_numpy())) < 1e-6  # no deviation to regulate
     lim = CommandLimits(-5.0, 5.0)
-    ctrl = ZPETCFeedforwardAMPC(ZPETCParams(dynamics=LAG, limits=lim))
+    ctrl = ZPETCFeedforwardAMPC(ZPETCFeedbackParams(ZPETCParams(dynamics=LAG, limits=lim)))
     res = run_trial(rig, ctrl, _sine_reference(30.0, 0.3), stop_on_saturation_s=10.0)
     u = res.trace["u_V"].to_numpy()
     assert np.all((u >= -5.0) & (u <= 5.0)) and np.any(np.abs(u) == 5.0)

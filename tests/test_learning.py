@@ -11,6 +11,7 @@ from workbench.controllers.ilc import InverseModelILC, PTypeILC
 from workbench.ident.arx import ARXModel
 from workbench.learning import (
     LearnedFeedforward,
+    LearnedFeedforwardParams,
     identify_lag,
     learn,
     prepare,
@@ -74,7 +75,9 @@ def test_parquet_artifact_round_trips_and_replays_through_run_trial(tmp_path, ri
     # a later trial replays it without learning (no settle: run_trial resets and starts)
     seed = int(res.history["seed"].iloc[-1])
     y, _ = run_open_loop(rig, res.u_V, seed, settle_s=0.0)
-    tr = run_trial(rig, LearnedFeedforward(df["u_ff_V"].to_numpy()), ref, seed=seed)
+    tr = run_trial(
+        rig, LearnedFeedforward(LearnedFeedforwardParams(df["u_ff_V"].to_numpy())), ref, seed=seed
+    )
     np.testing.assert_array_equal(tr.trace["y_um"].to_numpy(), y)
 
 
@@ -86,7 +89,7 @@ def test_bad_artifacts_are_refused_in_one_line(tmp_path):
     with pytest.raises(ValueError, match="not a learned feedforward"):
         read_feedforward(other)
     with pytest.raises(ValueError, match="u_ff_V: must be"):
-        LearnedFeedforward(np.array([np.nan]))
+        LearnedFeedforwardParams(np.array([np.nan]))
 
 
 def test_a_diverging_law_is_stopped_with_its_status(rig):

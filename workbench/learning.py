@@ -55,11 +55,17 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from workbench.ident.arx import ARXModel, fit_arx_ls
+from workbench.controllers.base import CommandLimits
+from workbench.controllers.saturation import saturate
+from workbench.ident.arx import ARXModel
+from workbench.ident.lag import fit_lag, lag_excitation
 from workbench.rigs.protocol import json_ready
+from workbench.trials import command_limits
 from workbench.validation import check_int, check_positive
 
 PREPARE_MODES = ("reset", "wipe")
+#: :func:`learn`'s statuses (module docstring).
+LEARNING_STATUSES = ("converged", "stalled", "stopped", "running")
 #: Percent errors are of the 10 µm amplitude of §2.4 (Table 6.1).
 AMPLITUDE_UM = 10.0
 #: Defaults: every thesis trial is 10 s, and Table 6.1's steady state starts at 5 s.
@@ -70,9 +76,7 @@ DEFAULT_ITERATIONS = 20
 
 # ---------------------------------------------------------------------------- rig helpers
 def _limits(rig: Any) -> tuple[float, float]:
-    from workbench.trials import command_limits_of
-
-    lim = command_limits_of(rig)
+    lim = command_limits(rig)
     return lim.u_min_V, lim.u_max_V
 
 
@@ -148,31 +152,14 @@ def sensor_floor(
     return float(np.max(np.abs(y - y.mean())))
 
 
-def identify_lag(
-    rig: Any, *, seed: int = 10_000, amplitude_V: float = 5.0, duration_s: float = 4.0
-) -> ARXModel:
-    """A first-order lag with static gain, ``y(k) = -a y(k-1) + b u(k-1)``, identified on the rig.
-
-    The §3.2 record behind ``arx_models`` is one decaying 1 Hz sine, which cannot see the
-    driver lag (issue 10: Table 3.1's dominant pole is hysteresis and creep); so the lag is
-    estimated here by the same least squares (Eqs. 3.2-3.5, :func:`fit_arx_ls`) on a
-    broadband record: a random ±``amplitude_V`` binary sequence (switching every 2 ms) about
-    +20 V, after a 0.5 s ramp (the fit uses the record after the ramp, means removed).
-    """
-    dt = rig.dt_s
-    n = int(round(duration_s / dt))
-    rng = np.random.default_rng(seed)
-    hold = max(1, int(round(0.002 / dt)))
-    u = 20.0 + np.repeat(rng.choice([-amplitude_V, amplitude_V], n // hold + 1), hold)[:n]
-    n_ramp = int(round(0.5 / dt))
-    u[:n_ramp] = np.linspace(0.0, 20.0, n_ramp)
-    y, _ = run_open_loop(rig, u, seed, settle_s=0.0)
-    uu, yy = u[n_ramp:], y[n_ramp:]
-    fit = fit_arx_ls(uu - uu.mean(), yy - yy.mean(), na=1, nb=1, nk=1)
-    m = fit.model
-    return ARXModel(
-        a=m.a, b=m.b, nk=1, dt_s=dt, source=f"identify_lag: LS on a ±{amplitude_V} V PRBS"
-    )
+def identify_lag(rig: Any, *, seed: int = 10_000) -> ARXModel:
+    """The first-order lag of :mod:`workbench.ident.lag` identified directly on ``rig``: its
+    :func:`lag_excitation` run open loop (RESET with ``seed``, no settle), then
+    :func:`fit_lag`. The pipeline does the same in two stages (acquire: ``lag_ident_run``;
+    identify: ``lag_model``)."""
+    sig = lag_excitation(rig.dt_s, seed=seed)
+    y, _ = run_open_loop(rig, sig.values, seed, settle_s=0.0)
+    return fit_lag(sig.values, y, rig.dt_s)
 
 
 # ---------------------------------------------------------------------------- learning
@@ -411,20 +398,56 @@ def read_feedforward(path: str | Path) -> tuple[pd.DataFrame, dict]:
     return df, json.loads(raw)
 
 
+@dataclass(frozen=True)
+class LearnedFeedforwardParams:
+    """Parameters of a replayed learned command.
+
+    Attributes
+    ----------
+    u_ff_V : ndarray
+        The learned command per sample, V relative to the offset (``u_ff_V`` of the
+        ``learned_feedforward`` artifact).
+    limits : CommandLimits
+        Command limits relative to the offset, V.
+    learning_status, learning_reason : str
+        The learning's status and its reason (:func:`learn`); a "stalled" or "stopped"
+        learning makes the replayed trial's status say so (:attr:`LearnedFeedforward.status`).
+    """
+
+    u_ff_V: np.ndarray
+    limits: CommandLimits = field(default_factory=CommandLimits)
+    learning_status: str = "converged"
+    learning_reason: str = ""
+
+    def __post_init__(self) -> None:
+        u = np.asarray(self.u_ff_V, dtype=np.float64)
+        if u.ndim != 1 or u.size == 0 or not np.all(np.isfinite(u)):
+            raise ValueError("u_ff_V: must be a non-empty finite 1-D array")
+        object.__setattr__(self, "u_ff_V", u)
+        if not isinstance(self.limits, CommandLimits):
+            raise ValueError("limits: must be a CommandLimits")
+        if self.learning_status not in LEARNING_STATUSES:
+            raise ValueError(
+                f"learning_status: must be one of {LEARNING_STATUSES}, got {self.learning_status!r}"
+            )
+
+
 class LearnedFeedforward:
     """Replay a learned command through the Controller protocol: ``u(k) = u_ff[k]`` (clipped).
 
-    Samples past the end of the learned sequence hold its last value.
+    Samples past the end of the learned sequence hold its last value. :attr:`status` carries
+    a learning that stopped improving ("stalled") or was stopped ("stopped") into the trial.
     """
 
     name = "ilc_replay"
     preview = 0
 
-    def __init__(self, u_ff_V: np.ndarray, limits: tuple[float, float] = (-30.0, 120.0)) -> None:
-        self._u = np.asarray(u_ff_V, dtype=np.float64)
-        if self._u.ndim != 1 or self._u.size == 0 or not np.all(np.isfinite(self._u)):
-            raise ValueError("u_ff_V: must be a non-empty finite 1-D array")
-        self._lo, self._hi = float(limits[0]), float(limits[1])
+    def __init__(self, params: LearnedFeedforwardParams) -> None:
+        if not isinstance(params, LearnedFeedforwardParams):
+            raise ValueError("params: must be a LearnedFeedforwardParams")
+        self.params = params
+        self._u = params.u_ff_V
+        self._lo, self._hi = params.limits.u_min_V, params.limits.u_max_V
         self._last = 0.0
 
     def reset(self) -> None:
@@ -432,19 +455,35 @@ class LearnedFeedforward:
 
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         u = self._u[min(int(k), self._u.size - 1)]
-        self._last = min(max(u, self._lo), self._hi)
+        self._last = saturate(u, self._lo, self._hi)[0]
         return self._last
+
+    @property
+    def status(self) -> tuple[str, str]:
+        """``(learning status, reason)`` for "stalled"/"stopped"; ``("ok", "")`` otherwise."""
+        p = self.params
+        if p.learning_status in ("stalled", "stopped"):
+            return p.learning_status, f"learning {p.learning_status}: {p.learning_reason}"
+        return "ok", ""
 
     @property
     def diagnostics(self) -> dict[str, float]:
         return {"u_ff_V": self._last}
 
     def describe(self) -> dict[str, Any]:
-        return {"controller": self.name, "samples": int(self._u.size)}
+        return {
+            "controller": self.name,
+            "samples": int(self._u.size),
+            "learning_status": self.params.learning_status,
+            "u_min_V": self._lo,
+            "u_max_V": self._hi,
+        }
 
 
 __all__ = [
+    "LEARNING_STATUSES",
     "LearnedFeedforward",
+    "LearnedFeedforwardParams",
     "LearningResult",
     "identify_lag",
     "learn",

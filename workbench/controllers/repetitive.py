@@ -24,6 +24,9 @@ reference):
   needs ``e`` up to ``t - N + M``; the base reads ``r`` P samples ahead, so ``N >= P + M``.
 - The command limits are the base's: it clips the total command, and because the correction
   is a reference correction nothing beyond the limits is integrated.
+- **Status.** Learning that does not reduce the error (the slow rig: the base's error stays
+  at 8-15 %, bounded) is reported: the trial's status is "stalled" when the last whole
+  period's max error is above ``stall_fraction`` (1/2) of the first learned period's.
 - The error before ``learn_after_s`` (default 0.1 s: the start-up transient, e.g. y_d4's
   initial 3 µm, is not periodic) is not learned.
 
@@ -41,11 +44,13 @@ Defaults (``γ = 1``, q above), one set for both rigs: chosen on the slow rig
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 from typing import Any
 
 import numba
 import numpy as np
 
+from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCParams
 from workbench.validation import as_1d_finite, check_positive
 
 #: Memory limit of the period buffers, samples (two float64 buffers of this length: 16 MB).
@@ -56,6 +61,8 @@ DEFAULT_GAIN = 1.0
 DEFAULT_Q_TAPS = (0.25, 0.5, 0.25)
 #: The start-up transient (not periodic) is not learned: e counts as 0 before this time, s.
 DEFAULT_LEARN_AFTER_S = 0.1
+#: "stalled" when the last period's max error is above this fraction of the first period's.
+DEFAULT_STALL_FRACTION = 0.5
 
 
 def period_samples(period_s: float | None, dt_s: float) -> int:
@@ -101,55 +108,73 @@ def rc_step_kernel(e_now, k, n, p, gain, q, e_buf, r_buf, out):  # pragma: no co
         out[j] = r_buf[(k + j) % size]
 
 
-class RepetitiveController:
-    """Plug-in repetitive controller on a base closed loop (module docstring).
+@dataclass(frozen=True)
+class RepetitiveParams:
+    """Parameters of the repetitive controller (module docstring).
 
-    Parameters
+    Attributes
     ----------
-    period_s : float
-        Period of the reference, s (from the catalogue).
-    base : Controller
-        The base loop (default use: :class:`ZPETCFeedforward`); it sees y_d + r.
+    period_s : float or None
+        Period of the reference, s (from the catalogue; ``None`` is refused).
+    base : ZPETCParams
+        The base loop's parameters (:class:`ZPETCFeedforward`, which sees y_d + r); its
+        ``limits`` are the command limits.
     gain : float
         Learning gain γ in (0, 2).
-    q_taps : sequence of float
+    q_taps : tuple of float
         Symmetric FIR taps of the stabilising filter (odd length, sum 1).
     dt_s : float
         Sampling period, s.
     learn_after_s : float
         The error before this time (the start-up transient, not periodic) is not learned.
+    stall_fraction : float
+        The trial's status is "stalled" when the max error of the last whole period is above
+        this fraction of the first learned period's (learning did not reduce it; default 1/2).
+    """
+
+    period_s: float | None
+    base: ZPETCParams = field(default_factory=ZPETCParams)
+    gain: float = DEFAULT_GAIN
+    q_taps: tuple[float, ...] = DEFAULT_Q_TAPS
+    dt_s: float = 0.0005
+    learn_after_s: float = DEFAULT_LEARN_AFTER_S
+    stall_fraction: float = DEFAULT_STALL_FRACTION
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.base, ZPETCParams):
+            raise ValueError("base: must be a ZPETCParams")
+        g = check_positive(self.gain, "gain")
+        if g >= 2.0:
+            raise ValueError(f"gain: must be in (0, 2), got {g}")
+        q = as_1d_finite(self.q_taps, "q_taps")
+        if q.size % 2 == 0 or not np.allclose(q, q[::-1]) or not math.isclose(q.sum(), 1.0):
+            raise ValueError("q_taps: must be symmetric, of odd length and sum to 1")
+        check_positive(self.learn_after_s, "learn_after_s", allow_zero=True)
+        check_positive(self.stall_fraction, "stall_fraction")
+
+
+class RepetitiveController:
+    """Plug-in repetitive controller on a ZPETC base loop (module docstring).
+
+    :attr:`status` reports ``("stalled", reason)`` when learning did not reduce the error
+    (:attr:`RepetitiveParams.stall_fraction`), read by the campaign runner into the trial's
+    status; ``("ok", "")`` otherwise.
     """
 
     name = "repetitive"
 
-    def __init__(
-        self,
-        period_s: float | None,
-        base: Any,
-        *,
-        gain: float = DEFAULT_GAIN,
-        q_taps: tuple[float, ...] = DEFAULT_Q_TAPS,
-        dt_s: float = 0.0005,
-        learn_after_s: float = DEFAULT_LEARN_AFTER_S,
-    ) -> None:
-        self.n = period_samples(period_s, dt_s)
-        self._k_learn = int(
-            round(check_positive(learn_after_s, "learn_after_s", allow_zero=True) / dt_s)
-        )
-        self.period_s = float(period_s)
-        for attr in ("reset", "step"):
-            if not callable(getattr(base, attr, None)):
-                raise ValueError(f"base: must have a callable {attr}()")
-        g = check_positive(gain, "gain")
-        if g >= 2.0:
-            raise ValueError(f"gain: must be in (0, 2), got {g}")
-        self.gain = g
-        q = as_1d_finite(q_taps, "q_taps")
-        if q.size % 2 == 0 or not np.allclose(q, q[::-1]) or not math.isclose(q.sum(), 1.0):
-            raise ValueError("q_taps: must be symmetric, of odd length and sum to 1")
-        self.q = q
-        self.base = base
-        self.preview = int(getattr(base, "preview", 0))
+    def __init__(self, params: RepetitiveParams) -> None:
+        if not isinstance(params, RepetitiveParams):
+            raise ValueError("params: must be a RepetitiveParams")
+        self.params = p = params
+        dt_s = check_positive(p.dt_s, "dt_s")
+        self.n = period_samples(p.period_s, dt_s)
+        self._k_learn = int(round(p.learn_after_s / dt_s))
+        self.period_s = float(p.period_s)
+        self.gain = float(p.gain)
+        self.q = q = np.asarray(p.q_taps, dtype=np.float64)
+        self.base = ZPETCFeedforward(p.base)
+        self.preview = int(self.base.preview)
         if self.n < self.preview + (q.size - 1) // 2:
             raise ValueError(f"period_s: {self.n} samples is shorter than preview + filter")
         size = self.n + self.preview + q.size + 1
@@ -159,11 +184,13 @@ class RepetitiveController:
         self.reset()
 
     def reset(self) -> None:
-        """Forget the learned correction and the base's state."""
+        """Forget the learned correction, the period record and the base's state."""
         self._e[:] = 0.0
         self._r[:] = 0.0
         self.base.reset()
         self._err = 0.0
+        self._period_max: list[float] = []
+        self._running_max = 0.0
 
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """Return the base's u(k) for the corrected reference y_d + r, V."""
@@ -177,7 +204,25 @@ class RepetitiveController:
             learned, int(k), self.n, self.preview, self.gain, self.q, self._e, self._r, self._win
         )
         self._err = e
+        if k >= self._k_learn:
+            self._running_max = max(self._running_max, abs(e))
+            if (k - self._k_learn + 1) % self.n == 0:
+                self._period_max.append(self._running_max)
+                self._running_max = 0.0
         return self.base.step(y, yd[: self.preview + 1] + self._win, k)
+
+    @property
+    def status(self) -> tuple[str, str]:
+        """``("stalled", reason)`` when the last whole period's max error is above
+        ``stall_fraction`` × the first learned period's; ``("ok", "")`` otherwise (also with
+        fewer than two whole periods)."""
+        m = self._period_max
+        if len(m) < 2 or m[-1] <= self.params.stall_fraction * m[0]:
+            return "ok", ""
+        return "stalled", (
+            f"repetitive control did not reduce the error: max |e| {m[-1]:.3g} um in period "
+            f"{len(m)} vs {m[0]:.3g} um in period 1 (> {self.params.stall_fraction:g} x)"
+        )
 
     @property
     def diagnostics(self) -> dict[str, float]:
@@ -186,27 +231,28 @@ class RepetitiveController:
 
     def describe(self) -> dict[str, Any]:
         """Parameters for trace metadata."""
-        describe = getattr(self.base, "describe", None)
         return {
             "controller": self.name,
             "period_s": self.period_s,
             "period_samples": self.n,
             "gain": self.gain,
             "q_taps": self.q.tolist(),
-            "base": describe() if callable(describe) else type(self.base).__name__,
+            "stall_fraction": self.params.stall_fraction,
+            "base": self.base.describe(),
         }
 
 
-def for_reference(name: str, base: Any, **kwargs: Any) -> RepetitiveController:
+def for_reference(name: str, base: ZPETCParams, **kwargs: Any) -> RepetitiveController:
     """A repetitive controller with the period of catalogue reference ``name``."""
     from workbench.reference.catalogue import reference_info
 
-    return RepetitiveController(reference_info(name).period_s, base, **kwargs)
+    return RepetitiveController(RepetitiveParams(reference_info(name).period_s, base, **kwargs))
 
 
 __all__ = [
     "MAX_PERIOD_SAMPLES",
     "RepetitiveController",
+    "RepetitiveParams",
     "for_reference",
     "period_samples",
     "rc_step_kernel",

@@ -36,7 +36,8 @@ ZPETC gain error is large. The recommended model is the broadband first-order la
 same rig); benchmarks/bench_learning.py runs both it and ``arx_models`` ``least_squares``.
 Without a model the default is Table 3.1 (a₂ = -0.01666, ERRATA 2), for model-plant use.
 
-**Feedback.** :class:`ZPETCFeedforwardPI` adds the §3.4 PI (K_p = 0.926, K_i = 1819 1/s,
+**Feedback** (one :class:`ZPETCFeedbackParams`: the feedforward's and the feedback's
+parameters). :class:`ZPETCFeedforwardPI` adds the §3.4 PI (K_p = 0.926, K_i = 1819 1/s,
 ERRATA 4) through :meth:`PIController.step_biased`, so the limits and the conditional-
 integration anti-windup act on the total command.
 """
@@ -53,6 +54,7 @@ from numpy.typing import ArrayLike
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.pi import PIController, PIParams
+from workbench.controllers.saturation import saturate
 from workbench.hysteresis.inverse import inverse_pi
 from workbench.hysteresis.pi_model import PIModel, pi_step_kernel
 from workbench.ident.arx import ARXModel
@@ -280,7 +282,7 @@ class ZPETCFeedforward:
         """Return the clipped feedforward command u(k), V (``y_um`` only for diagnostics)."""
         u = self.feedforward(yd_preview_um)
         self._e = float(yd_preview_um[0]) - float(y_um)
-        self._u = min(max(u, self._u_min), self._u_max)
+        self._u = saturate(u, self._u_min, self._u_max)[0]
         return self._u
 
     @property
@@ -305,14 +307,41 @@ class ZPETCFeedforward:
         }
 
 
+@dataclass(frozen=True)
+class ZPETCFeedbackParams:
+    """Parameters of a ZPETC feedforward with feedback: the feedforward's and the feedback's.
+
+    Attributes
+    ----------
+    feedforward : ZPETCParams
+        The dynamics-inverting feedforward; its ``limits`` limit the total command.
+    feedback : PIParams or AMPCParams or None
+        The feedback's parameters (``None``: the class's default, built on
+        ``feedforward.limits``). For :class:`ZPETCFeedforwardPI` a :class:`PIParams` whose
+        limits must equal the feedforward's (the PI limits the total, with anti-windup).
+    """
+
+    feedforward: ZPETCParams = field(default_factory=ZPETCParams)
+    feedback: Any = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.feedforward, ZPETCParams):
+            raise ValueError("feedforward: must be a ZPETCParams")
+
+
 class ZPETCFeedforwardPI:
     """ZPETC + inverse-PI feedforward plus §3.4 PI feedback; anti-windup on the total."""
 
     name = "zpetc_ff_pi"
 
-    def __init__(self, params: ZPETCParams | None = None, feedback: PIParams | None = None):
-        self._ff = ZPETCFeedforward(params)
-        fb = feedback if feedback is not None else PIParams(limits=self._ff.params.limits)
+    def __init__(self, params: ZPETCFeedbackParams | None = None) -> None:
+        self.params = p = params if params is not None else ZPETCFeedbackParams()
+        self._ff = ZPETCFeedforward(p.feedforward)
+        fb = p.feedback if p.feedback is not None else PIParams(limits=p.feedforward.limits)
+        if not isinstance(fb, PIParams):
+            raise ValueError("feedback: must be a PIParams")
+        if fb.limits != p.feedforward.limits:
+            raise ValueError("feedback: limits differ from the feedforward's (give the same)")
         self._fb = PIController(fb)
         self.preview = self._ff.preview
         self._u_ff = 0.0
@@ -356,13 +385,14 @@ class ZPETCFeedforwardAMPC:
 
     name = "zpetc_ff_ampc"
 
-    def __init__(self, params: ZPETCParams | None = None, feedback: Any = None) -> None:
+    def __init__(self, params: ZPETCFeedbackParams | None = None) -> None:
         from workbench.controllers.ampc import AMPC, AMPCParams
 
-        self._ff = ZPETCFeedforward(params)
-        lim = self._ff.params.limits
+        self.params = p = params if params is not None else ZPETCFeedbackParams()
+        self._ff = ZPETCFeedforward(p.feedforward)
+        lim = p.feedforward.limits
         span = lim.u_max_V - lim.u_min_V
-        fb = feedback if feedback is not None else AMPCParams(limits=CommandLimits(-span, span))
+        fb = p.feedback if p.feedback is not None else AMPCParams(limits=CommandLimits(-span, span))
         self._fb = AMPC(fb)
         self.preview = max(self._ff.preview, self._fb.preview)
         self._zeros = np.zeros(self._fb.preview + 1)
@@ -380,7 +410,7 @@ class ZPETCFeedforwardAMPC:
         """``u(k) = sat(u_ff(k) + v(k))``, v the AMPC's command on the deviation."""
         self._u_ff = self._ff.feedforward(yd_preview_um)
         self._v = self._fb.step(float(y_um) - float(yd_preview_um[0]), self._zeros, k)
-        return min(max(self._u_ff + self._v, self._u_min), self._u_max)
+        return saturate(self._u_ff + self._v, self._u_min, self._u_max)[0]
 
     @property
     def diagnostics(self) -> dict[str, float]:
@@ -397,6 +427,7 @@ class ZPETCFeedforwardAMPC:
 
 
 __all__ = [
+    "ZPETCFeedbackParams",
     "ZPETCFeedforward",
     "ZPETCFeedforwardAMPC",
     "ZPETCFeedforwardPI",
