@@ -7,6 +7,10 @@ its variant ``needs`` (:attr:`workbench.reference.catalogue.Variant.needs`):
 - ``arx_models`` -> ``{model label: ARXModel}`` (Eqs. 3.1-3.2; one row per fitted model);
 - ``asym_pi_model`` -> ``{"model": AsymmetricPIModel, "u_range_V": (lo, hi)}`` (beyond the
   thesis; the feedforward options the artifact fixes).
+- ``lag_model`` -> ARXModel (beyond the thesis: the first-order driver lag,
+  :mod:`workbench.ident.lag`).
+- ``learned_feedforward`` -> ``{reference: LearnedCommand}`` (beyond the thesis: the learning
+  stage's commands with their learning status, :mod:`workbench.stages.learning`).
 
 :func:`plain_settings` lists the plain values among decoded models (e.g. ``u_range_V``): what
 the trials stage records beside a case's options (model objects are left out).
@@ -15,6 +19,7 @@ the trials stage records beside a case's options (model objects are left out).
 from __future__ import annotations
 
 from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -27,6 +32,9 @@ from workbench.ident.arx import ARXModel
 
 __all__ = [
     "DECODERS",
+    "LearnedCommand",
+    "lag_model_from_frame",
+    "learned_feedforward_from_frame",
     "arx_models_from_frame",
     "asym_model_from_frame",
     "decode_artifacts",
@@ -68,11 +76,52 @@ def asym_model_from_frame(df: pd.DataFrame) -> dict[str, Any]:
     return {"model": model, "u_range_V": tuple(float(v) for v in meta["u_range_V"])}
 
 
+def lag_model_from_frame(df: pd.DataFrame) -> ARXModel:
+    """The first-order lag of the ``lag_model`` artifact (one row)."""
+    require_columns(df, "lag_model", ["a1", "b1", "nk", "dt_s"])
+    if len(df) != 1:
+        raise ValueError(f"lag_model: expected one row, got {len(df)}")
+    r = df.iloc[0]
+    source = str(df.attrs.get("meta", {}).get("source", "lag_model"))
+    return ARXModel(
+        a=(float(r["a1"]),),
+        b=(float(r["b1"]),),
+        nk=int(r["nk"]),
+        dt_s=float(r["dt_s"]),
+        source=source,
+    )
+
+
+@dataclass(frozen=True)
+class LearnedCommand:
+    """One reference's learned feedforward: the command and its learning's status."""
+
+    u_ff_V: np.ndarray
+    status: str
+    reason: str
+
+
+def learned_feedforward_from_frame(df: pd.DataFrame) -> dict[str, LearnedCommand]:
+    """Every reference's learned command of the ``learned_feedforward`` artifact."""
+    require_columns(df, "learned_feedforward", ["reference", "k", "u_ff_V"])
+    meta = df.attrs.get("meta", {})
+    status, reason = meta.get("status", {}), meta.get("reason", {})
+    out = {}
+    for ref, g in df.groupby("reference", sort=False):
+        if ref not in status:
+            raise ValueError(f"learned_feedforward: metadata has no status for {ref!r}")
+        u = g.sort_values("k")["u_ff_V"].to_numpy(dtype=np.float64)
+        out[str(ref)] = LearnedCommand(u, str(status[ref]), str(reason.get(ref, "")))
+    return out
+
+
 #: Artifact name -> decoder.
 DECODERS: dict[str, Callable[[pd.DataFrame], Any]] = {
     "pi_model": pi_model_from_frame,
     "arx_models": arx_models_from_frame,
     "asym_pi_model": asym_model_from_frame,
+    "lag_model": lag_model_from_frame,
+    "learned_feedforward": learned_feedforward_from_frame,
 }
 
 

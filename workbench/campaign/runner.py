@@ -56,6 +56,15 @@ def _failed(case: CampaignCase, row: dict, reason: str, t0: float) -> tuple[pd.D
     return trace, row
 
 
+def _learning_status(ctrl, status: str, reason: str) -> tuple[str, str]:
+    """A completed trial's status, or the controller's own when it reports one (a learning
+    controller's ``status`` property, e.g. ``("stalled", reason)``: issue 13)."""
+    own = getattr(ctrl, "status", None)
+    if status == "ok" and isinstance(own, tuple) and own[0] != "ok":
+        return str(own[0]), str(own[1])
+    return status, reason
+
+
 def run_case(
     case: CampaignCase, rig_factory: Callable[[CampaignCase], Rig] | None = None
 ) -> tuple[pd.DataFrame, dict]:
@@ -111,10 +120,11 @@ def run_case(
     finally:
         rig.close()
     amp = reference_amplitude_um(case.reference)
+    status, reason = _learning_status(ctrl, res.status, res.reason)
     row.update(
         controller_name=res.controller,
-        status=res.status,
-        reason=res.reason,
+        status=status,
+        reason=reason,
         n_steps=res.n_steps,
         wall_s=time.perf_counter() - t0,
         loop_wall_s=res.wall_s,

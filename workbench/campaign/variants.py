@@ -18,6 +18,12 @@ mrac        Table 5.1 per reference (Δt = 0.0005 s, ERRATA 8), Γ × ``mrac_gai
 ff_pi       beyond the thesis (§6.3): the feedforward above + PI
 ff_asym     beyond: feedforward by the asymmetric PI model's numerical inverse
 ff_asym_pi  beyond: ff_asym + PI
+zpetc_ff_pi beyond (issue 13): ZPETC of the identified lag (``lag_model``) + inverse PI
+            (identified ``pi_model``) feedforward with preview, + §3.4 PI feedback
+zpetc_ff_ampc  beyond: the same feedforward + AMPC (N_p = 3) on its deviation
+repetitive  beyond: repetitive control on the ZPETC feedforward, the reference's period
+            from the catalogue
+ilc         beyond: replay of the learning stage's ``learned_feedforward`` (inverse-model ILC)
 =========== ========================================================================
 
 An external variant
@@ -45,7 +51,15 @@ from workbench.controllers.ff_feedback import FeedforwardFeedback, FeedforwardFe
 from workbench.controllers.mpc import MPC, MPCParams
 from workbench.controllers.mrac import MRACController, table_5_1_settings
 from workbench.controllers.pi import PIController, PIParams
-from workbench.reference.catalogue import Variant
+from workbench.controllers.repetitive import RepetitiveController, RepetitiveParams
+from workbench.controllers.zpetc import (
+    ZPETCFeedbackParams,
+    ZPETCFeedforwardAMPC,
+    ZPETCFeedforwardPI,
+    ZPETCParams,
+)
+from workbench.learning import LearnedFeedforward, LearnedFeedforwardParams
+from workbench.reference.catalogue import Variant, reference_info
 from workbench.validation import check_positive
 
 __all__ = [
@@ -241,3 +255,53 @@ def build_ff_pi(context: BuildContext) -> FeedforwardFeedback:
 def build_ff_asym_pi(context: BuildContext) -> FeedforwardFeedback:
     """Asymmetric-PI feedforward + PI feedback (beyond the thesis)."""
     return _with_feedback(context, _asymmetric_model(context))
+
+
+# ------------------------------------------------- issue 13: dynamics inversion and learning
+#: ZPETCParams fields a user option may set (the rest go to the feedback).
+_ZPETC_KEYS = ("zero_radius",)
+
+
+def _zpetc(context: BuildContext, options: dict) -> ZPETCParams:
+    """ZPETC of the identified lag composed with the identified PI inverse, on the limits."""
+    ff = {k: v for k, v in options.items() if k in _ZPETC_KEYS}
+    return ZPETCParams(
+        dynamics=context.model("lag_model"),
+        hysteresis=context.model("pi_model"),
+        limits=context.limits,
+        **ff,
+    )
+
+
+def build_zpetc_ff_pi(context: BuildContext) -> ZPETCFeedforwardPI:
+    """ZPETC + inverse-PI feedforward with §3.4 PI feedback (beyond the thesis, issue 13)."""
+    fb = {k: v for k, v in context.options.items() if k not in _ZPETC_KEYS}
+    pi = PIParams(**({"limits": context.limits} | fb))
+    return ZPETCFeedforwardPI(ZPETCFeedbackParams(_zpetc(context, context.options), pi))
+
+
+def build_zpetc_ff_ampc(context: BuildContext) -> ZPETCFeedforwardAMPC:
+    """ZPETC + inverse-PI feedforward with AMPC feedback on the deviation (issue 13)."""
+    fb = {k: v for k, v in context.options.items() if k not in _ZPETC_KEYS}
+    lim = context.limits
+    span = lim.u_max_V - lim.u_min_V
+    ampc = AMPCParams(**({"limits": CommandLimits(-span, span)} | fb))
+    return ZPETCFeedforwardAMPC(ZPETCFeedbackParams(_zpetc(context, context.options), ampc))
+
+
+def build_repetitive(context: BuildContext) -> RepetitiveController:
+    """Repetitive control on the ZPETC feedforward, period from the catalogue (issue 13)."""
+    rc = {k: v for k, v in context.options.items() if k not in _ZPETC_KEYS}
+    period = reference_info(context.reference).period_s
+    return RepetitiveController(RepetitiveParams(period, _zpetc(context, context.options), **rc))
+
+
+def build_ilc(context: BuildContext) -> LearnedFeedforward:
+    """Replay of the learning stage's command for the reference, with its status (issue 13)."""
+    learned = context.model("learned_feedforward")
+    if context.reference not in learned:
+        raise ValueError(f"ilc: learned_feedforward has no command for {context.reference!r}")
+    cmd = learned[context.reference]
+    return LearnedFeedforward(
+        LearnedFeedforwardParams(cmd.u_ff_V, context.limits, cmd.status, cmd.reason)
+    )

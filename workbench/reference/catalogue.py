@@ -211,6 +211,38 @@ VARIANTS: dict[str, Variant] = {
             ("asym_pi_model",),
             f"{_B}:build_ff_asym_pi",
         ),
+        Variant(
+            "zpetc_ff_pi",
+            "ZPETC + inverse-PI feedforward + PI",
+            "beyond",
+            None,
+            ("pi_model", "lag_model"),
+            f"{_B}:build_zpetc_ff_pi",
+        ),
+        Variant(
+            "zpetc_ff_ampc",
+            "ZPETC + inverse-PI feedforward + AMPC",
+            "beyond",
+            None,
+            ("pi_model", "lag_model"),
+            f"{_B}:build_zpetc_ff_ampc",
+        ),
+        Variant(
+            "repetitive",
+            "repetitive control (ZPETC base)",
+            "beyond",
+            None,
+            ("pi_model", "lag_model"),
+            f"{_B}:build_repetitive",
+        ),
+        Variant(
+            "ilc",
+            "inverse-model ILC (replay)",
+            "beyond",
+            None,
+            ("learned_feedforward",),
+            f"{_B}:build_ilc",
+        ),
     )
 }
 

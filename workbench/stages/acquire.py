@@ -9,7 +9,9 @@ from workbench.rigs.loader import load_rig_spec
 
 
 def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
-    """Acquire the PI (§2.2, 1 ms) and ARX (§3.2, 0.5 ms) identification runs.
+    """Acquire the PI (§2.2, 1 ms) and ARX (§3.2, 0.5 ms) identification runs, and (beyond
+    the thesis) ``lag_ident_run``: the PRBS record of :func:`workbench.ident.lag.lag_excitation`
+    at 0.5 ms, from which the identify stage fits the driver lag (``lag_model``).
 
     Parameters (``[stages.acquire.params]``): ``rig`` (rig TOML file, relative to the
     project root, read once by :func:`workbench.rigs.load_rig_spec`), ``rig_overrides``
@@ -17,6 +19,7 @@ def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     ``arx_duration_s`` (the thesis does not state the durations; default 15 s each, see
     :func:`workbench.signals.pi_identification_excitation`).
     """
+    from workbench.ident.lag import lag_excitation
     from workbench.rigs.acquire import acquire as run_acquisition
     from workbench.signals import arx_identification_excitation, pi_identification_excitation
 
@@ -25,6 +28,7 @@ def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     plans = {
         "pi_ident_run": pi_identification_excitation(duration_s=params["pi_duration_s"]),
         "arx_ident_run": arx_identification_excitation(duration_s=params["arx_duration_s"]),
+        "lag_ident_run": lag_excitation(duration_s=params["lag_duration_s"]),
     }
     for i, (name, signal) in enumerate(plans.items()):
         rig = spec.build()

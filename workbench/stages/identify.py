@@ -195,10 +195,34 @@ def _arx_outputs(run: pd.DataFrame) -> dict[str, pd.DataFrame]:
     return {"arx_models": table, "arx_fit_trace": trace}
 
 
+def _lag_outputs(run: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    """``lag_model``: the first-order lag of :mod:`workbench.ident.lag` (beyond the thesis)."""
+    from workbench.ident.lag import fit_lag, lag_time_constant_s
+
+    require_columns(run, "lag_ident_run", ["t_s", "u_V", "y_um"])
+    t = run["t_s"].to_numpy()
+    model = fit_lag(run["u_V"].to_numpy(), run["y_um"].to_numpy(), float(t[1] - t[0]))
+    frame = pd.DataFrame(
+        [
+            {
+                "a1": float(model.a[0]),
+                "b1": float(model.b[0]),
+                "nk": int(model.nk),
+                "dt_s": float(model.dt_s),
+                "dc_gain_um_per_V": float(model.dc_gain),
+                "tau_s": lag_time_constant_s(model),
+            }
+        ]
+    )
+    units = {"a1": "-", "b1": "um/V", "nk": "sample", "dt_s": "s", "dc_gain_um_per_V": "um/V"}
+    return {"lag_model": with_units(frame, units | {"tau_s": "s"}, source=model.source)}
+
+
 def identify(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """Fit the PI model (NNLS and LM, Appendix A) and the ARX model (LS, Eqs. 3.2–3.5, and its
     output-error refinement, ERRATA 3), and validate Table 3.1 with both signs of a₂ (ERRATA 2)
-    on the same data.
+    on the same data. Beyond the thesis, with the ``lag_ident_run`` input: ``lag_model``, the
+    first-order driver lag (:func:`workbench.ident.lag.fit_lag`).
 
     Parameters: ``thresholds_V`` (Table 2.1 uses r_i = 1..16 V), ``method`` ("nnls"|"lm",
     which fit becomes ``pi_model``), ``skip_s`` (start-up transient left out of the PI fit),
@@ -207,4 +231,7 @@ def identify(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """
     if params["method"] not in ("nnls", "lm"):
         raise ValueError(f"identify.method: must be 'nnls' or 'lm', got {params['method']!r}")
-    return _pi_outputs(inputs["pi_ident_run"], params) | _arx_outputs(inputs["arx_ident_run"])
+    out = _pi_outputs(inputs["pi_ident_run"], params) | _arx_outputs(inputs["arx_ident_run"])
+    if "lag_ident_run" in inputs:
+        out |= _lag_outputs(inputs["lag_ident_run"])
+    return out
