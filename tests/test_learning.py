@@ -48,7 +48,7 @@ def test_learning_converges_on_the_rig_with_a_new_seed_every_iteration(short_run
     pct = h["max_error_percent"].to_numpy()
     assert pct[-1] < 0.01 * pct[0]  # 25 % -> below 0.25 % in 8 iterations
     assert res.status in ("converged", "stalled", "running") and res.reason
-    assert np.isfinite(h["max_true_error_percent"]).all()  # the simulator exposes the truth
+    assert np.isfinite(h["max_true_error_percent"].iloc[-1])  # the simulator exposes the truth
 
 
 def test_replay_with_the_same_seed_reproduces_the_last_iteration(rig, short_run):

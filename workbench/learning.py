@@ -15,7 +15,9 @@ feedforward command between iterations with a law from :mod:`workbench.controlle
 - The score is the **final** iteration, not the best one. :func:`replay` runs a learned
   command on an unseen seed without learning; the benchmark reports it beside the score.
 - Where the rig exposes its true displacement (``rig.position_um``, the simulator), the error
-  of the true displacement is recorded too.
+  of the true displacement is recorded for the final (scored) iteration and the replay; the
+  iterations before it run the simulator's whole-sequence ``simulate`` (bitwise the same
+  readings, ~20 times faster than stepping) and record NaN there.
 - **Reset and hysteresis.** The simulator's RESET restores the stack's state (play operators
   centred, creep at rest), so ``prepare="reset"`` (default) starts every iteration from the
   same state. Real hardware cannot: its plays remember the last extremum. ``prepare="wipe"``
@@ -114,25 +116,38 @@ def prepare(rig: Any, seed: int, settle_s: float, mode: str = "reset") -> float:
 
 
 def run_open_loop(
-    rig: Any, u_V: np.ndarray, seed: int, settle_s: float = DEFAULT_SETTLE_S, mode: str = "reset"
+    rig: Any,
+    u_V: np.ndarray,
+    seed: int,
+    settle_s: float = DEFAULT_SETTLE_S,
+    mode: str = "reset",
+    *,
+    truth: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
     """One iteration: prepare, then apply ``u_V``; return (y_um, true_um) before each command.
 
     ``y[k]`` is the measurement the command ``u[k]`` follows (the trace convention of
     :mod:`workbench.trials`); ``true[k]`` the rig's true displacement at the same instant
-    (NaN when the rig does not expose ``position_um``).
+    (NaN when the rig does not expose ``position_um``, or with ``truth=False``). With
+    ``truth=False`` a rig with a whole-sequence ``simulate`` (the simulator: the same kernel,
+    bitwise the same readings as ``step``) runs the sequence in one call.
     """
     lo, hi = _limits(rig)
-    n = u_V.size
-    y = np.empty(n)
+    u = np.clip(np.asarray(u_V, dtype=np.float64), lo, hi)
+    n = u.size
     x = np.full(n, math.nan)
-    has_truth = hasattr(rig, "position_um")
     y_k = prepare(rig, seed, settle_s, mode)
+    simulate = getattr(rig, "simulate", None)
+    if not truth and callable(simulate):
+        yy, _ = simulate(u)
+        return np.concatenate([[y_k], yy[:-1]]), x
+    y = np.empty(n)
+    has_truth = truth and hasattr(rig, "position_um")
     for k in range(n):
         y[k] = y_k
         if has_truth:
             x[k] = rig.position_um
-        y_k = float(rig.step(min(max(float(u_V[k]), lo), hi)))
+        y_k = float(rig.step(float(u[k])))
     return y, x
 
 
@@ -148,7 +163,7 @@ def sensor_floor(
     ``settle_s`` settle (creep's slowest term is 5 s in the rig files): noise and
     quantisation only. µm."""
     n = int(round(check_positive(window_s, "window_s") / rig.dt_s))
-    y, _ = run_open_loop(rig, np.full(n, _safe_u(rig)), seed, settle_s, mode)
+    y, _ = run_open_loop(rig, np.full(n, _safe_u(rig)), seed, settle_s, mode, truth=False)
     return float(np.max(np.abs(y - y.mean())))
 
 
@@ -254,7 +269,7 @@ def learn(
     scale = 1.0
     for j in range(iterations):
         s = seed + j
-        y, x = run_open_loop(rig, u, s, settle_s, mode)
+        y, x = run_open_loop(rig, u, s, settle_s, mode, truth=j == iterations - 1)
         e = yd - y
         emax = steady_max(e, t, steady_start_s)
         xmax = steady_max(yd - x, t, steady_start_s)

@@ -24,9 +24,10 @@ reference):
   needs ``e`` up to ``t - N + M``; the base reads ``r`` P samples ahead, so ``N >= P + M``.
 - The command limits are the base's: it clips the total command, and because the correction
   is a reference correction nothing beyond the limits is integrated.
-- **Status.** Learning that does not reduce the error (the slow rig: the base's error stays
-  at 8-15 %, bounded) is reported: the trial's status is "stalled" when the last whole
-  period's max error is above ``stall_fraction`` (1/2) of the first learned period's.
+- **Status.** Learning that stops improving (the slow rig: the error stays at 8-15 %,
+  bounded) is reported: the trial's status is "stalled" when none of the last 3 whole
+  periods improved by 5 % on the best period before them while the error is above 0.02 µm
+  (0.2 % of 10 µm, issue 13's target for repetitive control).
 - The error before ``learn_after_s`` (default 0.1 s: the start-up transient, e.g. y_d4's
   initial 3 µm, is not periodic) is not learned.
 
@@ -51,7 +52,7 @@ import numba
 import numpy as np
 
 from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCParams
-from workbench.validation import as_1d_finite, check_positive
+from workbench.validation import as_1d_finite, check_int, check_positive
 
 #: Memory limit of the period buffers, samples (two float64 buffers of this length: 16 MB).
 MAX_PERIOD_SAMPLES = 1_000_000
@@ -61,8 +62,6 @@ DEFAULT_GAIN = 1.0
 DEFAULT_Q_TAPS = (0.25, 0.5, 0.25)
 #: The start-up transient (not periodic) is not learned: e counts as 0 before this time, s.
 DEFAULT_LEARN_AFTER_S = 0.1
-#: "stalled" when the last period's max error is above this fraction of the first period's.
-DEFAULT_STALL_FRACTION = 0.5
 
 
 def period_samples(period_s: float | None, dt_s: float) -> int:
@@ -127,9 +126,13 @@ class RepetitiveParams:
         Sampling period, s.
     learn_after_s : float
         The error before this time (the start-up transient, not periodic) is not learned.
-    stall_fraction : float
-        The trial's status is "stalled" when the max error of the last whole period is above
-        this fraction of the first learned period's (learning did not reduce it; default 1/2).
+    stall_patience : int
+        Periods over which learning must improve (default 3).
+    stall_improvement : float
+        Relative improvement that counts (default 0.05).
+    stall_error_um : float
+        Errors at or below this are not "stalled" (default 0.02 µm = 0.2 % of 10 µm, issue
+        13's target for repetitive control: a trial that stops improving above it says so).
     """
 
     period_s: float | None
@@ -138,7 +141,9 @@ class RepetitiveParams:
     q_taps: tuple[float, ...] = DEFAULT_Q_TAPS
     dt_s: float = 0.0005
     learn_after_s: float = DEFAULT_LEARN_AFTER_S
-    stall_fraction: float = DEFAULT_STALL_FRACTION
+    stall_patience: int = 3
+    stall_improvement: float = 0.05
+    stall_error_um: float = 0.02
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, ZPETCParams):
@@ -150,7 +155,9 @@ class RepetitiveParams:
         if q.size % 2 == 0 or not np.allclose(q, q[::-1]) or not math.isclose(q.sum(), 1.0):
             raise ValueError("q_taps: must be symmetric, of odd length and sum to 1")
         check_positive(self.learn_after_s, "learn_after_s", allow_zero=True)
-        check_positive(self.stall_fraction, "stall_fraction")
+        check_int(self.stall_patience, "stall_patience", minimum=1)
+        check_positive(self.stall_improvement, "stall_improvement")
+        check_positive(self.stall_error_um, "stall_error_um", allow_zero=True)
 
 
 class RepetitiveController:
@@ -213,15 +220,22 @@ class RepetitiveController:
 
     @property
     def status(self) -> tuple[str, str]:
-        """``("stalled", reason)`` when the last whole period's max error is above
-        ``stall_fraction`` × the first learned period's; ``("ok", "")`` otherwise (also with
-        fewer than two whole periods)."""
-        m = self._period_max
-        if len(m) < 2 or m[-1] <= self.params.stall_fraction * m[0]:
+        """``("stalled", reason)`` when none of the last ``stall_patience`` whole periods'
+        max errors improved by ``stall_improvement`` on the best period before them while
+        above ``stall_error_um``; ``("ok", "")`` otherwise (also with too few periods)."""
+        p = self.params
+        m = np.asarray(self._period_max)
+        if m.size < p.stall_patience + 1:
+            return "ok", ""
+        recent, best_before = (
+            float(m[-p.stall_patience :].min()),
+            float(m[: -p.stall_patience].min()),
+        )
+        if m[-1] <= p.stall_error_um or recent < (1.0 - p.stall_improvement) * best_before:
             return "ok", ""
         return "stalled", (
-            f"repetitive control did not reduce the error: max |e| {m[-1]:.3g} um in period "
-            f"{len(m)} vs {m[0]:.3g} um in period 1 (> {self.params.stall_fraction:g} x)"
+            f"repetitive control stopped improving: max |e| {m[-1]:.3g} um in period {m.size}, "
+            f"best of the last {p.stall_patience} {recent:.3g} um vs {best_before:.3g} um before"
         )
 
     @property
@@ -237,7 +251,7 @@ class RepetitiveController:
             "period_samples": self.n,
             "gain": self.gain,
             "q_taps": self.q.tolist(),
-            "stall_fraction": self.params.stall_fraction,
+            "stall_patience": self.params.stall_patience,
             "base": self.base.describe(),
         }
 
