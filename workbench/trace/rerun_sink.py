@@ -1,5 +1,8 @@
 """The rerun sink: the only module of the workbench that imports ``rerun``.
 
+One concept, the boundary to rerun (writing, reading back and viewing recordings), kept in one
+module on purpose so that exactly one file follows rerun's API changes; hence over 500 lines.
+
 rerun's Python API changes from release to release (this module is written against
 rerun-sdk 0.41.0, pinned in ``pyproject.toml``), so everything else in the workbench talks to
 the viewer through :class:`RerunSink`. Parquet artifacts are the permanent record; an ``.rrd``
@@ -41,8 +44,9 @@ import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
 
-from workbench.trace import PART_RE as _PART_RE
-from workbench.trace import model_columns, normalise_trials
+from workbench.markdown import pipe_table
+from workbench.trace.columns import PART_RE as _PART_RE
+from workbench.trace.columns import model_columns, normalise_trials
 
 #: Application id of every recording the workbench writes.
 APPLICATION_ID = "piezo-workbench"
@@ -350,12 +354,10 @@ class RerunSink:
         self._require_open()
         if not isinstance(parameters, Mapping):
             raise ValueError("parameters: must be a mapping")
-        lines = ["| parameter | value |", "|---|---|"]
-        for k, v in parameters.items():
-            lines.append(f"| {k} | {v} |")
+        table = pipe_table(["parameter", "value"], [[k, str(v)] for k, v in parameters.items()])
         self._rec.log(
             "run/parameters",
-            rr.TextDocument("\n".join(lines), media_type="text/markdown"),
+            rr.TextDocument(table, media_type="text/markdown"),
             static=True,
         )
         self._has_parameters = True
