@@ -28,6 +28,10 @@ SHORT = [
     "acquire.pi_duration_s=3.0",
     "acquire.arx_duration_s=3.0",
     "simulate.sec_5_4_samples=4000",
+    "learning.duration_s=2.0",
+    "learning.iterations=2",
+    'learning.references=["yd1"]',
+    "learning.steady_state_start_s=1.0",
 ]
 
 
@@ -53,14 +57,14 @@ def _wb(project: Path, *args: str):
 def built(project: Path) -> Path:
     r = _wb(project, "pipeline", "all", "--jobs", "2")
     assert r.exit_code == 0, r.output
-    assert "7 ran, 0 cached" in r.output
+    assert "8 ran, 0 cached" in r.output
     return project
 
 
 def test_second_run_does_no_work(built: Path):
     r = _wb(built, "pipeline", "all", "--jobs", "2")
     assert r.exit_code == 0, r.output
-    assert "0 ran, 7 cached" in r.output
+    assert "0 ran, 8 cached" in r.output
 
 
 def test_artifacts_carry_units_and_provenance(built: Path):

@@ -22,9 +22,11 @@ from workbench.report.render import FigureData
 from workbench.report.render import write_figures as _write_figures
 
 
-def write_figures(out_dir, *, trials=None, identification=None, simulations=None, **kw):
+def write_figures(
+    out_dir, *, trials=None, identification=None, simulations=None, learning=None, **kw
+):
     """The one render path, through the serial executor."""
-    data = FigureData(trials or {}, identification or {}, simulations or {})
+    data = FigureData(trials or {}, identification or {}, simulations or {}, learning or {})
     return _write_figures(out_dir, data, map_fn=SerialExecutor().map, **kw)
 
 
@@ -165,7 +167,8 @@ def test_missing_data_is_reported_not_drawn(tmp_path):
     rep = write_figures(tmp_path, trials={("mpc", "yd1"): make_trace("yd1", 400)})
     assert {w.spec.number for w in rep.written} == {"4.2", "4.3"}
     missing = {s.number: why for s, why in rep.missing}
-    assert len(missing) == 76
+    assert len(missing) == 77  # the 76 other thesis figures and Fig. B.1 (no learning data)
+    assert missing["B.1"] == "no learning['convergence']"
     assert missing["4.4"] == "no trial (mpc, yd2)"
     assert missing["2.1"] == "no identification['pi']"
     with pytest.raises(ValueError, match="^trials: Fig. 2.6 needs data"):
@@ -300,3 +303,27 @@ def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_pa
         )
 
     assert summary(par, par_dir) == summary(ser, ser_dir)
+
+
+def test_the_learning_convergence_figure_is_drawn_from_the_learning_stage_record(tmp_path):
+    """Fig. B.1 (beyond the thesis): one curve per reference and its sensor floor."""
+    conv = pd.DataFrame(
+        {
+            "reference": ["yd1"] * 3 + ["yd3"] * 3,
+            "iteration": [1, 2, 3] * 2,
+            "max_error_percent": [10.0, 1.0, 0.06, 50.0, 2.0, 0.07],
+            "sensor_floor_percent": [0.04] * 6,
+        }
+    )
+    rep = write_figures(tmp_path, learning={"convergence": conv}, families=["learning"])
+    (w,) = rep.written
+    assert w.spec.number == "B.1" and w.spec.family == "learning"
+    (p,) = w.paths
+    assert p.name == "fig_B_01.png"
+    assert_valid_png(p)
+    with pytest.raises(ValueError, match="sensor_floor_percent"):
+        write_figures(
+            tmp_path,
+            learning={"convergence": conv.drop(columns="sensor_floor_percent")},
+            families=["learning"],
+        )

@@ -29,7 +29,8 @@ class FigureSpec:
         Plot kind, a key of :data:`workbench.report.plots.PLOTS`.
     source : str
         ``"trial"`` (a closed-loop trace), ``"ident:<name>"`` (``identification[name]``) or
-        ``"sim:<name>"`` (``simulations[name]``).
+        ``"sim:<name>"`` (``simulations[name]``) or ``"learning:<name>"`` (``learning[name]``,
+        beyond the thesis).
     family : str
         Thesis section the figure belongs to (``"pi_identification"``, ``"feedforward"``, ...).
     caption : str
@@ -195,6 +196,7 @@ FAMILIES: tuple[str, ...] = (
     "ampc",
     "bouc_wen",
     "mrac",
+    "learning",
 )
 #: Section titles of the families in the index.
 FAMILY_TITLES: dict[str, str] = {
@@ -206,16 +208,32 @@ FAMILY_TITLES: dict[str, str] = {
     "ampc": "Chapter 4 — Adaptive MPC (§4.3.2)",
     "bouc_wen": "Chapter 5 — Pseudo Bouc-Wen model and MRAC simulation (§5.2, §5.4)",
     "mrac": "Chapter 5 — MRAC experiments (§5.5)",
+    "learning": "Beyond the thesis — learning control (issue 13)",
 }
 #: The registry: every data figure of the thesis, in thesis order.
 FIGURES: tuple[FigureSpec, ...] = _build_registry()
-if not {s.family for s in FIGURES} <= set(FAMILIES) == set(FAMILY_TITLES):  # pragma: no cover
+#: Figures beyond the thesis (numbered B.n), drawn after the thesis's.
+BEYOND_FIGURES: tuple[FigureSpec, ...] = (
+    FigureSpec(
+        "B.1",
+        "learning_convergence",
+        "learning:convergence",
+        "learning",
+        "Inverse-model ILC: max steady-state error against iteration, per reference",
+        note="The learning stage's learning_convergence; the dashed line is the sensor floor.",
+    ),
+)
+#: Every figure the report draws: the thesis's, then those beyond it.
+REPORT_FIGURES: tuple[FigureSpec, ...] = FIGURES + BEYOND_FIGURES
+if (
+    not {s.family for s in REPORT_FIGURES} <= set(FAMILIES) == set(FAMILY_TITLES)
+):  # pragma: no cover
     raise RuntimeError("figure registry: a family is missing from FAMILIES or FAMILY_TITLES")
 
 
 def figure_spec(number: str) -> FigureSpec:
-    """The registry entry of thesis figure ``number`` (e.g. ``"4.18"``)."""
-    for s in FIGURES:
+    """The registry entry of figure ``number`` (thesis ``"4.18"``, or beyond it ``"B.1"``)."""
+    for s in REPORT_FIGURES:
         if s.number == number:
             return s
     raise ValueError(f"number: no data figure {number!r} in the registry")
@@ -237,9 +255,18 @@ def registry_frame() -> pd.DataFrame:
                 "note": s.note,
                 "file_stem": s.filename_stem,
             }
-            for s in FIGURES
+            for s in REPORT_FIGURES
         ]
     )
 
 
-__all__ = ["FAMILIES", "FAMILY_TITLES", "FIGURES", "FigureSpec", "figure_spec", "registry_frame"]
+__all__ = [
+    "BEYOND_FIGURES",
+    "FAMILIES",
+    "FAMILY_TITLES",
+    "FIGURES",
+    "REPORT_FIGURES",
+    "FigureSpec",
+    "figure_spec",
+    "registry_frame",
+]

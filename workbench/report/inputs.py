@@ -8,7 +8,7 @@ and hands it to :func:`workbench.report.write.write_report`; the trials stage's 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import pandas as pd
@@ -37,6 +37,9 @@ class ReportInputs:
         The metrics stage's outputs (Table 6.1, the claims, the §4.4 table).
     mrac_settings : DataFrame
         The Table 5.1 settings the campaign's MRAC used, one row per reference.
+    learning_convergence : DataFrame
+        The learning stage's convergence record (beyond the thesis; empty when the pipeline
+        has no learning stage: Fig. B.1 is then listed as missing).
     """
 
     pi_ident_run: pd.DataFrame
@@ -56,6 +59,7 @@ class ReportInputs:
     case_metrics: pd.DataFrame
     compute_time: pd.DataFrame
     mrac_settings: pd.DataFrame
+    learning_convergence: pd.DataFrame = field(default_factory=pd.DataFrame)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -68,11 +72,13 @@ class ReportInputs:
         cls, artifacts: Mapping[str, pd.DataFrame], mrac_settings: pd.DataFrame
     ) -> ReportInputs:
         """From the report stage's inputs (a mapping artifact name -> frame)."""
-        names = [f.name for f in fields(cls) if f.name != "mrac_settings"]
+        optional = {"mrac_settings", "learning_convergence"}
+        names = [f.name for f in fields(cls) if f.name not in optional]
         missing = [n for n in names if n not in artifacts]
         if missing:
             raise ValueError(f"artifacts: missing {missing}")
-        return cls(**{n: artifacts[n] for n in names}, mrac_settings=mrac_settings)
+        extra = {n: artifacts[n] for n in ("learning_convergence",) if n in artifacts}
+        return cls(**{n: artifacts[n] for n in names}, mrac_settings=mrac_settings, **extra)
 
     def figure_data(self) -> FigureData:
         """What the figures draw: the main campaign's trials, both identification runs and
@@ -86,6 +92,11 @@ class ReportInputs:
                 "bouc_wen_loop": self.bouc_wen_loop,
                 "mrac_simulation": self.mrac_simulation,
             },
+            learning=(
+                {"convergence": self.learning_convergence}
+                if not self.learning_convergence.empty
+                else {}
+            ),
         )
 
 

@@ -376,7 +376,30 @@ class Plot:
     draw: PlotFn
 
 
-#: Every figure kind of :data:`~workbench.report.figure_specs.FIGURES`.
+#: Every figure kind of :data:`~workbench.report.figure_specs.REPORT_FIGURES`.
+def plot_learning_convergence(spec: FigureSpec, df: pd.DataFrame):
+    """Max steady-state error against iteration per reference, log scale, with each
+    reference's sensor floor dashed (beyond the thesis, issue 13)."""
+    fig, (ax,) = _new_figure(spec, "this run: learning stage, learning_convergence")
+    for i, (ref, g) in enumerate(df.groupby("reference", sort=False)):
+        color = f"C{i}"
+        g = g.sort_values("iteration")
+        ax.semilogy(
+            _col(g, "iteration"),
+            _col(g, "max_error_percent"),
+            "o-",
+            color=color,
+            lw=1.2,
+            ms=3.5,
+            label=f"{ref} ({reference_label(str(ref))})",
+        )
+        ax.axhline(float(g["sensor_floor_percent"].iloc[0]), color=color, ls="--", lw=0.8)
+    ax.plot([], [], "k--", lw=0.8, label="sensor floor (noise and quantisation)")
+    ax.set_xlabel("iteration j (-)")
+    ax.set_ylabel("max steady-state error (% of 10 µm)")
+    return fig, [ax]
+
+
 PLOTS: dict[str, Plot] = {
     "ident_output": Plot(("t_s", "y_um"), plot_ident_output),
     "ident_error": Plot(("t_s", "y_um"), plot_ident_error),
@@ -391,6 +414,10 @@ PLOTS: dict[str, Plot] = {
     "tracking": Plot(("t_s", "yd_um", "y_um"), plot_tracking),
     "estimates": Plot(("t_s",), plot_estimates),
     "compute": Plot(("t_s", "compute_ns"), plot_compute),
+    "learning_convergence": Plot(
+        ("reference", "iteration", "max_error_percent", "sensor_floor_percent"),
+        plot_learning_convergence,
+    ),
 }
 
 

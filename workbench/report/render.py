@@ -19,7 +19,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import pandas as pd
 
-from workbench.report.figure_specs import FAMILIES, FIGURES, FigureSpec
+from workbench.report.figure_specs import FAMILIES, REPORT_FIGURES, FigureSpec
 from workbench.report.plots import draw
 
 #: ``map(fn, items) -> list`` in item order (``Executor.map``, ``StageContext.map``).
@@ -46,11 +46,20 @@ class FigureData:
         ``{"pi": pi_fit_trace, "arx": arx_fit_trace}``.
     simulations : dict
         ``{"bouc_wen_loop": ..., "mrac_simulation": ...}`` (the simulate stage's outputs).
+    learning : dict
+        ``{"convergence": learning_convergence}`` (the learning stage's, beyond the thesis).
     """
 
     trials: Mapping[tuple[str, str], pd.DataFrame] = field(default_factory=dict)
     identification: Mapping[str, pd.DataFrame] = field(default_factory=dict)
     simulations: Mapping[str, pd.DataFrame] = field(default_factory=dict)
+    learning: Mapping[str, pd.DataFrame] = field(default_factory=dict)
+
+    def _pool(self, kind: str) -> tuple[Mapping[str, pd.DataFrame], str]:
+        return {
+            "ident": (self.identification, "identification"),
+            "learning": (self.learning, "learning"),
+        }.get(kind, (self.simulations, "simulations"))
 
     def lookup(self, spec: FigureSpec) -> tuple[pd.DataFrame | None, str]:
         """The frame figure ``spec`` draws, or None with the reason."""
@@ -58,24 +67,25 @@ class FigureData:
             df = self.trials.get((spec.controller or "", spec.reference or ""))
             return df, (f"no trial ({spec.controller}, {spec.reference})" if df is None else "")
         kind, _, name = spec.source.partition(":")
-        pool = self.identification if kind == "ident" else self.simulations
-        where = "identification" if kind == "ident" else "simulations"
+        pool, where = self._pool(kind)
         df = pool.get(name)
         return df, (f"no {where}[{name!r}]" if df is None else "")
 
     def subset(self, specs: Iterable[FigureSpec]) -> FigureData:
         """Only the frames ``specs`` draw."""
-        t_keys, i_keys, s_keys = set(), set(), set()
+        t_keys: set = set()
+        keys: dict[str, set] = {"ident": set(), "sim": set(), "learning": set()}
         for s in specs:
             if s.source == "trial":
                 t_keys.add((s.controller or "", s.reference or ""))
             else:
                 kind, _, name = s.source.partition(":")
-                (i_keys if kind == "ident" else s_keys).add(name)
+                keys[kind if kind in keys else "sim"].add(name)
         return FigureData(
             {k: v for k, v in self.trials.items() if k in t_keys},
-            {k: v for k, v in self.identification.items() if k in i_keys},
-            {k: v for k, v in self.simulations.items() if k in s_keys},
+            {k: v for k, v in self.identification.items() if k in keys["ident"]},
+            {k: v for k, v in self.simulations.items() if k in keys["sim"]},
+            {k: v for k, v in self.learning.items() if k in keys["learning"]},
         )
 
 
@@ -147,9 +157,9 @@ def figure_tasks(
         raise ValueError(f"families: unknown {sorted(unknown)}; expected some of {FAMILIES}")
     tasks = []
     for family in (f for f in FAMILIES if f in fam):
-        specs = [s for s in FIGURES if s.family == family]
+        specs = [s for s in REPORT_FIGURES if s.family == family]
         tasks.append(FigureTask(family, data.subset(specs), fmts, skip_missing))
-    count = {f: sum(s.family == f for s in FIGURES) for f in FAMILIES}
+    count = {f: sum(s.family == f for s in REPORT_FIGURES) for f in FAMILIES}
     return sorted(tasks, key=lambda t: -count[t.family])  # stable: ties in FAMILIES order
 
 
@@ -170,7 +180,7 @@ def render_figure_task(task: FigureTask) -> RenderedFigures:
     executor can run it in another process)."""
     files: dict[str, bytes] = {}
     written, missing = [], []
-    for spec in (s for s in FIGURES if s.family == task.family):
+    for spec in (s for s in REPORT_FIGURES if s.family == task.family):
         df, why = task.data.lookup(spec)
         if df is None:
             if not task.skip_missing:
@@ -187,7 +197,7 @@ def write_rendered(out_dir: str | Path, rendered: Iterable[RenderedFigures]) -> 
     """Write rendered tasks' files into ``out_dir`` (created); the report in registry order."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    order = {s.number: i for i, s in enumerate(FIGURES)}
+    order = {s.number: i for i, s in enumerate(REPORT_FIGURES)}
     written: list[WrittenFigure] = []
     missing: list[tuple[FigureSpec, str]] = []
     for r in rendered:
