@@ -11,7 +11,8 @@ from workbench.rigs.loader import load_rig_spec
 def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """Acquire the PI (§2.2, 1 ms) and ARX (§3.2, 0.5 ms) identification runs, and (beyond
     the thesis) ``lag_ident_run``: the PRBS record of :func:`workbench.ident.lag.lag_excitation`
-    at 0.5 ms, from which the identify stage fits the driver lag (``lag_model``).
+    at 0.5 ms, from which the identify stage fits the driver lag (``lag_model``), when the
+    parameters give ``lag_duration_s``.
 
     Parameters (``[stages.acquire.params]``): ``rig`` (rig TOML file, relative to the
     project root, read once by :func:`workbench.rigs.load_rig_spec`), ``rig_overrides``
@@ -28,8 +29,9 @@ def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     plans = {
         "pi_ident_run": pi_identification_excitation(duration_s=params["pi_duration_s"]),
         "arx_ident_run": arx_identification_excitation(duration_s=params["arx_duration_s"]),
-        "lag_ident_run": lag_excitation(duration_s=params["lag_duration_s"]),
     }
+    if "lag_duration_s" in params:  # a pipeline without the learning stages leaves it out
+        plans["lag_ident_run"] = lag_excitation(duration_s=params["lag_duration_s"])
     for i, (name, signal) in enumerate(plans.items()):
         rig = spec.build()
         try:
