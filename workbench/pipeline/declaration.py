@@ -1,23 +1,28 @@
 """Load and check a pipeline declaration (TOML): stages, wiring by artifact name, params, seeds.
 
-See ``docs/pipeline.md`` for the format. Loading imports every stage function (by its
-``"module:function"`` reference) and checks it against the declaration, so wiring mistakes
-show at load time with the TOML path in the message, not halfway through a run.
+See ``docs/pipeline.md`` for the format. Loading checks everything it can without running
+project code: keys, types, names, wiring, cycles, dependency files, and that every stage's
+module exists on ``sys.path`` (found, not imported). A stage function is imported, and its
+signature checked against the declaration, only when the stage is about to run
+(:meth:`StageSpec.load_function`, also ``wb status --check``), so a cached run imports only the
+engine and stage modules may import the library at the top.
+
+A pipeline file is code: it names modules (``fn``, ``checks``) that ``wb`` imports and runs.
 """
 
 from __future__ import annotations
 
 import copy
-import inspect
+import re
 import tomllib
-from collections.abc import Callable, Iterable
-from dataclasses import dataclass, field
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
+from .closure import ModuleFinder
 from .config import apply_overrides
 from .errors import ConfigError
-from .hashing import import_object
+from .spec import CheckSpec, OutputSpec, Pipeline, StageSpec, SweepSpec, project_relative
 
 _STAGE_KEYS = {
     "fn",
@@ -31,140 +36,12 @@ _STAGE_KEYS = {
     "files_dir",
     "description",
 }
-_PIPELINE_KEYS = {"name", "seed", "data_dir", "code", "report_stage", "description"}
+_PIPELINE_KEYS = {"name", "seed", "data_dir", "code", "report_stage", "description", "checks"}
 _SWEEP_KEYS = {"collect", "until"}
-
-
-@dataclass(frozen=True)
-class OutputSpec:
-    """One declared output artifact.
-
-    Attributes
-    ----------
-    name : str
-        Artifact name, unique in the pipeline; downstream stages list it in ``inputs``.
-    deterministic : bool
-        False for artifacts that legitimately differ run to run (measured compute times):
-        determinism checks skip them; caching still works on their content hash.
-    """
-
-    name: str
-    deterministic: bool = True
-
-
-@dataclass(frozen=True)
-class StageSpec:
-    """One declared stage (``[stages.<name>]`` in the TOML)."""
-
-    name: str
-    fn_ref: str
-    inputs: tuple[str, ...]
-    outputs: tuple[OutputSpec, ...]
-    params: dict[str, Any]
-    seed: int | None
-    code: tuple[str, ...]
-    deps: tuple[str, ...]
-    files_dir: str | None
-    description: str = ""
-
-    @property
-    def module(self) -> str:
-        """Module holding the stage function (its source is part of the code hash)."""
-        return self.fn_ref.split(":")[0]
-
-    @property
-    def code_modules(self) -> tuple[str, ...]:
-        """Modules whose source is hashed: the function's module, then declared extras."""
-        return (self.module, *[m for m in self.code if m != self.module])
-
-    @property
-    def output_names(self) -> tuple[str, ...]:
-        return tuple(o.name for o in self.outputs)
-
-    def function(self) -> Callable:
-        """Import and return the stage function."""
-        return import_object(self.fn_ref)
-
-
-@dataclass(frozen=True)
-class SweepSpec:
-    """``[sweep]``: which outputs a sweep concatenates, and the last stage it runs."""
-
-    collect: tuple[str, ...]
-    until: str | None = None
-
-
-@dataclass
-class Pipeline:
-    """A loaded, checked pipeline declaration.
-
-    Attributes
-    ----------
-    name : str
-        ``[pipeline].name``; artifacts go to ``<root>/data/<name>/`` unless ``data_dir`` is set.
-    path : Path
-        The TOML file.
-    root : Path
-        Project root: the nearest ancestor of the TOML holding ``pyproject.toml``, else the
-        TOML's directory. Relative paths (``data_dir``, ``deps``, ``files_dir``) are from here.
-    stages : dict[str, StageSpec]
-        In a topological order (declaration order where the wiring allows).
-    overrides : tuple[str, ...]
-        The ``--set key=value`` strings applied on top of the file.
-    """
-
-    name: str
-    path: Path
-    root: Path
-    data_dir: Path
-    seed: int
-    stages: dict[str, StageSpec]
-    sweep: SweepSpec | None
-    report_stage: str
-    raw: dict[str, Any]
-    overrides: tuple[str, ...] = ()
-    description: str = ""
-    producer: dict[str, str] = field(default_factory=dict)
-
-    def output_spec(self, artifact: str) -> OutputSpec:
-        stage = self.stages[self.producer[artifact]]
-        return next(o for o in stage.outputs if o.name == artifact)
-
-    def upstream(self, stage: str) -> list[str]:
-        """Stages whose outputs ``stage`` reads directly."""
-        return sorted({self.producer[a] for a in self.stages[stage].inputs})
-
-    def closure(self, targets: Iterable[str]) -> list[str]:
-        """``targets`` and everything they need, in run order."""
-        need: set[str] = set()
-        todo = list(targets)
-        while todo:
-            s = todo.pop()
-            if s in need:
-                continue
-            need.add(s)
-            todo.extend(self.upstream(s))
-        return [s for s in self.stages if s in need]
-
-    def downstream(self, stages: Iterable[str]) -> list[str]:
-        """``stages`` and everything that reads from them (transitively), in run order."""
-        hit = set(stages)
-        for name, spec in self.stages.items():
-            if any(self.producer[a] in hit for a in spec.inputs):
-                hit.add(name)
-        return [s for s in self.stages if s in hit]
-
-    def resolve_targets(self, targets: Iterable[str]) -> list[str]:
-        """Expand ``"all"`` and check stage names; returns the stages to consider, in order."""
-        targets = list(targets) or ["all"]
-        if "all" in targets:
-            return list(self.stages)
-        for t in targets:
-            if t not in self.stages:
-                raise ConfigError(
-                    f"stage: unknown stage {t!r} (stages: {', '.join(self.stages)}, or 'all')"
-                )
-        return self.closure(targets)
+_CHECK_KEYS = {"fn", "description"}
+#: Stage and artifact names become file and directory names in the store.
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+_REF = re.compile(r"^[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*:[A-Za-z_][\w]*(\.[A-Za-z_][\w]*)*$")
 
 
 def find_root(config_path: Path) -> Path:
@@ -175,19 +52,24 @@ def find_root(config_path: Path) -> Path:
     return config_path.resolve().parent
 
 
-def _deps_with_path_params(body: dict, params: dict, where: str) -> tuple[str, ...]:
+def _deps_with_path_params(body: dict, params: dict, root: Path, where: str) -> tuple[str, ...]:
     """Declared ``deps`` plus the files that ``path_params`` name (after ``--set``): a
     parameter such as ``rig = "hw/pft1110-sim.toml"`` makes the file it points to a
-    dependency, so editing that file, or pointing the parameter elsewhere, re-runs the stage."""
-    deps = list(_str_list(body.get("deps", []), f"{where}.deps"))
+    dependency, so editing that file, or pointing the parameter elsewhere, re-runs the stage.
+
+    Each ``path_params`` value is rewritten in ``params`` (in place) relative to the project
+    root, as :func:`project_relative` gives it: the stage, the parameter hash and the artifact
+    metadata see ``hw/rig.toml`` whether ``--set`` gave it relative or absolute."""
+    deps = [project_relative(d, root) for d in _str_list(body.get("deps", []), f"{where}.deps")]
     for name in _str_list(body.get("path_params", []), f"{where}.path_params"):
         value = params.get(name)
-        if not isinstance(value, str):
+        if not isinstance(value, str) or not value:
             raise ConfigError(
                 f"{where}.path_params: parameter {name!r} must be a file path string, got {value!r}"
             )
-        if value not in deps:
-            deps.append(value)
+        params[name] = project_relative(value, root)
+        if params[name] not in deps:
+            deps.append(params[name])
     return tuple(deps)
 
 
@@ -222,71 +104,27 @@ def _outputs(value: Any, where: str) -> tuple[OutputSpec, ...]:
     return tuple(out)
 
 
-def _check_function(fn: Any, spec: StageSpec, where: str) -> None:
-    """Check the stage function's signature (and its ``@stage`` declaration, if any)."""
-    if not callable(fn):
-        raise ConfigError(f"{where}.fn: {spec.fn_ref!r} is not callable")
-    try:
-        sig = inspect.signature(fn)
-    except (TypeError, ValueError):
-        return
-    try:
-        sig.bind({}, {}, None)
-    except TypeError as exc:
+def _checks(value: Any, src: str) -> tuple[CheckSpec, ...]:
+    where = f"{src}: pipeline.checks"
+    if not isinstance(value, list):
+        raise ConfigError(f"{where}: must be an array of tables ([[pipeline.checks]])")
+    out = []
+    for item in value:
+        if not isinstance(item, dict) or set(item) - _CHECK_KEYS or "fn" not in item:
+            raise ConfigError(f"{where}: each entry needs fn = 'module:function'; got {item!r}")
+        fn = item["fn"]
+        if not isinstance(fn, str) or not _REF.match(fn):
+            raise ConfigError(f"{where}.fn: {fn!r} must look like 'package.module:function'")
+        out.append(CheckSpec(fn, str(item.get("description", ""))))
+    return tuple(out)
+
+
+def _check_name(name: str, what: str, where: str) -> None:
+    if not _NAME.match(name) or name in (".", ".."):
         raise ConfigError(
-            f"{where}.fn: {spec.fn_ref} must accept (inputs, params, ctx); its signature is"
-            f" {sig} ({exc})"
-        ) from None
-    declared = getattr(fn, "__wb_stage__", None)
-    if declared is None:
-        return
-    for kind, have in (
-        ("inputs", set(spec.inputs)),
-        ("outputs", set(spec.output_names)),
-    ):
-        want = declared.get(kind)
-        if want is not None and set(want) != have:
-            raise ConfigError(
-                f"{where}.{kind}: {spec.fn_ref} declares {kind} {sorted(want)}, the TOML"
-                f" wires {sorted(have)}"
-            )
-    want_params = declared.get("params")
-    if want_params is not None:
-        missing = [p for p in want_params if p not in spec.params]
-        if missing:
-            raise ConfigError(
-                f"{where}.params: {spec.fn_ref} needs parameter(s) {missing}; declared:"
-                f" {sorted(spec.params)}"
-            )
-
-
-def stage(
-    *,
-    inputs: Iterable[str] | None = None,
-    outputs: Iterable[str] | None = None,
-    params: Iterable[str] | None = None,
-) -> Callable[[Callable], Callable]:
-    """Optional decorator stating what a stage function reads, writes and needs.
-
-    When present, loading a pipeline checks the TOML wiring against it (inputs and outputs
-    as sets, params as required keys) and fails with a message naming the mismatch.
-
-    Examples
-    --------
-    >>> @stage(inputs=["raw"], outputs=["clean"], params=["cutoff_Hz"])
-    ... def clean(inputs, params, ctx):
-    ...     ...
-    """
-
-    def mark(fn: Callable) -> Callable:
-        fn.__wb_stage__ = {
-            "inputs": None if inputs is None else list(inputs),
-            "outputs": None if outputs is None else list(outputs),
-            "params": None if params is None else list(params),
-        }
-        return fn
-
-    return mark
+            f"{where}: {what} {name!r} must be letters, digits, '_', '-' or '.', not starting"
+            " with '.' or '-' (it names a file in the store)"
+        )
 
 
 def _toposort(stages: dict[str, StageSpec], producer: dict[str, str], src: str) -> list[str]:
@@ -310,9 +148,7 @@ def _toposort(stages: dict[str, StageSpec], producer: dict[str, str], src: str) 
     return order
 
 
-def parse_pipeline(
-    raw: dict[str, Any], path: Path, overrides: Iterable[str] = (), check_functions: bool = True
-) -> Pipeline:
+def parse_pipeline(raw: dict[str, Any], path: Path, overrides: Iterable[str] = ()) -> Pipeline:
     """Build a :class:`Pipeline` from an already parsed TOML mapping (see :func:`load_pipeline`)."""
     src = str(path)
     overrides = tuple(overrides)
@@ -352,9 +188,12 @@ def parse_pipeline(
             )
         if sname == "all":
             raise ConfigError(f"{where}: 'all' is reserved")
+        _check_name(sname, "stage name", where)
         fn_ref = body.get("fn")
         if not isinstance(fn_ref, str):
             raise ConfigError(f"{where}.fn: required, 'package.module:function'")
+        if not _REF.match(fn_ref):
+            raise ConfigError(f"{where}.fn: {fn_ref!r} must look like 'package.module:function'")
         params = body.get("params", {})
         if not isinstance(params, dict):
             raise ConfigError(f"{where}.params: must be a table")
@@ -372,13 +211,14 @@ def parse_pipeline(
             params=params,
             seed=st_seed,
             code=(*common_code, *_str_list(body.get("code", []), f"{where}.code")),
-            deps=_deps_with_path_params(body, params, where),
+            deps=_deps_with_path_params(body, params, root, where),
             files_dir=files_dir,
             description=str(body.get("description", "")),
         )
         if not spec.outputs and not spec.files_dir:
             raise ConfigError(f"{where}: declares no outputs and no files_dir; nothing to build")
         for o in spec.outputs:
+            _check_name(o.name, "artifact name", f"{where}.outputs")
             if o.name in producer:
                 raise ConfigError(
                     f"{where}.outputs: artifact {o.name!r} is already produced by stage"
@@ -402,14 +242,13 @@ def parse_pipeline(
     order = _toposort(stages, producer, src)
     stages = {n: stages[n] for n in order}
 
-    if check_functions:
-        for sname, spec in stages.items():
-            where = f"{src}: stages.{sname}"
-            try:
-                fn = spec.function()
-            except ValueError as exc:
-                raise ConfigError(f"{where}.{exc}") from None
-            _check_function(fn, spec, where)
+    finder = ModuleFinder()  # finds source files; imports nothing
+    for sname, spec in stages.items():
+        for key, module in (("fn", spec.module), *(("code", m) for m in spec.code)):
+            if finder.find(module) is None:
+                raise ConfigError(
+                    f"{src}: stages.{sname}.{key}: cannot find module {module!r} on sys.path"
+                )
 
     sweep = None
     if "sweep" in raw:
@@ -439,6 +278,7 @@ def parse_pipeline(
         overrides=overrides,
         description=str(head.get("description", "")),
         producer=producer,
+        checks=_checks(head.get("checks", []), src),
     )
 
 
@@ -471,8 +311,9 @@ def load_pipeline(path: str | Path, overrides: Iterable[str] = ()) -> Pipeline:
     Raises
     ------
     ConfigError
-        Bad TOML, unknown keys, broken wiring, a cycle, an unimportable stage function, a
-        signature that cannot take ``(inputs, params, ctx)``, or a bad override.
+        Bad TOML, unknown keys, a bad stage or artifact name, broken wiring, a cycle, a
+        missing dependency file, a stage module that does not exist, or a bad override.
+        (A missing function or a wrong signature is found when the stage is about to run.)
     """
     path = Path(path)
     return parse_pipeline(read_toml(path), path, overrides)

@@ -318,8 +318,8 @@ def run_declaration(
     raw = read_toml(path)
     overrides = tuple(decl.overrides)
     base_p: Pipeline = parse_pipeline(raw, path, overrides)
-    for point in decl.points:  # every key must exist and take its value before anything runs
-        parse_pipeline(_variant_raw(raw, decl, point), path, overrides, check_functions=False)
+    for point in decl.points:  # every key takes its value, every check passes, before any run
+        parse_pipeline(_variant_raw(raw, decl, point), path, overrides).run_checks()
     collect = tuple(decl.collect or (base_p.sweep.collect if base_p.sweep else ()))
     if not collect:
         raise ConfigError(
