@@ -239,6 +239,8 @@ def test_a_rig_file_chosen_with_set_is_a_tracked_dependency(tmp_path_factory):
         "acquire.arx_duration_s=1.0",
         "--set",
         "trials.rig=hw/custom.toml",
+        "--set",
+        "learning.rig=hw/custom.toml",
     ]
     r = CliRunner().invoke(main, ["pipeline", "acquire", *cfg, *sets, "--jobs", "1"])
     assert r.exit_code == 0, r.output
