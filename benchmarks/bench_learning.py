@@ -1,8 +1,8 @@
 """Learning control at the sensor floor: ILC across trials, repetitive and ZPETC within one.
 
-For each rig (``hw/pft1110-sim.toml``, the slow rig, τ = 11.9 ms: the rig the defaults were
-chosen on, "calibration"; ``hw/pft1110-fast.toml``, τ = 1.0 ms: "validation", defaults
-unchanged) this script
+For each rig (``hw/pft1110-slow.toml``, the slow rig, τ = 11.9 ms: the rig the defaults were
+chosen on, "calibration"; ``hw/pft1110-sim.toml``, the default rig derived by issue 10:
+"validation", defaults unchanged; ``--rigs hw/pft1110-fast.toml`` too) this script
 
 1. measures the sensor floor (:func:`workbench.learning.sensor_floor`: max |y - mean y| over
    5 s at the safe command after RESET and a 5 s settle);
@@ -63,7 +63,11 @@ from workbench.stages.invert import pi_model_from_frame
 from workbench.trials import command_limits_of, run_trial
 
 ROOT = Path(__file__).resolve().parents[1]
-ROLE = {"hw/pft1110-sim.toml": "slow rig, calibration", "hw/pft1110-fast.toml": "validation"}
+ROLE = {
+    "hw/pft1110-sim.toml": "the default rig (derived), validation",
+    "hw/pft1110-slow.toml": "the slow rig, tau = 11.9 ms, calibration",
+}
+#: Also accepted by --rigs: hw/pft1110-fast.toml (tau = 1.0 ms, an earlier validation rig).
 TARGET_PERCENT = 0.1
 FLOOR_FACTOR = 1.5
 

@@ -36,7 +36,7 @@ Defaults (ONE set, both rigs): ``γ = 0.5`` (noise: an exact-model law with gain
 ``√(2/(2-γ))`` × the noise RMS in the measured error, 1.15 × at 0.5, while contracting the
 rest by 0.5 per iteration) and ``Q`` at 950 Hz (4th-order Butterworth, forwards and
 backwards; the cut-off of the issue's feasibility check). Calibration rig: the slow rig
-``hw/pft1110-sim.toml`` (τ = 11.9 ms); validation rig, defaults unchanged:
+``hw/pft1110-slow.toml`` (τ = 11.9 ms); validation rig, defaults unchanged:
 ``hw/pft1110-fast.toml`` (τ = 1.0 ms). (Honest note: the two structural fixes above and the
 gain decay of :func:`workbench.learning.learn` were made while looking at y_d3 runs on both
 rigs.) The model is a first-order lag with static gain identified on each rig by least

@@ -39,7 +39,7 @@ period, a period that is no whole number of samples within 100 periods, or one l
 ``ValueError`` line.
 
 Defaults (``γ = 1``, q above), one set for both rigs: chosen on the slow rig
-``hw/pft1110-sim.toml`` (calibration), validated unchanged on ``hw/pft1110-fast.toml``.
+``hw/pft1110-slow.toml`` (calibration), validated unchanged on ``hw/pft1110-fast.toml``.
 """
 
 from __future__ import annotations
