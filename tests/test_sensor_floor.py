@@ -21,7 +21,9 @@ from workbench.learning import sensor_floor
 from workbench.rigs.sim import SimulatedBench, params_from_toml
 
 
-@pytest.mark.parametrize("rig_file", ["hw/pft1110-sim.toml", "hw/pft1110-fast.toml"])
+@pytest.mark.parametrize(
+    "rig_file", ["hw/pft1110-sim.toml", "hw/pft1110-slow.toml", "hw/pft1110-fast.toml"]
+)
 @pytest.mark.parametrize("noise_scale", [1.0, 3.0])
 def test_sensor_floor_is_noise_and_quantisation_only(rig_file, noise_scale):
     p = params_from_toml(rig_file)

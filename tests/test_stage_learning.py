@@ -28,7 +28,7 @@ from workbench.trials import run_trial
 ROOT = Path(__file__).resolve().parents[1]
 DT = 0.0005
 PARAMS = {
-    "rig": "hw/pft1110-sim.toml",
+    "rig": "hw/pft1110-slow.toml",
     "rig_overrides": {},
     "references": ["yd2"],
     "duration_s": 1.0,
