@@ -20,7 +20,8 @@ import math
 
 import numpy as np
 
-from workbench.ident.arx import ARXModel, fit_arx_ls
+from workbench.ident.arx import ARXModel
+from workbench.ident.arx_fit import fit_arx_ls
 from workbench.signals import Signal
 from workbench.validation import as_1d_finite, check_positive
 
