@@ -24,6 +24,10 @@ SHORT = {
     "acquire.pi_duration_s": "3.0",
     "acquire.arx_duration_s": "3.0",
     "simulate.sec_5_4_samples": "4000",
+    "learning.duration_s": "2.0",
+    "learning.iterations": "2",
+    "learning.references": '["yd1"]',
+    "learning.steady_state_start_s": "1.0",
 }
 
 
@@ -85,7 +89,7 @@ def test_the_report_lists_the_runs_overrides_and_reruns_when_they_change(project
 
     # Same overrides again: everything cached, the list still says none.
     r = _wb(project, "pipeline", "all", "--jobs", "1")
-    assert r.exit_code == 0 and "0 ran, 7 cached" in r.output, r.output
+    assert r.exit_code == 0 and "0 ran, 8 cached" in r.output, r.output
     assert "none" in _run_settings(project)
 
 
