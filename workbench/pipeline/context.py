@@ -43,6 +43,10 @@ class StageContext:
     rerun_connect : str, optional
         ``host:port`` of a running rerun viewer to stream to (``wb pipeline --rerun-connect``),
         or None. A live view only: it is not part of the stage's cache key.
+    cache_dir : Path, optional
+        ``<pipeline data_dir>/<stage>``: the stage's directory in the pipeline's own store,
+        shared by every sweep variant, for a stage's per-item caches (the trials stage's
+        ``cases/``); ``wb pipeline clean`` removes it with the stage's artifacts.
     overrides : dict
         The run's ``--set`` overrides, key (``"stage.param"``) -> type-checked value, for a
         stage that declares ``uses_overrides = true`` (they are then part of its cache key);
@@ -57,6 +61,7 @@ class StageContext:
     root: Path
     reporter: Reporter | None = None
     rerun_connect: str | None = None
+    cache_dir: Path | None = None
     overrides: dict[str, Any] = field(default_factory=dict)
 
     def rng(self, *extra: int) -> np.random.Generator:
