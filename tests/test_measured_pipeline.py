@@ -129,7 +129,9 @@ def test_a_model_rig_from_identify_runs_the_thesis_campaign(tmp_path: Path):
         + ["--rig-dt-s", "0.0005"],
     )
     assert ident.exit_code == 0, ident.output
-    sets = ["acquire.rig=twin.toml", "trials.rig=twin.toml", *SHORT_CAMPAIGN]
+    sets = ["acquire.rig=twin.toml", "trials.rig=twin.toml", "learning.rig=twin.toml"]
+    sets += [*SHORT_CAMPAIGN, "learning.duration_s=1.0", "learning.iterations=2"]
+    sets += ['learning.references=["yd1"]', "learning.steady_state_start_s=0.5"]
     cfg = ["--config", str(root / "pipelines" / "thesis.toml")]
     res = run(main, ["pipeline", *cfg, "metrics", *[x for s in sets for x in ("--set", s)]])
     assert res.exit_code == 0, res.output

@@ -61,7 +61,7 @@ def fit_lag(
     """Least-squares first-order lag on the record after ``ramp_s`` (means removed).
 
     ``y_um[k]`` is the reading before ``u_V[k]`` is applied (so ``y(k+1)`` follows ``u(k)``).
-    ``ValueError`` when the fit is not a stable lag with positive gain.
+    ``ValueError`` when the fit is not stable (|a| < 1) with positive gain.
     """
     u = as_1d_finite(u_V, "u_V")
     y = as_1d_finite(y_um, "y_um")
@@ -72,14 +72,15 @@ def fit_lag(
         raise ValueError(f"u_V: fewer than 10 samples after the {ramp_s} s ramp")
     uu, yy = u[n_ramp:], y[n_ramp:]
     m = fit_arx_ls(uu - uu.mean(), yy - yy.mean(), na=1, nb=1, nk=1).model
-    if not (-1.0 < float(m.a[0]) < 0.0) or float(m.b[0]) <= 0.0:
+    if not (-1.0 < float(m.a[0]) < 1.0) or float(m.b[0]) <= 0.0:
         raise ValueError(
-            f"lag: the fit a = {float(m.a[0]):.4g}, b = {float(m.b[0]):.4g} is not a stable lag "
+            f"lag: the fit a = {float(m.a[0]):.4g}, b = {float(m.b[0]):.4g} is not stable "
             "with positive gain"
         )
     return ARXModel(a=m.a, b=m.b, nk=1, dt_s=dt_s, source="fit_lag: LS on a PRBS record")
 
 
 def lag_time_constant_s(model: ARXModel) -> float:
-    """τ = -T_s / ln(-a) of a first-order lag, s."""
-    return -float(model.dt_s) / math.log(-float(model.a[0]))
+    """τ = -T_s / ln(-a) of a first-order lag, s (0 for a >= 0: no lag to speak of)."""
+    a = float(model.a[0])
+    return -float(model.dt_s) / math.log(-a) if a < 0.0 else 0.0
