@@ -60,7 +60,7 @@ from workbench.signals import arx_identification_excitation, pi_identification_e
 from workbench.signals import reference as make_reference
 from workbench.stages.identify import identify
 from workbench.stages.invert import pi_model_from_frame
-from workbench.trials import command_limits_of, run_trial
+from workbench.trials import command_limits, run_trial
 
 ROOT = Path(__file__).resolve().parents[1]
 ROLE = {
@@ -95,7 +95,7 @@ def within_limits(u: np.ndarray, lim) -> bool:
 
 
 def run_ilc(rig, lag, refs, iterations, floor, out_dir, tag):
-    lim = command_limits_of(rig)
+    lim = command_limits(rig)
     limits = (lim.u_min_V, lim.u_max_V)
     summary = []
     for name in refs:
@@ -128,7 +128,7 @@ def run_ilc(rig, lag, refs, iterations, floor, out_dir, tag):
 
 
 def run_ptype(rig, refs, iterations):
-    lim = command_limits_of(rig)
+    lim = command_limits(rig)
     for name in refs:
         ref = make_reference(name, rig.dt_s)
         res = learn(rig, ref, PTypeILC(limits=(lim.u_min_V, lim.u_max_V)), iterations=iterations)
@@ -137,7 +137,7 @@ def run_ptype(rig, refs, iterations):
 
 
 def run_single(rig, pim, arx, lag, refs):
-    lim = command_limits_of(rig)
+    lim = command_limits(rig)
     rows = []
     for name in refs:
         ref = make_reference(name, rig.dt_s)

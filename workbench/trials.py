@@ -106,11 +106,6 @@ def command_limits(rig: Rig) -> CommandLimits:
     return CommandLimits(rig.limits.u_min_V, rig.limits.u_max_V)
 
 
-#: Bridge for code written against the former name (other branches in flight); use
-#: :func:`command_limits`.
-command_limits_of = command_limits
-
-
 def _diag_column(key: str) -> str:
     return key if key.startswith("est_") else f"est_{key}"
 
