@@ -40,10 +40,14 @@ from workbench.controllers.zpetc import (
 )
 from workbench.ident.arx import ARXModel
 from workbench.learning import LearnedFeedforward, LearnedFeedforwardParams
+from workbench.reference.catalogue import thesis_compute_ms
 from workbench.signals import reference
 
-#: §4.4 mean computation times, ms (other_reported_figures.csv).
-THESIS_MS = {"ampc": 0.3644, "ampc_np5": 0.3794}
+#: §4.4 mean computation times (catalogue, read from the shipped CSV), by the row label below.
+THESIS_MS = {
+    "ampc N_p=3": thesis_compute_ms()[("ampc_np3", "yd1")],
+    "ampc N_p=5": thesis_compute_ms()[("ampc_np5", "yd1")],
+}
 TARGET_MEDIAN_NS = 10_000
 TARGET_P99_NS = 50_000
 
@@ -168,7 +172,7 @@ def main() -> None:
         ns = time_controller(ctrl, plant, yd)
         med, p99 = np.median(ns), np.percentile(ns, 99)
         mean, mx = ns.mean(), ns.max()
-        thesis = THESIS_MS.get(ctrl.name) if "hold" not in label else None
+        thesis = THESIS_MS.get(label)
         if thesis is not None:
             th_s = f"{thesis * 1000:8.1f} µs"
             ratio = f"{thesis * 1e6 / mean:5.0f}×"
