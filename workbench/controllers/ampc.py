@@ -350,24 +350,7 @@ class AMPC:
         y = float(y_um)
         if not math.isfinite(y):
             raise ValueError(f"y_um: must be finite, got {y_um}")
-        u = ampc_step_kernel(
-            y,
-            yd,
-            self.n_p,
-            self._hold,
-            self._fpar,
-            self._hist,
-            self._theta,
-            self._P,
-            self._bak,
-            self._H,
-            self._F,
-            self._G,
-            self._z,
-            self._K,
-            self._Kx,
-            self._out,
-        )
+        u = ampc_step_kernel(y, yd, *self._kernel_state())
         if not math.isfinite(u):
             raise ValueError("yd_preview_um: must be finite")
         return u
@@ -376,7 +359,11 @@ class AMPC:
         """The compiled step for :mod:`workbench.fused_loop` (on this controller's arrays)."""
         from workbench.fused_loop import ControllerKernel
 
-        state = (
+        return ControllerKernel(_ampc_fused, self._kernel_state(), AMPC_DIAGNOSTICS)
+
+    def _kernel_state(self) -> tuple:
+        """The kernel's arguments after (y, yd): the settings and the state arrays, in order."""
+        return (
             self.n_p,
             self._hold,
             self._fpar,
@@ -392,7 +379,6 @@ class AMPC:
             self._Kx,
             self._out,
         )
-        return ControllerKernel(_ampc_fused, state, AMPC_DIAGNOSTICS)
 
     @property
     def theta_hat(self) -> np.ndarray:
