@@ -18,7 +18,8 @@ from workbench.rigs.sim import SimulatedBench
 from workbench.signals import reference
 from workbench.trials import command_limits, run_trial
 
-#: The catalogue's variants that have a compiled kernel (all of the workbench's own).
+#: The catalogue's variants with a compiled kernel (the thesis's six and the first three beyond it;
+#: the issue-13 controllers run in the step loop).
 KERNEL_VARIANTS = (
     "feedforward",
     "pi",
