@@ -66,10 +66,11 @@ struct server {
     char owner_name[64];
     double session_last_rx;
     /* clock */
-    int running, restarted, stopped_by_watchdog, safe_mode, has_pending;
+    int running, restarted, stopped_by_watchdog, safe_mode, has_pending, has_pending_safe;
     double t0, t_next;
     uint64_t j, missed_since_reply, idle_ticks;
-    uint32_t pending_seq;
+    uint32_t pending_seq, pending_safe_seq;
+    uint64_t pending_safe_after; /* the ticks counter when the pending SAFE arrived */
     double pending_u, held_u;
     /* sequence tracking and the last reply */
     int has_last_seq, has_last_step;
@@ -283,6 +284,7 @@ static void reset_clock(struct server *s) {
     s->j = 0;
     s->t_next = INFINITY;
     s->has_pending = 0;
+    s->has_pending_safe = 0;
     s->missed_since_reply = 0;
     s->restarted = 0;
     s->stopped_by_watchdog = 0;
@@ -301,6 +303,9 @@ static void start_clock(struct server *s) {
     s->t_next = s->t0 + s->dt;
     s->idle_ticks = 0;
     s->safe_mode = 0;
+    log_event(s, "clock start: STEP seq %u (%s), steps %llu", s->pending_seq,
+              s->restarted ? "restart after a watchdog stop" : "after a stopped clock",
+              (unsigned long long)s->st[C_STEPS]);
 }
 
 static void advance(struct server *s) {
@@ -351,8 +356,35 @@ static void apply_pending(struct server *s) {
     advance(s);
 }
 
+/* Run this tick at the safe command and answer the pending SAFE (hw/README.md). */
+static void apply_safe(struct server *s) {
+    uint32_t seq = s->pending_safe_seq;
+    double y;
+    s->has_pending_safe = 0;
+    s->held_u = safe_u(s);
+    if (rig_step(s, s->held_u, &y) != 0) drive_safe_now(s);
+    log_event(s, "safe: SAFE seq %u arrived after tick %llu, applied at tick %llu (drive %g V), "
+              "steps %llu", seq, (unsigned long long)s->pending_safe_after,
+              (unsigned long long)s->st[C_TICKS], s->last.v_abs_V,
+              (unsigned long long)s->st[C_STEPS]);
+    unsigned char b[8];
+    put_f64(b, s->last.v_abs_V);
+    reply(s, PZ_SAFE | PZ_REPLY, seq, b, 8);
+    if (fabs(s->last.v_abs_V - s->safe_V) <= SAFE_TOL_V) {
+        reset_clock(s); /* at the safe voltage: the clock stops */
+        return;
+    }
+    s->safe_mode = 1; /* a slew limit: keep ticking towards the safe voltage */
+    s->idle_ticks = s->watchdog;
+    advance(s);
+}
+
 static void tick(struct server *s) {
     s->st[C_TICKS]++;
+    if (s->has_pending_safe) {
+        apply_safe(s);
+        return;
+    }
     if (s->has_pending) {
         apply_pending(s);
         return;
@@ -472,6 +504,10 @@ static void on_step(struct server *s, uint32_t seq, const unsigned char *p, size
         s->st[C_STALE]++;
         return;
     }
+    if (s->has_pending_safe) { /* a SAFE is due at the next tick: no STEP before it */
+        s->st[C_STALE]++;
+        return;
+    }
     if (track_seq(s, seq) <= 0) {
         s->st[C_STALE]++;
         return;
@@ -554,9 +590,19 @@ static void handle(struct server *s, int type, uint32_t seq, const unsigned char
         on_stats(s, seq);
         break;
     case PZ_SAFE: {
+        if (s->running) { /* applied at the next tick; a pending STEP is never applied */
+            if (s->has_pending) s->st[C_STALE]++;
+            s->has_pending = 0;
+            s->has_pending_safe = 1;
+            s->pending_safe_seq = seq;
+            s->pending_safe_after = s->st[C_TICKS];
+            break;
+        }
         unsigned char b[8];
         drive_safe_now(s);
         reset_clock(s);
+        log_event(s, "safe: SAFE seq %u with the clock stopped, applied at once (drive %g V)", seq,
+                  s->last.v_abs_V);
         put_f64(b, s->last.v_abs_V);
         reply(s, PZ_SAFE | PZ_REPLY, seq, b, 8);
         break;
@@ -733,7 +779,7 @@ static void read_tcp(struct server *s) {
  * already pending there is nothing to wait for but the tick: clock_nanosleep to it. */
 static void wait_and_read(struct server *s) {
     double now = now_s();
-    if (s->running && s->has_pending && s->t_next > now) {
+    if (s->running && (s->has_pending || s->has_pending_safe) && s->t_next > now) {
         struct timespec ts = to_timespec(s->t_next);
         while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR && !g_stop) {
         }

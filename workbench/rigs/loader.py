@@ -12,7 +12,9 @@ The file's optional top-level ``kind`` key chooses the rig:
   :func:`workbench.rigs.sim.params_from_toml`);
 - ``"model"``: a model plant, built by
   ``workbench.rigs.model_rig:rig_from_toml(path, overrides)``;
-- ``"network"``: not loadable from a file here yet (one-line error).
+- ``"network"``: a bench server on loopback (hw/README.md), e.g. ``hw/bench-network.toml``
+  (:mod:`workbench.rigs.network_file`); ``build()`` opens the session and checks the
+  bench's HELLO limits against the file's (:class:`workbench.rigs.guarded.GuardedBench`).
 
 :class:`RigSpec` is the resolved rig as frozen, picklable data: the pipeline resolves the file
 once and hands the spec to every case, so workers do not re-parse it (the model kind, whose
@@ -27,6 +29,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from workbench.rigs.network_file import NetworkBenchParams, network_params_from_toml
 from workbench.rigs.protocol import Rig
 from workbench.rigs.sim import BenchParams, SimulatedBench, params_from_toml
 
@@ -42,7 +45,7 @@ class RigSpec:
 
     Parameters
     ----------
-    kind : {"simulated", "model"}
+    kind : {"simulated", "model", "network"}
         The rig file's ``kind``.
     source : str
         The file as recorded in metadata: relative to the project root when the loader was
@@ -53,6 +56,8 @@ class RigSpec:
         The simulated bench's parameters with the overrides applied (``kind="simulated"``).
     overrides : dict
         The overrides given (for ``kind="model"`` they go to its builder).
+    bench : NetworkBenchParams or None
+        The bench server's address, limits and safety settings (``kind="network"``).
     """
 
     kind: str
@@ -60,11 +65,22 @@ class RigSpec:
     path: str
     params: BenchParams | None = None
     overrides: dict = field(default_factory=dict)
+    bench: NetworkBenchParams | None = None
+
+    @property
+    def is_hardware(self) -> bool:
+        """Whether the rig is a bench on the network (real time, real hardware)."""
+        return self.kind == "network"
 
     def build(self) -> Rig:
-        """A fresh rig (a new bench, reset to its rest state)."""
+        """A fresh rig (a new bench, reset to its rest state; a network bench: a new
+        session, its HELLO limits checked against the file's)."""
         if self.kind == "simulated":
             return SimulatedBench(self.params, source=self.source)
+        if self.kind == "network":
+            from workbench.rigs.guarded import GuardedBench
+
+            return GuardedBench(self.bench, source=self.source)
         return _model_builder()(self.path, dict(self.overrides) or None)
 
 
@@ -118,7 +134,8 @@ def load_rig_spec(
     overrides : dict, optional
         Changes to the file's values: ``BenchParams`` fields for a simulated rig (e.g.
         ``{"sensor_noise_um": 0.002}``, ``{"limits": {"slew_V_per_s": 1e4}}``); for a model
-        rig, whatever its builder accepts.
+        rig, whatever its builder accepts; for a network rig, keys of its sections
+        (``{"port": 47111}``).
     root : str or Path, optional
         The project root: relative paths resolve against it and the recorded ``source`` is
         relative to it.
@@ -142,9 +159,8 @@ def load_rig_spec(
     if kind not in RIG_KINDS:
         raise ValueError(f"rig: kind must be one of {RIG_KINDS}, got {kind!r} in {source}")
     if kind == "network":
-        raise ValueError(
-            f"rig: kind = 'network' ({source}) is not supported here yet; use `wb rig serve`"
-        )
+        bench = network_params_from_toml(resolved, overrides, source=source)
+        return RigSpec("network", source, str(resolved), None, overrides, bench)
     if kind == "model":
         _model_builder()
         return RigSpec("model", source, str(resolved), None, overrides)

@@ -12,7 +12,11 @@ for is *late*: it is applied at the next tick and its reply says how many period
 advanced (``ticks`` > 1); the command that restarts a clock the watchdog stopped is a
 *restart* instead, so late + restarts = replies with ticks > 1. After ``watchdog_periods``
 missed ticks in a row the safe voltage is driven, and the clock stops once the drive has
-reached it.
+reached it. A SAFE request while the clock runs is applied at the next tick (it replaces a
+pending STEP, which is never applied), answered then, and logged with the tick it arrived
+after and the tick it was applied at; with the clock stopped it is applied at once. The
+first STEP that starts the clock is logged too (``clock start``), so the log shows whether
+any STEP followed a SAFE.
 """
 
 from __future__ import annotations
@@ -109,8 +113,8 @@ class PacedBench:
 
     @property
     def has_pending(self) -> bool:
-        """Whether the command for the next tick has arrived."""
-        return self._pending is not None
+        """Whether the command (a STEP or a SAFE) for the next tick has arrived."""
+        return self._pending is not None or self._pending_safe is not None
 
     def end(self) -> None:
         """Safe voltage and the clock stopped (the session is over, or the server stops)."""
@@ -124,6 +128,7 @@ class PacedBench:
         self._j = 0
         self.t_next = math.inf
         self._pending: tuple[int, float] | None = None
+        self._pending_safe: tuple[int, int] | None = None  # (seq, ticks when it arrived)
         self._missed_since_reply = 0
         self._restarted = False
         self._stopped_by_watchdog = False
@@ -142,11 +147,17 @@ class PacedBench:
         self.t_next = self._t0 + self.dt_s
         self._idle_ticks = 0
         self.safe_mode = False
+        seq = self._pending[0] if self._pending is not None else "?"
+        kind = "restart after a watchdog stop" if self._restarted else "after a stopped clock"
+        self.log(f"clock start: STEP seq {seq} ({kind}), steps {self.stats.steps}")
 
     def tick(self) -> None:
         """Run the sample period due at :attr:`t_next`; the next is due one period later."""
         st = self.stats
         st.ticks += 1
+        if self._pending_safe is not None:
+            self._apply_safe()
+            return
         if self._pending is not None:
             self._apply_pending()
         else:
@@ -173,6 +184,29 @@ class PacedBench:
                 self._stopped_by_watchdog = True
                 self.t_next = math.inf
                 return
+        self._advance()
+
+    def _apply_safe(self) -> None:
+        """Run this tick at the safe command and answer the pending SAFE (hw/README.md)."""
+        seq, arrived_after = self._pending_safe
+        self._pending_safe = None
+        lim = self.rig.limits
+        self._held_u = lim.safe_u_V
+        try:
+            self.rig.step(self._held_u)
+        except Exception:
+            self.drive_safe_now()
+        v = self.rig.last_step.v_abs_V
+        self.log(
+            f"safe: SAFE seq {seq} arrived after tick {arrived_after}, applied at tick "
+            f"{self.stats.ticks} (drive {v:.6g} V), steps {self.stats.steps}"
+        )
+        self.send(SAFE | REPLY, seq, SAFE_ACK.pack(v))
+        if abs(v - lim.safe_V) <= SAFE_TOL_V:
+            self.reset_clock()  # at the safe voltage: the clock stops
+            return
+        self.safe_mode = True  # a slew limit: keep ticking towards the safe voltage
+        self._idle_ticks = self.watchdog_periods
         self._advance()
 
     def _apply_pending(self) -> None:
@@ -260,15 +294,27 @@ class PacedBench:
             )
             self.send(STATS | REPLY, seq, body)
         elif mtype == SAFE:
-            self.drive_safe_now()
-            self.reset_clock()
-            self.send(SAFE | REPLY, seq, SAFE_ACK.pack(self.rig.last_step.v_abs_V))
+            self._on_safe(seq)
         elif mtype == CLOSE:
             self.send(CLOSE | REPLY, seq)
             return True
         else:
             self._malformed_request(seq, f"message: unknown type 0x{mtype:02x}")
         return False
+
+    def _on_safe(self, seq: int) -> None:
+        """SAFE: at the next tick while the clock runs (a pending STEP is dropped), else now."""
+        if self.running:
+            if self._pending is not None:
+                self.stats.stale_packets += 1  # superseded by SAFE: never applied
+                self._pending = None
+            self._pending_safe = (seq, self.stats.ticks)
+            return
+        self.drive_safe_now()
+        self.reset_clock()
+        v = self.rig.last_step.v_abs_V
+        self.log(f"safe: SAFE seq {seq} with the clock stopped, applied at once (drive {v:.6g} V)")
+        self.send(SAFE | REPLY, seq, SAFE_ACK.pack(v))
 
     def _malformed_request(self, seq: int, text: str) -> None:
         """The owner's well-framed request is wrong: counted, answered with ERROR code 1."""
@@ -317,6 +363,9 @@ class PacedBench:
             return
         if self._pending is not None and seq == self._pending[0]:
             self.stats.stale_packets += 1  # retransmitted before its tick: already queued
+            return
+        if self._pending_safe is not None:
+            self.stats.stale_packets += 1  # a SAFE is due at the next tick: no STEP before it
             return
         d = self._track_seq(seq)
         if d <= 0:
