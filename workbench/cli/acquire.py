@@ -41,8 +41,9 @@ def _bench_options(offset_V, limits_V, max_bytes) -> dict:
     "rig_file",
     type=click.Path(dir_okay=False),
     default=None,
-    help="Rig file (TOML): the simulated bench, or a model rig (kind = 'model', from "
-    "wb identify --rig-out) [default: hw/pft1110-sim.toml].",
+    help="Rig file (TOML): the simulated bench, a bench on the network (kind = 'network', "
+    "e.g. hw/bench-network.toml: a measurement, Ctrl-C sends it to its safe voltage), or a "
+    "model rig (kind = 'model', from wb identify --rig-out) [default: hw/pft1110-sim.toml].",
 )
 @click.option(
     "--signal",
@@ -136,6 +137,7 @@ def acquire(
 ) -> None:
     """Acquire identification data from a rig (--rig/--signal) or a file (--from)."""
     from workbench.rigs.acquire import acquire_from_rig_file, write_acquisition
+    from workbench.rigs.guarded import BenchAbort
 
     try:
         if from_file is not None:
@@ -171,7 +173,7 @@ def acquire(
                 raise ValueError("signal: give --signal pi|arx (or --from FILE to import)")
             df, meta = acquire_from_rig_file(rig_file, which, seed=seed)
         write_acquisition(out, df, meta)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, BenchAbort) as exc:
         raise click.ClickException(_one_line(exc)) from None
     n_clip = int(df["clipped"].sum())
     dt = meta.get("dt_s", meta.get("signal", {}).get("dt_s"))

@@ -189,6 +189,23 @@ def _load(config, overrides):
     " artifacts and caching are unchanged, so a cached trials stage streams nothing (add"
     " `--force trials`).",
 )
+@click.option(
+    "--remeasure",
+    "remeasure",
+    multiple=True,
+    metavar="STAGE",
+    help="Drive the bench again for STAGE (its rig file is kind = 'network'): a new"
+    " measurement (acquire) or the bench trials again. A kept measurement is otherwise"
+    " re-used whatever changed. Repeatable.",
+)
+@click.option(
+    "--yes",
+    "-y",
+    "yes",
+    is_flag=True,
+    help="Let every stage that drives a bench and must run do so without asking (no"
+    " prompt). Without it, such a stage asks on a terminal and elsewhere does not run.",
+)
 @executor_options
 @common_options
 @handle_errors
@@ -196,6 +213,8 @@ def pipeline(
     targets,
     force,
     rerun_connect,
+    remeasure,
+    yes,
     executor,
     jobs,
     scheduler,
@@ -222,6 +241,13 @@ def pipeline(
       wb pipeline all --force trials        rebuild trials (and whatever then changes)
       wb pipeline all --set trials.mrac_gain_scale=2 --jobs 4
       wb pipeline all --executor dask --scheduler tcp://10.0.0.5:8786
+      wb pipeline all --set acquire.rig=hw/bench-network.toml --remeasure acquire --yes
+
+    \b
+    Stages that drive a bench (rig file kind = "network", README "Running on a real
+    bench"): an acquisition there is a measurement, kept until --remeasure acquire; bench
+    trials run when never built or stale only when asked (--yes, --remeasure trials, or "y"
+    at the prompt on a terminal), else their last artifacts are kept and the line says so.
 
     \b
     Exit codes: 0 ok; 1 a stage failed (one-line message; --debug for the traceback);
@@ -229,11 +255,20 @@ def pipeline(
     the lock; 130 interrupted; 143 terminated (SIGTERM).
     """
     from workbench.pipeline import Reporter, Runner
+    from workbench.pipeline.measurement import MeasurementPolicy
 
     p = _load(config, overrides)
     reporter = Reporter(quiet=quiet)
+    interactive = sys.stdin.isatty() and sys.stdout.isatty()
+    bench = MeasurementPolicy(
+        frozenset(remeasure),
+        yes,
+        (lambda q: click.confirm(q, default=False)) if interactive else None,
+    )
     with _make_executor(executor, jobs, scheduler) as ex:
-        runner = Runner(p, ex, reporter, lock_timeout, rerun_connect=rerun_connect)
+        runner = Runner(
+            p, ex, reporter, lock_timeout, rerun_connect=rerun_connect, measurements=bench
+        )
         runner.run(targets or ["all"], list(force))
 
 
@@ -261,7 +296,7 @@ def status(targets, check, config, overrides, lock_timeout, debug):
     rows = Runner(p).status(targets or ["all"])
     width = max(len(r.name) for r in rows)
     for r in rows:
-        state = "fresh" if r.fresh else f"stale ({'; '.join(r.reasons)})"
+        state = (r.note or "fresh") if r.fresh else f"stale ({'; '.join(r.reasons)})"
         click.echo(f"  {r.name:<{width}}  {state}")
     n_stale = sum(not r.fresh for r in rows)
     click.echo(f"{len(rows) - n_stale} fresh, {n_stale} stale ({p.data_dir})")

@@ -68,16 +68,26 @@ def serve(
 ) -> None:
     """Serve the rig on 127.0.0.1, paced in real time at its sample period, to one session.
 
+    Simulated rigs only (the simulated bench or a model rig): a network rig file
+    (kind = "network") is refused with one line.
+
     Events (start, session open and close, watchdog trips, dropped foreign or malformed
     traffic) are logged one line each to stderr, and to ``--log FILE`` if given.
     """
-    from workbench.rigs import load_rig
+    from workbench.rigs import load_rig_spec
     from workbench.rigs.net import EventLog, RigServer
     from workbench.rigs.sim import DEFAULT_RIG_FILE
 
     log_stream = None
     try:
-        bench = load_rig(rig_file or DEFAULT_RIG_FILE)
+        spec = load_rig_spec(rig_file or DEFAULT_RIG_FILE)
+        if spec.is_hardware:
+            raise ValueError(
+                f"rig: {spec.source} is a bench on the network (kind = 'network'): "
+                "`wb rig serve` serves simulated rigs only; run the bench's own server "
+                "(hw/bench-server)"
+            )
+        bench = spec.build()
         if log_file is not None:
             try:
                 log_stream = open(log_file, "a", encoding="utf-8")  # noqa: SIM115 (closed below)

@@ -140,3 +140,5 @@ class StageStatus:
     name: str
     fresh: bool
     reasons: list[str]
+    #: Shown instead of "fresh" (a kept measurement: "measured at …, kept").
+    note: str = ""

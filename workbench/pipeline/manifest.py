@@ -163,6 +163,9 @@ class ManifestEntry:
         Tracked non-Parquet file (path relative to the project root) -> sha256.
     elapsed_s, built_at, package_version, executor
         How it was built (informative; not part of the cache decision).
+    measurement : dict or None
+        A stage that measured a bench: its measurement's ``id`` and ``measured_at``
+        (:mod:`.measurement`); an optional field, absent otherwise.
     """
 
     key: StageKey
@@ -172,6 +175,7 @@ class ManifestEntry:
     built_at: str
     package_version: str
     executor: str
+    measurement: Mapping[str, str] | None = None
 
     SCHEMA = {
         **_KEY_SCHEMA,
@@ -186,7 +190,11 @@ class ManifestEntry:
     @classmethod
     def from_dict(cls, d: Any, where: str) -> ManifestEntry:
         """Check ``d`` against :attr:`SCHEMA`; raise :class:`ManifestError` naming the field."""
-        f = _fields(_table(d, where), cls.SCHEMA, where)
+        d = dict(_table(d, where))
+        measurement = d.pop("measurement", None)  # optional: only a measured stage has it
+        if measurement is not None:
+            measurement = _map(_str)(measurement, f"{where}.measurement")
+        f = _fields(d, cls.SCHEMA, where)
         outputs = {
             name: OutputRecord.from_dict(o, f"{where}.outputs.{name}")
             for name, o in f["outputs"].items()
@@ -194,11 +202,12 @@ class ManifestEntry:
         key = StageKey(**{k: f[k] for k in _KEY_SCHEMA})
         return cls(
             key, outputs, f["files"], f["elapsed_s"], f["built_at"], f["package_version"],
-            f["executor"],
+            f["executor"], measurement,
         )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        extra = {} if self.measurement is None else {"measurement": dict(self.measurement)}
+        return extra | {
             **self.key.as_dict(),
             "outputs": {n: o.to_dict() for n, o in self.outputs.items()},
             "files": dict(self.files),

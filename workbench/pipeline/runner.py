@@ -30,6 +30,7 @@ from .executors import Executor, SerialExecutor
 from .hashing import FileHashCache, hash_bytes, hash_file
 from .lock import RunLock
 from .manifest import Manifest, ManifestEntry, OutputRecord, PathPolicy
+from .measurement import MeasurementPolicy, bench_stage, record_measurement, status_note
 from .outputs import package_version, serialise_outputs
 from .progress import Reporter
 from .spec import Pipeline, StageSpec
@@ -61,6 +62,9 @@ class Runner:
         Take the run lock (False when the caller already holds it).
     rerun_connect : str, optional
         Passed to stages as ``ctx.rerun_connect`` (a live viewer address; not hashed).
+    measurements : MeasurementPolicy, optional
+        ``--remeasure`` / ``--yes`` / the prompt for stages that drive a bench
+        (:mod:`.measurement`); default: nothing asked.
     """
 
     def __init__(
@@ -74,6 +78,7 @@ class Runner:
         files_root: Path | None = None,
         use_lock: bool = True,
         rerun_connect: str | None = None,
+        measurements: MeasurementPolicy | None = None,
     ):
         self.pipeline = pipeline
         self.executor = executor or SerialExecutor()
@@ -84,6 +89,7 @@ class Runner:
         self.files_root = files_root
         self.use_lock = use_lock
         self.rerun_connect = rerun_connect
+        self.measurements = measurements or MeasurementPolicy()
         self.hashes = FileHashCache()
         self._keys = KeyBuilder(pipeline.root, self.hashes, self.store.scan_memo_path)
 
@@ -180,9 +186,12 @@ class Runner:
             if up and entry is not None:
                 reasons = [r for r in reasons if not r.startswith("input changed")]
                 reasons.append(f"upstream will re-run: {', '.join(up)}")
-            if reasons:
+            fresh, reasons, note = status_note(
+                bench_stage(spec, self.pipeline.root), not reasons, reasons, entry
+            )
+            if not fresh:
                 stale.add(name)
-            out.append(StageStatus(name, not reasons, reasons))
+            out.append(StageStatus(name, fresh, reasons, note))
         return out
 
     # ------------------------------------------------------------------ run
@@ -237,6 +246,7 @@ class Runner:
             if unknown:
                 raise ConfigError(f"--force: unknown stage(s) {sorted(unknown)}")
         self.pipeline.run_checks()
+        self.measurements.validate(self.pipeline, order)
         lock = self.lock() if self.use_lock else None
         if lock is not None:
             lock.acquire()
@@ -297,6 +307,8 @@ class Runner:
             spec = self.pipeline.stages[name]
             key = self.stage_key(spec, hashes)
             decision = self._decide(manifest, spec, key, name in forced)
+            bench = bench_stage(spec, self.pipeline.root)
+            decision = self.measurements.gate(bench, decision, manifest.get(name))
             t0 = time.perf_counter()
             if decision.run and name not in forced:
                 shared = self._from_base(bases, spec, key)
@@ -307,12 +319,17 @@ class Runner:
                     )
                     continue
             if not decision.run:
-                results.append(self._cached(name, [], t0, manifest.stages[name], paths, hashes))
+                entry = manifest.stages[name]
+                results.append(self._cached(name, decision.reasons, t0, entry, paths, hashes))
                 continue
             reason = "; ".join(decision.reasons)
             self.reporter.stage_start(name, reason)
             try:
                 entry = self._execute(spec, key, manifest.get(name), paths)
+                if bench is not None and bench.measures:
+                    entry = record_measurement(
+                        entry, (self._abs(o.path) for o in entry.outputs.values())
+                    )
                 manifest.stages[name] = entry
                 with writing(manifest.path, self.pipeline.root):
                     manifest.save()

@@ -12,6 +12,7 @@ responds to u with one sample of delay. ``y_um[0]`` is the reading returned by `
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 import numpy as np
@@ -136,6 +137,37 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
     return df, metadata
 
 
+def acquire_on(
+    rig: Rig, signal: Signal, *, seed: int = 0, measurement: dict | None = None
+) -> tuple[pd.DataFrame, dict]:
+    """:func:`acquire`, and on a bench on the network (``kind = "network"``) a measurement.
+
+    On a :class:`~workbench.rigs.guarded.GuardedBench` the bench is first held at its safe
+    voltage for the rig file's ``safe_settle_s``, Ctrl-C sends SAFE before any further
+    command and aborts (:class:`~workbench.rigs.guarded.BenchAbort`, nothing returned), the
+    safe voltage is driven at the end, and the metadata gets ``measurement``: ``measurement``
+    if given (one record shared by the records of one acquisition), else a new one
+    (:func:`~workbench.rigs.guarded.new_measurement`: id, UTC time, not deterministic, the
+    bench's HELLO reply). Any other rig: exactly :func:`acquire`.
+    """
+    from workbench.rigs.guarded import GuardedBench, new_measurement
+
+    if not isinstance(rig, GuardedBench):
+        return acquire(rig, signal, seed=seed)
+    gc_was_enabled = gc.isenabled()
+    with rig.interrupt_to_safe():
+        rig.rest()
+        gc.disable()  # a collector pause longer than the watchdog would trip it
+        try:
+            df, meta = acquire(rig, signal, seed=seed)
+        finally:
+            if gc_was_enabled:
+                gc.enable()
+        rig.go_safe()
+    meta["measurement"] = dict(measurement) if measurement else new_measurement(rig)
+    return df, meta
+
+
 def _unapplied_drive(rig: Rig, u_V: float, v_prev_V: float, m: int) -> tuple[float, bool]:
     """Drive and clip flag of ``u_V`` held m periods after ``v_prev_V`` (not applied)."""
     lim = rig.limits
@@ -186,15 +218,17 @@ def acquire_from_rig_file(
     """Load the rig of a rig file (default ``hw/pft1110-sim.toml``) and acquire.
 
     The file's ``kind`` chooses the rig (:func:`workbench.rigs.load_rig`): the simulated
-    bench, or a model rig (``kind = "model"``, :func:`workbench.rigs.model_rig.rig_from_toml`,
-    as ``wb identify --rig-out`` writes it). A missing file raises ``FileNotFoundError``."""
+    bench, a model rig (``kind = "model"``, :func:`workbench.rigs.model_rig.rig_from_toml`,
+    as ``wb identify --rig-out`` writes it) or a bench on the network (``kind = "network"``,
+    e.g. ``hw/bench-network.toml``: a measurement, :func:`acquire_on`). A missing file
+    raises ``FileNotFoundError``."""
     from workbench.rigs.loader import load_rig
     from workbench.rigs.sim import DEFAULT_RIG_FILE
 
     sig = excitation(which)
     bench = load_rig(rig_file if rig_file is not None else DEFAULT_RIG_FILE)
     try:
-        return acquire(bench, sig, seed=seed)
+        return acquire_on(bench, sig, seed=seed)
     finally:
         bench.close()
 

@@ -30,14 +30,16 @@ import math
 import signal
 import threading
 import time
+import uuid
 from collections.abc import Iterator
+from datetime import UTC, datetime
 
 from workbench.rigs.net.client import NetworkRig
 from workbench.rigs.net.wire import ST_CLIPPED, ST_RESTART
 from workbench.rigs.network_file import NetworkBenchParams
 from workbench.rigs.protocol import StepRecord, VoltageLimits
 
-__all__ = ["BenchAbort", "GuardedBench", "hello_mismatches"]
+__all__ = ["BenchAbort", "GuardedBench", "hello_mismatches", "new_measurement"]
 
 #: Numerical slack of the limit checks, V (far below the 16-bit DAC step of 2.3 mV).
 LIMIT_TOL_V = 1e-9
@@ -251,3 +253,17 @@ class GuardedBench:
         except (OSError, TimeoutError, RuntimeError, ValueError):
             pass  # the server's watchdog drives the safe voltage if SAFE cannot reach it
         raise BenchAbort(reason)
+
+
+def new_measurement(bench: GuardedBench) -> dict:
+    """A new measurement's record for the metadata of what is acquired on ``bench``: a random
+    ``id``, the UTC time ``measured_at``, ``deterministic = False`` (a measurement is data,
+    not a function of the code: two acquisitions never give the same bytes) and the bench's
+    HELLO reply."""
+    return {
+        "id": uuid.uuid4().hex[:12],
+        "measured_at": datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "deterministic": False,
+        "bench": bench.params.address,
+        "hello": bench.describe()["hello"],
+    }
