@@ -37,7 +37,8 @@ def test_spec_is_frozen_picklable_and_records_the_path_relative_to_the_root():
 
 def test_bad_kind_and_bad_overrides_are_one_line_errors(tmp_path):
     text = DEFAULT_RIG_FILE.read_text(encoding="utf-8")
-    for kind, message in (("network", "not supported here yet"), ("quantum", "kind must be")):
+    # a simulated bench's sections in a network rig file are refused by name
+    for kind, message in (("network", r"unknown section \[rig\]"), ("quantum", "kind must be")):
         f = tmp_path / f"{kind}.toml"
         f.write_text(f'kind = "{kind}"\n' + text, encoding="utf-8")
         with pytest.raises(ValueError, match=message):

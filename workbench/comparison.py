@@ -35,12 +35,15 @@ def table_6_1(metrics: pd.DataFrame) -> pd.DataFrame:
         One row per (controller, reference), in the order given: ``status``,
         ``measured_percent``, ``thesis_percent`` (Table 6.1; NaN beyond the thesis), ``ratio``
         (measured / thesis), ``thesis_text_percent`` and ``thesis_text_where`` (the number the
-        thesis's text gives, ERRATA 9; NaN and ``""`` where it gives none).
+        thesis's text gives, ERRATA 9; NaN and ``""`` where it gives none); on a bench
+        (``bench_miss_fraction`` in ``metrics``) also ``deadline_flag``
+        (:func:`deadline_flag`: why the trial is flagged, or ``""``).
     """
     _require(metrics, ("controller", "reference", "status", "max_ss_error_percent"))
     text = thesis_text_percent()
     rows = []
     for _, m in metrics.iterrows():
+        flag = deadline_flag(m)
         variant, ref = m["controller"], m["reference"]
         th = thesis_cell(variant, ref)
         meas = float(m["max_ss_error_percent"])
@@ -56,8 +59,28 @@ def table_6_1(metrics: pd.DataFrame) -> pd.DataFrame:
                 "thesis_text_percent": txt,
                 "thesis_text_where": where,
             }
+            | ({"deadline_flag": flag} if "bench_miss_fraction" in metrics.columns else {})
         )
     return pd.DataFrame(rows)
+
+
+def deadline_flag(case: pd.Series) -> str:
+    """Why a trial on a bench is flagged in Table 6.1, or ``""``.
+
+    A trial is flagged when its server missed more than the rig file's
+    ``deadline_flag_fraction`` (``bench_flag_fraction``) of its ticks: the loop then did not
+    run at the sample rate the table assumes (§2.4: 0.5 ms), so its error is not the
+    controller's alone. Rows without bench statistics (a simulated rig) are never flagged.
+    """
+    frac = case.get("bench_miss_fraction", math.nan)
+    limit = case.get("bench_flag_fraction", math.nan)
+    try:
+        frac, limit = float(frac), float(limit)
+    except (TypeError, ValueError):
+        return ""
+    if math.isfinite(frac) and math.isfinite(limit) and frac > limit:
+        return f"missed {100 * frac:.2f} % of ticks > {100 * limit:g} %"
+    return ""
 
 
 def compute_time_table(metrics: pd.DataFrame) -> pd.DataFrame:
@@ -89,4 +112,4 @@ def compute_time_table(metrics: pd.DataFrame) -> pd.DataFrame:
     return out.reset_index(drop=True)
 
 
-__all__ = ["compute_time_table", "table_6_1"]
+__all__ = ["compute_time_table", "deadline_flag", "table_6_1"]

@@ -1,7 +1,9 @@
 """The one-case runner: build the rig and the controller of a case, close the loop, measure.
 
 The pipeline's executors are the one runner of many cases (the trials stage maps
-:func:`run_case` over them); this module runs one.
+:func:`run_case` over them); this module runs one. On a bench on the network the cases are
+not mapped: :func:`run_cases_on_bench` runs them one at a time, in this process, in real
+time, over one session (the hardware path of the trials stage).
 """
 
 from __future__ import annotations
@@ -9,6 +11,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
@@ -21,7 +24,13 @@ from workbench.signals import reference, reference_amplitude_um
 from workbench.trial_metrics import trial_metrics
 from workbench.trials import command_limits, run_trial
 
-__all__ = ["case_rig", "run_case", "use_python_path"]
+if TYPE_CHECKING:
+    from workbench.hardware_checks import LoopCheck
+    from workbench.ident.arx import ARXModel
+    from workbench.rigs.guarded import GuardedBench
+    from workbench.rigs.loader import RigSpec
+
+__all__ = ["bench_loop_checks", "case_rig", "run_case", "run_cases_on_bench", "use_python_path"]
 
 
 def use_python_path(paths: tuple[str, ...]) -> None:
@@ -148,3 +157,159 @@ def run_case(
     trace.attrs["controller_settings"] = ctrl.describe()
     trace.attrs["rig"] = res.info.get("rig", {})
     return trace, row
+
+
+# ---------------------------------------------------------------------- on a bench
+def bench_loop_checks(cases: list[CampaignCase], model: ARXModel, label: str) -> list[LoopCheck]:
+    """The model-based check of every case before the first trial on a bench: each case's
+    controller, built as for its trial with its limits widened, closed around ``model``
+    (:func:`workbench.hardware_checks.check_loop`)."""
+    from workbench.hardware_checks import WIDE_LIMITS, check_loop
+
+    out = []
+    for case in cases:
+        use_python_path(case.python_path)
+        context = BuildContext(
+            case.variant,
+            case.reference,
+            WIDE_LIMITS,
+            case.models,
+            merge_options(case.variant, case.options),
+            case.knobs,
+        )
+        yd = reference(case.reference, dt_s=case.dt_s, duration_s=case.duration_s).values
+        out.append(
+            check_loop(case.case_id, lambda c=context: build_controller(c), model, label, yd)
+        )
+    return out
+
+
+class _TrialOnBench:
+    """The campaign's bench lent to one trial: SAFE right after its last planned step (so the
+    server's clock stops and counts no miss while the trial is written up), and ``close``
+    reads the trial's deadline statistics instead of ending the session."""
+
+    def __init__(self, bench: GuardedBench, n_steps: int) -> None:
+        self._bench = bench
+        self._n = n_steps
+        self._done = 0
+        self._safe_sent = False
+        self.dt_s = bench.dt_s
+        self.limits = bench.limits
+        self.stats: dict = {}
+
+    def reset(self, seed: int | None = None) -> float:
+        self._done = 0
+        self._safe_sent = False
+        return self._bench.reset(seed)
+
+    def step(self, u_V: float) -> float:
+        y = self._bench.step(u_V)
+        self._done += 1
+        if self._done == self._n:
+            self._bench.go_safe()
+            self._safe_sent = True
+        return y
+
+    def close(self) -> None:
+        if not self._safe_sent:
+            self._bench.go_safe()
+            self._safe_sent = True
+        self.stats = self._bench.trial_stats()
+
+    @property
+    def last_step(self):
+        return self._bench.last_step
+
+    def describe(self) -> dict:
+        return self._bench.describe()
+
+
+def _not_run(case: CampaignCase, status: str, reason: str) -> tuple[pd.DataFrame, dict]:
+    row = _case_row(case)
+    row.update(status=status, reason=reason, n_steps=0, wall_s=0.0)
+    trace = pd.DataFrame()
+    trace.attrs.update(case=case.to_json_dict(), status=status, reason=reason)
+    return trace, row
+
+
+def run_cases_on_bench(
+    cases: list[CampaignCase],
+    spec: RigSpec,
+    checks: list[LoopCheck],
+    *,
+    force_unstable: bool = False,
+    log: Callable[[str], None] = print,
+) -> list[tuple[pd.DataFrame, dict]]:
+    """Run ``cases`` on the bench of ``spec`` one at a time, in real time, in this process.
+
+    - A case whose check (``checks``, one per case, :func:`bench_loop_checks`) is unstable
+      is not run (status "refused", the check's line as reason) unless ``force_unstable``.
+    - One session for the campaign (the HELLO limits checked once, before anything moves);
+      before each trial the safe voltage for the rig file's ``safe_settle_s``.
+    - Every command is checked against the bench's limits before it is sent, and every reply
+      for a server clamp or a watchdog stop (:class:`~workbench.rigs.guarded.GuardedBench`).
+      Ctrl-C, a limit violation, a clamp or a watchdog trip stop the trial at once (SAFE sent
+      first): status "aborted" with the reason, and the campaign stops there (the cases not
+      run are "aborted" too, saying so).
+    - Each row gets the server's deadline statistics of its trial (``bench_ticks``,
+      ``bench_missed_ticks``, ``bench_late_packets``, ``bench_lost_packets``,
+      ``bench_watchdog_trips``, ``bench_miss_fraction``), the clamp count ``bench_clamps``
+      (0 in a normal run) and the rig file's ``bench_flag_fraction``.
+    """
+    results: list[tuple[pd.DataFrame, dict] | None] = [None] * len(cases)
+    for i, (case, check) in enumerate(zip(cases, checks, strict=True)):
+        log(check.line())
+        if not check.stable and not force_unstable:
+            results[i] = _not_run(
+                case,
+                "refused",
+                f"not run on the bench: {check.line()} (trials.bench_force_unstable = true "
+                "runs it)",
+            )
+    bench = spec.build()
+    stopped = ""
+    try:
+        with bench.interrupt_to_safe():
+            for i, case in enumerate(cases):
+                if results[i] is not None:
+                    continue
+                if stopped:
+                    results[i] = _not_run(case, "aborted", f"not run: {stopped}")
+                    continue
+                try:
+                    bench.rest()
+                except Exception as exc:  # noqa: BLE001 - Ctrl-C while settling, or the bench
+                    stopped = f"the campaign stopped before {case.case_id}: {exc}"
+                    results[i] = _not_run(case, "aborted", str(exc))
+                    continue
+                n = int(round(case.duration_s / case.dt_s))
+                lent = _TrialOnBench(bench, n)
+                trace, row = run_case(case, lambda _c, r=lent: r)
+                row.update(lent.stats)
+                row["bench_flag_fraction"] = spec.bench.deadline_flag_fraction
+                if bench.abort_reason:
+                    row.update(status="aborted", reason=bench.abort_reason)
+                    trace.attrs.update(status="aborted", reason=bench.abort_reason)
+                    stopped = f"the campaign stopped at {case.case_id}: {bench.abort_reason}"
+                log(_trial_line(case, row))
+                results[i] = (trace, row)
+    finally:
+        try:
+            bench.go_safe()
+        except Exception:  # noqa: BLE001 - the server's watchdog drives safe without us
+            pass
+        bench.close()
+    return results
+
+
+def _trial_line(case: CampaignCase, row: dict) -> str:
+    frac = row.get("bench_miss_fraction", float("nan"))
+    why = f" ({row['reason']})" if row.get("reason") else ""
+    return (
+        f"{case.case_id}: {row['status']}{why}, "
+        f"{row.get('n_steps', 0)} steps; bench missed {row.get('bench_missed_ticks', '?')} of "
+        f"{row.get('bench_ticks', '?')} ticks ({100 * frac:.2f} %), late "
+        f"{row.get('bench_late_packets', '?')}, lost {row.get('bench_lost_packets', '?')}, "
+        f"server clamps {row.get('bench_clamps', '?')}"
+    )

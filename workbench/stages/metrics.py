@@ -29,6 +29,7 @@ def _per_case(
             "reason": st.reason,
             "amplitude_um": reference_amplitude_um(st.reference),
         }
+        row |= {k: v for k, v in st._asdict().items() if k.startswith("bench_")}  # a bench run
         tr = by_case.get(st.case_id)
         if tr is None:  # a case that failed before its first sample: a row with no numbers
             rows.append(row)

@@ -29,6 +29,11 @@ def resolve_rig(params: dict, root: Path) -> RigSpec:
     )
     if scale == 1.0:
         return spec
+    if spec.is_hardware:
+        raise ValueError(
+            "trials.sensor_noise_scale: a bench on the network has its own sensor noise; "
+            f"leave it at 1 (got {scale:g})"
+        )
     if spec.kind == "simulated":
         overrides["sensor_noise_um"] = spec.params.sensor_noise_um * scale
     else:  # a model rig's builder scales its own noise
@@ -172,6 +177,47 @@ def _cached_run(ctx, cases: list[CampaignCase]) -> list:
     return results
 
 
+#: Units of the deadline statistics a trial on a bench adds to ``trial_status``.
+BENCH_UNITS = {
+    "bench_ticks": "-",
+    "bench_missed_ticks": "-",
+    "bench_late_packets": "-",
+    "bench_lost_packets": "-",
+    "bench_watchdog_trips": "-",
+    "bench_miss_fraction": "-",
+    "bench_clamps": "-",
+    "bench_flag_fraction": "-",
+}
+
+
+def _on_bench(inputs: dict, params: dict, ctx, cases: list[CampaignCase], rig: RigSpec) -> list:
+    """The hardware path: the model-based check of every case on the identified ARX model
+    ``bench_check_model`` (a row of ``arx_models``; default the output-error refinement,
+    ERRATA 3), then the cases one at a time in real time on the bench
+    (:func:`workbench.campaign.runner.run_cases_on_bench`); no process pool, no case cache
+    (a trial on hardware is never re-used behind the user's back)."""
+    from workbench.campaign.runner import bench_loop_checks, run_cases_on_bench
+
+    label = params.get("bench_check_model", "output_error")
+    if "arx_models" not in inputs:
+        raise ValueError("trials: a bench run needs the arx_models input for its stability check")
+    models = decode_artifacts(inputs, ["arx_models"])["arx_models"]
+    if label not in models:
+        raise ValueError(
+            f"trials.bench_check_model: {label!r} is not a row of arx_models ({sorted(models)})"
+        )
+    log = getattr(ctx, "log", print)
+    log(f"{len(cases)} case(s) on the bench at {rig.bench.address}, one at a time in real time")
+    checks = bench_loop_checks(cases, models[label], label)
+    return run_cases_on_bench(
+        cases,
+        rig,
+        checks,
+        force_unstable=bool(params.get("bench_force_unstable", False)),
+        log=log,
+    )
+
+
 def _recorded_options(case: CampaignCase) -> dict:
     """The case's plain settings read from its artifacts, then its options (no model objects)."""
     opts = plain_settings(case.models) | case.options
@@ -214,13 +260,23 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     Per-case caching: with ``ctx.cache_dir`` (the pipeline gives one shared by every sweep
     variant), a case whose key (:func:`workbench.campaign.case_cache.case_key`) is stored
     is not run again; the outputs are the same bytes either way.
+
+    On a bench on the network (``rig`` of ``kind = "network"``): the hardware path
+    (:func:`_on_bench`): a stability check of every case first (``bench_check_model``,
+    ``bench_force_unstable``), then one trial at a time in real time, never in the pool and
+    never from the case cache; ``trial_status`` gets each trial's deadline statistics
+    (``bench_*`` columns: ticks, missed ticks, late and lost packets, watchdog trips, the
+    miss fraction, the server's clamps, the rig file's flag fraction) and its metadata the
+    rig file's bench settings.
     """
     root = Path(ctx.root)
     python_path = tuple(str(root / p) for p in params.get("python_path", []))
     use_python_path(python_path)
     rig = resolve_rig(params, root)
     cases = build_cases(inputs, params, rig, python_path)
-    results = _cached_run(ctx, cases)
+    results = (
+        _on_bench(inputs, params, ctx, cases, rig) if rig.is_hardware else _cached_run(ctx, cases)
+    )
     traces, times, status = [], [], []
     for case, (trace, row) in zip(cases, results, strict=True):
         status.append(
@@ -234,6 +290,7 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
                 "n_steps": int(row.get("n_steps", 0)),
                 "options": ", ".join(f"{k}={v!r}" for k, v in _recorded_options(case).items()),
             }
+            | {k: v for k, v in row.items() if k.startswith("bench_")}  # on a bench only
         )
         if trace.empty:
             continue
@@ -259,5 +316,7 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     )
     out_times = with_units(pd.concat(times, ignore_index=True), {"k": "-", "compute_ns": "ns"})
     meta = {"external_variants": ext} if (ext := _external(cases)) else {}
-    out_status = with_units(pd.DataFrame(status), {"n_steps": "-"}, **meta)
+    if rig.is_hardware:
+        meta["bench"] = rig.bench.to_dict()
+    out_status = with_units(pd.DataFrame(status), {"n_steps": "-"} | BENCH_UNITS, **meta)
     return {"traces": out_traces, "compute_times": out_times, "trial_status": out_status}
