@@ -1,16 +1,16 @@
 """Before a trial on a bench: is the controller's closed loop stable on the identified model?
 
-The check closes each controller's loop around an identified ARX model (Eqs. 3.1–3.2,
-``y(k) = −Σ a_i y(k−i) + Σ b_j u(k−nk−j+1)``; by default the output-error refinement of the
-§3.2 least-squares fit, ERRATA 3, identified on the bench's own measurement) and measures how a
+The check closes each controller's loop around an identified ARX model (Eqs. 3.1–3.2, ``y(k) =
+−Σ a_i y(k−i) + Σ b_j u(k−nk−j+1)``; by default the output-error refinement of the §3.2
+least-squares fit, ERRATA 3, identified on the bench's own measurement) and measures how a
 small perturbation of the loop grows or decays: the **spectral radius of the loop linearised
 about the trial's trajectory**. The controller is built as for the trial, with its command
 limits widened so that the check sees the control law and not the saturation; two runs from
-``reset`` follow the trial's reference, one with the model's output perturbed by
-``delta_um`` at sample ``K0``, and the envelope of their difference (|Δy| + |Δu|, block maxima) decays like
+``reset`` follow the trial's reference, one with the model's output perturbed by ``delta_um``
+at sample ``K0``, and the envelope of their difference (|Δy| + |Δu|, block maxima) decays like
 ρᵏ. For a linear time-invariant controller ρ is the largest closed-loop pole modulus (the PI
-loop of §3.4 on Table 3.1: 0.973, ERRATA 4; with the literal per-sample K_i: ≈ 45). The
-method needs nothing from the controller but its step, so it covers the adaptive and learning
+loop of §3.4 on Table 3.1: 0.973, ERRATA 4; with the literal per-sample K_i: ≈ 45). The method
+needs nothing from the controller but its step, so it covers the adaptive and learning
 controllers too (for those it is the loop frozen around the trajectory, not a proof).
 
 Two margins are measured the same way: the **gain margin** (the factor on the model's gain
