@@ -57,9 +57,7 @@ def test_gain_margin_of_a_proportional_loop_matches_the_pole_crossing():
     assert check.stable and check.spectral_radius == pytest.approx(0.7, abs=2e-3)
     assert check.gain_margin_dB == pytest.approx(20 * math.log10(9.5), abs=0.2)
     exact_dm = next(
-        d
-        for d in range(1, 30)
-        if max(abs(np.roots([1.0, -0.9] + [0.0] * d + [0.2]))) >= 1.0  # z^(d+1) - 0.9 z^d + 0.2
+        d for d in range(1, 30) if max(abs(np.roots([1.0, -0.9] + [0.0] * (d - 1) + [0.2]))) >= 1.0
     )
     assert check.delay_margin_samples == exact_dm - 1
     assert "spectral radius 0.7" in check.line() and "(stable)" in check.line()
