@@ -194,6 +194,7 @@ class _TrialOnBench:
         self._n = n_steps
         self._done = 0
         self._safe_sent = False
+        self._record = bench.last_step
         self.dt_s = bench.dt_s
         self.limits = bench.limits
         self.stats: dict = {}
@@ -205,6 +206,7 @@ class _TrialOnBench:
 
     def step(self, u_V: float) -> float:
         y = self._bench.step(u_V)
+        self._record = self._bench.last_step  # what the bench did with u_V, not the SAFE
         self._done += 1
         if self._done == self._n:
             self._bench.go_safe()
@@ -219,7 +221,7 @@ class _TrialOnBench:
 
     @property
     def last_step(self):
-        return self._bench.last_step
+        return self._record
 
     def describe(self) -> dict:
         return self._bench.describe()
