@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from net_servers import serve
+from net_servers import SERVER_KINDS, serve
 from pipeline_toy.project import run_wb
 
 from workbench.pipeline import read_artifact
@@ -95,8 +95,12 @@ print("RESULT", row["status"], "|", row["reason"], "|", len(trace), flush=True)
 """
 
 
-def test_sigint_mid_trial_sends_safe_applied_on_the_next_tick_and_no_step_follows(c_bench):
-    served, log = c_bench
+@pytest.mark.parametrize("kind", SERVER_KINDS)
+def test_sigint_mid_trial_sends_safe_applied_on_the_next_tick_and_no_step_follows(kind, tmp_path):
+    """Both servers (``wb rig serve`` and hw/bench-server) apply SAFE on the tick after it
+    arrives (hw/README.md, "Watchdog and safe voltage"), and the log shows it."""
+    log = tmp_path / "bench-events.log"
+    served = serve(kind, watchdog=WATCHDOG, duration=120, extra=("--log", str(log)))
     client = subprocess.Popen(
         [sys.executable, "-c", CLIENT, str(BENCH_FILE), str(served.port)],
         stdout=subprocess.PIPE,
@@ -116,12 +120,12 @@ def test_sigint_mid_trial_sends_safe_applied_on_the_next_tick_and_no_step_follow
     finally:
         if client.poll() is None:
             client.kill()
+        served.stop()
     assert client.returncode == 0, err
     result = next(line for line in out.splitlines() if line.startswith("RESULT"))
     status, reason, n = (x.strip() for x in result[len("RESULT") :].split("|"))
     assert status == "aborted" and reason == "interrupted (SIGINT)"
     assert 0 < int(n) < 40000  # stopped mid-trial
-    served.stop()
     seen = events(log)
     starts = [i for i, e in enumerate(seen) if e.startswith("clock start")]
     safe = [

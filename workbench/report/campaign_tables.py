@@ -46,6 +46,8 @@ def _table_6_1_cell(x, decimals: int) -> str:
         cell += f"; text {format_value(x.thesis_text_percent)}"
     if x.status != "ok":
         cell += f" [{x.status}]"
+    if getattr(x, "deadline_flag", ""):  # a trial on a bench that missed its deadlines
+        cell += f" [deadline: {x.deadline_flag}]"
     return cell
 
 
@@ -89,7 +91,8 @@ def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) ->
             "table_6_1: duplicate (controller, reference) rows; give one row per trial "
             "(the main campaign only)"
         )
-    frame = sort_cases(table[list(_TABLE_6_1_VIEW)].rename(columns=_TABLE_6_1_VIEW))
+    view = list(_TABLE_6_1_VIEW) + [c for c in ("deadline_flag",) if c in table.columns]
+    frame = sort_cases(table[view].rename(columns=_TABLE_6_1_VIEW))
     out = Path(out_dir)
     result = write_table(
         frame,
