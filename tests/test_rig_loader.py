@@ -71,3 +71,57 @@ def test_pipeline_with_a_missing_rig_fails(tmp_path):
     assert r.exit_code != 0
     assert "missing.toml" in r.output
     assert not (tmp_path / "data" / "thesis" / "trials").exists()
+
+
+def test_a_network_rig_file_is_read_into_a_picklable_spec_with_its_bench(tmp_path):
+    spec = load_rig_spec("hw/bench-network.toml", {"port": 47111}, root=ROOT)
+    assert spec.kind == "network" and spec.is_hardware and spec.source == "hw/bench-network.toml"
+    assert spec.bench.address == "udp://127.0.0.1:47111"
+    assert spec.bench.limits.offset_V == 30.0 and spec.bench.dt_s == 0.0005
+    assert spec.bench.safe_settle_s == 0.2 and spec.bench.deadline_flag_fraction == 0.05
+    assert pickle.loads(pickle.dumps(spec)) == spec
+    assert not load_rig_spec("hw/pft1110-sim.toml", root=ROOT).is_hardware
+
+
+@pytest.mark.parametrize(
+    ("edit", "message"),
+    [
+        (("port = 47110", "port = 47110\nspeed = 9"), r"unknown key bench.speed"),
+        (('description = "PFT', 'name = "PFT'), r"unknown key bench.name"),
+        (('host = "127.0.0.1"', 'host = "10.0.0.5"'), r"127.0.0.1 only"),
+        (("deadline_flag_fraction = 0.05", "deadline_flag_fraction = 2"), r"in \[0, 1\]"),
+        (("v_max_V = 150.0", "v_max_V = -1.0"), r"v_min_V: must be below v_max_V"),
+    ],
+)
+def test_a_bad_network_rig_file_is_one_line_naming_the_file(tmp_path, edit, message):
+    text = (ROOT / "hw" / "bench-network.toml").read_text(encoding="utf-8")
+    assert edit[0] in text
+    f = tmp_path / "bench.toml"
+    f.write_text(text.replace(edit[0], edit[1], 1), encoding="utf-8")
+    with pytest.raises(ValueError, match=message) as err:
+        load_rig_spec(f)
+    assert str(f.as_posix()) in str(err.value) and len(str(err.value).splitlines()) == 1
+    with pytest.raises(ValueError, match="unknown network rig key"):
+        load_rig_spec(ROOT / "hw" / "bench-network.toml", {"sensor_noise_um": 0.0})
+
+
+def test_wb_rig_serve_refuses_a_network_rig_file_in_one_line():
+    r = CliRunner().invoke(main, ["rig", "serve", "--rig", str(ROOT / "hw" / "bench-network.toml")])
+    assert r.exit_code != 0
+    lines = r.output.strip().splitlines()
+    assert len(lines) == 1 and "serves simulated rigs only" in lines[0]
+
+
+def test_wb_acquire_on_a_network_rig_without_a_server_fails_with_one_line(tmp_path):
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:  # a port nobody serves
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    f = tmp_path / "bench.toml"
+    text = (ROOT / "hw" / "bench-network.toml").read_text(encoding="utf-8")
+    f.write_text(text.replace("port = 47110", f"port = {port}\ntimeout_s = 0.05"), "utf-8")
+    out = tmp_path / "run.parquet"
+    r = CliRunner().invoke(main, ["acquire", "--rig", str(f), "--signal", "arx", "--out", str(out)])
+    assert r.exit_code != 0 and not out.exists()
+    assert len(r.output.strip().splitlines()) == 1, r.output

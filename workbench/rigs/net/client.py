@@ -268,7 +268,8 @@ class NetworkRig:
         return y
 
     def go_safe(self) -> float:
-        """Drive the safe voltage now; returns the applied absolute drive, V."""
+        """Send SAFE; returns the applied absolute drive, V. The server applies it at its
+        next tick while its clock runs (at once when stopped) and answers then."""
         (v,) = SAFE_ACK.unpack(self._request(SAFE, b""))
         self._last = StepRecord(float("nan"), v, True, True)
         return v
