@@ -64,6 +64,10 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
     seed : int
         Seed passed to ``rig.reset`` (sensor noise).
 
+    A stepped rig with a ``go_safe`` method (a bench on the network) is sent to its safe
+    voltage right after the last command, so that its watchdog does not trip while the
+    record is put together.
+
     Returns
     -------
     df : DataFrame
@@ -112,6 +116,9 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
                 clipped[k] |= rig.last_step.clipped
             y[k + 1] = yk
             v[k] = rig.last_step.v_abs_V
+        go_safe = getattr(rig, "go_safe", None)  # a bench: at its safe voltage when done
+        if callable(go_safe):
+            go_safe()
     # the last command is recorded but not applied (nothing would read its effect): record
     # what the rig's limits would apply, held m periods after the previous drive
     v[-1], clipped[-1] = _unapplied_drive(rig, float(u[-1]), float(v[-2]), m)
@@ -145,7 +152,8 @@ def acquire_on(
     On a :class:`~workbench.rigs.guarded.GuardedBench` the bench is first held at its safe
     voltage for the rig file's ``safe_settle_s``, Ctrl-C sends SAFE before any further
     command and aborts (:class:`~workbench.rigs.guarded.BenchAbort`, nothing returned), the
-    safe voltage is driven at the end, and the metadata gets ``measurement``: ``measurement``
+    safe voltage is driven right after the last command (:func:`acquire` does that for any
+    rig with ``go_safe``), and the metadata gets ``measurement``: ``measurement``
     if given (one record shared by the records of one acquisition), else a new one
     (:func:`~workbench.rigs.guarded.new_measurement`: id, UTC time, not deterministic, the
     bench's HELLO reply). Any other rig: exactly :func:`acquire`.
@@ -159,11 +167,10 @@ def acquire_on(
         rig.rest()
         gc.disable()  # a collector pause longer than the watchdog would trip it
         try:
-            df, meta = acquire(rig, signal, seed=seed)
+            df, meta = acquire(rig, signal, seed=seed)  # ends with SAFE
         finally:
             if gc_was_enabled:
                 gc.enable()
-        rig.go_safe()
     meta["measurement"] = dict(measurement) if measurement else new_measurement(rig)
     return df, meta
 
