@@ -214,10 +214,13 @@ class _TrialOnBench:
         return y
 
     def close(self) -> None:
-        if not self._safe_sent:
-            self._bench.go_safe()
-            self._safe_sent = True
-        self.stats = self._bench.trial_stats()
+        try:
+            if not self._safe_sent:
+                self._bench.go_safe()
+                self._safe_sent = True
+            self.stats = self._bench.trial_stats()
+        except (OSError, TimeoutError, RuntimeError, ValueError) as exc:  # the bench is gone
+            self._bench.abort_reason = self._bench.abort_reason or f"bench lost: {exc}"
 
     @property
     def last_step(self):

@@ -34,7 +34,7 @@ import uuid
 from collections.abc import Iterator
 from datetime import UTC, datetime
 
-from workbench.rigs.net.client import NetworkRig
+from workbench.rigs.net.client import NetworkRig, RigError
 from workbench.rigs.net.wire import ST_CLIPPED, ST_RESTART
 from workbench.rigs.network_file import NetworkBenchParams
 from workbench.rigs.protocol import StepRecord, VoltageLimits
@@ -82,7 +82,7 @@ class GuardedBench:
     ------
     ValueError
         The bench's HELLO limits differ from the file's (nothing was sent but HELLO and
-        CLOSE), or the server refused the session.
+        CLOSE), or the server refused the session (busy).
     ConnectionError, TimeoutError
         No server answers at the file's address.
     """
@@ -96,6 +96,8 @@ class GuardedBench:
             )
         except TimeoutError as exc:
             raise ConnectionError(f"rig: {source}: no bench server answers: {exc}") from None
+        except RigError as exc:  # e.g. busy: another client owns the bench's session
+            raise ValueError(f"rig: {source}: {exc}") from None
         diffs = hello_mismatches(params, self.client.dt_s, self.client.limits)
         if diffs:
             self.client.close()
