@@ -205,3 +205,93 @@ def test_the_pipeline_on_the_bench_measures_once_and_runs_trials_within_the_limi
     assert m2["id"] != m1["id"]
     st = run_wb(proj, "status", *on_bench, timeout=120)
     assert "trials    stale" in st.stdout and "--remeasure trials" in st.stdout
+
+
+STALLING = """
+import time
+
+
+class Stalling:
+    \"\"\"A controller that stalls once for 0.3 s at k = 100 (six times the 50 ms watchdog).\"\"\"
+
+    key = "stalling"
+    label = "stalls once"
+    needs = ()
+    options = {}
+    name = "stalling"
+    preview = 0
+    diagnostics = {}
+
+    def __init__(self, context):
+        pass
+
+    def reset(self):
+        pass
+
+    def step(self, y_um, yd_preview_um, k):
+        if k == 100:
+            time.sleep(0.3)
+        return 0.0
+
+    def describe(self):
+        return {"name": self.name}
+"""
+
+
+def _cases(spec, key, n=2, duration_s=0.5, models=None):
+    from workbench.campaign.cases import CampaignCase
+    from workbench.reference.catalogue import variant
+
+    return [
+        CampaignCase(
+            key,
+            "yd1",
+            variant=variant(key),
+            duration_s=duration_s,
+            rig=spec,
+            models=dict(models or {}),
+            label=f"r{i}",
+        )
+        for i in range(n)
+    ]
+
+
+def test_a_watchdog_trip_aborts_the_trial_and_stops_the_campaign(tmp_path, monkeypatch):
+    from workbench.campaign.runner import bench_loop_checks, run_cases_on_bench
+    from workbench.ident.arx import ARXModel
+
+    (tmp_path / "stalling_ctrl.py").write_text(STALLING)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    served = serve("c", watchdog=100, duration=60)  # 50 ms
+    try:
+        spec = load_rig_spec(BENCH_FILE, {"port": served.port, "safe_settle_s": 0.0})
+        cases = _cases(spec, "stalling_ctrl:Stalling")
+        checks = bench_loop_checks(cases, ARXModel.table_3_1(a2_sign=-1), "table_3_1")
+        (t1, r1), (t2, r2) = run_cases_on_bench(cases, spec, checks, log=lambda s: None)
+    finally:
+        served.stop()
+    assert r1["status"] == "aborted" and r1["reason"].startswith("watchdog trip")
+    # stopped at the stall (or before it, where this shared machine stalled the client longer
+    # than the watchdog on its own)
+    assert 0 < len(t1) <= 100 and r1["bench_watchdog_trips"] == 1
+    assert r2["status"] == "aborted" and r2["reason"].startswith("not run: the campaign stopped")
+    assert t2.empty
+
+
+def test_a_bench_that_goes_away_mid_campaign_aborts_it(tmp_path):
+    from workbench.campaign.runner import bench_loop_checks, run_cases_on_bench
+    from workbench.hysteresis.pi_model import PIModel
+    from workbench.ident.arx import ARXModel
+
+    spec = load_rig_spec(BENCH_FILE, {"safe_settle_s": 0.0})
+    cases = _cases(spec, "feedforward", duration_s=5.0, models={"pi_model": PIModel.table_2_1()})
+    checks = bench_loop_checks(cases, ARXModel.table_3_1(a2_sign=-1), "table_3_1")
+    served = serve("c", watchdog=WATCHDOG, duration=1.5)  # stops by itself in the first trial
+    try:
+        spec = load_rig_spec(BENCH_FILE, {"port": served.port, "safe_settle_s": 0.0})
+        (t1, r1), (_, r2) = run_cases_on_bench(cases, spec, checks, log=lambda s: None)
+    finally:
+        served.stop()
+    assert r1["status"] == "aborted" and "bench lost" in r1["reason"]
+    assert 0 < len(t1) < 10000  # the trial stopped where the bench went away
+    assert r2["status"] == "aborted" and "the campaign stopped" in r2["reason"]
