@@ -307,10 +307,8 @@ class Runner:
             spec = self.pipeline.stages[name]
             key = self.stage_key(spec, hashes)
             decision = self._decide(manifest, spec, key, name in forced)
-            bench = bench_stage(spec, self.pipeline.root)
-            decision = self.measurements.gate(bench, decision, manifest.get(name))
             t0 = time.perf_counter()
-            if decision.run and name not in forced:
+            if decision.run and name not in forced | self.measurements.remeasure:
                 shared = self._from_base(bases, spec, key)
                 if shared is not None:
                     entry, label = shared
@@ -318,6 +316,8 @@ class Runner:
                         self._cached(name, [f"shared with {label}"], t0, entry, paths, hashes)
                     )
                     continue
+            bench = bench_stage(spec, self.pipeline.root)
+            decision = self.measurements.gate(bench, decision, manifest.get(name))
             if not decision.run:
                 entry = manifest.stages[name]
                 results.append(self._cached(name, decision.reasons, t0, entry, paths, hashes))
