@@ -10,6 +10,8 @@ cannot vouch for and stops at once when something is wrong:
 - **before every command is sent**: it must lie within the bench's range (relative to the
   offset) and, with a slew limit, within one period's slew of the last applied drive; a
   command outside is not sent: SAFE is, and the trial stops (:class:`BenchAbort`);
+- **the watchdog**: a command due after the bench's watchdog interval has passed since the
+  last reply (the server has driven its safe voltage) is not sent; SAFE is;
 - **after every reply**: a reply whose status says the server clamped the command (bit 0x1)
   or restarted a clock its watchdog had stopped (bit 0x10) stops the trial the same way;
   :attr:`clamps` counts the server's clamps and must stay 0 in a normal run;
@@ -111,6 +113,8 @@ class GuardedBench:
         self.abort_reason = ""
         self._interrupted = False
         self._last_v = self.limits.offset_V
+        self._last_reply_s: float | None = None
+        self._watchdog_s = self.client.watchdog_periods * self.dt_s
 
     # ------------------------------------------------------------------ Rig protocol
     def reset(self, seed: int | None = None) -> float:
@@ -120,6 +124,7 @@ class GuardedBench:
         self.clamps = 0
         self.abort_reason = ""
         self._last_v = self.limits.offset_V
+        self._last_reply_s = None  # the clock starts with the next STEP
         return y0
 
     def step(self, u_V: float) -> float:
@@ -128,8 +133,9 @@ class GuardedBench:
         Raises
         ------
         BenchAbort
-            Ctrl-C was pressed, the command lies outside the limits, or the reply says the
-            server clamped it or its watchdog had stopped the clock. SAFE was sent first.
+            Ctrl-C was pressed, the command lies outside the limits, the watchdog interval has
+            passed since the last reply, or the reply says the server clamped the command or
+            its watchdog had stopped the clock. SAFE was sent first.
         """
         self._check_interrupt()
         u = float(u_V)
@@ -147,7 +153,16 @@ class GuardedBench:
                     f"limit violation: drive step {v - self._last_v:+.6g} V exceeds the "
                     f"bench's slew limit ({max_dv:g} V per period); not sent"
                 )
+        if self._last_reply_s is not None:
+            silent_s = time.perf_counter() - self._last_reply_s
+            if silent_s >= self._watchdog_s:
+                self._abort(
+                    f"watchdog trip: {silent_s * 1e3:.1f} ms since the last reply, longer than "
+                    f"the bench's watchdog ({self.client.watchdog_periods} periods); "
+                    f"command {u:.6g} V not sent"
+                )
         y = self.client.step(u)
+        self._last_reply_s = time.perf_counter()
         status = self.client.last_status
         self._last_v = self.client.last_step.v_abs_V
         if status & ST_CLIPPED:
