@@ -21,8 +21,9 @@ rig file of ``kind = "network"`` (``hw/bench-network.toml``). Such a stage is on
 
 A measurement stage that must run (never built, or ``--remeasure``) is asked for in the same
 way. The determinism rule is unchanged for everything else: a simulated acquisition has no
-measurement record and stays byte-identical across clones; a measurement's outputs are
-recorded ``deterministic = false`` in the manifest.
+measurement record and stays byte-identical across clones; the outputs of a stage that drove
+a bench (a measurement or a bench run) are recorded ``deterministic = false`` in the
+manifest.
 """
 
 from __future__ import annotations
@@ -190,8 +191,11 @@ def status_note(bench: BenchStage | None, fresh: bool, reasons: list[str],
 
 
 def record_measurement(entry: ManifestEntry, artifact_paths: Iterable[Path]) -> ManifestEntry:
-    """``entry`` with the measurement record its artifacts carry (``meta.measurement``, the
-    id and time) and its outputs marked not deterministic; unchanged without a record."""
+    """The manifest entry of a stage that drove a bench: its outputs marked not deterministic
+    (what a bench gives is data, not a function of the code), and the measurement record its
+    artifacts carry (``meta.measurement``: the id and time), if they carry one."""
+    outputs = {n: dataclasses.replace(o, deterministic=False) for n, o in entry.outputs.items()}
+    entry = dataclasses.replace(entry, outputs=outputs)
     record = None
     for path in artifact_paths:
         raw = (pq.read_schema(path).metadata or {}).get(META_KEY)
@@ -201,6 +205,5 @@ def record_measurement(entry: ManifestEntry, artifact_paths: Iterable[Path]) -> 
             break
     if not record:
         return entry
-    outputs = {n: dataclasses.replace(o, deterministic=False) for n, o in entry.outputs.items()}
     keep = {"id": str(record.get("id", "")), "measured_at": str(record.get("measured_at", ""))}
-    return dataclasses.replace(entry, outputs=outputs, measurement=keep)
+    return dataclasses.replace(entry, measurement=keep)

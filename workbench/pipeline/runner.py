@@ -326,7 +326,7 @@ class Runner:
             self.reporter.stage_start(name, reason)
             try:
                 entry = self._execute(spec, key, manifest.get(name), paths)
-                if bench is not None and bench.measures:
+                if bench is not None:
                     entry = record_measurement(
                         entry, (self._abs(o.path) for o in entry.outputs.values())
                     )

@@ -316,7 +316,8 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     )
     out_times = with_units(pd.concat(times, ignore_index=True), {"k": "-", "compute_ns": "ns"})
     meta = {"external_variants": ext} if (ext := _external(cases)) else {}
-    if rig.is_hardware:
-        meta["bench"] = rig.bench.to_dict()
+    if rig.is_hardware:  # the rig file's settings and the bench's HELLO reply
+        hellos = (t.attrs.get("rig", {}).get("hello") for t, _ in results if not t.empty)
+        meta["bench"] = rig.bench.to_dict() | {"hello": next(hellos, None)}
     out_status = with_units(pd.DataFrame(status), {"n_steps": "-"} | BENCH_UNITS, **meta)
     return {"traces": out_traces, "compute_times": out_times, "trial_status": out_status}
