@@ -121,6 +121,24 @@ def test_watchdog_drives_safe_voltage(udp_server):
         assert abs(rig.last_step.v_abs_V - 31.0) < 0.01
 
 
+def test_safe_stops_the_clock_at_the_safe_voltage_and_the_next_step_starts_afresh(udp_server):
+    """hw/README.md: SAFE while the clock runs is applied at the next tick (with the clock
+    stopped, at once: a loaded machine may let the watchdog stop it first); either way the
+    drive is the safe voltage, the clock is stopped, no STEP was applied for it, and the next
+    STEP starts the clock afresh (ticks = 1, not a restart)."""
+    with NetworkRig("127.0.0.1", udp_server, "udp") as rig:
+        rig.reset(0)
+        for _ in range(20):
+            rig.step(40.0)
+        v = rig.go_safe()
+        st = rig.server_stats()
+        assert abs(v - 30.0) < 0.01 and abs(st["v_abs_V"] - 30.0) < 0.01
+        assert st["state"] == "idle" and st["steps"] == 20
+        rig.step(1.0)
+        assert rig.ticks[-1] == 1 and not rig.statuses[-1] & (net.ST_RESTART | net.ST_LATE)
+        assert abs(rig.last_step.v_abs_V - 31.0) < 0.01
+
+
 def test_every_tick_moves_the_grid_by_exactly_one_period():
     """hw/README.md "Pacing": ticks at t0 + j·dt, j = 1, 2, ...: an applied command and a
     missed tick each advance the grid by one period (driven tick by tick, no sockets)."""
