@@ -298,3 +298,27 @@ def test_a_bench_that_goes_away_mid_campaign_aborts_it(tmp_path):
     assert r1["status"] == "aborted" and "bench lost" in r1["reason"]
     assert 0 < len(t1) < 10000  # the trial stopped where the bench went away
     assert r2["status"] == "aborted" and "the campaign stopped" in r2["reason"]
+
+
+def test_an_unstable_loop_is_refused_on_the_bench_unless_forced(c_bench):
+    """ERRATA 4's literal per-sample K_i: ρ ≈ 45 on Table 3.1, so it is not run (and never
+    reaches the server); the §3.4 PI beside it runs."""
+    from dataclasses import replace
+
+    from workbench.campaign.runner import bench_loop_checks, run_cases_on_bench
+    from workbench.ident.arx import ARXModel
+
+    served, log = c_bench
+    spec = load_rig_spec(BENCH_FILE, {"port": served.port, "safe_settle_s": 0.0})
+    stable, unstable = _cases(spec, "pi", duration_s=0.3)
+    unstable = replace(
+        unstable, label="unstable", options={"discretisation": "per_sample", "anti_windup": "none"}
+    )
+    checks = bench_loop_checks([stable, unstable], ARXModel.table_3_1(a2_sign=-1), "table_3_1")
+    lines = []
+    (_, r1), (t2, r2) = run_cases_on_bench([stable, unstable], spec, checks, log=lines.append)
+    assert r1["status"] == "ok" and r1["bench_clamps"] == 0
+    assert r2["status"] == "refused" and "UNSTABLE" in r2["reason"] and t2.empty
+    assert any("pi-yd1-unstable: linearised loop" in s and "UNSTABLE" in s for s in lines)
+    served.stop()
+    assert sum(e.startswith("clock start") for e in events(log)) == 1  # only the stable one
