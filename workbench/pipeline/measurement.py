@@ -151,12 +151,11 @@ class MeasurementPolicy:
         if self._asked(bench, decision.reasons):
             return decision
         hint = f"--yes or --remeasure {bench.name}"
+        why = "; ".join(decision.reasons)
         if intact:
-            return Decision(
-                False, [f"stale, kept ({'; '.join(reasons)}): it drives the bench; run with {hint}"]
-            )
+            return Decision(False, [f"stale, kept ({why}): it drives the bench; run with {hint}"])
         raise ConfigError(
-            f"{bench.name}: drives the bench of {bench.rig_file} ({'; '.join(reasons)}); "
+            f"{bench.name}: drives the bench of {bench.rig_file} ({why}); "
             f"nothing moved: run with {hint} to let it run"
         )
 
