@@ -38,6 +38,7 @@ __all__ = [
     "main_campaign",
     "reference_info",
     "table_5_1_forgetting",
+    "table_5_1_thesis",
     "table_6_1_thesis",
     "thesis_compute_ms",
     "thesis_number",
@@ -371,6 +372,14 @@ def table_5_1_forgetting() -> tuple[float, float]:
     if len(lam) != 1 or len(vartheta) != 1:
         raise ValueError("table_5_1_mrac_settings: lambda/vartheta differ between references")
     return float(lam.pop()), float(vartheta.pop())
+
+
+@cache
+def table_5_1_thesis() -> pd.DataFrame:
+    """Table 5.1 as printed, indexed by reference name; the sampling time as printed is
+    ``sampling_time_s`` (0.005 s for y_d3, y_d4: ERRATA 8 reads it as 0.0005 s)."""
+    t = load_table("table_5_1_mrac_settings").set_index("reference")
+    return t.rename(columns={"sampling_time_s_as_printed": "sampling_time_s"})
 
 
 @cache

@@ -2,7 +2,8 @@
 
 The metrics stage computes both once (:mod:`workbench.comparison`, the ``table_6_1`` and
 ``compute_time`` artifacts); the functions here select, order and name columns for reading,
-lay Table 6.1 out as the thesis does, and compute nothing.
+lay Table 6.1 out as the thesis does (:mod:`workbench.report.grid_tables`), and compute
+nothing.
 """
 
 from __future__ import annotations
@@ -10,18 +11,17 @@ from __future__ import annotations
 import re
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
-from workbench.reference.catalogue import REFERENCES
-from workbench.report.document import format_value, markdown_table
+from workbench.reference.catalogue import REFERENCES, VARIANTS
+from workbench.report.grid_tables import table_6_1_grid
 from workbench.report.table_files import (
     TableOutput,
     parse_markdown_table,
     require_frame,
     write_table,
 )
-from workbench.report.vocabulary import sort_cases
+from workbench.report.vocabulary import sort_cases, variant_label
 
 # ------------------------------------------------------------------ Table 6.1
 #: The ``table_6_1`` artifact's columns as the report names them.
@@ -34,34 +34,6 @@ _TABLE_6_1_VIEW = {
     "thesis_text_percent": "thesis_text_percent",
     "status": "status",
 }
-
-
-def _table_6_1_cell(x, decimals: int) -> str:
-    cell = format_value(x.ours_percent, decimals)
-    if np.isfinite(x.thesis_percent):
-        cell += f" / {format_value(x.thesis_percent)}"
-        if np.isfinite(x.ratio_ours_to_thesis):
-            cell += f" (×{x.ratio_ours_to_thesis:.2f})"
-    if np.isfinite(x.thesis_text_percent) and x.thesis_text_percent != x.thesis_percent:
-        cell += f"; text {format_value(x.thesis_text_percent)}"
-    if x.status != "ok":
-        cell += f" [{x.status}]"
-    return cell
-
-
-def _table_6_1_wide(frame: pd.DataFrame, decimals: int) -> pd.DataFrame:
-    """The thesis's layout: a row per controller, a column per reference, each cell
-    "ours / thesis (×ratio)"."""
-    refs = [r for r in REFERENCES if r in set(frame.reference)]
-    refs += sorted(set(frame.reference) - set(refs))
-    wide_rows = []
-    for c in frame.controller.unique():
-        row: dict[str, str] = {"controller": c}
-        for r in refs:
-            m = frame[(frame.controller == c) & (frame.reference == r)]
-            row[r] = "—" if m.empty else _table_6_1_cell(m.iloc[0], decimals)
-        wide_rows.append(row)
-    return pd.DataFrame(wide_rows)
 
 
 def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) -> TableOutput:
@@ -81,7 +53,8 @@ def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) ->
     TableOutput
         ``frame`` is long, in the report's case order: ``controller, reference,
         ours_percent, thesis_percent, ratio_ours_to_thesis, thesis_text_percent, status``.
-        The Markdown is the wide thesis layout, each cell "ours / thesis (×ratio)".
+        ``grid`` is the thesis's layout (:func:`workbench.report.grid_tables.table_6_1_grid`);
+        the Markdown shows it, the grid of the variants beyond the thesis, and the long form.
     """
     require_frame(table, tuple(_TABLE_6_1_VIEW), "table_6_1")
     if table.duplicated(["controller", "reference"]).any():
@@ -90,58 +63,60 @@ def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) ->
             "(the main campaign only)"
         )
     frame = sort_cases(table[list(_TABLE_6_1_VIEW)].rename(columns=_TABLE_6_1_VIEW))
-    out = Path(out_dir)
-    result = write_table(
+    grid = table_6_1_grid(table, decimals=decimals)
+    beyond = table_6_1_grid(table, decimals=decimals, beyond=True)
+    notes = (
+        "'text' is the value the thesis's text gives where it differs from the table "
+        "(ERRATA 9: MPC 30 Hz 18 % in the table, 8 % in §4.4; AMPC 10 Hz 4 % in the table, "
+        "about 2 % in §4.3.2.1). The long form's thesis_text_percent also lists the text values "
+        "that equal the table (AMPC §4.3.2.1; MRAC §5.5: 0.02, 0.1, 0.2, 0.05 µm of the 10 µm "
+        "amplitude).",
+        "AMPC with N_p = 3 and N_p = 5 are both compared with Table 6.1's one AMPC row (§4.4: "
+        "their errors are 'almost the same').",
+        f"Ours rounded to {decimals} decimals here; table_6_1.csv keeps full precision in "
+        "long format.",
+    )
+    return write_table(
         frame,
-        out,
+        Path(out_dir),
         "table_6_1",
         number="6.1",
-        title="Table 6.1 — Maximum steady-state tracking error (% of amplitude): ours / thesis",
-        notes=(),
+        title=grid.title,
+        notes=notes,
         decimals={"ours_percent": decimals, "ratio_ours_to_thesis": 2},
+        grids=(grid, beyond) if beyond.rows else (grid,),
     )
-    notes = (
-        "Each cell: ours / thesis Table 6.1 (×ratio ours ÷ thesis); 'text' is the value the "
-        "thesis's text gives where it differs from or adds to the table (ERRATA 9: MPC 30 Hz "
-        "18 % in the table, 8 % in §4.4; AMPC 10 Hz 4 % in the table, about 2 % in §4.3.2.1). "
-        "The long form's thesis_text_percent also lists the text values that equal the table "
-        "(AMPC §4.3.2.1; MRAC §5.5: 0.02, 0.1, 0.2, 0.05 µm of the 10 µm amplitude).",
-        f"Ours rounded to {decimals} decimals here; {result.csv_path.name} keeps full "
-        "precision in long format.",
-        "Columns: yd1 = 1 Hz, yd2 = 10 Hz, yd3 = 30 Hz, yd4 = multiple frequencies (§2.4).",
-    )
-    md = [f"### {result.title}", "", markdown_table(_table_6_1_wide(frame, decimals)), ""]
-    md += [f"- {n}" for n in notes]
-    md += [
-        "",
-        "Long form:",
-        "",
-        markdown_table(frame, decimals={"ours_percent": decimals, "ratio_ours_to_thesis": 2}),
-    ]
-    result.md_path.write_text("\n".join(md) + "\n", encoding="utf-8")
-    return TableOutput("6.1", result.title, frame, result.csv_path, result.md_path, notes)
 
 
 def parse_table_6_1_markdown(text: str) -> pd.DataFrame:
-    """Parse the wide Table 6.1 Markdown back: ``controller, reference, ours, thesis``.
+    """Parse the Table 6.1 grids' Markdown back: ``controller, reference, ours, thesis``
+    (controller keys and reference names; cells without ours are left out).
 
     Used by tests to check that the published numbers are the input metrics.
     """
-    wide = parse_markdown_table(text)
+    labels = {variant_label(k): k for k in VARIANTS}
+    refs = {REFERENCES[r].short_label: r for r in REFERENCES}
     recs = []
-    for _, row in wide.iterrows():
-        for ref in wide.columns[1:]:
-            cell = row[ref]
-            if cell in ("—", ""):
-                continue
-            m = re.match(r"^\s*([-+0-9.eE]+|—)(?:\s*/\s*([-+0-9.eE]+))?", cell)
-            if not m:
-                raise ValueError(f"text: cannot parse Table 6.1 cell {cell!r}")
-            ours = float("nan") if m.group(1) == "—" else float(m.group(1))
-            thesis = float(m.group(2)) if m.group(2) else float("nan")
-            recs.append(
-                {"controller": row["controller"], "reference": ref, "ours": ours, "thesis": thesis}
-            )
+    grids = text.split("\nLong form:")[0].split("\n### ")
+    for part in grids:
+        if "|" not in part:
+            continue
+        wide = parse_markdown_table(part[part.index("|") :])
+        for _, row in wide.iterrows():
+            for col in wide.columns[1:]:
+                cell = row[col]
+                m = re.match(r"^\s*([-+0-9.eE]+|—)(?:\s*/\s*([-+0-9.eE]+))?", cell)
+                if cell in ("—", "") or not m or m.group(1) == "—":
+                    continue
+                thesis = float(m.group(2)) if m.group(2) else float("nan")
+                recs.append(
+                    {
+                        "controller": labels.get(row.iloc[0], row.iloc[0]),
+                        "reference": refs.get(col, col),
+                        "ours": float(m.group(1)),
+                        "thesis": thesis,
+                    }
+                )
     return pd.DataFrame(recs)
 
 

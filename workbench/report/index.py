@@ -1,10 +1,14 @@
 """The report index: ``reports/<run>/index.md`` and ``index.html`` from one document.
 
-The index links every figure and table, states the rig and the parameters of the run, and
-has a "Does it reproduce?" section: for each thesis claim (:class:`~workbench.report.claims.
-Claim`) what the thesis says, what this run found, and the verdict, disagreements included.
-:func:`build_index_document` lays it out as a :class:`~workbench.report.document.Document`;
-both pages are rendered from it.
+The index opens with a summary, the provenance block (:mod:`workbench.report.provenance`)
+and a table of contents; then one section per thesis chapter (:mod:`workbench.report.
+navigation`) with that chapter's tables (the thesis's grids, :mod:`workbench.report.
+grid_tables`) and figures (each anchored ``#fig-<ch>-<n>``, captioned by
+:mod:`workbench.report.captions`), "Beyond the thesis", "Does it reproduce?" (for each thesis
+claim, :class:`~workbench.report.claims.Claim`, what the thesis says, what this run found and
+the verdict, disagreements included) and the run's details (overrides, rig and parameters,
+recording). :func:`build_index_document` lays it out as a
+:class:`~workbench.report.document.Document`; both pages are rendered from it.
 """
 
 from __future__ import annotations
@@ -20,18 +24,35 @@ from workbench.report.claims import Claim, format_claim_value
 from workbench.report.document import (
     Bullets,
     Code,
+    Columns,
+    Contents,
     Document,
+    Figure,
     Heading,
-    Image,
     Inline,
     Link,
     Paragraph,
+    Section,
     Table,
     format_value,
     render_html,
     render_markdown,
 )
 from workbench.report.figure_specs import FAMILIES, FAMILY_TITLES
+from workbench.report.grid_tables import FACTOR
+from workbench.report.navigation import (
+    BEYOND,
+    CHAPTERS,
+    REPRODUCE,
+    RUN,
+    TAIL_TITLES,
+    chapter_anchor,
+    chapter_of,
+    family_anchor,
+    figure_anchor,
+    table_anchor,
+)
+from workbench.report.provenance import RUN_RECORD_NAME, RunRecord
 from workbench.report.render import FigureReport
 from workbench.report.table_files import TableOutput
 
@@ -47,7 +68,7 @@ def flatten_parameters(d: Mapping[str, Any], prefix: str = "") -> list[tuple[str
         if isinstance(v, Mapping):
             rows += flatten_parameters(v, key + ".")
         elif isinstance(v, float | np.floating):
-            rows.append((key, f"{float(v):.6g}"))
+            rows.append((key, format_value(float(v))))
         elif isinstance(v, list | tuple | np.ndarray):
             rows.append((key, ", ".join(str(x) for x in v)))
         else:
@@ -70,17 +91,19 @@ def _table_block(t: TableOutput) -> Table:
     return Table(tuple(str(c) for c in t.frame.columns), rows)
 
 
-def _claims_section(doc: Document, claims: Sequence[Claim]) -> None:
-    doc.add(Heading("Does it reproduce?"))
-    if not claims:
-        doc.add(Paragraph("No claims were given to this report."))
-        return
+def _verdict_counts(claims: Sequence[Claim]) -> str:
     counts: dict[str, int] = {}
     for c in claims:
         counts[c.verdict] = counts.get(c.verdict, 0) + 1
-    doc.add(
-        Paragraph("Verdicts: " + ", ".join(f"{v}: {n}" for v, n in sorted(counts.items())) + ".")
-    )
+    return ", ".join(f"{v}: {n}" for v, n in sorted(counts.items()))
+
+
+def _claims_section(claims: Sequence[Claim]) -> Section:
+    sec = Section(TAIL_TITLES[REPRODUCE], REPRODUCE, collapsible=True)
+    if not claims:
+        sec.add(Paragraph("No claims were given to this report."))
+        return sec
+    sec.add(Paragraph("Verdicts: " + _verdict_counts(claims) + "."))
     header = ("claim", "where", "thesis", "this run", "verdict", "note")
     rows = tuple(
         (
@@ -93,11 +116,18 @@ def _claims_section(doc: Document, claims: Sequence[Claim]) -> None:
         )
         for c in claims
     )
-    doc.add(Table(header, rows))
+    sec.add(Table(header, rows, "claims"))
     disagree = [c for c in claims if c.verdict not in ("reproduces",)]
     if disagree:
-        doc.add(Heading("Where this run disagrees with the thesis", 3))
-        doc.add(
+        sub = sec.add(
+            Section(
+                "Where this run disagrees with the thesis",
+                "disagreements",
+                level=3,
+                toc="disagreements",
+            )
+        )
+        sub.add(
             Bullets(
                 tuple(
                     f"{c.claim} ({c.where}): thesis {format_claim_value(c.thesis_value, c.unit)}, "
@@ -107,68 +137,150 @@ def _claims_section(doc: Document, claims: Sequence[Claim]) -> None:
                 )
             )
         )
+    return sec
 
 
-def _tables_section(doc: Document, tables: Sequence[TableOutput], run_dir: Path) -> None:
-    doc.add(Heading("Tables"))
-    if not tables:
-        doc.add(Paragraph("No tables were written."))
-        return
-    doc.add(
-        Bullets(
-            tuple(
+def _table_sections(t: TableOutput, run_dir: Path) -> list[tuple[str, Section]]:
+    """``(chapter, section)`` of one table: the thesis's grid (or the long form) with its
+    notes and file links; a beyond-the-thesis grid goes to the "Beyond the thesis" chapter."""
+    files: tuple[Inline, ...] = (
+        "Files: ",
+        Link(t.md_path.name, _rel(t.md_path, run_dir)),
+        ", ",
+        Link(t.csv_path.name, _rel(t.csv_path, run_dir)),
+        " (long form, full precision).",
+    )
+    short = f"Table {t.number}" if not t.number.startswith("§") else f"{t.number} compute times"
+    main = Section(t.title, table_anchor(t.number), level=3, toc=short)
+    grids = t.grids or ()
+    thesis_grid = next((g for g in grids if not g.beyond), None)
+    if thesis_grid is not None:
+        main.add(thesis_grid.table())
+        main.add(Paragraph("Legend: " + "; ".join(thesis_grid.legend) + "."))
+    else:
+        main.add(_table_block(t))
+    if t.notes:
+        main.add(Bullets(tuple(t.notes)))
+    main.add(Paragraph(files))
+    out = [(chapter_of(t.number), main)]
+    for g in (g for g in grids if g.beyond):
+        sec = Section(g.title, g.anchor, level=3, toc=f"Table {g.number} beyond the thesis")
+        sec.add(g.table())
+        sec.add(Paragraph("Legend: " + "; ".join(g.legend) + "."))
+        sec.add(Paragraph(files))
+        out.append(("B", sec))
+    return out
+
+
+def _figure_sections(
+    figures: FigureReport | None, run_dir: Path, captions: Mapping[str, str]
+) -> list[tuple[str, Section]]:
+    """``(chapter, section)`` per figure family, each figure anchored by its number."""
+    if not figures or not figures.written:
+        return []
+    by_family: dict[str, list] = {}
+    for w in figures.written:
+        by_family.setdefault(w.spec.family, []).append(w)
+    out = []
+    for fam in (f for f in FAMILIES if f in by_family):
+        short = FAMILY_TITLES[fam].split(" — ", 1)[-1]
+        sec = Section(FAMILY_TITLES[fam], family_anchor(fam), level=3, toc=short)
+        for w in by_family[fam]:
+            title: list[Inline] = [w.spec.title]
+            for p in w.paths:
+                title += [" ", Link(f"[{p.suffix[1:]}]", _rel(p, run_dir))]
+            caption = captions.get(w.spec.number, "")
+            if w.spec.note and w.spec.note not in caption:
+                caption = f"{caption} {w.spec.note}".strip()
+            png = next((p for p in w.paths if p.suffix == ".png"), None)
+            src = _rel(png, run_dir) if png is not None else ""
+            sec.add(Figure(figure_anchor(w.spec.number), tuple(title), caption, src, w.spec.title))
+        out.append((chapter_of(by_family[fam][0].spec.number), sec))
+    return out
+
+
+def _run_section(
+    run_name: str,
+    parameters: Mapping[str, Any],
+    overrides: Mapping[str, Any],
+    figures: FigureReport | None,
+    recording: Path | None,
+    run_dir: Path,
+) -> Section:
+    sec = Section(TAIL_TITLES[RUN], RUN, collapsible=True)
+    settings = sec.add(Section("Run settings", "run-settings", level=3))
+    if not overrides:
+        settings.add(Paragraph("This run's --set overrides: none (the pipeline file as written)."))
+    else:
+        settings.add(Paragraph("This run's --set overrides:"))
+        settings.add(Bullets(tuple(f"{k}={json.dumps(v)}" for k, v in overrides.items())))
+    rig = sec.add(Section("Rig and parameters", "parameters", level=3))
+    prow = flatten_parameters(parameters)
+    if prow:
+        rig.add(Table(("parameter", "value"), tuple(prow)))
+    else:
+        rig.add(Paragraph("No parameters were recorded."))
+    rec = sec.add(Section("Recording", "recording", level=3))
+    if recording is not None:
+        rec.add(
+            Paragraph(
                 (
-                    f"{t.title}: ",
-                    Link(t.md_path.name, _rel(t.md_path, run_dir)),
-                    ", ",
-                    Link(t.csv_path.name, _rel(t.csv_path, run_dir)),
+                    "The rerun recording ",
+                    Link(recording.name, _rel(recording, run_dir)),
+                    " is rebuilt from the Parquet artifacts (its properties hold the "
+                    "provenance above); open it with:",
                 )
-                for t in tables
             )
         )
-    )
-    for t in tables:
-        doc.add(Heading(t.title, 3))
-        doc.add(_table_block(t))
-        if t.notes:
-            doc.add(Bullets(tuple(t.notes)))
-
-
-def _figures_section(doc: Document, figures: FigureReport | None, run_dir: Path) -> None:
-    doc.add(Heading("Figures"))
-    if figures and figures.written:
-        by_family: dict[str, list] = {}
-        for w in figures.written:
-            by_family.setdefault(w.spec.family, []).append(w)
-        for fam in (f for f in FAMILIES if f in by_family):
-            doc.add(Heading(FAMILY_TITLES[fam], 3))
-            for w in by_family[fam]:
-                links: list[Inline] = [w.spec.title]
-                for p in w.paths:
-                    links += [" ", Link(f"[{p.suffix[1:]}]", _rel(p, run_dir))]
-                if w.spec.note:
-                    links.append(f" — {w.spec.note}")
-                doc.add(Paragraph(tuple(links)))
-                png = next((p for p in w.paths if p.suffix == ".png"), None)
-                if png is not None:
-                    doc.add(Image(w.spec.title, _rel(png, run_dir)))
+        rec.add(Code(f"wb view {run_name}"))
     else:
-        doc.add(Paragraph("No figures were written."))
+        rec.add(Paragraph("No recording was written for this run."))
     if figures and figures.missing:
-        doc.add(Heading("Figures not produced", 3))
-        doc.add(
+        miss = sec.add(Section("Figures not produced", "figures-not-produced", level=3))
+        miss.add(
             Bullets(tuple(f"Fig. {s.number} — {s.caption}: {why}" for s, why in figures.missing))
         )
+    return sec
 
 
-def _run_settings_section(doc: Document, overrides: Mapping[str, Any]) -> None:
-    """The run's ``--set`` overrides as given on the command line (after type checking)."""
-    doc.add(Heading("Run settings"))
-    if not overrides:
-        doc.add(Paragraph("This run's --set overrides: none (the pipeline file as written)."))
-        return
-    doc.add(Paragraph("This run's --set overrides:"))
-    doc.add(Bullets(tuple(f"{k}={json.dumps(v)}" for k, v in overrides.items())))
+def _summary(
+    figures: FigureReport | None,
+    tables: Sequence[TableOutput],
+    recording: Path | None,
+    claims: Sequence[Claim],
+) -> Paragraph:
+    n_fig = len(figures.written) if figures else 0
+    text = (
+        f"Regenerated from this run's artifacts: {n_fig} thesis figures, {len(tables)} tables"
+        + (", one rerun recording." if recording else ".")
+    )
+    t61 = next((t for t in tables if t.number == "6.1" and t.grids), None)
+    if t61 is not None:
+        cells = [c for _, row in t61.grids[0].rows for c in row]
+        counts = {k: sum(c.verdict == k for c in cells) for k in ("within", "better", "worse")}
+        measured = sum(counts.values())
+        text += (
+            f" Table 6.1: of {measured} measured cells, {counts['within']} within "
+            f"{FACTOR:g}× of the thesis, {counts['better']} better, {counts['worse']} worse."
+        )
+    if claims:
+        text += f" Does it reproduce? {len(claims)} claims ({_verdict_counts(claims)})."
+    return Paragraph(text)
+
+
+def _provenance_block(record: RunRecord | None) -> tuple:
+    head = Heading("Provenance", 3, "provenance")
+    if record is None:
+        return (head, Paragraph("No provenance was given to this report."))
+    note = Paragraph(
+        (
+            "Also in ",
+            Link(RUN_RECORD_NAME, RUN_RECORD_NAME),
+            " and the recording's properties. The report stage is cached: these are the facts "
+            "of the run that built this report.",
+        )
+    )
+    return (head, Table(("fact", "value"), tuple(record.rows())), note)
 
 
 def build_index_document(
@@ -182,41 +294,28 @@ def build_index_document(
     tables: Sequence[TableOutput],
     recording: Path | None,
     overrides: Mapping[str, Any] | None = None,
+    provenance: RunRecord | None = None,
+    captions: Mapping[str, str] | None = None,
 ) -> Document:
-    """The index as a :class:`~workbench.report.document.Document`."""
+    """The index as a :class:`~workbench.report.document.Document`: the title, a summary,
+    the provenance beside the contents, then one collapsible section per thesis chapter
+    (its tables, then its figure families), "Beyond the thesis", "Does it reproduce?" and
+    the run's details."""
     doc = Document(title)
     doc.add(Heading(title, 1))
-    n_fig = len(figures.written) if figures else 0
-    doc.add(
-        Paragraph(
-            f"Regenerated from this run's artifacts: {n_fig} thesis figures, {len(tables)} tables"
-            + (", one rerun recording." if recording else ".")
-        )
-    )
-    _claims_section(doc, claims)
-    _run_settings_section(doc, overrides or {})
-    doc.add(Heading("Rig and parameters"))
-    prow = flatten_parameters(parameters)
-    if prow:
-        doc.add(Table(("parameter", "value"), tuple(prow)))
-    else:
-        doc.add(Paragraph("No parameters were recorded."))
-    _tables_section(doc, tables, run_dir)
-    _figures_section(doc, figures, run_dir)
-    doc.add(Heading("Recording"))
-    if recording is not None:
-        doc.add(
-            Paragraph(
-                (
-                    "The rerun recording ",
-                    Link(recording.name, _rel(recording, run_dir)),
-                    " is rebuilt from the Parquet artifacts; open it with:",
-                )
-            )
-        )
-        doc.add(Code(f"wb view {run_name}"))
-    else:
-        doc.add(Paragraph("No recording was written for this run."))
+    doc.add(_summary(figures, tables, recording, claims))
+    doc.add(Columns((_provenance_block(provenance), (Contents("Contents"),))))
+    parts = [s for t in tables for s in _table_sections(t, run_dir)]
+    parts += _figure_sections(figures, run_dir, captions or {})
+    for chapter, name in CHAPTERS.items():
+        subs = [s for c, s in parts if c == chapter]
+        if subs:
+            doc.add(Section(name, chapter_anchor(chapter), blocks=subs, collapsible=True))
+    beyond = [s for c, s in parts if c not in CHAPTERS]
+    if beyond:
+        doc.add(Section(TAIL_TITLES[BEYOND], BEYOND, blocks=beyond, collapsible=True))
+    doc.add(_claims_section(claims))
+    doc.add(_run_section(run_name, parameters, overrides or {}, figures, recording, run_dir))
     return doc
 
 
@@ -231,6 +330,8 @@ def write_index(
     title: str | None = None,
     run_name: str | None = None,
     overrides: Mapping[str, Any] | None = None,
+    provenance: RunRecord | None = None,
+    captions: Mapping[str, str] | None = None,
 ) -> tuple[Path, Path]:
     """Write ``index.md`` and ``index.html`` in ``run_dir`` (``reports/<run>``).
 
@@ -254,6 +355,10 @@ def write_index(
     overrides : mapping, optional
         The run's ``--set`` overrides (key -> type-checked value), listed under "Run
         settings" ("none" when empty or not given).
+    provenance : RunRecord, optional
+        The provenance block at the top (:mod:`workbench.report.provenance`).
+    captions : mapping, optional
+        Figure number -> the caption under its title (:mod:`workbench.report.captions`).
 
     Returns
     -------
@@ -283,6 +388,8 @@ def write_index(
         tables=list(tables),
         recording=rec,
         overrides=overrides,
+        provenance=provenance,
+        captions=captions,
     )
     md = rd / "index.md"
     ht = rd / "index.html"

@@ -12,15 +12,20 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
 from workbench.report.document import markdown_table
 
+if TYPE_CHECKING:
+    from workbench.report.grid_tables import Grid
+
 
 @dataclass(frozen=True)
 class TableOutput:
-    """One written table: its number, title, data, and files."""
+    """One written table: its number, title, data (long form), files, and the thesis's grid
+    layout where the table has one (:mod:`workbench.report.grid_tables`)."""
 
     number: str
     title: str
@@ -28,6 +33,7 @@ class TableOutput:
     csv_path: Path
     md_path: Path
     notes: tuple[str, ...] = field(default_factory=tuple)
+    grids: tuple[Grid, ...] = ()
 
 
 def parse_markdown_table(text: str) -> pd.DataFrame:
@@ -59,8 +65,14 @@ def write_table(
     title: str,
     notes: Sequence[str] = (),
     decimals: Mapping[str, int] | int | None = None,
+    grids: Sequence[Grid] = (),
 ) -> TableOutput:
-    """Write ``frame`` as ``<stem>.csv`` and ``<stem>.md`` under ``out_dir``."""
+    """Write ``frame`` as ``<stem>.csv`` and ``<stem>.md`` under ``out_dir``.
+
+    With ``grids`` (the thesis's layout, :mod:`workbench.report.grid_tables`) the Markdown
+    shows the first grid and its legend, the notes, the other grids, then ``frame`` as the
+    long form (the CSV is always the long form, full precision).
+    """
     if not isinstance(frame, pd.DataFrame):
         raise ValueError("frame: must be a pandas DataFrame")
     if not stem or "/" in stem:
@@ -70,11 +82,16 @@ def write_table(
     csv_path = out / f"{stem}.csv"
     md_path = out / f"{stem}.md"
     frame.to_csv(csv_path, index=False, float_format="%.17g")
-    parts = [f"### {title}", "", markdown_table(frame, decimals=decimals), ""]
-    for n in notes:
-        parts.append(f"- {n}")
+    long = markdown_table(frame, decimals=decimals)
+    grids = tuple(grids)
+    parts = [f"### {title}", "", grids[0].markdown() if grids else long, ""]
+    parts += [f"- {n}" for n in notes]
+    for g in grids[1:]:
+        parts += ["", f"### {g.title}", "", g.markdown()]
+    if grids:
+        parts += ["", "Long form:", "", long]
     md_path.write_text("\n".join(parts).rstrip() + "\n", encoding="utf-8")
-    return TableOutput(number, title, frame, csv_path, md_path, tuple(notes))
+    return TableOutput(number, title, frame, csv_path, md_path, tuple(notes), grids)
 
 
 def require_frame(df: pd.DataFrame, cols: Sequence[str], name: str) -> None:

@@ -21,6 +21,8 @@ import numpy as np
 import pandas as pd
 
 from workbench.reference import TABLE_2_1_A, TABLE_2_2_A_HAT, load_table
+from workbench.reference.catalogue import table_5_1_thesis
+from workbench.report.grid_tables import table_5_1_grid
 from workbench.report.table_files import TableOutput, pick_column, require_frame, write_table
 
 
@@ -271,7 +273,8 @@ def table_3_1(
 
 # ------------------------------------------------------------------ Table 5.1
 def table_5_1(settings: pd.DataFrame, out_dir: str | Path) -> TableOutput:
-    """Table 5.1: the MRAC settings this run used beside the thesis's.
+    """Table 5.1: the MRAC settings this run used beside the thesis's, as the thesis's grid
+    (:func:`workbench.report.grid_tables.table_5_1_grid`) and in long form.
 
     Parameters
     ----------
@@ -282,9 +285,7 @@ def table_5_1(settings: pd.DataFrame, out_dir: str | Path) -> TableOutput:
         ``alpha_0``, ``a_m``) the thesis leaves open (ERRATA 6).
     """
     require_frame(settings, ("reference",), "settings")
-    thesis = load_table("table_5_1_mrac_settings").set_index("reference")
-    rename = {"sampling_time_s_as_printed": "sampling_time_s"}
-    thesis = thesis.rename(columns=rename)
+    thesis = table_5_1_thesis()
     rows = []
     for rec in settings.to_dict("records"):
         ref = str(rec["reference"])
@@ -315,6 +316,7 @@ def table_5_1(settings: pd.DataFrame, out_dir: str | Path) -> TableOutput:
         title="Table 5.1 — MRAC settings: this run beside the thesis's",
         notes=notes,
         decimals=None,
+        grids=(table_5_1_grid(settings),),
     )
 
 

@@ -1,7 +1,8 @@
 """One call writes a run's report: :func:`write_report(run_dir, inputs, options)`.
 
 Layout of ``run_dir`` (``reports/<run>``): ``figures/fig_<ch>_<nn>.<format>``,
-``tables/<table>.{csv,md}``, ``recording.rrd`` and ``index.{md,html}``. The report renders the
+``tables/<table>.{csv,md}``, ``recording.rrd``, ``run.json`` (the provenance, when given) and
+``index.{md,html}``. The report renders the
 artifacts in :class:`~workbench.report.inputs.ReportInputs` and computes no table of its own:
 Table 6.1 and the compute-time table are the metrics stage's.
 """
@@ -14,9 +15,11 @@ from pathlib import Path
 from typing import Any
 
 from workbench.report.campaign_tables import compute_time_table, table_6_1
+from workbench.report.captions import caption_facts, figure_caption
 from workbench.report.claims import Claim, report_claims
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
 from workbench.report.inputs import ReportInputs
+from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
 from workbench.report.table_files import TableOutput
 from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
@@ -40,6 +43,10 @@ class ReportOptions:
         The report stage's parameters, listed under ``report.`` in the index.
     overrides : mapping
         The run's ``--set`` overrides (``ctx.overrides``), listed under "Run settings".
+    provenance : RunRecord, optional
+        What built the report (:func:`workbench.report.provenance.gather_run_record`): shown
+        at the top of the index, written to ``run.json`` and into the recording's
+        properties. None: no provenance block and no ``run.json``.
     """
 
     formats: tuple[str, ...] = ("png",)
@@ -47,6 +54,7 @@ class ReportOptions:
     run_name: str | None = None
     settings: Mapping[str, Any] = field(default_factory=dict)
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    provenance: RunRecord | None = None
 
 
 @dataclass(frozen=True)
@@ -59,6 +67,7 @@ class ReportOutput:
     tables: tuple[TableOutput, ...]
     recording: Path | None
     claims: tuple[Claim, ...]
+    run_record: Path | None = None
 
 
 def run_parameters(inputs: ReportInputs, settings: Mapping[str, Any]) -> dict:
@@ -87,7 +96,14 @@ def write_tables(inputs: ReportInputs, out_dir: Path) -> list[TableOutput]:
     ]
 
 
-def _write_recording(path: Path, inputs: ReportInputs, trials: Mapping, parameters: dict) -> Path:
+def _write_recording(
+    path: Path,
+    inputs: ReportInputs,
+    trials: Mapping,
+    parameters: dict,
+    provenance: RunRecord | None,
+    run_name: str,
+) -> Path:
     from workbench.trace.rerun_sink import build_recording  # rerun is loaded only here
 
     identification = {
@@ -96,7 +112,12 @@ def _write_recording(path: Path, inputs: ReportInputs, trials: Mapping, paramete
         if {"t_s", "u_V", "y_um"} <= set(v.columns) and model_columns(v)
     }
     return build_recording(
-        path, trials, identification, parameters=dict(flatten_parameters(parameters))
+        path,
+        trials,
+        identification,
+        parameters=dict(flatten_parameters(parameters)),
+        recording_name=run_name,
+        properties=provenance.properties() if provenance is not None else None,
     )
 
 
@@ -131,9 +152,16 @@ def write_report(
     tables = write_tables(inputs, rd / "tables")
     claims = report_claims(inputs)
     parameters = run_parameters(inputs, options.settings)
+    facts = caption_facts(inputs)
+    captions = {w.spec.number: figure_caption(w.spec, facts) for w in figures.written}
+    name = options.run_name or rd.name
+    prov = options.provenance
     recording = None
     if options.recording:
-        recording = _write_recording(rd / RECORDING_NAME, inputs, data.trials, parameters)
+        recording = _write_recording(
+            rd / RECORDING_NAME, inputs, data.trials, parameters, prov, name
+        )
+    record = write_run_record(rd / RUN_RECORD_NAME, prov) if prov is not None else None
     md, ht = write_index(
         rd,
         parameters=parameters,
@@ -143,8 +171,10 @@ def write_report(
         recording=recording,
         run_name=options.run_name,
         overrides=options.overrides,
+        provenance=prov,
+        captions=captions,
     )
-    return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims))
+    return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims), record)
 
 
 __all__ = ["ReportOptions", "ReportOutput", "run_parameters", "write_report", "write_tables"]

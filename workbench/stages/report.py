@@ -39,12 +39,24 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     "Does it reproduce?" section. The figures (most of the stage's time) are drawn one family
     per task through ``ctx.map``. The index lists the run's ``--set`` overrides
     (``ctx.overrides``; the stage declares ``uses_overrides = true``, so they are part of its
-    cache key). Returns the list of written files.
+    cache key). The provenance (package version, git commit, date, rig files, overrides,
+    executor, seeds) is gathered here, when the stage runs, and goes to the index, ``run.json``
+    and the recording: never into the ``report_index`` artifact, which stays the same across
+    clones and dates. A cached report keeps the record of the run that built it
+    (:mod:`workbench.report.provenance` says why that run's commit is the right one). Returns
+    the list of written files.
     """
     from workbench.report.inputs import ReportInputs
+    from workbench.report.provenance import gather_run_record
     from workbench.report.write import ReportOptions, write_report
 
     run_dir = ctx.output_dir / ctx.pipeline
+    record = gather_run_record(
+        run=ctx.pipeline,
+        artifacts=inputs,
+        overrides=ctx.overrides,
+        executor=ctx.executor.describe(),
+    )
     out = write_report(
         run_dir,
         ReportInputs.from_artifacts(inputs, mrac_settings_frame()),
@@ -54,6 +66,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             run_name=ctx.pipeline,
             settings=dict(params),
             overrides=dict(ctx.overrides),
+            provenance=record,
         ),
         map_fn=lambda fn, items: ctx.map(fn, items, what="figure families"),
     )

@@ -23,6 +23,9 @@ trace's ``t_s`` column):
     ``y_<model>_um``, ``error_<model>_um`` and ``loop/<model>`` per model.
 ``run/parameters``
     The run's rig and parameters as a Markdown table.
+``__properties/provenance`` (a recording property)
+    The run's provenance (package version, commit, date, rig files, overrides, executor,
+    seeds) and the recording's name, when :func:`build_recording` is given them.
 
 Estimates in the ``est/`` group named in :data:`ESTIMATED_PARAMETERS` get the "estimated
 parameters" view; the other ``est_*`` diagnostics a "controller diagnostics" view.
@@ -50,6 +53,8 @@ from workbench.trace.columns import model_columns, normalise_trials
 
 #: Application id of every recording the workbench writes.
 APPLICATION_ID = "piezo-workbench"
+#: The recording property that holds the run's provenance (``__properties/provenance``).
+PROVENANCE_PROPERTY = "provenance"
 #: Name of the timeline on which every series is logged (a duration, seconds).
 TIMELINE = "t"
 #: Entity-path roots.
@@ -362,6 +367,24 @@ class RerunSink:
         )
         self._has_parameters = True
 
+    def send_properties(
+        self, name: str | None, properties: Mapping[str, str | bool | int | float]
+    ) -> None:
+        """Set the recording's name and its ``provenance`` property (rerun 0.41:
+        ``send_recording_name``, ``send_property(name, rr.AnyValues(...))``): the facts of
+        the run that wrote it (package version, commit, date, rig files, overrides,
+        executor, seeds), shown in the viewer's recording properties."""
+        self._require_open()
+        if not isinstance(properties, Mapping):
+            raise ValueError("properties: must be a mapping name -> str, bool, int or float")
+        for k, v in properties.items():
+            if not isinstance(v, str | bool | int | float):
+                raise ValueError(f"properties: {k!r} must be a str, bool, int or float")
+        if name:
+            self._rec.send_recording_name(str(name))
+        if properties:
+            self._rec.send_property(PROVENANCE_PROPERTY, rr.AnyValues(**dict(properties)))
+
     # -------------------------------------------------------------- blueprint
     def blueprint(self) -> rrb.Blueprint:
         """The view layout for what has been logged so far.
@@ -490,6 +513,8 @@ def build_recording(
     parameters: Mapping[str, Any] | None = None,
     recording_id: str | None = "piezo-workbench-report",
     flip_loop_y: bool = True,
+    recording_name: str | None = None,
+    properties: Mapping[str, str | bool | int | float] | None = None,
 ) -> Path:
     """Rebuild the whole ``.rrd`` recording of a run from its artifacts.
 
@@ -509,6 +534,11 @@ def build_recording(
         Fixed by default so that rebuilds of the same run are the same recording.
     flip_loop_y : bool
         See :class:`RerunSink`.
+    recording_name : str, optional
+        The name the viewer shows (the run's name).
+    properties : mapping, optional
+        The run's provenance, stored as the recording's ``provenance`` property
+        (:meth:`RerunSink.send_properties`).
 
     Returns
     -------
@@ -520,6 +550,8 @@ def build_recording(
         raise ValueError("identification: must be a mapping name -> DataFrame")
     p = Path(path)
     with RerunSink(recording_id=recording_id, flip_loop_y=flip_loop_y).open_file(p) as sink:
+        if recording_name or properties:
+            sink.send_properties(recording_name, properties or {})
         if parameters:
             sink.log_parameters(parameters)
         for name, df in identification.items():
@@ -538,6 +570,29 @@ def _scalar_chunks(path: Path):
         if ent.startswith("__"):
             continue
         yield ent, chunk, chunk.to_record_batch()
+
+
+def read_recording_properties(path: str | Path) -> dict[str, Any]:
+    """Read an ``.rrd``'s recording name and ``provenance`` property back:
+    ``{"name": ..., <property>: value, ...}`` (the last value logged of each)."""
+    from rerun.chunk import RrdReader
+
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"path: no such recording {str(p)!r}")
+    out: dict[str, Any] = {}
+    prop = f"/__properties/{PROVENANCE_PROPERTY}"
+    for chunk in RrdReader(str(p)).stream():
+        if chunk.entity_path not in ("/__properties", prop):
+            continue
+        for row in chunk.to_record_batch().to_pylist():
+            for k, v in row.items():
+                if k.startswith("rerun.") or not v:
+                    continue
+                key = "name" if k == "RecordingInfo:name" else k
+                if chunk.entity_path == prop or key == "name":
+                    out[key] = v[0]
+    return out
 
 
 def read_recording_summary(path: str | Path) -> dict[str, int]:
@@ -626,10 +681,12 @@ def open_viewer(
 
 __all__ = [
     "APPLICATION_ID",
+    "PROVENANCE_PROPERTY",
     "TIMELINE",
     "RerunSink",
     "build_recording",
     "open_viewer",
+    "read_recording_properties",
     "read_recording_series",
     "read_recording_summary",
     "trial_entity",
