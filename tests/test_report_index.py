@@ -190,7 +190,11 @@ def test_every_linked_file_exists_and_figures_are_pngs(report):
     expected |= {"5_01", "5_03"}
     expected |= {"5_09", "5_10", "5_11", "5_12"}
     assert {Path(f).stem.removeprefix("fig_") for f in figs} == expected
+    anchors = set(re.findall(r'<a id="([^"]+)"></a>', md))
     for rel in links:
+        if rel.startswith("#"):  # a table-of-contents link: an anchor of this page
+            assert rel[1:] in anchors, rel
+            continue
         p = run_dir / rel
         assert p.is_file(), rel
     for rel in set(figs):

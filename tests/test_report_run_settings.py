@@ -70,7 +70,7 @@ def _wb(project: Path, *args: str):
 
 def _run_settings(project: Path) -> str:
     md = (project / "reports" / "thesis" / "index.md").read_text(encoding="utf-8")
-    return md.split("## Run settings", 1)[1].split("\n## ", 1)[0]
+    return md.split("### Run settings", 1)[1].split("\n#", 1)[0]
 
 
 def test_the_report_lists_the_runs_overrides_and_reruns_when_they_change(project: Path):

@@ -355,6 +355,7 @@ figure { margin: 1em 0; }
 figcaption { font-size: 0.92em; }
 figcaption .caption { color: #444; }
 nav.toc { font-size: 0.92em; }
+nav.toc button { font-size: 0.85em; }
 nav.toc ul { margin: 0.2em 0; padding-left: 1.2em; }
 nav.toc li { margin: 0.1em 0; }
 .front { display: grid; grid-template-columns: minmax(0, 1fr) minmax(0, 1fr); gap: 0 1.5em; }
@@ -430,8 +431,8 @@ def _toc_html(doc: Document, c: Contents) -> list[str]:
         items.append(f"<li>{li}</li>")
     return [
         f'<nav class="toc"><strong>{html.escape(c.title)}</strong> '
-        '(<a href="javascript:wbAll(true)">expand all</a> · '
-        '<a href="javascript:wbAll(false)">collapse all</a>)',
+        '<button type="button" onclick="wbAll(true)">expand all</button> '
+        '<button type="button" onclick="wbAll(false)">collapse all</button>',
         "<ul>" + "".join(items) + "</ul></nav>",
     ]
 
