@@ -403,3 +403,86 @@ def test_html_is_well_formed_and_says_what_the_markdown_says(report):
     for claim in out.claims:
         assert claim.claim in text and claim.verdict in text
     assert text.count("Fig. ") >= len(out.figures.written)
+
+
+# ------------------------------------------------------------------ navigation (issue 14)
+def test_every_figure_and_table_has_its_stable_anchor(report):
+    _, out = report
+    md = out.index_md.read_text(encoding="utf-8")
+    page = out.index_html.read_text(encoding="utf-8")
+    for w in out.figures.written:
+        anchor = "fig-" + w.spec.number.replace(".", "-").lower()
+        assert f'<figure id="{anchor}">' in page, anchor
+        assert f'<a id="{anchor}"></a>' in md, anchor
+    assert '<figure id="fig-5-10">' in page  # linkable as index.html#fig-5-10
+    for anchor in ("table-2-1", "table-2-2", "table-3-1", "table-5-1", "table-6-1"):
+        assert f'id="{anchor}"' in page and f'<a id="{anchor}"></a>' in md
+    assert 'id="table-sec-4-4"' in page
+    ids = re.findall(r' id="([^"]+)"', page)
+    assert len(ids) == len(set(ids)), "an id is used twice"
+
+
+def test_anchors_come_from_thesis_numbers_and_are_unique():
+    from workbench.report.figure_specs import REPORT_FIGURES
+    from workbench.report.navigation import figure_anchor, table_anchor
+
+    anchors = [figure_anchor(s.number) for s in REPORT_FIGURES]
+    assert len(set(anchors)) == len(anchors) == len(REPORT_FIGURES)
+    assert figure_anchor("4.12") == "fig-4-12" and figure_anchor("B.1") == "fig-b-1"
+    assert table_anchor("6.1") == "table-6-1" and table_anchor("§4.4") == "table-sec-4-4"
+
+
+def test_a_duplicate_or_malformed_anchor_is_refused():
+    from workbench.report.document import Document, Paragraph, Section, check_anchors
+
+    doc = Document("t", [Section("A", "ch-2"), Section("B", "ch-2")])
+    with pytest.raises(ValueError, match="'ch-2' is used twice"):
+        check_anchors(doc)
+    doc = Document("t", [Section("A", "Fig 4.12", blocks=[Paragraph("x")])])
+    with pytest.raises(ValueError, match="must match"):
+        check_anchors(doc)
+
+
+def test_contents_lead_by_chapter_then_beyond_and_reproduce(report):
+    _, out = report
+    md = out.index_md.read_text(encoding="utf-8")
+    contents = md.split("**Contents**", 1)[1].split("\n## ", 1)[0]
+    tops = re.findall(r"^- \[([^\]]+)\]\(#([a-z0-9-]+)\)", contents, re.M)
+    assert [a for _, a in tops] == ["ch-2", "ch-3", "ch-4", "ch-5", "ch-6", "reproduce", "run"]
+    assert tops[0][0] == "Chapter 2 — Feedforward compensation"
+    page = out.index_html.read_text(encoding="utf-8")
+    toc = page.split('<nav class="toc">', 1)[1].split("</nav>", 1)[0]
+    ids = set(re.findall(r' id="([^"]+)"', page))
+    hrefs = re.findall(r'href="#([^"]+)"', toc)
+    assert len(hrefs) > 10 and set(hrefs) <= ids
+    # Every chapter is a collapsed section: the first screen is the summary, provenance, contents.
+    for _, a in tops:
+        assert f'<details id="{a}">' in page
+    assert page.index('<nav class="toc">') < page.index("<details ")
+
+
+def test_captions_add_to_the_title(report):
+    _, out = report
+    page = out.index_html.read_text(encoding="utf-8")
+    captions = dict(
+        re.findall(r'<figure id="([^"]+)">.*?<span class="caption">(.*?)</span>', page, re.S)
+    )
+    assert set(captions) == {"fig-" + w.spec.number.replace(".", "-") for w in out.figures.written}
+    for w in out.figures.written:
+        cap = captions["fig-" + w.spec.number.replace(".", "-")]
+        assert cap and cap not in w.spec.title and w.spec.caption not in cap
+    # mpc on yd1 (Fig. 4.3): what ran, on which rig, and the headline number beside the thesis.
+    assert captions["fig-4-3"].startswith("MPC (N_p = 3) on y_d1 1 Hz:")
+    assert (
+        "Max steady-state error 3.72 % (thesis Table 6.1: 3 %; ×1.2, within 2×)"
+        in (captions["fig-4-3"])
+    )
+    assert "ARX model" in captions["fig-4-3"]
+
+
+def test_no_negative_zero_is_printed_anywhere(report):
+    run_dir, out = report
+    pages = [out.index_md, out.index_html, *sorted((run_dir / "tables").glob("*.md"))]
+    for p in pages:
+        bad = re.findall(r"-0(?:\.0+)?(?![0-9.])", p.read_text(encoding="utf-8"))
+        assert bad == [], (p.name, bad)
