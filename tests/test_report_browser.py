@@ -73,7 +73,8 @@ document.querySelectorAll('details').forEach(function (d) { d.open = true; });
 document.querySelectorAll('img').forEach(function (i) { i.loading = 'eager'; });
 window.addEventListener('load', function () {
   var imgs = Array.from(document.images).map(function (i) {
-    return {src: i.getAttribute('src'), width: i.naturalWidth, ok: i.complete && i.naturalWidth > 0};
+    var ok = i.complete && i.naturalWidth > 0;
+    return {src: i.getAttribute('src'), width: i.naturalWidth, ok: ok};
   });
   var toc = Array.from(document.querySelectorAll('nav.toc a[href^="#"]')).map(function (a) {
     var id = decodeURIComponent(a.getAttribute('href').slice(1));
