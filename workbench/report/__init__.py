@@ -9,8 +9,13 @@
 - :mod:`workbench.report.tables`, :mod:`~workbench.report.campaign_tables` -- Tables 2.1,
   2.2, 3.1, 5.1, 6.1 and §4.4's, ours beside the thesis's (:mod:`~workbench.report.
   table_files` writes them);
+- :mod:`workbench.report.grid_tables` -- Tables 6.1 and 5.1 as the thesis's grids, each
+  cell coloured by one stated rule;
 - :mod:`workbench.report.claims` -- the "Does it reproduce?" rows;
 - :mod:`workbench.report.document` -- the document model and its Markdown and HTML renderers;
+- :mod:`workbench.report.navigation` -- chapters and the stable anchors (``#fig-4-12``);
+- :mod:`workbench.report.captions` -- figure captions: what ran, where, the headline number;
+- :mod:`workbench.report.provenance` -- the run record (``run.json``, the provenance block);
 - :mod:`workbench.report.index` -- ``index.md`` / ``index.html``;
 - :mod:`workbench.report.vocabulary` -- case labels (from the catalogue) and order.
 
@@ -28,6 +33,8 @@ _LAZY = {
     "PLOTS": "plots",
     "ReportInputs": "inputs",
     "ReportOptions": "write",
+    "RunRecord": "provenance",
+    "read_run_record": "provenance",
     "registry_frame": "figure_specs",
     "resolve_recording": "index",
     "trials_from_artifacts": "inputs",
