@@ -67,6 +67,9 @@ def test_git_state_names_the_commit_and_whether_the_tree_is_dirty(repo: Path, tm
     elsewhere = tmp_path / "not-a-checkout"
     elsewhere.mkdir()
     assert git_state(elsewhere) == (None, None)
+    untracked = repo / "venv" / "site-packages"  # inside the checkout but tracked by nobody
+    untracked.mkdir(parents=True)
+    assert git_state(untracked) == (None, None)
 
 
 def test_the_record_gathers_rig_seeds_overrides_and_the_date(repo: Path):

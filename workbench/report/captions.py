@@ -191,7 +191,7 @@ def _trial_caption(spec: FigureSpec, facts: CaptionFacts) -> str:
 def _sim_caption(name: str, facts: CaptionFacts) -> str:
     m = facts.simulations.get(name, {})
     sym = {"alpha": "α", "beta": "β", "gamma": "γ", "lam": "λ", "vartheta": "ϑ", "gain": "Γ"}
-    values = ", ".join(f"{sym[k]} = {_g(m[k])}" for k in sym if k in m)
+    values = ", ".join(f"{sym[k]} = {format_value(float(m[k]))}" for k in sym if k in m)
     where = str(m.get("source", name))
     return f"Simulated ({where}) with {values}." if values else f"Simulated ({where})."
 

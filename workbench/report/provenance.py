@@ -105,8 +105,10 @@ class RunRecord:
 
 def git_state(path: str | Path) -> tuple[str | None, bool | None]:
     """``(commit, dirty)`` of the git checkout holding ``path``; ``(None, None)`` when it is
-    not in one or git is not installed. ``dirty`` is True when ``git status --porcelain``
-    lists anything (tracked changes or untracked files not ignored)."""
+    not in one, ``path`` holds no file that checkout tracks (an installed package inside some
+    other project's ignored virtualenv), or git is not installed. ``dirty`` is True when
+    ``git status --porcelain`` lists anything (tracked changes or untracked files not
+    ignored)."""
 
     def git(*args: str) -> str | None:
         try:
@@ -122,7 +124,7 @@ def git_state(path: str | Path) -> tuple[str | None, bool | None]:
         return done.stdout if done.returncode == 0 else None
 
     commit = git("rev-parse", "HEAD")
-    if commit is None:
+    if commit is None or not (git("ls-files", "--", ".") or "").strip():
         return None, None
     status = git("status", "--porcelain")
     return commit.strip(), (None if status is None else bool(status.strip()))
