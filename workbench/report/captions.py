@@ -107,7 +107,8 @@ def _learning_final(conv: pd.DataFrame) -> str:
     refs = ", ".join(
         f"{REFERENCES[r].short_label if r in REFERENCES else r} {_g(v)} %" for r, v in last.items()
     )
-    return f"after {n} iterations, max steady-state error {refs}"
+    rig = _params(conv).get("rig", "the rig")
+    return f"on {rig}: after {n} iterations, max steady-state error {refs}"
 
 
 def caption_facts(inputs: ReportInputs) -> CaptionFacts:
@@ -214,7 +215,7 @@ def figure_caption(spec: FigureSpec, facts: CaptionFacts) -> str:
     if kind == "sim":
         return _sim_caption(name, facts)
     if kind == "learning" and facts.learning_final:
-        return f"Inverse-model ILC on {facts.trial_rig}: {facts.learning_final}."
+        return f"Inverse-model ILC {facts.learning_final}."
     return spec.note
 
 
