@@ -396,18 +396,91 @@ def sweep(
 
 
 @click.command("report")
+@click.option(
+    "--compare",
+    "compare_runs",
+    nargs=2,
+    type=click.Path(file_okay=False),
+    default=None,
+    metavar="RUN_A RUN_B",
+    help="Compare two runs instead of building the report: two data folders (data/<pipeline>)"
+    " or report folders (reports/<pipeline>), e.g. of two clones. Writes a page with the"
+    " parameters that differ, Table 6.1's deltas, the verdicts that changed and overlay"
+    " figures.",
+)
+@click.option(
+    "--trial",
+    "trials",
+    multiple=True,
+    metavar="VARIANT/REFERENCE",
+    help="With --compare: a trial to overlay, e.g. mrac/yd1. Repeatable (default: the Table"
+    " 6.1 cells that moved).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="With --compare: the output folder (default: reports/compare-<A>-<B>).",
+)
+@click.option(
+    "--rtol",
+    type=float,
+    default=None,
+    help="With --compare: a Table 6.1 cell moved when |B - A| > atol + rtol * max(|A|, |B|)"
+    " (default 1e-6).",
+)
+@click.option(
+    "--atol",
+    type=float,
+    default=None,
+    metavar="PERCENT",
+    help="With --compare: the absolute part of that tolerance, percentage points (default"
+    " 1e-9).",
+)
 @executor_options
 @common_options
 @handle_errors
-def report(executor, jobs, scheduler, quiet, config, overrides, lock_timeout, debug):
-    """Build only the report stage, from the artifacts already in the store.
+def report(
+    compare_runs,
+    trials,
+    out_dir,
+    rtol,
+    atol,
+    executor,
+    jobs,
+    scheduler,
+    quiet,
+    config,
+    overrides,
+    lock_timeout,
+    debug,
+):
+    """Build only the report stage, from the artifacts already in the store; or, with
+    --compare, compare two runs.
 
     Upstream stages are not re-run (a note says if they are stale); a missing or damaged
     input is an error that names the stage to build. The report stage is
     [pipeline].report_stage (default `report`).
+
+    \b
+    Examples:
+      wb report
+      wb report --compare ../clone-a/data/thesis data/thesis
+      wb report --compare data/thesis /tmp/run2/data/thesis --trial mrac/yd1 --out /tmp/cmp
     """
     from workbench.pipeline import ConfigError, Reporter, Runner
 
+    if compare_runs is None:
+        given = [n for n, v in (("--trial", trials), ("--out", out_dir), ("--rtol", rtol),
+                                ("--atol", atol)) if v]  # fmt: skip
+        if given:
+            raise click.UsageError(f"{given[0]} needs --compare RUN_A RUN_B")
+    else:
+        from workbench.cli.compare import compare
+
+        compare(*compare_runs, trials=trials, out_dir=out_dir, rtol=rtol, atol=atol)
+        return
     p = _load(config, overrides)
     if p.report_stage not in p.stages:
         raise ConfigError(f"report: the pipeline has no stage {p.report_stage!r}")
