@@ -435,8 +435,7 @@ def sweep(
     type=float,
     default=None,
     metavar="PERCENT",
-    help="With --compare: the absolute part of that tolerance, percentage points (default"
-    " 1e-9).",
+    help="With --compare: the absolute part of that tolerance, percentage points (default 1e-9).",
 )
 @executor_options
 @common_options

@@ -155,14 +155,14 @@ def diff_params(
     return out
 
 
-def overrides(stages: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+def overrides(stages: Mapping[str, Mapping[str, Any]]) -> dict[str, Any] | None:
     """The run's ``--set`` overrides as its manifest recorded them (the first stage that
-    records them; ``{}`` when none does)."""
+    records them), or None when no stage built there records them."""
     for entry in stages.values():
         params = entry.get("params", {})
         if OVERRIDES_PARAM in params:
             return dict(params[OVERRIDES_PARAM])
-    return {}
+    return None
 
 
 def code_changes(

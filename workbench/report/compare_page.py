@@ -75,8 +75,9 @@ class Run:
     run_record: Mapping[str, Any] | None
 
     def artifact_path(self, artifact: str) -> Path:
-        """Where the stage that built ``artifact`` put it (``<data_dir>/<stage>/<artifact>.parquet``);
-        ``ValueError`` when no stage of this run built it or the file is gone."""
+        """Where the stage that built ``artifact`` put it
+        (``<data_dir>/<stage>/<artifact>.parquet``); ``ValueError`` when no stage of this run
+        built it or the file is gone."""
         for stage, entry in self.stages.items():
             if artifact in entry.get("outputs", {}):
                 path = self.data_dir / stage / f"{artifact}.parquet"
@@ -207,9 +208,7 @@ def overlay_png(
 
     variant, reference = cell
     fig, (full, zoom, err) = plt.subplots(3, 1, figsize=(8.0, 8.4), layout="constrained")
-    fig.suptitle(
-        f"{variant_label(variant)}, {reference_label(reference)}: {label_a} vs {label_b}"
-    )
+    fig.suptitle(f"{variant_label(variant)}, {reference_label(reference)}: {label_a} vs {label_b}")
     shown = [(t, lab, sty) for t, lab, sty in ((trace_a, label_a, "-"), (trace_b, label_b, "--"))]
     ref_trace = trace_a if trace_a is not None else trace_b
     t_end = float(ref_trace["t_s"].iloc[-1])
@@ -253,7 +252,9 @@ def _value(x: Any) -> str:
     return format_value(x)
 
 
-def _overrides_text(o: Mapping[str, Any]) -> str:
+def _overrides_text(o: Mapping[str, Any] | None) -> str:
+    if o is None:
+        return "not recorded (no stage that records them was built)"
     return ", ".join(f"{k}={_value(v)}" for k, v in sorted(o.items())) or "none"
 
 
@@ -297,9 +298,7 @@ def build_comparison(
     t_a, t_b = a.read("table_6_1"), b.read("table_6_1")
     m_a, m_b = a.read("case_metrics"), b.read("case_metrics")
     table = compare.diff_table_6_1(t_a, t_b, rtol=rtol, atol=atol)
-    verdicts = compare.changed_verdicts(
-        compare.run_claims(t_a, m_a), compare.run_claims(t_b, m_b)
-    )
+    verdicts = compare.changed_verdicts(compare.run_claims(t_a, m_a), compare.run_claims(t_b, m_b))
     ids_a, ids_b = _case_ids(m_a), _case_ids(m_b)
     known = sorted(set(ids_a) | set(ids_b))
     if trials:
@@ -316,9 +315,7 @@ def build_comparison(
     tr_a = read_traces(a, {c: ids_a[c] for c in cells if c in ids_a})
     tr_b = read_traces(b, {c: ids_b[c] for c in cells if c in ids_b})
     overlays = {
-        c: overlay_png(c, tr_a.get(c), tr_b.get(c), la, lb)
-        for c in cells
-        if c in tr_a or c in tr_b
+        c: overlay_png(c, tr_a.get(c), tr_b.get(c), la, lb) for c in cells if c in tr_a or c in tr_b
     }
     return Comparison(
         a, b, compare.diff_params(a.stages, b.stages), compare.code_changes(a.stages, b.stages),
@@ -405,8 +402,16 @@ def comparison_document(c: Comparison) -> Document:
     )
     doc.add(
         Table(
-            ("variant", "reference", "thesis (%)", f"A {la} (%)", f"B {lb} (%)", "Δ (pp)",
-             "status", "moved"),
+            (
+                "variant",
+                "reference",
+                "thesis (%)",
+                f"A {la} (%)",
+                f"B {lb} (%)",
+                "Δ (pp)",
+                "status",
+                "moved",
+            ),
             tuple(_table_rows(c.table)),
         )  # fmt: skip
     )
@@ -424,8 +429,14 @@ def comparison_document(c: Comparison) -> Document:
             Table(
                 ("claim", "where", f"verdict A ({la})", f"verdict B ({lb})", "ours A", "ours B"),
                 tuple(
-                    (v.claim, v.where, v.verdict_a, v.verdict_b,
-                     _claim_value(v.ours_a, v.unit), _claim_value(v.ours_b, v.unit))
+                    (
+                        v.claim,
+                        v.where,
+                        v.verdict_a,
+                        v.verdict_b,
+                        _claim_value(v.ours_a, v.unit),
+                        _claim_value(v.ours_b, v.unit),
+                    )
                     for v in c.verdicts
                 ),
             )  # fmt: skip
