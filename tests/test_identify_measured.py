@@ -91,7 +91,7 @@ def test_rank_deficient_thresholds_refused_naming_each(measured, tmp_path):
     res = _wb("identify", "--from", str(measured), "--thresholds", spec, "--out", str(out))
     assert res.exit_code != 0
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("Error: thresholds: "), res.output
+    assert len(lines) == 1 and lines[0].startswith("error: thresholds: "), res.output
     assert "r = 0 V duplicates the linear term" in lines[0]
     assert "r = 150 V never moves" in lines[0]
     assert not out.exists()
@@ -135,7 +135,7 @@ def test_a_non_invertible_fit_is_never_silent(tmp_path):
     assert res.exit_code == 0, res.output
     doc = json.loads(res.stdout)
     assert doc["invertible"] is False and doc["warnings"]
-    assert "Warning: " in res.stderr and "no inverse" in res.stderr
+    assert "warning: " in res.stderr and "no inverse" in res.stderr
     assert doc["inverse_rms_percent_of_input_range"] is None
     ok = _identify_json(rec, tmp_path / "c")  # the default fit: invertible by construction
     assert ok["invertible"] is True and ok["warnings"] == []

@@ -115,7 +115,7 @@ def test_bad_csv_refused_on_one_line(tmp_path, kind):
     assert res.exit_code != 0
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert len(lines) == 1, res.output
-    assert lines[0].startswith("Error: ") and needle in lines[0]
+    assert lines[0].startswith("error: ") and needle in lines[0]
     assert "Traceback" not in res.output
     assert isinstance(res.exception, SystemExit)  # click's clean exit, not a crash
     assert not out.exists()
@@ -138,7 +138,7 @@ def test_binary_junk_refused(tmp_path, name, data):
     res = _run(["--from", str(src), "--out", str(out)])
     assert res.exit_code != 0
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("Error: path: "), res.output
+    assert len(lines) == 1 and lines[0].startswith("error: path: "), res.output
     assert "Traceback" not in res.output
     assert not out.exists()
 
@@ -326,7 +326,7 @@ def _refused_quickly(args, tmp_path, needle):
     )
     assert res.returncode != 0
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1 and lines[0].startswith("Error: ") and needle in lines[0], res.stderr
+    assert len(lines) == 1 and lines[0].startswith("error: ") and needle in lines[0], res.stderr
     assert not out.exists() or out.samefile(args[1])
     assert float(res.stdout.strip()) < 2.0
 

@@ -281,5 +281,5 @@ def test_absurd_settings_get_one_line():
         res = CliRunner().invoke(main, ["rig", "serve", "--port", "0", "--duration", "1", *args])
         assert res.exit_code == 1, args
         lines = res.output.strip().splitlines()
-        assert len(lines) == 1 and lines[0].startswith("Error: "), res.output
+        assert len(lines) == 1 and lines[0].startswith("error: "), res.output
         assert "Traceback" not in res.output

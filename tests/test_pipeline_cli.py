@@ -49,7 +49,7 @@ def test_force_forms(proj):
     assert "make    ran (forced)" in r.output and "square  ran (forced)" in r.output
     assert "summarize" not in r.output
     r = wb(proj, "pipeline", "--executor", "serial", "--force", "nosuch")
-    assert r.exit_code == 2 and "--force: unknown stage(s) ['nosuch']" in r.output
+    assert r.exit_code == 2 and "--force: unknown stage 'nosuch' (known: " in r.output
 
 
 def test_bad_set_and_unknown_stage_exit_2_with_one_line(proj):

@@ -266,7 +266,7 @@ def test_wb_view_resolves_and_explains(report, tmp_path):
     assert latest.exit_code == 0 and latest.output.strip().endswith("run-a/recording.rrd")
     missing = runner.invoke(wb, ["view", "nope", "--reports-dir", str(run_dir.parent)])
     assert missing.exit_code != 0
-    assert "Error: run: no recording for 'nope'" in missing.output
+    assert "error: run: no recording for 'nope'" in missing.output
     empty = runner.invoke(wb, ["view", "--reports-dir", str(tmp_path)])
     assert empty.exit_code != 0 and "run `wb pipeline all` first" in empty.output
     bad_file = runner.invoke(wb, ["view", str(tmp_path / "x.rrd")])

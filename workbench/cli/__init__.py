@@ -6,7 +6,9 @@ functions so that ``wb --help`` stays fast.
 
 from __future__ import annotations
 
+import errno
 import importlib
+import sys
 
 import click
 
@@ -24,8 +26,25 @@ _COMMANDS: dict[str, str] = {
 }
 
 
+#: The one prefix of an error line on stderr, for every command (click's usage errors too).
+ERROR_PREFIX = "error: "
+
+
+def show_error(exc: click.ClickException) -> None:
+    """Print a click error as :data:`ERROR_PREFIX` and one line (a usage error first shows the
+    command's usage and the help hint, as click does)."""
+    ctx = getattr(exc, "ctx", None)
+    if isinstance(exc, click.UsageError) and ctx is not None:
+        hint = ""
+        if ctx.command.get_help_option(ctx) is not None:
+            hint = f"Try '{ctx.command_path} {max(ctx.help_option_names, key=len)}' for help.\n"
+        click.echo(f"{ctx.get_usage()}\n{hint}", err=True, color=ctx.color)
+    click.echo(f"{ERROR_PREFIX}{' '.join(exc.format_message().split())}", err=True)
+
+
 class _LazyGroup(click.Group):
-    """A click group whose subcommands are imported only when they are used."""
+    """A click group whose subcommands are imported only when they are used, that suggests a
+    close command name for a mistyped one, and prints every error with :data:`ERROR_PREFIX`."""
 
     def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(_COMMANDS)
@@ -43,9 +62,53 @@ class _LazyGroup(click.Group):
             raise
         return getattr(module, attr)
 
+    def resolve_command(self, ctx: click.Context, args: list[str]):
+        try:
+            return super().resolve_command(ctx, args)
+        except click.exceptions.NoSuchCommand as exc:
+            # click looks for close names in self.commands, which a lazy group leaves empty.
+            raise click.exceptions.NoSuchCommand(
+                exc.command_name, possibilities=self.list_commands(ctx), ctx=ctx
+            ) from None
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        """As click's, with errors shown by :func:`show_error` (one prefix for every path)."""
+        if not standalone_mode:
+            return super().main(args, prog_name, complete_var, False, **extra)
+        try:
+            rv = super().main(args, prog_name, complete_var, False, **extra)
+        except click.ClickException as exc:
+            show_error(exc)
+            sys.exit(exc.exit_code)
+        except click.Abort:
+            click.echo(f"{ERROR_PREFIX}aborted", err=True)
+            sys.exit(1)
+        except OSError as exc:
+            if exc.errno != errno.EPIPE:
+                raise
+            sys.exit(1)  # the reader of stdout went away (`wb ... | head`)
+        # Not standalone, click returns ctx.exit()'s code, or the command's return value (None).
+        sys.exit(rv if isinstance(rv, int) else 0)
+
+
+def _print_version(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
+    if not value or ctx.resilient_parsing:
+        return
+    from workbench.version import version_text
+
+    click.echo(version_text())
+    ctx.exit()
+
 
 @click.group(cls=_LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(package_name="piezo-workbench")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=_print_version,
+    help="Show the package version (and the git commit, from a checkout) and exit.",
+)
 def main() -> None:
     """Piezo-actuator control workbench.
 
@@ -53,5 +116,5 @@ def main() -> None:
     PI hysteresis model and inverse, ARX model, pseudo Bouc-Wen model, and the five
     controllers of Table 6.1, on a simulated PFT-1110 bench by default.
 
-    Start with `wb pipeline all`.
+    Start with `wb pipeline all`. `python -m workbench` is the same command.
     """

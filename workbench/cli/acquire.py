@@ -2,7 +2,7 @@
 
 No logic of its own: it calls :mod:`workbench.rigs.acquire` and :mod:`workbench.rigs.importer`
 and writes the result atomically (temp file + ``os.replace``) with the metadata in the
-Parquet schema. Any problem prints one ``Error: ...`` line and exits non-zero; nothing is
+Parquet schema. Any problem prints one ``error: ...`` line and exits non-zero; nothing is
 written then.
 """
 

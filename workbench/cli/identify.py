@@ -2,8 +2,8 @@
 
 No logic of its own: :func:`workbench.ident.measured.fit_record` fits and scores,
 :mod:`workbench.report.fit_figures` draws, :func:`workbench.rigs.model_rig.write_rig_toml`
-writes the model rig. Any problem prints one ``Error: ...`` line and exits non-zero, with
-nothing written. A fit that is not invertible prints a ``Warning: ...`` line (and
+writes the model rig. Any problem prints one ``error: ...`` line and exits non-zero, with
+nothing written. A fit that is not invertible prints a ``warning: ...`` line (and
 ``"invertible": false`` in the JSON).
 """
 
@@ -239,7 +239,7 @@ def identify(
     if not fit.invertible and not notes:
         notes.append(f"identify: the fitted {model} model is not invertible")
     for note in notes:
-        click.echo(f"Warning: {note}", err=True)
+        click.echo(f"warning: {note}", err=True)
     if as_json:
         doc = {
             "model": str(out / "model.parquet"),

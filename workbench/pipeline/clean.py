@@ -21,7 +21,6 @@ import os
 from collections.abc import Iterable
 from pathlib import Path
 
-from .errors import ConfigError
 from .manifest import Manifest, inside
 from .progress import Reporter
 from .runner import Runner
@@ -136,9 +135,7 @@ def clean_pipeline(
     reporter = reporter or Reporter()
     runner = Runner(pipeline, reporter=reporter, lock_timeout_s=lock_timeout_s)
     stages = list(stages)
-    for s in stages:
-        if s not in pipeline.stages:
-            raise ConfigError(f"stage: unknown stage {s!r} (stages: {', '.join(pipeline.stages)})")
+    pipeline.check_stages(stages, "stage")
     removed: list[Path] = []
     data_dir = runner.store.data_dir
     with runner.lock():

@@ -119,7 +119,9 @@ def _repr_toml(x: Any) -> str:
     return repr(x)
 
 
-def _suggest(word: str, options: Iterable[str]) -> str:
+def suggest(word: str, options: Iterable[str]) -> str:
+    """The tail of an "unknown name" message: the known names and the closest to ``word``,
+    e.g. ``" (known: identify, trials); did you mean 'trials'?"``."""
     options = list(options)
     close = difflib.get_close_matches(word, options, n=1)
     hint = f"; did you mean {close[0]!r}?" if close else ""
@@ -138,7 +140,7 @@ def _locate(raw: dict[str, Any], key: str) -> tuple[dict[str, Any], str, Any]:
         return head, "seed", head.get("seed", 0)
     stage = parts[0]
     if stage not in stages:
-        raise ConfigError(f"--set {key}: unknown stage {stage!r}" + _suggest(stage, stages))
+        raise ConfigError(f"--set {key}: unknown stage {stage!r}" + suggest(stage, stages))
     if len(parts) == 1:
         raise ConfigError(f"--set {key}: name a parameter, e.g. {stage}.<param>=value")
     body = stages[stage]
@@ -149,16 +151,14 @@ def _locate(raw: dict[str, Any], key: str) -> tuple[dict[str, Any], str, Any]:
     path = stage
     for p in parts[1:-1]:
         if not isinstance(node, dict) or p not in node:
-            raise ConfigError(
-                f"--set {key}: unknown parameter {path}.{p}" + _suggest(p, node or {})
-            )
+            raise ConfigError(f"--set {key}: unknown parameter {path}.{p}" + suggest(p, node or {}))
         node = node[p]
         path = f"{path}.{p}"
         if not isinstance(node, dict):
             raise ConfigError(f"--set {key}: {path} is a value, not a table")
     last = parts[-1]
     if last not in node:
-        raise ConfigError(f"--set {key}: unknown parameter {path}.{last}" + _suggest(last, node))
+        raise ConfigError(f"--set {key}: unknown parameter {path}.{last}" + suggest(last, node))
     return node, last, node[last]
 
 

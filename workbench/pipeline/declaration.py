@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from .closure import ModuleFinder
-from .config import apply_overrides, lookup, split_override
+from .config import apply_overrides, lookup, split_override, suggest
 from .errors import ConfigError
 from .spec import CheckSpec, OutputSpec, Pipeline, StageSpec, SweepSpec, project_relative
 
@@ -268,7 +268,9 @@ def parse_pipeline(raw: dict[str, Any], path: Path, overrides: Iterable[str] = (
                 raise ConfigError(f"{src}: sweep.collect: unknown artifact {a!r}")
         until = body.get("until")
         if until is not None and until not in stages:
-            raise ConfigError(f"{src}: sweep.until: unknown stage {until!r}")
+            raise ConfigError(
+                f"{src}: sweep.until: unknown stage {until!r}" + suggest(until, stages)
+            )
         sweep = SweepSpec(collect, until)
 
     report_stage = head.get("report_stage", "report")

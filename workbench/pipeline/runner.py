@@ -233,9 +233,7 @@ class Runner:
             forced = set(force or ())
             if "all" in forced:
                 forced = set(order)
-            unknown = forced - set(self.pipeline.stages)
-            if unknown:
-                raise ConfigError(f"--force: unknown stage(s) {sorted(unknown)}")
+            self.pipeline.check_stages(sorted(forced), "--force")
         self.pipeline.run_checks()
         lock = self.lock() if self.use_lock else None
         if lock is not None:

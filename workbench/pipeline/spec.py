@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .config import suggest
 from .errors import ConfigError
 from .hashing import import_object
 
@@ -195,12 +196,16 @@ class Pipeline:
         targets = list(targets) or ["all"]
         if "all" in targets:
             return list(self.stages)
-        for t in targets:
-            if t not in self.stages:
-                raise ConfigError(
-                    f"stage: unknown stage {t!r} (stages: {', '.join(self.stages)}, or 'all')"
-                )
+        self.check_stages(targets, "stage", also=("all",))
         return self.closure(targets)
+
+    def check_stages(self, names: Iterable[str], what: str, also: tuple[str, ...] = ()) -> None:
+        """Raise :class:`ConfigError` for the first of ``names`` that is not a stage (nor one of
+        ``also``), naming ``what`` asked for it, with the known stages and the closest one."""
+        for n in names:
+            if n not in self.stages and n not in also:
+                known = [*self.stages, *also]
+                raise ConfigError(f"{what}: unknown stage {n!r}" + suggest(n, known))
 
 
 def project_relative(path: str | os.PathLike, root: Path) -> str:

@@ -332,8 +332,7 @@ def run_declaration(
     producers = [base_p.producer[a] for a in collect]
     if until is None:
         until = max(producers, key=list(base_p.stages).index)
-    if until not in base_p.stages:
-        raise ConfigError(f"--until: unknown stage {until!r}")
+    base_p.check_stages([until], "--until")
     needed = base_p.closure([until])
     for a, s in zip(collect, producers, strict=True):
         if s not in needed:
