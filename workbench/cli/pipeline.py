@@ -42,7 +42,9 @@ def find_config(config: str | None) -> Path:
 
 
 def _fail(message: str, code: int) -> None:
-    click.echo(f"error: {message}", err=True)
+    from workbench.cli import ERROR_PREFIX
+
+    click.echo(f"{ERROR_PREFIX}{message}", err=True)
     sys.exit(code)
 
 

@@ -209,7 +209,7 @@ def overlay_png(
     variant, reference = cell
     fig, (full, zoom, err) = plt.subplots(3, 1, figsize=(8.0, 8.4), layout="constrained")
     fig.suptitle(f"{variant_label(variant)}, {reference_label(reference)}: {label_a} vs {label_b}")
-    shown = [(t, lab, sty) for t, lab, sty in ((trace_a, label_a, "-"), (trace_b, label_b, "--"))]
+    shown = [(trace_a, label_a, "-"), (trace_b, label_b, "--")]  # solid A, dashed B
     ref_trace = trace_a if trace_a is not None else trace_b
     t_end = float(ref_trace["t_s"].iloc[-1])
     window = REFERENCES[reference].zoom_window_s if reference in REFERENCES else t_end
