@@ -46,9 +46,14 @@ def test_param_change_reruns_stage_and_downstream_only(proj):
         0
     ]
     assert statuses(res)["summarize"] == ("ran", ["params changed: nested.level, seed"])
-    # going back to the declared value is a change again (one slot per stage)
+    # going back to the declared value changes the manifest's one slot again, and the run
+    # cache, which kept that build, supplies it
     res = proj.run()[0]
-    assert statuses(res)["summarize"][0] == "ran"
+    assert statuses(res)["summarize"] == (
+        "fetched",
+        ["params changed: gain, nested.level, seed", "from the run cache"],
+    )
+    assert proj.run(run_cache=False, force=["summarize"])[0].ran == ["summarize"]
 
 
 def test_seed_change_reruns(proj):

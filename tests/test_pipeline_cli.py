@@ -172,7 +172,8 @@ def test_live_progress_on_tty_and_quiet_without(proj):
     assert "square     ran (params changed: chunks)" in plain.getvalue()
     quiet = io.StringIO()
     Runner(proj.pipeline(), SerialExecutor(), Reporter(stream=quiet, quiet=True)).run()
-    assert quiet.getvalue().strip().splitlines()[-1].startswith("3 ran, 1 cached")
+    # back to the declared chunks: the run cache kept that build
+    assert quiet.getvalue().strip().splitlines()[-1].startswith("0 ran, 1 cached, 3 fetched")
     assert len(quiet.getvalue().strip().splitlines()) == 1
 
 

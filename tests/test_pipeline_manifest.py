@@ -63,7 +63,8 @@ def test_entry_pointing_outside_the_project_is_refused(proj, tmp_path, absolute)
     assert r.returncode == 0, r.stderr
     one_line(r.stdout, f"refused stages.make.outputs.raw: path {bad!r} is not the store's")
     one_line(r.stdout, f"refused stages.report.files: {bad!r} is outside the stage's files_dir")
-    assert "make       ran (manifest entry refused)" in r.stdout
+    # the stage's own paths are refilled from the run cache, which kept the earlier build
+    assert "make       fetched (manifest entry refused; from the run cache)" in r.stdout
     assert victim.read_text() == "precious"
     assert proj.run()[0].ran == []  # the rewritten manifest is trusted again
 

@@ -21,6 +21,7 @@ _COMMANDS: dict[str, str] = {
     "identify": "workbench.cli.identify:identify",
     "rig": "workbench.cli.rig:rig",
     "view": "workbench.cli.view:view",
+    "cache": "workbench.cli.cache:cache",
 }
 
 

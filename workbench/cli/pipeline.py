@@ -189,6 +189,14 @@ def _load(config, overrides):
     " artifacts and caching are unchanged, so a cached trials stage streams nothing (add"
     " `--force trials`).",
 )
+@click.option(
+    "--cache-from",
+    "cache_from",
+    multiple=True,
+    metavar="LOCATION",
+    help="A cache store (directory or fsspec URL) to fetch a stage from when its key is"
+    " there, instead of running it; the stage says `fetched`. Repeatable (tried in order).",
+)
 @executor_options
 @common_options
 @handle_errors
@@ -196,6 +204,7 @@ def pipeline(
     targets,
     force,
     rerun_connect,
+    cache_from,
     executor,
     jobs,
     scheduler,
@@ -233,7 +242,9 @@ def pipeline(
     p = _load(config, overrides)
     reporter = Reporter(quiet=quiet)
     with _make_executor(executor, jobs, scheduler) as ex:
-        runner = Runner(p, ex, reporter, lock_timeout, rerun_connect=rerun_connect)
+        runner = Runner(
+            p, ex, reporter, lock_timeout, rerun_connect=rerun_connect, cache_from=cache_from
+        )
         runner.run(targets or ["all"], list(force))
 
 

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from .closure import ImportClosure, ScanMemo, module_ref_target
+from .environment import environment
 from .errors import ConfigError, MissingInputError
 from .hashing import FileHashCache, canonical_json, hash_file, hash_package_data, hash_params
 
@@ -23,7 +24,8 @@ if TYPE_CHECKING:
     from .spec import StageSpec
 
 #: Bump when the engine changes how artifacts are written: every stage then rebuilds.
-ENGINE_VERSION = 1
+#: 2: a non-deterministic artifact's metadata names the machine that measured it.
+ENGINE_VERSION = 2
 #: Suffix of the code-hash key of a declared data package (``"workbench.reference[data]"``).
 DATA_SUFFIX = "[data]"
 
@@ -56,7 +58,8 @@ class StageKey:
 
     ``code`` maps each module of the stage's import closure to the sha256 of its source (and
     each declared data package, as ``"<package>[data]"``, to the hash of its data files);
-    ``deps`` maps each dependency file, relative to the project root, to its sha256.
+    ``deps`` maps each dependency file, relative to the project root, to its sha256; ``env``
+    holds the versions the bytes depend on (:func:`.environment.environment`).
     """
 
     fn: str
@@ -67,6 +70,7 @@ class StageKey:
     inputs: dict[str, str]
     deps: dict[str, str]
     engine: int = ENGINE_VERSION
+    env: dict[str, str] = field(default_factory=lambda: dict(environment()))
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -78,6 +82,7 @@ class StageKey:
             "inputs": self.inputs,
             "deps": self.deps,
             "engine": self.engine,
+            "env": self.env,
         }
 
 
@@ -131,6 +136,11 @@ def decide(
     reasons: list[str] = []
     if old.engine != key.engine:
         reasons.append("engine version changed")
+    env_diff = [
+        f"{k} {old.env.get(k, '-')} -> {key.env.get(k, '-')}" for k in _diff(old.env, key.env)
+    ]
+    if env_diff:
+        reasons.append(f"environment changed: {', '.join(env_diff)}")
     if old.fn != key.fn:
         reasons.append(f"function changed: {old.fn} -> {key.fn}")
     code_diff = _diff(old.code, key.code)

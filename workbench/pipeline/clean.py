@@ -9,7 +9,8 @@ Only files the engine itself wrote are removed:
   cleans a store whose manifest is unusable or has lost an entry; the tracked files of such a
   stage are then unknown and are left alone, with one line saying so);
 - for the whole store (``wb clean --all``): also the manifest, the sweep variants (each
-  cleaned through its own manifest) and the sweep tables, and leftovers of interrupted runs.
+  cleaned through its own manifest), the sweep tables, the local run cache
+  (``<data_dir>/.store``: its entry directories) and leftovers of interrupted runs.
 
 A directory is removed only when it became empty that way; any other file in it (a user's
 notes in a stage directory, a ``data_dir = "."`` project's own files) is never touched.
@@ -18,13 +19,15 @@ notes in a stage directory, a ``data_dir = "."`` project's own files) is never t
 from __future__ import annotations
 
 import os
+import shutil
 from collections.abc import Iterable
 from pathlib import Path
 
+from .cache_store import ENTRIES
 from .errors import ConfigError
 from .manifest import Manifest, inside
 from .progress import Reporter
-from .runner import Runner
+from .runner import RUN_CACHE_DIR, Runner
 from .spec import Pipeline
 from .store import read_metadata
 
@@ -91,6 +94,20 @@ def _remove_own_files(runner: Runner, removed: list[Path]) -> None:
             own.unlink()
             removed.append(own)
     runner.store.tidy()
+
+
+def _clean_run_cache(store: Path, removed: list[Path]) -> None:
+    """The run cache's entries (directories named by their key, and push leftovers)."""
+    entries = store / ENTRIES
+    if not entries.is_dir():
+        return
+    for d in sorted(entries.glob("*/*")):
+        if d.is_dir() and not d.is_symlink() and (len(d.name) == 64 or d.name.startswith(".")):
+            files = [p for p in d.rglob("*") if p.is_file()]
+            shutil.rmtree(d)
+            removed.extend(files)
+    _prune_tree(entries, store.parent)
+    _prune(store, store.parent)
 
 
 def _clean_sweeps(pipeline: Pipeline, sweeps: Path, removed: list[Path]) -> None:
@@ -160,5 +177,6 @@ def clean_pipeline(
                 manifest.save()
         else:
             _clean_sweeps(pipeline, data_dir / "sweeps", removed)
+            _clean_run_cache(data_dir / RUN_CACHE_DIR, removed)
             _remove_own_files(runner, removed)
     return sorted({Path(os.path.relpath(p, pipeline.root)).as_posix() for p in removed})

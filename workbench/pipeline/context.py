@@ -102,7 +102,7 @@ class StageResult:
     """Outcome of one stage in a run."""
 
     name: str
-    status: str  # "ran" | "cached" | "failed"
+    status: str  # "ran" | "cached" | "fetched" | "failed"; wb cache pull: "missing" | "skipped"
     reasons: list[str] = field(default_factory=list)
     seconds: float = 0.0
     outputs: dict[str, Path] = field(default_factory=dict)
@@ -110,6 +110,8 @@ class StageResult:
     def describe(self) -> str:
         if self.status == "cached":
             return "cached" + (f" ({'; '.join(self.reasons)})" if self.reasons else "")
+        if self.status == "missing":
+            return f"not in any store ({'; '.join(self.reasons)})"
         return f"{self.status} ({'; '.join(self.reasons)})"
 
 
@@ -128,6 +130,15 @@ class RunResult:
     @property
     def cached(self) -> list[str]:
         return [s.name for s in self.stages if s.status == "cached"]
+
+    @property
+    def fetched(self) -> list[str]:
+        return [s.name for s in self.stages if s.status == "fetched"]
+
+    @property
+    def missing(self) -> list[str]:
+        """Stages ``wb cache pull`` found in no store, and those it skipped for them."""
+        return [s.name for s in self.stages if s.status in ("missing", "skipped")]
 
     def __getitem__(self, stage: str) -> StageResult:
         return next(s for s in self.stages if s.name == stage)

@@ -2,7 +2,7 @@
 
 Artifacts declared ``deterministic = false`` are skipped (reported as such); every other
 artifact must come out byte-identical. Both builds go to temporary stores, so the project's
-``data/`` and ``reports/`` are not touched.
+``data/`` and ``reports/`` are not touched, and neither uses the run cache (both are cold).
 """
 
 from __future__ import annotations
@@ -76,6 +76,7 @@ def check_determinism(
                     Reporter(stream=log, live=False),
                     data_dir=root / "data",
                     files_root=root / "files",
+                    run_cache=False,
                 ).run(targets)
             built.append({a: p.read_bytes() for a, p in res.artifacts.items()})
         for name in sorted(built[0]):

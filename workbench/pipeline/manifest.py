@@ -33,7 +33,8 @@ from typing import Any
 from .cache import StageKey
 from .store import atomic_write_bytes
 
-MANIFEST_FORMAT = 1
+#: 2: each stage key records its environment (``env``, :mod:`.environment`).
+MANIFEST_FORMAT = 2
 
 
 class ManifestError(ValueError):
@@ -146,6 +147,7 @@ _KEY_SCHEMA: dict[str, Callable] = {
     "inputs": _map(_sha256),
     "deps": _map(_sha256),
     "engine": _int,
+    "env": _map(_str),
 }
 
 

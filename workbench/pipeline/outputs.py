@@ -6,6 +6,12 @@ hashes, the package and engine versions and the determinism flag: nothing that d
 where the checkout is or when it ran. An input declared ``deterministic = false`` is recorded
 as ``"nondeterministic"`` rather than by its hash, so that what is computed from it stays
 byte-stable.
+
+A non-deterministic artifact (measured compute times) also records ``measured_on``, the
+machine that measured it (:func:`.environment.machine_label`): the machine running the stage,
+or, for a stage that derives it from non-deterministic inputs (compute-time statistics from
+fetched timings), the machine those inputs name. A report of fetched timings can say where
+they were measured.
 """
 
 from __future__ import annotations
@@ -15,6 +21,7 @@ from typing import Any
 import pandas as pd
 
 from .cache import ENGINE_VERSION, StageKey
+from .environment import machine_label
 from .errors import StageError
 from .spec import Pipeline, StageSpec
 from .store import frame_to_table, table_bytes
@@ -32,10 +39,26 @@ def package_version() -> str:
         return "unknown"
 
 
+def measured_on(pipeline: Pipeline, spec: StageSpec, inputs: dict[str, pd.DataFrame]) -> dict:
+    """The machine label for ``spec``'s non-deterministic outputs (see the module docstring)."""
+    for a in spec.inputs:
+        if not pipeline.output_spec(a).deterministic:
+            label = inputs[a].attrs.get("workbench", {}).get("measured_on")
+            if isinstance(label, dict):
+                return label
+    return dict(machine_label())
+
+
 def serialise_outputs(
-    pipeline: Pipeline, spec: StageSpec, key: StageKey, result: Any
+    pipeline: Pipeline,
+    spec: StageSpec,
+    key: StageKey,
+    result: Any,
+    machine: dict[str, Any] | None = None,
 ) -> dict[str, tuple[bytes, int, list[str]]]:
     """Validate a stage's return value and turn each output into Parquet bytes, in memory.
+
+    ``machine`` (:func:`measured_on`) goes into the metadata of each non-deterministic output.
 
     Returns
     -------
@@ -89,6 +112,8 @@ def serialise_outputs(
             "engine": ENGINE_VERSION,
             "deterministic": o.deterministic,
         }
+        if not o.deterministic:
+            meta["measured_on"] = machine or dict(machine_label())
         try:
             table = frame_to_table(df, meta)
             data = table_bytes(table)

@@ -83,12 +83,15 @@ class Reporter:
         self._line_len = len(text)
 
     def stage_end(self, stage: str, status: str, seconds: float) -> None:
-        """One line per stage: name, ``ran (why)`` or ``cached``, time."""
+        """One line per stage: name, ``ran (why)``, ``cached`` or ``fetched (...)``, time."""
         self._stage = None
         if not self.quiet:
             self._echo(f"  {stage:<{self._width}}  {status}  [{seconds:.2f} s]")
 
-    def summary(self, ran: int, cached: int, seconds: float, failed: str | None = None) -> None:
-        """Final line of a run."""
-        tail = f", failed at {failed}" if failed else ""
+    def summary(self, ran: int, cached: int, seconds: float, failed: str | None = None,
+                fetched: int = 0, missing: int = 0) -> None:  # fmt: skip
+        """Final line of a run (``fetched``: stages taken from a cache store)."""
+        tail = f", {fetched} fetched" if fetched else ""
+        tail += f", {missing} not in any store" if missing else ""
+        tail += f", failed at {failed}" if failed else ""
         self._echo(f"{ran} ran, {cached} cached{tail} in {seconds:.2f} s")

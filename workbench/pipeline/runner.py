@@ -10,6 +10,11 @@ A stage's outputs are all converted and validated in memory first, then each is 
 atomically, then its tracked files are moved into place, and only then is the manifest
 updated. A failure or an interruption at any point leaves the previous state or a state the
 next run recognises as stale; never a half-written file it would trust.
+
+A stage whose key the manifest does not hold (never built, or built from other code,
+parameters or inputs) is first looked up in the cache stores (:mod:`.cache_store`): the
+local run cache ``<data_dir>/.store``, where every stage this checkout builds is kept, then
+each ``cache_from`` location. A checked entry is installed and the stage says ``fetched``.
 """
 
 from __future__ import annotations
@@ -24,16 +29,21 @@ from pathlib import Path
 import pandas as pd
 
 from .cache import Decision, KeyBuilder, StageKey, decide
+from .cache_entries import fetch_stage, push_stage
+from .cache_store import EntryRefused, EntrySkipped, open_store
 from .context import RunResult, StageContext, StageResult, StageStatus
-from .errors import ConfigError, MissingInputError, StageError
+from .errors import ConfigError, MissingInputError, StageError, StoreError
 from .executors import Executor, SerialExecutor
 from .hashing import FileHashCache, hash_bytes, hash_file
 from .lock import RunLock
 from .manifest import Manifest, ManifestEntry, OutputRecord, PathPolicy
-from .outputs import package_version, serialise_outputs
+from .outputs import measured_on, package_version, serialise_outputs
 from .progress import Reporter
 from .spec import Pipeline, StageSpec
 from .store import ArtifactStore, atomic_move, atomic_write_bytes, read_artifact, writing
+
+#: The local run cache's directory inside a pipeline's data directory.
+RUN_CACHE_DIR = ".store"
 
 
 class Runner:
@@ -61,6 +71,16 @@ class Runner:
         Take the run lock (False when the caller already holds it).
     rerun_connect : str, optional
         Passed to stages as ``ctx.rerun_connect`` (a live viewer address; not hashed).
+    cache_from : list of str, optional
+        Cache store locations (directories or fsspec URLs) to fetch stages from, in order,
+        after the run cache (``wb pipeline --cache-from``).
+    run_cache : bool
+        Keep every built stage in, and fetch from, the local run cache
+        ``<pipeline data_dir>/.store`` (shared by sweep variants). False for builds that must
+        be cold (the determinism check).
+    fetch_only : bool
+        Never run a stage: one that is neither cached nor in a store is reported ``missing``
+        and what depends on it is skipped (``wb cache pull``).
     """
 
     def __init__(
@@ -74,6 +94,9 @@ class Runner:
         files_root: Path | None = None,
         use_lock: bool = True,
         rerun_connect: str | None = None,
+        cache_from: list[str] | tuple[str, ...] = (),
+        run_cache: bool = True,
+        fetch_only: bool = False,
     ):
         self.pipeline = pipeline
         self.executor = executor or SerialExecutor()
@@ -84,6 +107,13 @@ class Runner:
         self.files_root = files_root
         self.use_lock = use_lock
         self.rerun_connect = rerun_connect
+        self.run_cache = (
+            open_store(Path(pipeline.data_dir) / RUN_CACHE_DIR, link=True) if run_cache else None
+        )
+        if self.run_cache is not None:
+            self.run_cache.label = "the run cache"
+        self.remotes = [open_store(loc) for loc in cache_from]
+        self.fetch_only = fetch_only
         self.hashes = FileHashCache()
         self._keys = KeyBuilder(pipeline.root, self.hashes, self.store.scan_memo_path)
 
@@ -152,6 +182,84 @@ class Runner:
             if not d.run:
                 return entry, self._rel(base.store.data_dir)
         return None
+
+    def _fetch(
+        self, spec: StageSpec, key: StageKey, old: ManifestEntry | None
+    ) -> tuple[ManifestEntry, str] | None:
+        """(entry, store label) of the first store holding ``key``'s checked entry.
+
+        A refused or skipped entry is one line each, and the next store is tried; a refused
+        entry of the run cache is also removed (it is this checkout's own, and would be
+        refused again).
+        """
+        stores = [self.run_cache] if self.run_cache is not None else []
+        for store in [*stores, *self.remotes]:
+            try:
+                entry = fetch_stage(
+                    store, self.pipeline, spec, key, self.store.artifact_path,
+                    self.files_dir(spec), old,
+                )  # fmt: skip
+            except EntrySkipped as exc:
+                self.reporter.message(
+                    f"cache store {store.label}: skipped the entry of '{spec.name}': {exc}"
+                )
+                continue
+            except (EntryRefused, OSError) as exc:
+                why = exc if isinstance(exc, EntryRefused) else (exc.strerror or exc)
+                gone = ""
+                if store is self.run_cache:
+                    store.remove(self._store_key(spec, key))
+                    gone = " (removed)"
+                self.reporter.message(
+                    f"cache store {store.label}: refused the entry of '{spec.name}'{gone}:"
+                    f" {why}; not used"
+                )
+                continue
+            if entry is not None:
+                return entry, store.label
+        return None
+
+    def _store_key(self, spec: StageSpec, key: StageKey) -> str:
+        from .cache_entries import entry_key
+
+        return entry_key(self.pipeline, spec, key)
+
+    def _keep(self, spec: StageSpec, entry: ManifestEntry) -> None:
+        """Put a freshly built stage into the run cache (a failure is a note, not an error)."""
+        if self.run_cache is None:
+            return
+        try:
+            push_stage(self.run_cache, self.pipeline, spec, entry, self.files_dir(spec))
+        except (EntryRefused, StoreError, OSError) as exc:
+            self.reporter.message(f"run cache: '{spec.name}' not kept: {exc}")
+
+    def push(self, location: str, targets: Iterable[str] = ("all",)) -> list[tuple[str, str]]:
+        """Push every fresh stage of ``targets`` to the store at ``location``.
+
+        Returns
+        -------
+        list of (stage, outcome)
+            outcome: ``pushed``, ``exists``, ``stale (...)`` (not pushed: build it first) or
+            ``refused (...)`` (a local file does not match its manifest record).
+        """
+        store = open_store(location)
+        manifest = self.load_manifest()
+        for w in manifest.warnings:
+            self.reporter.message(w)
+        out = []
+        for st in self._status(manifest, targets):
+            if not st.fresh:
+                out.append((st.name, f"stale, not pushed ({'; '.join(st.reasons)})"))
+                continue
+            spec = self.pipeline.stages[st.name]
+            try:
+                res = push_stage(
+                    store, self.pipeline, spec, manifest.stages[st.name], self.files_dir(spec)
+                )
+            except EntryRefused as exc:
+                res = f"refused ({exc})"
+            out.append((st.name, res))
+        return out
 
     # ------------------------------------------------------------------ status
     def status(self, targets: Iterable[str] = ("all",)) -> list[StageStatus]:
@@ -247,13 +355,14 @@ class Runner:
                 lock.release()
 
     def _cached(self, name: str, reasons: list[str], t0: float, entry: ManifestEntry,
-                paths: dict[str, Path], hashes: dict[str, str]) -> StageResult:  # fmt: skip
+                paths: dict[str, Path], hashes: dict[str, str],
+                status: str = "cached") -> StageResult:  # fmt: skip
         for a, o in entry.outputs.items():
             paths[a] = self._abs(o.path)
             hashes[a] = o.sha256
         res = StageResult(
             name,
-            "cached",
+            status,
             reasons,
             time.perf_counter() - t0,
             {a: paths[a] for a in self.pipeline.stages[name].output_names},
@@ -285,6 +394,8 @@ class Runner:
             sum(r.status == "ran" for r in results),
             sum(r.status == "cached" for r in results),
             total,
+            fetched=sum(r.status == "fetched" for r in results),
+            missing=sum(r.status in ("missing", "skipped") for r in results),
         )
         return RunResult(results, total, dict(paths))
 
@@ -295,9 +406,15 @@ class Runner:
         """Bring each stage of ``order`` up to date, appending to ``results``."""
         for name in order:
             spec = self.pipeline.stages[name]
+            t0 = time.perf_counter()
+            lacking = [a for a in spec.inputs if a not in hashes]
+            if self.fetch_only and lacking:  # an upstream stage is in no store
+                res = StageResult(name, "skipped", [f"needs {', '.join(lacking)}"])
+                results.append(res)
+                self.reporter.stage_end(name, res.describe(), 0.0)
+                continue
             key = self.stage_key(spec, hashes)
             decision = self._decide(manifest, spec, key, name in forced)
-            t0 = time.perf_counter()
             if decision.run and name not in forced:
                 shared = self._from_base(bases, spec, key)
                 if shared is not None:
@@ -308,6 +425,23 @@ class Runner:
                     continue
             if not decision.run:
                 results.append(self._cached(name, [], t0, manifest.stages[name], paths, hashes))
+                continue
+            old = manifest.get(name)
+            if name not in forced and (old is None or old.key != key):
+                fetched = self._fetch(spec, key, old)
+                if fetched is not None:
+                    entry, label = fetched
+                    manifest.stages[name] = entry
+                    manifest.refused.discard(name)
+                    with writing(manifest.path, self.pipeline.root):
+                        manifest.save()
+                    reasons = [*decision.reasons, f"from {label}"]
+                    results.append(self._cached(name, reasons, t0, entry, paths, hashes, "fetched"))
+                    continue
+            if self.fetch_only:
+                res = StageResult(name, "missing", decision.reasons)
+                results.append(res)
+                self.reporter.stage_end(name, res.describe(), time.perf_counter() - t0)
                 continue
             reason = "; ".join(decision.reasons)
             self.reporter.stage_start(name, reason)
@@ -324,8 +458,10 @@ class Runner:
                     sum(r.status == "cached" for r in results),
                     time.perf_counter() - t_run,
                     failed=name,
+                    fetched=sum(r.status == "fetched" for r in results),
                 )
                 raise
+            self._keep(spec, entry)
             for a, o in entry.outputs.items():
                 paths[a] = self._abs(o.path)
                 hashes[a] = o.sha256
@@ -408,7 +544,8 @@ class Runner:
             except Exception as exc:
                 raise StageError(spec.name, exc) from exc
             elapsed = time.perf_counter() - t0
-            blobs = serialise_outputs(self.pipeline, spec, key, result)
+            machine = measured_on(self.pipeline, spec, inputs)
+            blobs = serialise_outputs(self.pipeline, spec, key, result, machine)
             files = sorted(p for p in staging.rglob("*") if p.is_file())
             fdir = self.files_dir(spec)
             if files and fdir is None:
