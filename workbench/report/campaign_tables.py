@@ -176,7 +176,7 @@ def compute_time_table(compute_time: pd.DataFrame, out_dir: str | Path) -> Table
     notes = (
         "Per-step controller compute time in µs (the thesis quotes ms on its 2015 PC, §4.4); "
         "the thesis's sampling period is 500 µs.",
-    )
+    ) + _measured_on(compute_time)
     return write_table(
         frame.reset_index(drop=True),
         out_dir,
@@ -186,6 +186,17 @@ def compute_time_table(compute_time: pd.DataFrame, out_dir: str | Path) -> Table
         notes=notes,
         decimals=3,
     )
+
+
+def _measured_on(frame: pd.DataFrame) -> tuple[str, ...]:
+    """"Measured on …" from the artifact's ``measured_on`` label (the pipeline engine writes it
+    into every non-deterministic artifact; timings fetched from a cache store keep the label
+    of the machine that measured them)."""
+    m = frame.attrs.get("workbench", {}).get("measured_on")
+    if not isinstance(m, dict):
+        return ()
+    where = f"{m.get('host')} ({m.get('cpu')}, {m.get('cores')} cores, {m.get('system')})"
+    return (f"Measured on {where}.",)
 
 
 __all__ = ["compute_time_table", "parse_table_6_1_markdown", "table_6_1"]
