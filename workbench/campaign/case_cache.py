@@ -14,7 +14,10 @@ it, a case whose key is already stored is not run again (issue 15, item 3). The 
 - the **rig**: kind, source, overrides and resolved parameters (a model rig: its file's
   bytes);
 - the **models** the case takes (their pickled bytes) and the **reference**, duration,
-  sampling period, seed, stop rule, steady-state window and label.
+  sampling period, seed, stop rule, steady-state window and label;
+- the **environment**: the Python, numpy, numba and pyarrow versions and the CPU
+  architecture (:func:`workbench.pipeline.environment.environment`), as in every stage key,
+  since a trace's numbers depend on them.
 
 A stored case is ``<key>.parquet``: the trace (``compute_ns`` included) with the runner's
 row as JSON in the file metadata, written to a temporary name and renamed (atomic).
@@ -77,6 +80,8 @@ def case_key(case: CampaignCase) -> str:
         describe = build_controller(ctx).describe()
     finally:
         rig.close()
+    from workbench.pipeline.environment import environment  # the one list, as code_closure
+
     build_module = v.build.partition(":")[0]
     parts = {
         "variant": v.to_dict(),
@@ -93,6 +98,7 @@ def case_key(case: CampaignCase) -> str:
         "stop_on_saturation_s": case.stop_on_saturation_s,
         "steady_state_start_s": case.steady_state_start_s,
         "label": case.label,
+        "environment": environment(),
     }
     return hashlib.sha256(_json(parts).encode()).hexdigest()[:32]
 

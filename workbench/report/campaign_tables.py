@@ -189,7 +189,7 @@ def compute_time_table(compute_time: pd.DataFrame, out_dir: str | Path) -> Table
 
 
 def _measured_on(frame: pd.DataFrame) -> tuple[str, ...]:
-    """"Measured on …" from the artifact's ``measured_on`` label (the pipeline engine writes it
+    """ "Measured on …" from the artifact's ``measured_on`` label (the pipeline engine writes it
     into every non-deterministic artifact; timings fetched from a cache store keep the label
     of the machine that measured them)."""
     m = frame.attrs.get("workbench", {}).get("measured_on")
