@@ -321,16 +321,20 @@ class _DirTxn:
         (tmp / OBJECTS).mkdir()
         self.mode = 0o666 & ~_umask()
 
-    def put_object(self, src: Path) -> tuple[str, int]:
-        """Store ``src``; returns its (sha256, size) as stored."""
+    def put_object(self, src: Path, sha256: str) -> tuple[str, int]:
+        """Store ``src``, expected to have ``sha256``; returns its (sha256, size) as stored.
+
+        A copy is hashed as it is written. A hard link (the run cache, right after the
+        engine wrote and hashed the file) is named by ``sha256`` unread: a file edited in
+        place since would fail the fetch's check, which reads every object.
+        """
         tmp = self.tmp / OBJECTS / f".incoming-{time.monotonic_ns()}"
         if self.backend.link:
             try:
                 os.link(src, tmp)
-                with open(tmp, "rb") as f:
-                    sha, size = copy_hashing(f, _Null())
-                os.replace(tmp, tmp.with_name(sha))
-                return sha, size
+                size = tmp.stat().st_size
+                os.replace(tmp, tmp.with_name(sha256))
+                return sha256, size
             except OSError:
                 tmp.unlink(missing_ok=True)  # another file system: copy instead
         with open(src, "rb") as s, open(tmp, "wb") as d:
@@ -425,7 +429,7 @@ class _FsTxn:
         self.backend, self.key = backend, key
         self.dir = f"{backend._entry(key)}/{OBJECTS}"
 
-    def put_object(self, src: Path) -> tuple[str, int]:
+    def put_object(self, src: Path, sha256: str) -> tuple[str, int]:
         fs = self.backend.fs
         with open(src, "rb") as s:
             sha, size = copy_hashing(s, _Null())
@@ -571,7 +575,7 @@ class CacheStore:
         try:
             with self.backend.transaction(record.key) as txn:
                 for label, (sha, path) in sources.items():
-                    got, _ = txn.put_object(path)
+                    got, _ = txn.put_object(path, sha)
                     if got != sha:
                         raise EntryRefused(f"{label} does not match its manifest record")
                 return txn.commit(record.to_bytes())
