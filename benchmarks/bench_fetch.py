@@ -5,7 +5,8 @@ Usage::
     python benchmarks/bench_fetch.py [--repeats 3] [--jobs 2] [--set KEY=VALUE ...]
 
 Every measurement is a real ``wb`` process in a fresh copy of this working tree (its tracked
-and new files, as a clone of it would have them) at its own path, with ``PYTHONPATH`` on that
+and new files, as a clone of it would have them, snapshotted once at the start) at its own
+path, with ``PYTHONPATH`` on that
 copy, so each run also pays what a fresh clone pays (imports, numba's first compilation in a
 cold run). Cold: ``wb pipeline all`` in a fresh copy. Then the first cold copy pushes to a
 cache store in the scratch directory, and each fetched run is
@@ -28,8 +29,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def copy_tree(dest: Path) -> Path:
-    """The working tree's tracked and untracked-not-ignored files, copied to ``dest``."""
+def snapshot(dest: Path) -> Path:
+    """The working tree's tracked and untracked-not-ignored files, copied to ``dest`` once,
+    so that every clone of one benchmark has the same sources however the tree is edited."""
     files = subprocess.run(
         ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
         cwd=ROOT,
@@ -43,6 +45,12 @@ def copy_tree(dest: Path) -> Path:
         if src.is_file():
             (dest / os.fsdecode(f)).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dest / os.fsdecode(f))
+    return dest
+
+
+def fresh_clone(source: Path, dest: Path) -> Path:
+    """A copy of the snapshot at ``dest`` (a clone at its own path)."""
+    shutil.copytree(source, dest, symlinks=True)
     return dest
 
 
@@ -70,9 +78,10 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="wb-bench-fetch-") as tmp:
         scratch = Path(tmp)
         store = scratch / "store"
+        source = snapshot(scratch / "snapshot")
         cold, fetched = [], []
         for i in range(args.repeats):
-            clone = copy_tree(scratch / f"cold-{i}" / "piezo-workbench")
+            clone = fresh_clone(source, scratch / f"cold-{i}" / "piezo-workbench")
             dt, out = wb(clone, *run)
             if " ran (" not in out:
                 sys.exit(f"the cold run in {clone} ran nothing:\n{out}")
@@ -82,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
                 wb(clone, "cache", "push", "--to", str(store), *sets)
             shutil.rmtree(clone.parent)
         for i in range(args.repeats):
-            clone = copy_tree(scratch / "fetch" / f"path-{i}" / "piezo-workbench")
+            clone = fresh_clone(source, scratch / "fetch" / f"path-{i}" / "piezo-workbench")
             dt, out = wb(clone, *run, "--cache-from", str(store))
             if " ran (" in out or " 0 fetched" in out or "fetched" not in out.splitlines()[-1]:
                 sys.exit(f"the fetched run in {clone} ran a stage:\n{out}")

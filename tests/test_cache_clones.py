@@ -79,7 +79,7 @@ def test_the_second_clone_fetches_every_stage_byte_identical_and_runs_none(two_c
     label = read_metadata(b / "data/thesis/trials/compute_times.parquet")["measured_on"]
     assert label == read_metadata(a / "data/thesis/trials/compute_times.parquet")["measured_on"]
     table = (b / "reports/thesis/tables/compute_time.md").read_text()
-    assert f"Measured on {label['host']} (" in table
+    assert f"Measured on {label['description']}." in table and label["host"] in table
     (rec,) = [r for r in open_store(store).records()[0] if r.stage == "trials"]
     assert rec.measured_on == label and rec.outputs["compute_times"].deterministic is False
     r = wb(b, "status", "--check", *SETS)

@@ -73,7 +73,8 @@ def test_pull_reproduces_the_bytes_and_the_second_clone_runs_no_stage(clones):
     assert "0 ran, 4 cached" in wb(b, "pipeline", "--executor", "serial").stdout
     # the fetched timing names the machine that measured it, as the store's record does
     meta = read_metadata(b.artifact("square", "timing"))
-    assert meta["deterministic"] is False and set(meta["measured_on"]) >= {"host", "cpu"}
+    assert meta["deterministic"] is False
+    assert set(meta["measured_on"]) >= {"host", "cpu", "description"}
     (rec,) = [r for r in open_store(store).records()[0] if r.stage == "square"]
     assert rec.measured_on == meta["measured_on"]
     assert rec.outputs["timing"].deterministic is False

@@ -91,8 +91,9 @@ def pull(
     loc = _location(location, "--from")
     p = _load(config, overrides)
     with _make_executor(executor, jobs, scheduler) as ex:
-        runner = Runner(p, ex, Reporter(quiet=quiet), lock_timeout, cache_from=[loc])
-        runner.fetch_only = True
+        runner = Runner(
+            p, ex, Reporter(quiet=quiet), lock_timeout, cache_from=[loc], fetch_only=True
+        )
         res = runner.run(targets or ["all"])
     if res.missing:
         click.echo(f"error: {len(res.missing)} stage(s) not in {loc}", err=True)
@@ -141,12 +142,12 @@ def gc(location, keep_last, older_than, dry_run, config, overrides, lock_timeout
 def list_entries(location, config, overrides, lock_timeout, debug):
     """List a store's entries: key, stage, size, age, and where timings were measured."""
     from workbench.pipeline.cache_store import open_store
-    from workbench.pipeline.environment import describe_machine
 
     store = open_store(location or _run_cache(config, overrides))
     records, bad = store.records()
     for r in sorted(records, key=lambda r: (r.pipeline, r.stage, -r.pushed_at)):
-        where = f"  measured on {describe_machine(r.measured_on)}" if r.measured_on else ""
+        m = r.measured_on or {}
+        where = f"  measured on {m['description']}" if m.get("description") else ""
         click.echo(
             f"  {r.key[:12]}  {r.pipeline}.{r.stage:<10}  {r.size / 1e6:8.1f} MB"
             f"  {_age(r.pushed_at)}{where}"

@@ -19,7 +19,6 @@ import os
 import platform
 import socket
 from importlib import metadata
-from typing import Any
 
 #: Distributions whose versions enter every stage key (the workbench's own version is
 #: recorded in each artifact's metadata, so it changes the bytes too).
@@ -60,25 +59,22 @@ def _cpu_model() -> str:
 
 
 @functools.lru_cache(maxsize=1)
-def machine_label() -> dict[str, Any]:
+def machine_label() -> dict[str, object]:
     """The machine running this process: host name, CPU model, core count, system.
 
     Returns
     -------
     dict
-        ``{"host": ..., "cpu": ..., "cores": int, "system": "Linux x86_64"}``.
+        ``{"host": ..., "cpu": ..., "cores": int, "system": "Linux x86_64",
+        "description": "HOST (CPU, N cores, SYSTEM)"}`` (the description is what the report
+        and ``wb cache list`` print).
     """
+    host, cpu, cores = socket.gethostname(), _cpu_model(), os.cpu_count() or 1
+    system = f"{platform.system()} {platform.machine()}".strip()
     return {
-        "host": socket.gethostname(),
-        "cpu": _cpu_model(),
-        "cores": os.cpu_count() or 1,
-        "system": f"{platform.system()} {platform.machine()}".strip(),
+        "host": host,
+        "cpu": cpu,
+        "cores": cores,
+        "system": system,
+        "description": f"{host} ({cpu}, {cores} cores, {system})",
     }
-
-
-def describe_machine(label: dict[str, Any]) -> str:
-    """``"HOST (CPU, N cores, SYSTEM)"`` for a :func:`machine_label` dict."""
-    return (
-        f"{label.get('host', '?')} ({label.get('cpu', '?')}, {label.get('cores', '?')} cores,"
-        f" {label.get('system', '?')})"
-    )

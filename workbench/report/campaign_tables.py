@@ -193,10 +193,9 @@ def _measured_on(frame: pd.DataFrame) -> tuple[str, ...]:
     into every non-deterministic artifact; timings fetched from a cache store keep the label
     of the machine that measured them)."""
     m = frame.attrs.get("workbench", {}).get("measured_on")
-    if not isinstance(m, dict):
+    if not isinstance(m, dict) or not m.get("description"):
         return ()
-    where = f"{m.get('host')} ({m.get('cpu')}, {m.get('cores')} cores, {m.get('system')})"
-    return (f"Measured on {where}.",)
+    return (f"Measured on {m['description']}.",)
 
 
 __all__ = ["compute_time_table", "parse_table_6_1_markdown", "table_6_1"]
