@@ -32,7 +32,10 @@ def write_package(base: Path, name: str) -> Path:
         "from pipeline_toy.toy import summarize as _toy_summarize\n"
         "if TYPE_CHECKING:\n"
         "    from .typing_only import Hint\n"
-        "LATE = 'NAME.late:thing'\n".replace("NAME", name)
+        "LATE = 'NAME.late:thing'\n"  # a registry entry: data, not an import
+        "def _plugin():\n"
+        "    import importlib\n"
+        "    return importlib.import_module('NAME.plugin')\n".replace("NAME", name)
         + "def summarize(inputs, params, ctx):\n"
         "    from .deep import factor\n"
         "    out = _toy_summarize(inputs, {**params, 'gain': factor()}, ctx)\n"
@@ -43,6 +46,7 @@ def write_package(base: Path, name: str) -> Path:
     )
     (pkg / "deeper.py").write_text("FACTOR = 1.0\n")
     (pkg / "late.py").write_text("def thing():\n    return 1\n")
+    (pkg / "plugin.py").write_text("X = 1\n")
     (pkg / "typing_only.py").write_text("Hint = int\n")
     (pkg / "unrelated.py").write_text("X = 1\n")
     return pkg
@@ -73,9 +77,27 @@ def test_editing_a_module_imported_inside_a_function_reruns_the_stage(proj):
     assert statuses(res)["report"] == ("ran", ["input changed: summary"])
     assert res.ran == ["summarize", "report"]
     assert p.config.read_bytes() == toml  # the declaration was not touched
-    # a module named by a "module:attribute" string constant counts too
+    # a module imported by a literal name (importlib.import_module) counts too
+    (pkg / "plugin.py").write_text("X = 2\n")
+    assert statuses(p.run()[0])["summarize"] == ("ran", [f"code changed: {name}.plugin"])
+
+
+def test_a_module_string_is_followed_as_a_stage_parameter_not_as_a_constant_in_code(proj):
+    p, pkg, name = proj
+    p.run()
+    # the 'module:attribute' string in stage.py is data (a registry entry): editing the module
+    # it names re-runs nothing
     (pkg / "late.py").write_text("def thing():\n    return 2\n")
-    assert statuses(p.run()[0])["summarize"] == ("ran", [f"code changed: {name}.late"])
+    assert p.run()[0].ran == []
+    # the same string as a stage parameter (a factory given with --set) is followed
+    res = p.run(overrides=[f"summarize.nested.label={name}.late:thing"])[0]
+    assert statuses(res)["summarize"] == (
+        "ran",
+        [f"code changed: {name}.late", "params changed: nested.label"],
+    )
+    (pkg / "late.py").write_text("def thing():\n    return 3\n")
+    res = p.run(overrides=[f"summarize.nested.label={name}.late:thing"])[0]
+    assert statuses(res)["summarize"] == ("ran", [f"code changed: {name}.late"])
 
 
 def test_editing_an_unrelated_or_type_checking_only_module_reruns_nothing(proj):
@@ -117,6 +139,9 @@ else:
 REF = "late.mod:factory"
 BASE = "late.pkg"
 PLAIN = "not a module"
+def g():
+    importlib.import_module("dyn.mod")
+    return __import__("dyn2")
 """
     refs = set(referenced_modules(src, "top.pkg"))
     for want in (
@@ -134,11 +159,12 @@ PLAIN = "not a module"
         "top.pkg.nested.deep",
         "meth.mod",
         "runtime_mod",
-        "late.mod",
-        "late.pkg",
+        "dyn.mod",
+        "dyn2",
     ):
         assert want in refs, want
-    assert "typing_only_mod" not in refs
+    for data in ("typing_only_mod", "late.mod", "late.pkg"):  # string constants are data
+        assert data not in refs, data
 
 
 def test_module_ref_strings():
@@ -214,12 +240,13 @@ HAND_KEPT = {
         "workbench.hysteresis",
         "workbench.ident",
     ],  # (and workbench.stages.invert, which the trials stage no longer imports since d8ce35f)
-    "metrics": ["workbench.metrics", "workbench.campaign"],
+    # metrics and report once needed workbench.campaign for main_campaign, which now lives in
+    # the catalogue: they reach workbench.campaign no more (its builder strings are data)
+    "metrics": ["workbench.metrics"],
     "report": [
         "workbench.report",
         "workbench.trace",
         "workbench.stages.claims",
-        "workbench.campaign",
         "workbench.controllers.mrac",
     ],
 }
@@ -237,3 +264,16 @@ def test_thesis_closures_cover_the_lists_once_kept_by_hand():
                 continue  # moved or split since; the rest still has to be covered
             assert mod in code, (stage, mod)
         assert not any(m.startswith("workbench.pipeline") for m in code), stage
+
+
+def test_a_controller_is_in_the_code_of_the_stages_that_run_it_only():
+    # the catalogue's "module:function" builders are strings every stage imports; a
+    # controller edit must re-run the trials stage, not the identification stages
+    p = load_pipeline(ROOT / "pipelines" / "thesis.toml")
+    keys = KeyBuilder(p.root, FileHashCache())
+    code = {name: keys.code(spec) for name, spec in p.stages.items()}
+    for stage in ("acquire", "identify", "invert", "metrics"):
+        assert not [m for m in code[stage] if m.startswith("workbench.controllers")], stage
+    for ctrl in ("mrac", "mpc", "ampc", "pi", "feedforward", "zpetc", "repetitive"):
+        assert f"workbench.controllers.{ctrl}" in code["trials"], ctrl
+    assert "workbench.rigs.model_rig" in code["trials"]  # import_module("...") in the loader

@@ -1,7 +1,7 @@
 """One digest over the source of a module's import closure (for caches keyed by code).
 
 The scan itself is the pipeline engine's (:class:`workbench.pipeline.closure.ImportClosure`:
-``import`` statements and ``"module:attribute"`` strings, transitively, the project's own
+``import`` statements and literal ``import_module`` calls, transitively, the project's own
 modules only); this module hashes the files it finds. Used by the trials stage's per-case
 cache (:mod:`workbench.campaign.case_cache`) and the fused loop's generated drivers
 (:mod:`workbench.fused_loop`).

@@ -8,9 +8,17 @@ AST scan collects, transitively:
   methods included (``from . import x`` and ``from ..y import z`` are resolved against the
   module's package). Importing ``a.b.c`` runs ``a/__init__.py`` and ``a/b/__init__.py``
   too, so those count;
-- string constants that name a module, ``"package.module"`` or ``"package.module:attribute"``:
-  the project's way of binding code late (``fn = "module:function"`` in a pipeline file, the
-  variant registry's ``build``). A string that names no module is ignored.
+- ``importlib.import_module("a.b")`` and ``__import__("a.b")`` with a literal name: an
+  import that happens to be written as a call.
+
+A string constant elsewhere in a module is data, not an import, and is not followed: the
+variant registry's ``"module:function"`` builders in the catalogue, which every stage
+imports for its names, would otherwise put every controller into every stage's code hash
+(an edit to a controller re-ran acquire). Code bound late by a string is reached another
+way: the stage that runs it imports its module (the trials stage imports the builders'
+module, :mod:`workbench.campaign.variants`), or the string is a stage parameter (a
+``"package.module:Factory"`` controller given with ``--set``), and parameter values are
+followed by :meth:`.cache.KeyBuilder.code`.
 
 Imports inside ``if TYPE_CHECKING:`` are left out: they never run.
 
@@ -220,15 +228,24 @@ class _Refs(ast.NodeVisitor):
         if base:
             self.from_imports.append((base, [a.name for a in node.names if a.name != "*"]))
 
-    def visit_Constant(self, node: ast.Constant) -> None:
-        if isinstance(node.value, str) and len(node.value) < 200:
-            target = module_ref_target(node.value)
-            if target is not None:
-                self.names.append(target)
+    def visit_Call(self, node: ast.Call) -> None:
+        f = node.func
+        name = f.id if isinstance(f, ast.Name) else f.attr if isinstance(f, ast.Attribute) else ""
+        if name in _IMPORT_CALLS and node.args:
+            arg = node.args[0]
+            if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                if _MODULE_REF.match(arg.value) and ":" not in arg.value:
+                    self.names.append(arg.value)
+        self.generic_visit(node)
+
+
+#: Calls whose literal first argument is a module imported at run time.
+_IMPORT_CALLS = ("import_module", "__import__")
 
 
 def referenced_modules(source: bytes, package: str, filename: str = "<source>") -> list[str]:
-    """Module names a module's source may run: imports, ``from`` imports, module references.
+    """Module names a module's source may run: imports, ``from`` imports, literal
+    ``import_module`` calls (module docstring).
 
     ``from a import b`` yields both ``a`` and ``a.b`` (``b`` may be a submodule; a name that
     is not a module is dropped when the closure resolves it). Parents are not added here.
@@ -249,7 +266,7 @@ def referenced_modules(source: bytes, package: str, filename: str = "<source>") 
 
 
 #: Bump when :func:`referenced_modules` changes what it returns: the memo is then rebuilt.
-SCAN_VERSION = 1
+SCAN_VERSION = 2  # 2: string constants are data, only import_module(literal) counts
 
 
 class ScanMemo:

@@ -29,7 +29,7 @@ from pathlib import Path
 import pandas as pd
 
 from .cache import Decision, KeyBuilder, StageKey, decide
-from .cache_entries import fetch_stage, push_stage
+from .cache_entries import entry_key, fetch_stage, push_stage
 from .cache_store import EntryRefused, EntrySkipped, open_store
 from .context import RunResult, StageContext, StageResult, StageStatus
 from .errors import ConfigError, MissingInputError, StageError, StoreError
@@ -204,25 +204,25 @@ class Runner:
                     f"cache store {store.label}: skipped the entry of '{spec.name}': {exc}"
                 )
                 continue
-            except (EntryRefused, OSError) as exc:
-                why = exc if isinstance(exc, EntryRefused) else (exc.strerror or exc)
+            except EntryRefused as exc:
                 gone = ""
                 if store is self.run_cache:
-                    store.remove(self._store_key(spec, key))
+                    store.remove(entry_key(self.pipeline, spec, key))
                     gone = " (removed)"
                 self.reporter.message(
                     f"cache store {store.label}: refused the entry of '{spec.name}'{gone}:"
-                    f" {why}; not used"
+                    f" {exc}; not used"
+                )
+                continue
+            except OSError as exc:  # reading the store or writing here failed, not the entry
+                self.reporter.message(
+                    f"cache store {store.label}: could not fetch '{spec.name}':"
+                    f" {exc.strerror or exc} [errno {exc.errno}]; not used"
                 )
                 continue
             if entry is not None:
                 return entry, store.label
         return None
-
-    def _store_key(self, spec: StageSpec, key: StageKey) -> str:
-        from .cache_entries import entry_key
-
-        return entry_key(self.pipeline, spec, key)
 
     def _keep(self, spec: StageSpec, entry: ManifestEntry) -> None:
         """Put a freshly built stage into the run cache (a failure is a note, not an error)."""
