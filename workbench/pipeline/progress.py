@@ -35,6 +35,8 @@ STATUS_WORDS: dict[str, str] = {
     "ran": "ran",
     "cached": "cached",
     "failed": "FAILED",
+    "fetched": "fetched",
+    "missing": "not in any store",
 }
 
 #: Least time between two ``k/N`` progress lines of a stage without a TTY, s.
@@ -141,7 +143,7 @@ class Reporter:
         self._line_len = len(text)
 
     def stage_end(self, stage: str, status: str, seconds: float) -> None:
-        """One line per stage: name, ``ran (why)`` or ``cached``, time."""
+        """One line per stage: name, ``ran (why)``, ``cached`` or ``fetched (...)``, time."""
         self._stage = None
         if not self.quiet:
             self._echo(self._line(stage, f"{status}  [{seconds:.2f} s]"))
@@ -149,9 +151,11 @@ class Reporter:
     def summary(
         self, ran: int, cached: int, seconds: float, failed: str | None = None, **more: int
     ) -> None:
-        """Final line of a run: ``N ran, M cached in X s``; ``more`` adds counts of other
-        outcomes (``fetched=2`` -> ``, 2 fetched``, the words from :data:`STATUS_WORDS`)."""
-        counts = {"ran": ran, "cached": cached, **more}
+        """Final line of a run: ``N ran, M cached in X s``; ``more`` adds the non-zero counts of
+        other outcomes (``fetched=2`` -> ``, 2 fetched``; ``missing`` counts stages asked of a
+        cache store and not in any), the words from :data:`STATUS_WORDS`."""
+        counts = {"ran": ran, "cached": cached}
+        counts.update({k: n for k, n in more.items() if n})
         text = ", ".join(f"{n} {STATUS_WORDS.get(k, k)}" for k, n in counts.items())
         tail = f", failed at {failed}" if failed else ""
         self._echo(f"{text}{tail} in {seconds:.2f} s")
