@@ -24,7 +24,6 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from .cache_store import ENTRIES
-from .errors import ConfigError
 from .manifest import Manifest, inside
 from .progress import Reporter
 from .runner import RUN_CACHE_DIR, Runner

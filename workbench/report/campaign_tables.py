@@ -62,7 +62,8 @@ def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) ->
             "table_6_1: duplicate (controller, reference) rows; give one row per trial "
             "(the main campaign only)"
         )
-    frame = sort_cases(table[list(_TABLE_6_1_VIEW)].rename(columns=_TABLE_6_1_VIEW))
+    view = list(_TABLE_6_1_VIEW) + [c for c in ("deadline_flag",) if c in table.columns]
+    frame = sort_cases(table[view].rename(columns=_TABLE_6_1_VIEW))
     grid = table_6_1_grid(table, decimals=decimals)
     beyond = table_6_1_grid(table, decimals=decimals, beyond=True)
     notes = (

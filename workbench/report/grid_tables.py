@@ -144,6 +144,9 @@ def _error_cell(rec: pd.Series | None, thesis: float, decimals: int) -> GridCell
         extra.append(f"(text {format_value(text_value)})")
     if status != "ok":
         extra.append(f"[{status}]")
+    deadline = rec.get("deadline_flag", "")
+    if isinstance(deadline, str) and deadline:  # a trial on a bench that missed its deadlines
+        extra.append(f"[deadline: {deadline}]")
     return GridCell(ours, thesis, error_verdict(status, ours, thesis), " ".join(extra), decimals)
 
 
