@@ -49,7 +49,7 @@ def test_force_forms(proj):
     assert "make    ran (forced)" in r.output and "square  ran (forced)" in r.output
     assert "summarize" not in r.output
     r = wb(proj, "pipeline", "--executor", "serial", "--force", "nosuch")
-    assert r.exit_code == 2 and "--force: unknown stage(s) ['nosuch']" in r.output
+    assert r.exit_code == 2 and "--force: unknown stage 'nosuch' (known: " in r.output
 
 
 def test_bad_set_and_unknown_stage_exit_2_with_one_line(proj):
@@ -172,7 +172,8 @@ def test_live_progress_on_tty_and_quiet_without(proj):
     assert "square     ran (params changed: chunks)" in plain.getvalue()
     quiet = io.StringIO()
     Runner(proj.pipeline(), SerialExecutor(), Reporter(stream=quiet, quiet=True)).run()
-    assert quiet.getvalue().strip().splitlines()[-1].startswith("3 ran, 1 cached")
+    # back to the declared chunks: the run cache kept that build
+    assert quiet.getvalue().strip().splitlines()[-1].startswith("0 ran, 1 cached, 3 fetched")
     assert len(quiet.getvalue().strip().splitlines()) == 1
 
 
