@@ -75,10 +75,14 @@ class LoopCheck:
             if self.delay_margin_samples > MAX_DELAY
             else str(self.delay_margin_samples)
         )
-        verdict = "stable" if self.stable else "UNSTABLE"
+        if not self.stable:  # no margins: the loop is unstable as it is
+            return (
+                f"{self.case_id}: linearised loop on ARX '{self.model}': spectral radius "
+                f"{self.spectral_radius:.4g} (UNSTABLE)"
+            )
         return (
             f"{self.case_id}: linearised loop on ARX '{self.model}': spectral radius "
-            f"{self.spectral_radius:.4g} ({verdict}), gain margin {gm}, delay margin {dm} samples"
+            f"{self.spectral_radius:.4g} (stable), gain margin {gm}, delay margin {dm} samples"
         )
 
 

@@ -153,10 +153,13 @@ def acquire_on(
     voltage for the rig file's ``safe_settle_s``, Ctrl-C sends SAFE before any further
     command and aborts (:class:`~workbench.rigs.guarded.BenchAbort`, nothing returned), the
     safe voltage is driven right after the last command (:func:`acquire` does that for any
-    rig with ``go_safe``), and the metadata gets ``measurement``: ``measurement``
-    if given (one record shared by the records of one acquisition), else a new one
-    (:func:`~workbench.rigs.guarded.new_measurement`: id, UTC time, not deterministic, the
-    bench's HELLO reply). Any other rig: exactly :func:`acquire`.
+    rig with ``go_safe``), the server's deadline statistics of the record go into the
+    metadata (``bench_deadline``: a command that missed its tick was held one period longer
+    than the record says, so the misses say how faithful the record is), and the metadata
+    gets ``measurement``: ``measurement`` if given (one record shared by the records of one
+    acquisition), else a new one (:func:`~workbench.rigs.guarded.new_measurement`: id, UTC
+    time, not deterministic, the bench's HELLO reply). Any other rig: exactly
+    :func:`acquire`.
     """
     from workbench.rigs.guarded import GuardedBench, new_measurement
 
@@ -171,6 +174,7 @@ def acquire_on(
         finally:
             if gc_was_enabled:
                 gc.enable()
+        meta["bench_deadline"] = rig.trial_stats()  # how faithfully the record is paced
     meta["measurement"] = dict(measurement) if measurement else new_measurement(rig)
     return df, meta
 

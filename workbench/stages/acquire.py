@@ -48,6 +48,13 @@ def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
         finally:
             rig.close()
         measurement = meta.get("measurement")
+        if "bench_deadline" in meta and hasattr(ctx, "log"):
+            d = meta["bench_deadline"]
+            ctx.log(
+                f"{name}: the bench missed {d['bench_missed_ticks']} of {d['bench_ticks']} "
+                f"ticks ({100 * d['bench_miss_fraction']:.2f} %), late "
+                f"{d['bench_late_packets']}, lost {d['bench_lost_packets']}"
+            )
         units = df.attrs.get("units", {})
         out[name] = with_units(df, units, **{k: v for k, v in meta.items() if k != "units"})
     return out
