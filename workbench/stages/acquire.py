@@ -49,11 +49,18 @@ def acquire(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             rig.close()
         measurement = meta.get("measurement")
         if "bench_deadline" in meta and hasattr(ctx, "log"):
-            d = meta["bench_deadline"]
+            d, flag = meta["bench_deadline"], spec.bench.deadline_flag_fraction
+            over = d["bench_miss_fraction"] > flag
             ctx.log(
                 f"{name}: the bench missed {d['bench_missed_ticks']} of {d['bench_ticks']} "
                 f"ticks ({100 * d['bench_miss_fraction']:.2f} %), late "
                 f"{d['bench_late_packets']}, lost {d['bench_lost_packets']}"
+                + (
+                    f"; above the rig file's {100 * flag:g} %: the record is not paced at its"
+                    " sample rate (models identified from it may be wrong)"
+                    if over
+                    else ""
+                )
             )
         units = df.attrs.get("units", {})
         out[name] = with_units(df, units, **{k: v for k, v in meta.items() if k != "units"})
