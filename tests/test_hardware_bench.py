@@ -156,6 +156,8 @@ SHORT = [
     "--set", "trials.controllers=[pi,feedforward]", "--set", "trials.references=[yd1]",
     "--set", "trials.extra=[]", "--set", "trials.duration_s=0.6",
     "--set", "metrics.steady_state_start_s=0.3",
+    # the check on Table 3.1: 0.6 s records on a loaded machine give no model to trust
+    "--set", "trials.bench_check_model=thesis_table_3_1_a2_minus",
 ]  # fmt: skip
 
 
