@@ -190,7 +190,6 @@ def test_the_pipeline_on_the_bench_measures_once_and_runs_trials_within_the_limi
     status = read_artifact(data / "trials" / "trial_status.parquet")
     bench_meta = status.attrs["workbench"]["meta"]["bench"]
     assert bench_meta["hello"]["description"]["rig"] == "bench-server"
-    assert all(not o["deterministic"] for o in lock["trials"]["outputs"].values())
     assert list(status["status"]) == ["ok", "ok"] and (status["bench_clamps"] == 0).all()
     assert (status["bench_ticks"] > status["n_steps"]).all()
     traces = read_artifact(data / "trials" / "traces.parquet")

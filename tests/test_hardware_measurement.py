@@ -91,7 +91,6 @@ def test_a_measurement_is_kept_until_remeasure_even_when_code_or_params_change(t
     assert [first[s][0] for s in ("measure", "trial", "derive")] == ["ran"] * 3
     m1 = manifest(root)["measure"]["measurement"]
     assert len(m1["id"]) == 12 and m1["measured_at"] == "2026-01-01T00:00:00Z"
-    assert manifest(root)["measure"]["outputs"]["record"]["deterministic"] is False
     again = run(root)  # nothing asked: nothing drives the bench, everything cached
     assert again["measure"] == ("cached", [f"measured at {m1['measured_at']} ({m1['id']}), kept"])
     assert again["trial"] == ("cached", []) and again["derive"] == ("cached", [])
@@ -142,3 +141,28 @@ def test_never_built_bench_stages_refuse_to_run_unasked_and_remeasure_is_checked
         run(root, remeasure=frozenset({"derive"}), yes=True)
     with pytest.raises(ConfigError, match="--remeasure: unknown stage 'nope'"):
         run(root, remeasure=frozenset({"nope"}), yes=True)
+
+
+def test_a_measurement_fetched_from_a_cache_store_keeps_its_record(toy, tmp_path_factory):
+    """A second checkout pulls the first one's measurement from a directory store: it is
+    fetched (the bench is not asked), with the same id, and then kept like its own."""
+    import shutil
+
+    root, _ = toy
+    run(root, yes=True)
+    m1 = manifest(root)["measure"]["measurement"]
+    store = tmp_path_factory.mktemp("store")
+    p = load_pipeline(root / "pipeline.toml", [])
+    Runner(p, reporter=Reporter(live=False)).push(str(store))
+    other = tmp_path_factory.mktemp("clone") / "proj"
+    other.mkdir()
+    for f in ("pyproject.toml", "bench.toml", "pipeline.toml"):
+        shutil.copy(root / f, other / f)
+    q = load_pipeline(other / "pipeline.toml", [])
+    res = Runner(q, reporter=Reporter(live=False), cache_from=[str(store)]).run(["all"])
+    assert [s.status for s in res.stages] == ["fetched"] * 3  # nothing asked, nothing moved
+    assert manifest(other)["measure"]["measurement"] == m1
+    assert run(other)["measure"] == (
+        "cached",
+        [f"measured at {m1['measured_at']} ({m1['id']}), kept"],
+    )

@@ -21,9 +21,10 @@ rig file of ``kind = "network"`` (``hw/bench-network.toml``). Such a stage is on
 
 A measurement stage that must run (never built, or ``--remeasure``) is asked for in the same
 way. The determinism rule is unchanged for everything else: a simulated acquisition has no
-measurement record and stays byte-identical across clones; the outputs of a stage that drove
-a bench (a measurement or a bench run) are recorded ``deterministic = false`` in the
-manifest.
+measurement record and stays byte-identical across clones. A measurement is marked as what
+it is: its record says ``deterministic = false`` in every artifact's metadata, and the
+manifest entry carries its ``measurement`` (id, time), also when the stage was fetched from
+a cache store; the determinism check (:mod:`.determinism`) means nothing on a bench.
 """
 
 from __future__ import annotations
@@ -121,38 +122,44 @@ class MeasurementPolicy:
                     f"kind = '{NETWORK_KIND}'); use --force to rebuild it"
                 )
 
-    def gate(
+    def settle(
         self, bench: BenchStage | None, decision: Decision, entry: ManifestEntry | None
     ) -> Decision:
-        """The decision for a stage, with the bench rules applied (may ask the user).
-
-        Returns ``Decision(False, [note])`` for kept artifacts, ``Decision(True, reasons)``
-        to run.
-
-        Raises
-        ------
-        ConfigError
-            The stage must run (never built, or its artifacts are gone) and was not asked.
-        """
+        """The decision with the measurement rules applied (asks nothing): ``--remeasure``
+        runs the stage; a kept measurement is ``Decision(False, [note])``."""
         if bench is None:
             return decision
         if bench.name in self.remeasure:
             what = "new measurement" if bench.measures else "bench run"
             return Decision(True, [f"--remeasure: {what} on {bench.rig_file}"])
         reasons = [r for r in decision.reasons if r != "forced"]
-        intact = entry is not None and not _lost(reasons)
-        if bench.measures and intact and entry.measurement:
+        if bench.measures and entry is not None and entry.measurement and not _lost(reasons):
             note = _kept_note(entry, reasons)
             if "forced" in decision.reasons:
                 note += f"; --force does not re-measure (--remeasure {bench.name} does)"
             return Decision(False, [note])
-        if not decision.run:
+        return decision
+
+    def consent(
+        self, bench: BenchStage | None, decision: Decision, entry: ManifestEntry | None
+    ) -> Decision:
+        """Whether a bench stage that must run (and was not fetched) may drive the bench:
+        ``--remeasure``, ``--yes`` or the prompt let it; otherwise its intact last artifacts
+        are kept (``Decision(False, ["stale, kept ..."])``).
+
+        Raises
+        ------
+        ConfigError
+            It must run (never built, or its artifacts are gone) and was not asked.
+        """
+        if bench is None or not decision.run or bench.name in self.remeasure:
             return decision
         if self._asked(bench, decision.reasons):
             return decision
         hint = f"--yes or --remeasure {bench.name}"
         why = "; ".join(decision.reasons)
-        if intact:
+        reasons = [r for r in decision.reasons if r != "forced"]
+        if entry is not None and not _lost(reasons):
             return Decision(False, [f"stale, kept ({why}): it drives the bench; run with {hint}"])
         raise ConfigError(
             f"{bench.name}: drives the bench of {bench.rig_file} ({why}); "
@@ -190,11 +197,10 @@ def status_note(bench: BenchStage | None, fresh: bool, reasons: list[str],
 
 
 def record_measurement(entry: ManifestEntry, artifact_paths: Iterable[Path]) -> ManifestEntry:
-    """The manifest entry of a stage that drove a bench: its outputs marked not deterministic
-    (what a bench gives is data, not a function of the code), and the measurement record its
-    artifacts carry (``meta.measurement``: the id and time), if they carry one."""
-    outputs = {n: dataclasses.replace(o, deterministic=False) for n, o in entry.outputs.items()}
-    entry = dataclasses.replace(entry, outputs=outputs)
+    """``entry`` with the measurement record its artifacts carry (``meta.measurement``: the
+    id and time), if they carry one. The outputs keep their declared determinism (a cache
+    store checks it against the declaration); the measurement itself says it is not
+    deterministic, in the artifacts' metadata and by its record in the manifest."""
     record = None
     for path in artifact_paths:
         raw = (pq.read_schema(path).metadata or {}).get(META_KEY)

@@ -433,7 +433,7 @@ class Runner:
                     )
                     continue
             bench = bench_stage(spec, self.pipeline.root)
-            decision = self.measurements.gate(bench, decision, manifest.get(name))
+            decision = self.measurements.settle(bench, decision, manifest.get(name))
             if not decision.run:
                 entry = manifest.stages[name]
                 results.append(self._cached(name, decision.reasons, t0, entry, paths, hashes))
@@ -443,6 +443,10 @@ class Runner:
                 fetched = self._fetch(spec, key, old)
                 if fetched is not None:
                     entry, label = fetched
+                    if bench is not None:  # a fetched measurement keeps its record
+                        entry = record_measurement(
+                            entry, (self._abs(o.path) for o in entry.outputs.values())
+                        )
                     manifest.stages[name] = entry
                     manifest.refused.discard(name)
                     with writing(manifest.path, self.pipeline.root):
@@ -454,6 +458,10 @@ class Runner:
                 res = StageResult(name, "missing", decision.reasons)
                 results.append(res)
                 self.reporter.stage_end(name, res.describe(), time.perf_counter() - t0)
+                continue
+            decision = self.measurements.consent(bench, decision, old)  # may ask; may raise
+            if not decision.run:
+                results.append(self._cached(name, decision.reasons, t0, old, paths, hashes))
                 continue
             reason = "; ".join(decision.reasons)
             self.reporter.stage_start(name, reason)
