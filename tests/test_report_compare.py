@@ -46,11 +46,12 @@ def test_diff_params_lists_only_what_differs_with_dotted_keys():
     }
     changes = compare.diff_params(a, b)
     assert [(c.key, c.a, c.b) for c in changes] == [
-        ("extra.n", compare.ABSENT, 1),
-        ("extra.seed", compare.ABSENT, 0),
         ("trials.options.mrac.a_m", 0.9, 0.95),
         ("trials.seed", 0, 3),
     ]  # 2.0 and 2 are one number; the report's --set record is not a parameter
+    assert compare.one_sided_stages(a, b) == {"extra": "B"}
+    b["trials"]["params"]["new_knob"] = 1
+    assert compare.diff_params(a, b)[0] == compare.ParamChange("trials.new_knob", compare.ABSENT, 1)
     assert compare.overrides(b) == {"trials.options.mrac.a_m": 0.95}
     assert compare.overrides({"trials": a["trials"]}) is None
     assert compare.diff_params(a, a) == []
@@ -250,6 +251,7 @@ def test_compare_overlays_the_chosen_trials(clones, tmp_path):
 def test_compare_of_a_run_with_itself_finds_nothing(clones):
     c = build_comparison(clones[0], clones[0])
     assert c.params == [] and c.code == [] and c.verdicts == [] and c.overlays == {}
+    assert c.one_sided == {}
     assert not c.table["moved"].any()
 
 

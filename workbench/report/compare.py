@@ -141,18 +141,27 @@ def diff_params(
     Returns
     -------
     list of ParamChange
-        By stage name, then key; a stage built in only one run contributes each of its
-        parameters with :data:`ABSENT` on the other side.
+        By stage name, then key, over the stages both runs built (:func:`one_sided_stages`
+        names the others); a parameter one run's stage does not have is :data:`ABSENT` there.
     """
     out = []
-    for stage in sorted(set(stages_a) | set(stages_b)):
-        pa = stage_parameters(stages_a[stage]) if stage in stages_a else {}
-        pb = stage_parameters(stages_b[stage]) if stage in stages_b else {}
+    for stage in sorted(set(stages_a) & set(stages_b)):
+        pa, pb = stage_parameters(stages_a[stage]), stage_parameters(stages_b[stage])
         for key in sorted(set(pa) | set(pb)):
             a, b = pa.get(key, ABSENT), pb.get(key, ABSENT)
             if not _same(a, b):
                 out.append(ParamChange(f"{stage}.{key}", a, b))
     return out
+
+
+def one_sided_stages(
+    stages_a: Mapping[str, Mapping[str, Any]], stages_b: Mapping[str, Mapping[str, Any]]
+) -> dict[str, str]:
+    """Stages built in one run only: stage -> ``"A"`` or ``"B"`` (a run stopped earlier, a
+    sweep variant that shared a stage with the main store), by stage name."""
+    only = {s: "A" for s in set(stages_a) - set(stages_b)}
+    only.update({s: "B" for s in set(stages_b) - set(stages_a)})
+    return dict(sorted(only.items()))
 
 
 def overrides(stages: Mapping[str, Mapping[str, Any]]) -> dict[str, Any] | None:
@@ -330,6 +339,7 @@ __all__ = [
     "flatten",
     "moved",
     "moved_cells",
+    "one_sided_stages",
     "overrides",
     "parse_trial",
     "run_claims",

@@ -270,6 +270,7 @@ class Comparison:
     a: Run
     b: Run
     params: list[compare.ParamChange]
+    one_sided: dict[str, str]
     code: list[str]
     table: pd.DataFrame
     verdicts: list[compare.VerdictChange]
@@ -318,8 +319,8 @@ def build_comparison(
         c: overlay_png(c, tr_a.get(c), tr_b.get(c), la, lb) for c in cells if c in tr_a or c in tr_b
     }
     return Comparison(
-        a, b, compare.diff_params(a.stages, b.stages), compare.code_changes(a.stages, b.stages),
-        table, verdicts, overlays, note, rtol, atol,
+        a, b, compare.diff_params(a.stages, b.stages), compare.one_sided_stages(a.stages, b.stages),
+        compare.code_changes(a.stages, b.stages), table, verdicts, overlays, note, rtol, atol,
     )  # fmt: skip
 
 
@@ -372,7 +373,10 @@ def comparison_document(c: Comparison) -> Document:
             )
         )
     else:
-        doc.add(Paragraph("None: every stage of both runs was built with the same parameters."))
+        doc.add(Paragraph("None: every stage both runs built has the same parameters."))
+    if c.one_sided:
+        built = ", ".join(f"{s} ({side} only)" for s, side in c.one_sided.items())
+        doc.add(Paragraph(f"Stages built in one run only (not compared): {built}."))
     doc.add(
         Paragraph(
             "From each run's manifest (wb.lock.json: every stage's parameters and seed as it was"
