@@ -40,6 +40,13 @@ def test_a_mistyped_command_gets_the_closest_name(typo, suggestion):
     assert "Usage: " in r.output  # click's usage line and help hint stay
 
 
+def test_wb_alone_shows_the_help_not_an_error():
+    r = _wb()
+    assert r.exit_code == 2  # click's code for a group called without a command
+    assert r.output.startswith("Usage: ") and "Commands:" in r.output
+    assert ERROR_PREFIX not in r.output
+
+
 def test_a_command_far_from_every_name_gets_no_suggestion():
     r = _wb("zzzzzz")
     assert r.exit_code == 2

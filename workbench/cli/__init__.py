@@ -32,7 +32,11 @@ ERROR_PREFIX = "error: "
 
 def show_error(exc: click.ClickException) -> None:
     """Print a click error as :data:`ERROR_PREFIX` and one line (a usage error first shows the
-    command's usage and the help hint, as click does)."""
+    command's usage and the help hint, as click does). ``wb`` alone is not an error: it shows
+    the help, as click does."""
+    if isinstance(exc, click.exceptions.NoArgsIsHelpError):
+        exc.show()
+        return
     ctx = getattr(exc, "ctx", None)
     if isinstance(exc, click.UsageError) and ctx is not None:
         hint = ""
