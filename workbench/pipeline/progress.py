@@ -8,7 +8,7 @@ flushed as it happens, so a log shows what is running::
       acquire   started (never built)
       acquire   ran (never built)  [3.10 s]
       trials    started (never built)
-      trials    12/52 cases  [5.0 s]
+      trials    12/52 trials  [5.0 s]
       trials    ran (never built)  [14.20 s]
     8 ran, 0 cached in 41.30 s
 
@@ -30,12 +30,7 @@ import click
 #: Outcome -> the word a stage line or the summary says for it. ``ran`` and ``cached`` are the
 #: runner's results (their lines are ``ran (why)`` and ``cached``, and CI greps them);
 #: ``started`` begins a running stage's log line without a TTY.
-STATUS_WORDS: dict[str, str] = {
-    "started": "started",
-    "ran": "ran",
-    "cached": "cached",
-    "failed": "FAILED",
-}
+STATUS_WORDS: dict[str, str] = {"started": "started", "ran": "ran", "cached": "cached"}
 
 #: Least time between two ``k/N`` progress lines of a stage without a TTY, s.
 PROGRESS_INTERVAL_S = 5.0
