@@ -68,8 +68,11 @@ def test_quiet_prints_only_the_summary(toy):
 
 def test_the_summary_counts_other_outcomes_by_their_words():
     out = io.StringIO()
-    Reporter(stream=out, live=False).summary(1, 2, 0.5, fetched=3)
-    assert out.getvalue() == "1 ran, 2 cached, 3 fetched in 0.50 s\n"
+    Reporter(stream=out, live=False).summary(1, 2, 0.5, fetched=3, other=0)
+    Reporter(stream=out, live=False).summary(0, 4, 0.25, failed="trials")
+    assert out.getvalue() == (
+        "1 ran, 2 cached, 3 fetched in 0.50 s\n0 ran, 4 cached, failed at trials in 0.25 s\n"
+    )
 
 
 def _reader(pipe, lines: queue.Queue) -> None:

@@ -144,9 +144,10 @@ class Reporter:
     def summary(
         self, ran: int, cached: int, seconds: float, failed: str | None = None, **more: int
     ) -> None:
-        """Final line of a run: ``N ran, M cached in X s``; ``more`` adds counts of other
-        outcomes (``fetched=2`` -> ``, 2 fetched``, the words from :data:`STATUS_WORDS`)."""
-        counts = {"ran": ran, "cached": cached, **more}
+        """Final line of a run: ``N ran, M cached in X s``; ``more`` adds the counts of other
+        outcomes that happened (``fetched=2`` -> ``, 2 fetched``; a zero count is left out),
+        each by its word in :data:`STATUS_WORDS` (else its name)."""
+        counts = {"ran": ran, "cached": cached, **{k: n for k, n in more.items() if n}}
         text = ", ".join(f"{n} {STATUS_WORDS.get(k, k)}" for k, n in counts.items())
         tail = f", failed at {failed}" if failed else ""
         self._echo(f"{text}{tail} in {seconds:.2f} s")
