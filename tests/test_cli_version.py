@@ -43,7 +43,7 @@ def test_python_m_workbench_version_names_this_checkouts_commit(tmp_path):
     r = _python_m("--version", pythonpath=ROOT, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     sha = _git(ROOT, "rev-parse", "--short=12", "HEAD")
-    dirty = bool(_git(ROOT, "status", "--porcelain", "--untracked-files=no"))
+    dirty = bool(_git(ROOT, "status", "--porcelain"))
     tail = ", dirty" if dirty else ""
     assert r.stdout == f"piezo-workbench {workbench.__version__} (commit {sha}{tail})\n"
 
@@ -68,18 +68,23 @@ def test_an_installed_copy_outside_a_checkout_prints_only_the_version(tmp_path):
 
 
 @needs_git
-def test_dirty_means_a_tracked_file_changed(tmp_path):
+def test_dirty_means_a_changed_or_new_file_that_git_does_not_ignore(tmp_path):
     repo = tmp_path / "repo"
     (repo / "workbench").mkdir(parents=True)
     (repo / "tracked.txt").write_text("one\n")
+    (repo / ".gitignore").write_text("data/\n")
     _git(repo, "init", "-q")
-    _git(repo, "add", "tracked.txt")
+    _git(repo, "add", "tracked.txt", ".gitignore")
     _git(repo, "commit", "-q", "-m", "first")
     assert checkout_root(repo / "workbench") == repo
     sha = _git(repo, "rev-parse", "--short=12", "HEAD")
     assert source_commit(repo) == Commit(sha, dirty=False)
-    (repo / "untracked.txt").write_text("new\n")
+    (repo / "data").mkdir()
+    (repo / "data" / "artifact.parquet").write_text("ignored\n")
     assert source_commit(repo) == Commit(sha, dirty=False)
+    (repo / "workbench" / "new_module.py").write_text("x = 1\n")
+    assert source_commit(repo) == Commit(sha, dirty=True)
+    (repo / "workbench" / "new_module.py").unlink()
     (repo / "tracked.txt").write_text("two\n")
     assert source_commit(repo) == Commit(sha, dirty=True)
     assert version_text(repo).endswith(f"(commit {sha}, dirty)")

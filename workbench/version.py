@@ -19,7 +19,7 @@ GIT_TIMEOUT_S = 5.0
 
 @dataclass(frozen=True)
 class Commit:
-    """A checkout's HEAD: the abbreviated hash, and whether tracked files have changes."""
+    """A checkout's HEAD: the abbreviated hash, and whether the work tree differs from it."""
 
     sha: str
     dirty: bool
@@ -52,14 +52,15 @@ def _git(root: Path, *args: str) -> str | None:
 
 
 def source_commit(root: Path | None = None) -> Commit | None:
-    """HEAD of the checkout at ``root`` (default :func:`checkout_root`); "dirty" when a tracked
-    file differs from it (untracked files do not count). None outside a checkout, or where
-    git is absent or fails."""
+    """HEAD of the checkout at ``root`` (default :func:`checkout_root`); "dirty" when
+    ``git status --porcelain`` lists anything: a changed tracked file, or a file git does not
+    track and does not ignore (a new module is a change of the code; ``data/`` and
+    ``reports/`` are ignored). None outside a checkout, or where git is absent or fails."""
     root = checkout_root() if root is None else root
     if root is None:
         return None
     sha = _git(root, "rev-parse", "--short=12", "HEAD")
-    status = _git(root, "status", "--porcelain", "--untracked-files=no")
+    status = _git(root, "status", "--porcelain")
     if not sha or status is None:
         return None
     return Commit(sha, bool(status))
