@@ -66,6 +66,7 @@ def test_a_mistyped_option_gets_the_closest_name():
         (["status", "sqare"], "error: stage: unknown stage 'sqare'"),
         (["clean", "sqare"], "error: stage: unknown stage 'sqare'"),
         (["pipeline", "all", "--force", "sqare"], "error: --force: unknown stage 'sqare'"),
+        (["pipeline", "--remeasure", "sqare"], "error: --remeasure: unknown stage 'sqare'"),
         (["sweep", "--grid", "make.n=10,20", "--until", "sqare"], "error: --until: unknown"),
         (["pipeline", "--set", "sqare.chunks=2"], "error: --set sqare.chunks: unknown stage"),
         (["pipeline", "--set", "square.chunk=2"], "error: --set square.chunk: unknown parameter"),

@@ -20,9 +20,20 @@ from workbench.cli import main
 from workbench.pipeline import read_artifact
 from workbench.report import compare
 from workbench.report.claims import Claim, cell_verdict
-from workbench.report.compare_page import build_comparison, data_folder, labels
+from workbench.report.compare_page import (
+    build_comparison,
+    comparison_document,
+    data_folder,
+    labels,
+)
+from workbench.report.document import render_markdown
+from workbench.report.provenance import RunRecord, write_run_record
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def comparison_document_markdown(c) -> str:
+    return render_markdown(comparison_document(c))
 
 
 # ------------------------------------------------------------------ pure functions
@@ -283,6 +294,27 @@ def test_compare_of_a_folder_that_is_no_run_names_it(clones, tmp_path):
 def test_compare_options_need_compare():
     r = CliRunner().invoke(main, ["report", "--trial", "mrac/yd1"])
     assert r.exit_code == 2 and "--trial needs --compare RUN_A RUN_B" in r.output
+
+
+def test_the_run_records_beside_the_reports_are_compared_when_present(clones, tmp_path):
+    roots = []
+    for name, data, commit in (("x", clones[0], "a" * 40), ("y", clones[1], "b" * 40)):
+        root = tmp_path / name
+        shutil.copytree(data, root / "data" / "thesis")
+        record = RunRecord("thesis", "0.1.0", commit, False, "2026-12-15T08:00:00+00:00")
+        write_run_record(root / "reports" / "thesis" / "run.json", record)
+        roots.append(root)
+    # Given as report folders: the data folders are found beside them.
+    c = build_comparison(roots[0] / "reports" / "thesis", roots[1] / "reports" / "thesis")
+    assert (c.a.label, c.b.label) == ("x", "y")
+    assert c.a.run_record["git_commit"] == "a" * 40
+    md = comparison_document_markdown(c)
+    rows = md.split("### Run records that differ (run.json)\n", 1)[1].split("\n## ", 1)[0]
+    assert [r for r in rows.splitlines() if r.startswith("| git")] == [
+        f"| git_commit | {'a' * 40} | {'b' * 40} |"
+    ]
+    assert "date_utc" not in rows  # the same in both records
+    assert [p.key for p in c.params] == ["trials.mrac_gain_scale"]
 
 
 def test_the_manifest_is_checked(clones, tmp_path):

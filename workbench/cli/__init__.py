@@ -9,6 +9,7 @@ from __future__ import annotations
 import errno
 import importlib
 import sys
+from pathlib import Path
 
 import click
 
@@ -23,6 +24,7 @@ _COMMANDS: dict[str, str] = {
     "identify": "workbench.cli.identify:identify",
     "rig": "workbench.cli.rig:rig",
     "view": "workbench.cli.view:view",
+    "cache": "workbench.cli.cache:cache",
 }
 
 
@@ -95,11 +97,22 @@ class _LazyGroup(click.Group):
         sys.exit(rv if isinstance(rv, int) else 0)
 
 
+def version_text(code_dir: str | Path | None = None) -> str:
+    """``piezo-workbench 0.1.0 (commit <sha>, dirty)`` when the code in ``code_dir`` (default:
+    the ``workbench`` package) is a git checkout, else ``piezo-workbench 0.1.0``. The commit
+    and "dirty" are the report's (:func:`workbench.report.provenance.git_state`)."""
+    from workbench import __version__
+    from workbench.report.provenance import git_state
+
+    here = Path(code_dir) if code_dir is not None else Path(__file__).resolve().parents[1]
+    commit, dirty = git_state(here)
+    tail = f" (commit {commit}{', dirty' if dirty else ''})" if commit else ""
+    return f"piezo-workbench {__version__}{tail}"
+
+
 def _print_version(ctx: click.Context, _param: click.Parameter, value: bool) -> None:
     if not value or ctx.resilient_parsing:
         return
-    from workbench.version import version_text
-
     click.echo(version_text())
     ctx.exit()
 

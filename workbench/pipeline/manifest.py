@@ -33,7 +33,8 @@ from typing import Any
 from .cache import StageKey
 from .store import atomic_write_bytes
 
-MANIFEST_FORMAT = 1
+#: 2: each stage key records its environment (``env``, :mod:`.environment`).
+MANIFEST_FORMAT = 2
 
 
 class ManifestError(ValueError):
@@ -146,6 +147,7 @@ _KEY_SCHEMA: dict[str, Callable] = {
     "inputs": _map(_sha256),
     "deps": _map(_sha256),
     "engine": _int,
+    "env": _map(_str),
 }
 
 
@@ -163,6 +165,9 @@ class ManifestEntry:
         Tracked non-Parquet file (path relative to the project root) -> sha256.
     elapsed_s, built_at, package_version, executor
         How it was built (informative; not part of the cache decision).
+    measurement : dict or None
+        A stage that measured a bench: its measurement's ``id`` and ``measured_at``
+        (:mod:`.measurement`); an optional field, absent otherwise.
     """
 
     key: StageKey
@@ -172,6 +177,7 @@ class ManifestEntry:
     built_at: str
     package_version: str
     executor: str
+    measurement: Mapping[str, str] | None = None
 
     SCHEMA = {
         **_KEY_SCHEMA,
@@ -186,7 +192,11 @@ class ManifestEntry:
     @classmethod
     def from_dict(cls, d: Any, where: str) -> ManifestEntry:
         """Check ``d`` against :attr:`SCHEMA`; raise :class:`ManifestError` naming the field."""
-        f = _fields(_table(d, where), cls.SCHEMA, where)
+        d = dict(_table(d, where))
+        measurement = d.pop("measurement", None)  # optional: only a measured stage has it
+        if measurement is not None:
+            measurement = _map(_str)(measurement, f"{where}.measurement")
+        f = _fields(d, cls.SCHEMA, where)
         outputs = {
             name: OutputRecord.from_dict(o, f"{where}.outputs.{name}")
             for name, o in f["outputs"].items()
@@ -194,11 +204,12 @@ class ManifestEntry:
         key = StageKey(**{k: f[k] for k in _KEY_SCHEMA})
         return cls(
             key, outputs, f["files"], f["elapsed_s"], f["built_at"], f["package_version"],
-            f["executor"],
+            f["executor"], measurement,
         )  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
-        return {
+        extra = {} if self.measurement is None else {"measurement": dict(self.measurement)}
+        return extra | {
             **self.key.as_dict(),
             "outputs": {n: o.to_dict() for n, o in self.outputs.items()},
             "files": dict(self.files),

@@ -29,8 +29,15 @@ import click
 
 #: Outcome -> the word a stage line or the summary says for it. ``ran`` and ``cached`` are the
 #: runner's results (their lines are ``ran (why)`` and ``cached``, and CI greps them);
-#: ``started`` begins a running stage's log line without a TTY.
-STATUS_WORDS: dict[str, str] = {"started": "started", "ran": "ran", "cached": "cached"}
+#: ``fetched`` a stage taken from a cache store (``--cache-from``), ``missing`` one asked of
+#: the stores and not in any; ``started`` begins a running stage's log line without a TTY.
+STATUS_WORDS: dict[str, str] = {
+    "started": "started",
+    "ran": "ran",
+    "cached": "cached",
+    "fetched": "fetched",
+    "missing": "not in any store",
+}
 
 #: Least time between two ``k/N`` progress lines of a stage without a TTY, s.
 PROGRESS_INTERVAL_S = 5.0
@@ -136,7 +143,7 @@ class Reporter:
         self._line_len = len(text)
 
     def stage_end(self, stage: str, status: str, seconds: float) -> None:
-        """One line per stage: name, ``ran (why)`` or ``cached``, time."""
+        """One line per stage: name, ``ran (why)``, ``cached`` or ``fetched (...)``, time."""
         self._stage = None
         if not self.quiet:
             self._echo(self._line(stage, f"{status}  [{seconds:.2f} s]"))
@@ -144,9 +151,9 @@ class Reporter:
     def summary(
         self, ran: int, cached: int, seconds: float, failed: str | None = None, **more: int
     ) -> None:
-        """Final line of a run: ``N ran, M cached in X s``; ``more`` adds the counts of other
-        outcomes that happened (``fetched=2`` -> ``, 2 fetched``; a zero count is left out),
-        each by its word in :data:`STATUS_WORDS` (else its name)."""
+        """Final line of a run: ``N ran, M cached in X s``; ``more`` adds the non-zero counts of
+        other outcomes (``fetched=2`` -> ``, 2 fetched``; ``missing`` counts stages asked of a
+        cache store and not in any), each by its word in :data:`STATUS_WORDS` (else its name)."""
         counts = {"ran": ran, "cached": cached, **{k: n for k, n in more.items() if n}}
         text = ", ".join(f"{n} {STATUS_WORDS.get(k, k)}" for k, n in counts.items())
         tail = f", failed at {failed}" if failed else ""
