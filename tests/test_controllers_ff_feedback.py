@@ -102,3 +102,85 @@ def test_asymmetric_inverse_searches_the_feedback_limits_by_default():
     for k, yd in enumerate(np.linspace(0.0, 3.0, 50)):
         w = np.array([yd])
         assert ctrl.step(0.0, w, k) == ff.step(0.0, w, k)
+
+
+# ------------------------------------------ gains on a hysteretic plant (the y_d4 limit cycle)
+def test_incremental_gain_range_of_a_known_pi_model():
+    # Eq. 1.10 with A = 0.5 and weights 0.2 (r = 0), 0.3 (r = 2), -0.1 (r = 4), 0.4 (r = 6):
+    # after a reversal A + 0.2 moves; the largest partial sum is 0.2 + 0.3 - 0.1 + 0.4.
+    from workbench.controllers.ff_feedback import incremental_gain_range, sector_gain_scale
+    from workbench.hysteresis.pi_model import PIModel, pi_output
+
+    model = PIModel([0.0, 2.0, 4.0, 6.0], [0.2, 0.3, -0.1, 0.4], 0.5)
+    g_small, g_max = incremental_gain_range(model, (-30.0, 120.0))
+    assert (g_small, g_max) == pytest.approx((0.7, 1.3))
+    assert sector_gain_scale(model, (-30.0, 120.0)) == pytest.approx(0.7 / 1.3)
+    # Independent check on the model itself: slopes of a ramp after a reversal at 20 V.
+    u = np.concatenate([np.linspace(0.0, 20.0, 2001), np.linspace(20.0, -20.0, 4001)[1:]])
+    slope = np.diff(pi_output(model, u)) / np.diff(u)
+    down = slope[2000:]
+    assert down[:10] == pytest.approx(np.full(10, 0.7))
+    assert down[-10:] == pytest.approx(np.full(10, 1.3))
+
+
+def _kicked_pi(kp: float, ki: float, kick_V: float) -> float:
+    """Largest |y - 3 µm| over the last 0.25 s of a PI loop on the default rig holding 3 µm,
+    kicked by ``kick_V`` for one sample at 0.5 s."""
+    rig = SimulatedBench()
+    y = rig.reset(0)
+    ctrl = PIController(PIParams(kp=kp, ki=ki))
+    tail = []
+    for k in range(2000):
+        u = ctrl.step(y, np.array([3.0]), k) + (kick_V if k == 1000 else 0.0)
+        y = rig.step(min(max(u, -30.0), 120.0))
+        if k >= 1500:
+            tail.append(abs(y - 3.0))
+    return max(tail)
+
+
+def test_section_3_4_gains_have_a_large_signal_limit_cycle_on_the_derived_rig():
+    # The cause of the ff_pi y_d4 bug: the §3.4 gains hold 3 µm, but one 5 V kick starts a
+    # self-sustained oscillation of tens of µm, since a large motion raises the stack's
+    # incremental gain ~2.8-fold. The "sector" gains (× g_small / g_max of the model the
+    # feedforward inverts; here the rig's own hysteresis) stay put after any kick.
+    from workbench.controllers.ff_feedback import sector_gain_scale
+    from workbench.hysteresis.pi_model import PIModel
+    from workbench.rigs.sim import BenchParams
+
+    b = BenchParams()
+    rig_model = PIModel(b.thresholds_V, b.weights_um_per_V, b.a0_um_per_V)
+    scale = sector_gain_scale(rig_model, (-30.0, 120.0))
+    assert 0.3 < scale < 0.4
+    kp, ki = PIParams().kp, PIParams().ki
+    assert _kicked_pi(kp, ki, 0.0) < 0.05
+    assert _kicked_pi(kp, ki, 5.0) > 20.0
+    for kick in (5.0, 40.0):
+        assert _kicked_pi(kp * scale, ki * scale, kick) < 0.05
+
+
+def test_ff_pi_on_yd4_thesis_gains_limit_cycle_and_sector_gains_do_not():
+    # The bug as found (default rig, y_d4), now with the status that says so; the default
+    # "sector" gains track. Table 2.1's inverse (the knobs' default): no artifacts needed.
+    from workbench.campaign import run_case
+    from workbench.campaign.cases import CampaignCase
+
+    _, bad = run_case(
+        CampaignCase("ff_pi", "yd4", options={"feedback_gains": "thesis"}), timing=False
+    )
+    assert bad["status"] == "limit_cycle", bad["reason"]
+    assert bad["max_ss_error_percent"] > 100.0
+    _, good = run_case(CampaignCase("ff_pi", "yd4"), timing=False)
+    assert good["status"] == "ok", good["reason"]
+    assert good["max_ss_error_percent"] < 5.0
+
+
+def test_feedback_gains_rule_is_checked_and_explicit_gains_win():
+    from workbench.controllers.ff_feedback import feedback_pi_params
+    from workbench.hysteresis.pi_model import PIModel
+
+    lim = CommandLimits()
+    with pytest.raises(ValueError, match="^feedback_gains: must be one of"):
+        feedback_pi_params("zn", PIModel.table_2_1(), None, {}, lim)
+    assert feedback_pi_params("sector", PIModel.table_2_1(), None, {"kp": 0.5}, lim).kp == 0.5
+    thesis = feedback_pi_params("thesis", PIModel.table_2_1(), None, {}, lim)
+    assert (thesis.kp, thesis.ki) == (PIParams().kp, PIParams().ki)

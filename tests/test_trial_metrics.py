@@ -12,7 +12,10 @@ from hypothesis import strategies as st
 
 from workbench.trial_metrics import (
     compute_time_stats,
+    limit_cycle_reason,
+    loop_status,
     max_steady_state_error,
+    oscillation_amplitudes,
     settling_time,
     steady_state_mask,
     trial_metrics,
@@ -167,3 +170,61 @@ def test_max_error_percent_scales_with_amplitude(e, scale):
     mx2, pct2 = max_steady_state_error(scale * ea, mask, 10.0 * scale)
     assert mx == np.max(np.abs(ea))
     assert pct2 == pytest.approx(pct, rel=1e-12, abs=1e-12)
+
+
+# ---------------------------------------------------------------- limit-cycle rule
+def _lc(e, amp=10.0, start=5.0):
+    tr = _trace(e)
+    t = tr["t_s"].to_numpy()
+    return limit_cycle_reason(t, tr["e_um"].to_numpy(), steady_state_mask(t, start), amp)
+
+
+def test_sustained_nyquist_oscillation_is_a_limit_cycle():
+    # ±40 µm alternating every sample over the whole 10 s (the ff_pi y_d4 bug's shape):
+    # oscillation amplitude √2 · 40 µm > 2 × 10 µm in all 10 steady-state blocks.
+    e = 40.0 * (-1.0) ** np.arange(20000)
+    reason = _lc(e)
+    assert reason.startswith("limit cycle:")
+    assert "10 consecutive blocks from t = 5.00 s" in reason
+    status, why = loop_status(_trace(e), 10.0)
+    assert (status, why) == ("limit_cycle", reason)
+
+
+def test_large_but_ordinary_tracking_errors_are_not():
+    t = np.arange(20000) * DT
+    # 30 % of the amplitude at 30 Hz (the thesis's worst Table 6.1 cells are ~20 %).
+    assert _lc(3.0 * np.sin(2 * np.pi * 30 * t)) == ""
+    # A loop that does nothing: e = y_d, amplitude 10 µm = 1 × the reference amplitude.
+    assert _lc(10.0 * np.sin(2 * np.pi * 1 * t)) == ""
+    # y_d4's two sines (5 Hz + 0.5 Hz, 10 µm in all), also left untracked.
+    assert _lc(3.0 * np.sin(2 * np.pi * 5 * t) + 7.0 * np.sin(2 * np.pi * 0.5 * t)) == ""
+    # A sustained offset far from the reference is not an oscillation (documented).
+    assert _lc(np.full(20000, 50.0)) == ""
+    assert loop_status(_trace(np.zeros(20000)), 10.0) == ("ok", "")
+
+
+def test_oscillation_must_last_min_blocks():
+    # ±25 µm alternating (oscillation amplitude √2 · 25 > 20 µm) for 1.5 s = 3 blocks is a
+    # transient; for 2 s = 4 blocks (y_d4's period) it is sustained. Blocks start at 5 s.
+    n = 20000
+    base = (-1.0) ** np.arange(n)
+    three = np.where((np.arange(n) >= 12000) & (np.arange(n) < 15000), 25.0 * base, 0.0)
+    four = np.where((np.arange(n) >= 12000) & (np.arange(n) < 16000), 25.0 * base, 0.0)
+    assert _lc(three) == ""
+    assert "4 consecutive blocks from t = 6.00 s" in _lc(four)
+    # A sine of amplitude just below 2 × 10 µm is nowhere above the threshold; just above is.
+    t = np.arange(n) * DT
+    assert _lc(19.9 * np.sin(2 * np.pi * 10 * t)) == ""
+    assert _lc(20.1 * np.sin(2 * np.pi * 10 * t)) != ""
+
+
+def test_oscillation_amplitude_of_a_sine_is_its_amplitude():
+    t = np.arange(20000) * DT
+    e = 4.0 * np.sin(2 * np.pi * 10 * t) + 1.0  # 5 periods per 0.5 s block, offset removed
+    starts, amp = oscillation_amplitudes(t, e, steady_state_mask(t, 5.0), 0.5)
+    assert starts == pytest.approx(5.0 + 0.5 * np.arange(10), abs=1e-9)
+    assert amp == pytest.approx(np.full(10, 4.0), rel=1e-9)
+    # A window shorter than one block has no block: never a limit cycle.
+    assert oscillation_amplitudes(t[:500], e[:500], np.ones(500, bool), 0.5)[1].size == 0
+    with pytest.raises(ValueError, match="^min_blocks"):
+        limit_cycle_reason(t, e, np.ones(t.size, bool), 10.0, min_blocks=0)

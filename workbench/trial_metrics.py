@@ -26,6 +26,22 @@ after which |e| stays within ``transient_factor`` (default 1.5) times the trial'
 steady-state maximum error: it measures how long the transient lasts whatever the final
 accuracy, which is how §5.6 compares MRAC's slow transient with the other controllers.
 Both are NaN when the trace never enters its band for good.
+
+Limit cycle
+-----------
+A loop can run to the end, inside every bound, and still not track: it oscillates by
+itself. :func:`limit_cycle_reason` flags that by one rule, fixed before any campaign result
+was looked at. The steady-state window is cut into consecutive blocks of ``block_s``
+(default :data:`DEFAULT_LIMIT_CYCLE_BLOCK_S` = 0.5 s; a last, shorter block is left out);
+in each block the error's *oscillation amplitude* is ``√2 · std(e)``, the amplitude of a
+sine with that RMS about the block's mean. The trial is a limit cycle when that amplitude
+exceeds ``factor`` × the reference amplitude (default :data:`DEFAULT_LIMIT_CYCLE_FACTOR` = 2)
+in at least ``min_blocks`` consecutive blocks (default
+:data:`DEFAULT_LIMIT_CYCLE_MIN_BLOCKS` = 4, i.e. 2 s, the longest reference period, y_d4's).
+Why 2: a loop that applies no command at all has ``e = y_d``, whose oscillation amplitude is
+at most the reference amplitude (the sum of y_d4's two sines included), so an error
+oscillating at twice that can only be made by the loop itself. A sustained *offset* is not
+an oscillation and is not flagged by this rule.
 """
 
 from __future__ import annotations
@@ -38,11 +54,17 @@ import pandas as pd
 from workbench.validation import as_1d_finite, check_positive
 
 __all__ = [
+    "DEFAULT_LIMIT_CYCLE_BLOCK_S",
+    "DEFAULT_LIMIT_CYCLE_FACTOR",
+    "DEFAULT_LIMIT_CYCLE_MIN_BLOCKS",
     "DEFAULT_SETTLING_BAND_PERCENT",
     "DEFAULT_STEADY_STATE_START_S",
     "DEFAULT_TRANSIENT_FACTOR",
     "compute_time_stats",
+    "limit_cycle_reason",
+    "loop_status",
     "max_steady_state_error",
+    "oscillation_amplitudes",
     "rms",
     "settling_time",
     "steady_state_mask",
@@ -55,6 +77,12 @@ DEFAULT_STEADY_STATE_START_S = 5.0
 DEFAULT_SETTLING_BAND_PERCENT = 2.0
 #: ``transient_s`` band as a multiple of the steady-state maximum |e|.
 DEFAULT_TRANSIENT_FACTOR = 1.5
+#: Limit-cycle rule (module docstring): block length, s ...
+DEFAULT_LIMIT_CYCLE_BLOCK_S = 0.5
+#: ... oscillation amplitude above this multiple of the reference amplitude ...
+DEFAULT_LIMIT_CYCLE_FACTOR = 2.0
+#: ... in at least this many consecutive blocks (4 × 0.5 s = y_d4's 2 s period).
+DEFAULT_LIMIT_CYCLE_MIN_BLOCKS = 4
 
 
 def steady_state_mask(
@@ -189,12 +217,81 @@ def compute_time_stats(compute_ns: np.ndarray, deadline_ns: float | None = None)
     return out
 
 
+def oscillation_amplitudes(
+    t_s: np.ndarray, e_um: np.ndarray, mask: np.ndarray, block_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(block_start_s, amplitude_um)``: ``√2 · std(e)`` in consecutive ``block_s`` blocks of
+    the masked samples (module docstring, "Limit cycle"); a last, shorter block is left out."""
+    block = check_positive(block_s, "block_s")
+    t = np.asarray(t_s, dtype=np.float64)[np.asarray(mask, dtype=bool)]
+    e = np.asarray(e_um, dtype=np.float64)[np.asarray(mask, dtype=bool)]
+    if t.size < 2:
+        return np.zeros(0), np.zeros(0)
+    dt = float(t[1] - t[0])
+    per_block = int(round(block / dt)) if dt > 0 else 0
+    n_blocks = t.size // per_block if per_block > 0 else 0
+    if n_blocks == 0:
+        return np.zeros(0), np.zeros(0)
+    blocks = e[: n_blocks * per_block].reshape(n_blocks, per_block)
+    return t[: n_blocks * per_block : per_block], math.sqrt(2.0) * blocks.std(axis=1)
+
+
+def limit_cycle_reason(
+    t_s: np.ndarray,
+    e_um: np.ndarray,
+    mask: np.ndarray,
+    amplitude_um: float,
+    *,
+    factor: float = DEFAULT_LIMIT_CYCLE_FACTOR,
+    block_s: float = DEFAULT_LIMIT_CYCLE_BLOCK_S,
+    min_blocks: int = DEFAULT_LIMIT_CYCLE_MIN_BLOCKS,
+) -> str:
+    """Why the masked error is a sustained oscillation (module docstring), or ``""``.
+
+    Flags ``min_blocks`` or more consecutive ``block_s`` blocks whose oscillation amplitude
+    ``√2 · std(e)`` exceeds ``factor × amplitude_um``.
+    """
+    amp = check_positive(amplitude_um, "amplitude_um")
+    check_positive(factor, "factor")
+    if int(min_blocks) < 1:
+        raise ValueError(f"min_blocks: must be >= 1, got {min_blocks}")
+    starts, osc = oscillation_amplitudes(t_s, e_um, mask, block_s)
+    over = osc > factor * amp
+    run = best = first = 0
+    for i, flag in enumerate(over):
+        run = run + 1 if flag else 0
+        if run > best:
+            best, first = run, i - run + 1
+    if best < int(min_blocks):
+        return ""
+    worst = float(np.min(osc[first : first + best]))
+    return (
+        f"limit cycle: error oscillation amplitude (sqrt(2)*std per {block_s:g} s block) "
+        f">= {worst:.3g} um, above {factor:g} x the {amp:g} um reference amplitude, in "
+        f"{best} consecutive blocks from t = {starts[first]:.2f} s"
+    )
+
+
 def _trace_dt(trace: pd.DataFrame) -> float:
     dt = trace.attrs.get("dt_s") if hasattr(trace, "attrs") else None
     if dt is not None:
         return float(dt)
     t = trace["t_s"].to_numpy()
     return float(t[1] - t[0]) if t.size > 1 else math.nan
+
+
+def loop_status(
+    trace: pd.DataFrame,
+    amplitude_um: float,
+    steady_state_start_s: float | None = DEFAULT_STEADY_STATE_START_S,
+) -> tuple[str, str]:
+    """``("limit_cycle", reason)`` when :func:`limit_cycle_reason` flags the trace's
+    steady-state error (default rule), else ``("ok", "")``. For a trial that ran to the end;
+    the runner keeps a "diverged" or "failed" status as it is."""
+    t = trace["t_s"].to_numpy(dtype=np.float64)
+    e = trace["e_um"].to_numpy(dtype=np.float64)
+    reason = limit_cycle_reason(t, e, steady_state_mask(t, steady_state_start_s), amplitude_um)
+    return ("limit_cycle", reason) if reason else ("ok", "")
 
 
 def trial_metrics(

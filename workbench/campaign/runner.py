@@ -18,7 +18,7 @@ from workbench.rigs.loader import load_rig
 from workbench.rigs.protocol import Rig
 from workbench.rigs.sim import DEFAULT_RIG_FILE
 from workbench.signals import reference, reference_amplitude_um
-from workbench.trial_metrics import trial_metrics
+from workbench.trial_metrics import loop_status, trial_metrics
 from workbench.trials import command_limits, run_trial
 
 __all__ = ["case_rig", "run_case", "use_python_path"]
@@ -74,7 +74,9 @@ def run_case(
     """Run one case: build rig and controller, close the loop, compute the metrics.
 
     Never raises for a failing case: a controller that cannot be built, a trial that
-    diverges or a rig that raises gives ``status`` "failed"/"diverged" and a ``reason``.
+    diverges or a rig that raises gives ``status`` "failed"/"diverged" and a ``reason``; a
+    trial that ran to the end in a sustained oscillation gives "limit_cycle"
+    (:func:`workbench.trial_metrics.loop_status`).
 
     Parameters
     ----------
@@ -133,6 +135,8 @@ def run_case(
         rig.close()
     amp = reference_amplitude_um(case.reference)
     status, reason = _learning_status(ctrl, res.status, res.reason)
+    if status == "ok":
+        status, reason = loop_status(res.trace, amp, case.steady_state_start_s)
     row.update(
         controller_name=res.controller,
         status=status,

@@ -15,11 +15,13 @@ pi          K_p, K_i of §3.4 applied as K_i·T_s (ERRATA 4)
 mpc         the ARX model chosen by ``mpc_model`` (Table 3.1 with a₂ < 0: ERRATA 2), §4.2.2
 ampc_np3/5  RLS + MPC with N_p = 3 or 5, §4.3.2
 mrac        Table 5.1 per reference (Δt = 0.0005 s, ERRATA 8), Γ × ``mrac_gain_scale``, §5.5
-ff_pi       beyond the thesis (§6.3): the feedforward above + PI
+ff_pi       beyond the thesis (§6.3): the feedforward above + PI, its gains by
+            ``feedback_gains`` (default "sector": the §3.4 gains × g_small / g_max of the
+            inverted model, :mod:`workbench.controllers.ff_feedback`; "thesis": as §3.4)
 ff_asym     beyond: feedforward by the asymmetric PI model's numerical inverse
-ff_asym_pi  beyond: ff_asym + PI
+ff_asym_pi  beyond: ff_asym + PI (gains as ff_pi)
 zpetc_ff_pi beyond (issue 13): ZPETC of the identified lag (``lag_model``) + inverse PI
-            (identified ``pi_model``) feedforward with preview, + §3.4 PI feedback
+            (identified ``pi_model``) feedforward with preview, + PI feedback (gains as ff_pi)
 zpetc_ff_ampc  beyond: the same feedforward + AMPC (N_p = 3) on its deviation
 repetitive  beyond: repetitive control on the ZPETC feedforward, the reference's period
             from the catalogue
@@ -47,7 +49,11 @@ from typing import Any
 from workbench.controllers.ampc import AMPC, AMPCParams
 from workbench.controllers.base import CommandLimits, Controller
 from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
-from workbench.controllers.ff_feedback import FeedforwardFeedback, FeedforwardFeedbackParams
+from workbench.controllers.ff_feedback import (
+    FeedforwardFeedback,
+    FeedforwardFeedbackParams,
+    feedback_pi_params,
+)
 from workbench.controllers.mpc import MPC, MPCParams
 from workbench.controllers.mrac import MRACController, table_5_1_settings
 from workbench.controllers.pi import PIController, PIParams
@@ -194,12 +200,19 @@ def _asymmetric_model(context: BuildContext) -> dict:
     return dict(context.model("asym_pi_model"))
 
 
+def _feedback_gains(options: dict) -> tuple[str, dict]:
+    """``(feedback_gains rule, the other options)``; the rule's default is "sector"."""
+    rest = dict(options)
+    return str(rest.pop("feedback_gains", "sector")), rest
+
+
 def _with_feedback(context: BuildContext, feedforward: dict) -> FeedforwardFeedback:
-    opts = feedforward | context.options
-    ff = {k: v for k, v in opts.items() if k in _FF_KEYS}
+    rule, opts = _feedback_gains(feedforward | context.options)
+    ff = FeedforwardParams(**{k: v for k, v in opts.items() if k in _FF_KEYS})
     fb = {k: v for k, v in opts.items() if k not in _FF_KEYS}
-    fb.setdefault("limits", context.limits)
-    return FeedforwardFeedback(FeedforwardFeedbackParams(FeedforwardParams(**ff), PIParams(**fb)))
+    model = ff.model if ff.model is not None else FeedforwardParams().model  # printed: Table 2.1
+    pi = feedback_pi_params(rule, model, ff.u_range_V, fb, context.limits)
+    return FeedforwardFeedback(FeedforwardFeedbackParams(ff, pi))
 
 
 def build_feedforward(context: BuildContext) -> FeedforwardInversePI:
@@ -274,10 +287,13 @@ def _zpetc(context: BuildContext, options: dict) -> ZPETCParams:
 
 
 def build_zpetc_ff_pi(context: BuildContext) -> ZPETCFeedforwardPI:
-    """ZPETC + inverse-PI feedforward with §3.4 PI feedback (beyond the thesis, issue 13)."""
-    fb = {k: v for k, v in context.options.items() if k not in _ZPETC_KEYS}
-    pi = PIParams(**({"limits": context.limits} | fb))
-    return ZPETCFeedforwardPI(ZPETCFeedbackParams(_zpetc(context, context.options), pi))
+    """ZPETC + inverse-PI feedforward with PI feedback (beyond the thesis, issue 13); the PI's
+    gains by ``feedback_gains`` (default "sector", :mod:`workbench.controllers.ff_feedback`)."""
+    rule, opts = _feedback_gains(context.options)
+    zp = _zpetc(context, opts)
+    fb = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
+    pi = feedback_pi_params(rule, zp.hysteresis, None, fb, context.limits)
+    return ZPETCFeedforwardPI(ZPETCFeedbackParams(zp, pi))
 
 
 def build_zpetc_ff_ampc(context: BuildContext) -> ZPETCFeedforwardAMPC:

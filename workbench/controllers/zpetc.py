@@ -53,6 +53,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from workbench.controllers.base import CommandLimits
+from workbench.controllers.ff_feedback import FeedforwardFeedbackComposite
 from workbench.controllers.pi import PIController, PIParams
 from workbench.controllers.saturation import saturate
 from workbench.hysteresis.inverse import inverse_pi
@@ -329,7 +330,7 @@ class ZPETCFeedbackParams:
             raise ValueError("feedforward: must be a ZPETCParams")
 
 
-class ZPETCFeedforwardPI:
+class ZPETCFeedforwardPI(FeedforwardFeedbackComposite):
     """ZPETC + inverse-PI feedforward plus §3.4 PI feedback; anti-windup on the total."""
 
     name = "zpetc_ff_pi"
@@ -346,32 +347,13 @@ class ZPETCFeedforwardPI:
         self.preview = self._ff.preview
         self._u_ff = 0.0
 
-    def reset(self) -> None:
-        """Reset both parts."""
-        self._ff.reset()
-        self._fb.reset()
-        self._u_ff = 0.0
-
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """``u(k) = u_ff(k) + u_PI(k)``, limited, with conditional integration on the total."""
         self._u_ff = self._ff.feedforward(yd_preview_um)
         return self._fb.step_biased(y_um, yd_preview_um, k, self._u_ff)
 
-    @property
-    def diagnostics(self) -> dict[str, float]:
-        """``u_ff_V`` and the PI's diagnostics."""
-        return {"u_ff_V": self._u_ff} | self._fb.diagnostics
 
-    def describe(self) -> dict[str, Any]:
-        """Parameters for trace metadata."""
-        return {
-            "controller": self.name,
-            "feedforward": self._ff.describe(),
-            "feedback": self._fb.describe(),
-        }
-
-
-class ZPETCFeedforwardAMPC:
+class ZPETCFeedforwardAMPC(FeedforwardFeedbackComposite):
     """ZPETC + inverse-PI feedforward plus AMPC feedback on the feedforward's deviation.
 
     The AMPC of §4.3 (RLS + MPC, :class:`workbench.controllers.ampc.AMPC`) regulates the
@@ -402,9 +384,8 @@ class ZPETCFeedforwardAMPC:
 
     def reset(self) -> None:
         """Reset both parts."""
-        self._ff.reset()
-        self._fb.reset()
-        self._u_ff = self._v = 0.0
+        super().reset()
+        self._v = 0.0
 
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """``u(k) = sat(u_ff(k) + v(k))``, v the AMPC's command on the deviation."""
@@ -416,14 +397,6 @@ class ZPETCFeedforwardAMPC:
     def diagnostics(self) -> dict[str, float]:
         """``u_ff_V``, ``v_V`` (the AMPC's correction) and the AMPC's diagnostics."""
         return {"u_ff_V": self._u_ff, "v_V": self._v} | dict(self._fb.diagnostics)
-
-    def describe(self) -> dict[str, Any]:
-        """Parameters for trace metadata."""
-        return {
-            "controller": self.name,
-            "feedforward": self._ff.describe(),
-            "feedback": self._fb.describe(),
-        }
 
 
 __all__ = [
