@@ -108,27 +108,40 @@ def test_asymmetric_inverse_searches_the_feedback_limits_by_default():
 def test_incremental_gain_range_of_a_known_pi_model():
     # Eq. 1.10 with A = 0.5 and weights 0.2 (r = 0), 0.3 (r = 2), -0.1 (r = 4), 0.4 (r = 6):
     # after a reversal A + 0.2 moves; the largest partial sum is 0.2 + 0.3 - 0.1 + 0.4.
-    from workbench.controllers.ff_feedback import incremental_gain_range, sector_gain_scale
+    from workbench.controllers.ff_feedback import incremental_gain_range
     from workbench.hysteresis.pi_model import PIModel, pi_output
 
     model = PIModel([0.0, 2.0, 4.0, 6.0], [0.2, 0.3, -0.1, 0.4], 0.5)
-    g_small, g_max = incremental_gain_range(model, (-30.0, 120.0))
-    assert (g_small, g_max) == pytest.approx((0.7, 1.3))
-    assert sector_gain_scale(model, (-30.0, 120.0)) == pytest.approx(0.7 / 1.3)
+    assert incremental_gain_range(model, (-30.0, 120.0)) == pytest.approx((0.7, 1.3))
     # Independent check on the model itself: slopes of a ramp after a reversal at 20 V.
     u = np.concatenate([np.linspace(0.0, 20.0, 2001), np.linspace(20.0, -20.0, 4001)[1:]])
-    slope = np.diff(pi_output(model, u)) / np.diff(u)
-    down = slope[2000:]
+    down = (np.diff(pi_output(model, u)) / np.diff(u))[2000:]
     assert down[:10] == pytest.approx(np.full(10, 0.7))
     assert down[-10:] == pytest.approx(np.full(10, 1.3))
 
 
-def _kicked_pi(kp: float, ki: float, kick_V: float) -> float:
+def test_gain_margin_against_the_nyquist_gain_of_a_delay():
+    # G = z⁻¹ (unit DC gain): L = C(z) g z⁻¹ is real and negative at ω = π, where
+    # C(-1) = K_p + K_i T_s / 2, so the margin is 1 / ((K_p + K_i T_s / 2) g).
+    from workbench.controllers.ff_feedback import gain_margin
+    from workbench.ident.arx import ARXModel
+
+    delay = ARXModel(a=(), b=(1.0,), nk=1, dt_s=0.0005)
+    pi = PIParams()
+    expected = 1.0 / ((pi.kp + pi.ki_discrete / 2.0) * 1.5)
+    assert gain_margin(pi, delay, 1.5) == pytest.approx(expected, rel=1e-9)
+    assert gain_margin(PIParams(ki=0.0), delay, 2.0) == pytest.approx(1.0 / (pi.kp * 2.0))
+    # A slow lag (pole 0.97) attenuates that frequency 65-fold: a large margin.
+    slow = ARXModel(a=(-0.97,), b=(0.03,), nk=1, dt_s=0.0005)
+    assert gain_margin(pi, slow, 1.5) > 20.0
+
+
+def _kicked_pi(pi: PIParams, kick_V: float) -> float:
     """Largest |y - 3 µm| over the last 0.25 s of a PI loop on the default rig holding 3 µm,
     kicked by ``kick_V`` for one sample at 0.5 s."""
     rig = SimulatedBench()
     y = rig.reset(0)
-    ctrl = PIController(PIParams(kp=kp, ki=ki))
+    ctrl = PIController(pi)
     tail = []
     for k in range(2000):
         u = ctrl.step(y, np.array([3.0]), k) + (kick_V if k == 1000 else 0.0)
@@ -139,37 +152,47 @@ def _kicked_pi(kp: float, ki: float, kick_V: float) -> float:
 
 
 def test_section_3_4_gains_have_a_large_signal_limit_cycle_on_the_derived_rig():
-    # The cause of the ff_pi y_d4 bug: the §3.4 gains hold 3 µm, but one 5 V kick starts a
-    # self-sustained oscillation of tens of µm, since a large motion raises the stack's
-    # incremental gain ~2.8-fold. The "sector" gains (× g_small / g_max of the model the
-    # feedforward inverts; here the rig's own hysteresis) stay put after any kick.
-    from workbench.controllers.ff_feedback import sector_gain_scale
+    # The cause of the ff_pi y_d4 bug. With the lag identified on the default rig and the rig's
+    # own hysteresis, the §3.4 PI has a margin above 1 at the small-signal gain but below 1 at
+    # the largest incremental gain; and indeed it holds 3 µm, but one 5 V kick starts a
+    # self-sustained oscillation of tens of µm. The "gain_margin" rule's gains stay put.
+    from workbench.controllers.ff_feedback import (
+        feedback_pi_params,
+        gain_margin,
+        incremental_gain_range,
+    )
     from workbench.hysteresis.pi_model import PIModel
+    from workbench.learning import identify_lag
     from workbench.rigs.sim import BenchParams
 
     b = BenchParams()
     rig_model = PIModel(b.thresholds_V, b.weights_um_per_V, b.a0_um_per_V)
-    scale = sector_gain_scale(rig_model, (-30.0, 120.0))
-    assert 0.3 < scale < 0.4
-    kp, ki = PIParams().kp, PIParams().ki
-    assert _kicked_pi(kp, ki, 0.0) < 0.05
-    assert _kicked_pi(kp, ki, 5.0) > 20.0
+    lag = identify_lag(SimulatedBench())
+    g_small, g_max = incremental_gain_range(rig_model, (-30.0, 120.0))
+    assert gain_margin(PIParams(), lag, g_small) > 1.0 > gain_margin(PIParams(), lag, g_max)
+    assert _kicked_pi(PIParams(), 0.0) < 0.05
+    assert _kicked_pi(PIParams(), 5.0) > 20.0
+    derived = feedback_pi_params("gain_margin", rig_model, lag, None, {}, CommandLimits())
+    assert gain_margin(derived, lag, g_max) == pytest.approx(2.0, rel=1e-6)
+    assert derived.ki / derived.kp == pytest.approx(PIParams().ki / PIParams().kp)
     for kick in (5.0, 40.0):
-        assert _kicked_pi(kp * scale, ki * scale, kick) < 0.05
+        assert _kicked_pi(derived, kick) < 0.05
 
 
-def test_ff_pi_on_yd4_thesis_gains_limit_cycle_and_sector_gains_do_not():
+def test_ff_pi_on_yd4_thesis_gains_limit_cycle_and_derived_gains_do_not():
     # The bug as found (default rig, y_d4), now with the status that says so; the default
-    # "sector" gains track. Table 2.1's inverse (the knobs' default): no artifacts needed.
+    # "gain_margin" gains track. Table 2.1's inverse (the knobs' default) with the lag
+    # identified on the rig.
     from workbench.campaign import run_case
     from workbench.campaign.cases import CampaignCase
+    from workbench.learning import identify_lag
 
-    _, bad = run_case(
-        CampaignCase("ff_pi", "yd4", options={"feedback_gains": "thesis"}), timing=False
-    )
+    models = {"lag_model": identify_lag(SimulatedBench())}
+    thesis = CampaignCase("ff_pi", "yd4", models=models, options={"feedback_gains": "thesis"})
+    _, bad = run_case(thesis, timing=False)
     assert bad["status"] == "limit_cycle", bad["reason"]
     assert bad["max_ss_error_percent"] > 100.0
-    _, good = run_case(CampaignCase("ff_pi", "yd4"), timing=False)
+    _, good = run_case(CampaignCase("ff_pi", "yd4", models=models), timing=False)
     assert good["status"] == "ok", good["reason"]
     assert good["max_ss_error_percent"] < 5.0
 
@@ -177,10 +200,11 @@ def test_ff_pi_on_yd4_thesis_gains_limit_cycle_and_sector_gains_do_not():
 def test_feedback_gains_rule_is_checked_and_explicit_gains_win():
     from workbench.controllers.ff_feedback import feedback_pi_params
     from workbench.hysteresis.pi_model import PIModel
+    from workbench.ident.arx import ARXModel
 
-    lim = CommandLimits()
+    lim, t21, lag = CommandLimits(), PIModel.table_2_1(), ARXModel.table_3_1()
     with pytest.raises(ValueError, match="^feedback_gains: must be one of"):
-        feedback_pi_params("zn", PIModel.table_2_1(), None, {}, lim)
-    assert feedback_pi_params("sector", PIModel.table_2_1(), None, {"kp": 0.5}, lim).kp == 0.5
-    thesis = feedback_pi_params("thesis", PIModel.table_2_1(), None, {}, lim)
+        feedback_pi_params("zn", t21, lag, None, {}, lim)
+    assert feedback_pi_params("gain_margin", t21, lag, None, {"kp": 0.5}, lim).kp == 0.5
+    thesis = feedback_pi_params("thesis", t21, lag, None, {}, lim)
     assert (thesis.kp, thesis.ki) == (PIParams().kp, PIParams().ki)

@@ -16,8 +16,10 @@ mpc         the ARX model chosen by ``mpc_model`` (Table 3.1 with a₂ < 0: ERRA
 ampc_np3/5  RLS + MPC with N_p = 3 or 5, §4.3.2
 mrac        Table 5.1 per reference (Δt = 0.0005 s, ERRATA 8), Γ × ``mrac_gain_scale``, §5.5
 ff_pi       beyond the thesis (§6.3): the feedforward above + PI, its gains by
-            ``feedback_gains`` (default "sector": the §3.4 gains × g_small / g_max of the
-            inverted model, :mod:`workbench.controllers.ff_feedback`; "thesis": as §3.4)
+            ``feedback_gains`` (default "gain_margin": the §3.4 gains, scaled down where the
+            loop's gain margin at the inverted model's largest incremental gain, with the
+            identified ``lag_model``, is below 2; :mod:`workbench.controllers.ff_feedback`.
+            "thesis": as §3.4)
 ff_asym     beyond: feedforward by the asymmetric PI model's numerical inverse
 ff_asym_pi  beyond: ff_asym + PI (gains as ff_pi)
 zpetc_ff_pi beyond (issue 13): ZPETC of the identified lag (``lag_model``) + inverse PI
@@ -64,6 +66,7 @@ from workbench.controllers.zpetc import (
     ZPETCFeedforwardPI,
     ZPETCParams,
 )
+from workbench.ident.arx import ARXModel
 from workbench.learning import LearnedFeedforward, LearnedFeedforwardParams
 from workbench.reference.catalogue import Variant, reference_info
 from workbench.validation import check_positive
@@ -201,9 +204,16 @@ def _asymmetric_model(context: BuildContext) -> dict:
 
 
 def _feedback_gains(options: dict) -> tuple[str, dict]:
-    """``(feedback_gains rule, the other options)``; the rule's default is "sector"."""
+    """``(feedback_gains rule, the other options)``; the rule's default is "gain_margin"."""
     rest = dict(options)
-    return str(rest.pop("feedback_gains", "sector")), rest
+    return str(rest.pop("feedback_gains", "gain_margin")), rest
+
+
+def _lag(context: BuildContext) -> ARXModel:
+    """The identified lag (``lag_model``); without it Table 3.1 (a₂ = −0.01666, ERRATA 2)."""
+    if "lag_model" in context.models:
+        return context.models["lag_model"]
+    return ARXModel.table_3_1(a2_sign=-1)
 
 
 def _with_feedback(context: BuildContext, feedforward: dict) -> FeedforwardFeedback:
@@ -211,7 +221,7 @@ def _with_feedback(context: BuildContext, feedforward: dict) -> FeedforwardFeedb
     ff = FeedforwardParams(**{k: v for k, v in opts.items() if k in _FF_KEYS})
     fb = {k: v for k, v in opts.items() if k not in _FF_KEYS}
     model = ff.model if ff.model is not None else FeedforwardParams().model  # printed: Table 2.1
-    pi = feedback_pi_params(rule, model, ff.u_range_V, fb, context.limits)
+    pi = feedback_pi_params(rule, model, _lag(context), ff.u_range_V, fb, context.limits)
     return FeedforwardFeedback(FeedforwardFeedbackParams(ff, pi))
 
 
@@ -288,11 +298,11 @@ def _zpetc(context: BuildContext, options: dict) -> ZPETCParams:
 
 def build_zpetc_ff_pi(context: BuildContext) -> ZPETCFeedforwardPI:
     """ZPETC + inverse-PI feedforward with PI feedback (beyond the thesis, issue 13); the PI's
-    gains by ``feedback_gains`` (default "sector", :mod:`workbench.controllers.ff_feedback`)."""
+    gains by ``feedback_gains`` (default "gain_margin", :mod:`.controllers.ff_feedback`)."""
     rule, opts = _feedback_gains(context.options)
     zp = _zpetc(context, opts)
     fb = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
-    pi = feedback_pi_params(rule, zp.hysteresis, None, fb, context.limits)
+    pi = feedback_pi_params(rule, zp.hysteresis, zp.dynamics, None, fb, context.limits)
     return ZPETCFeedforwardPI(ZPETCFeedbackParams(zp, pi))
 
 

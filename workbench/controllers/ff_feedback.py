@@ -11,31 +11,40 @@ identified on the rig), and the PI loop (§3.4 gains, ERRATA 4) removes what the
 wrong: model mismatch, creep and drift. Anti-windup acts on the total command
 (:meth:`workbench.controllers.pi.PIController.step_biased`).
 
-Feedback gains on a hysteretic plant (:func:`sector_gain_scale`)
------------------------------------------------------------------
+Feedback gains on a hysteretic plant (:func:`feedback_pi_params`)
+------------------------------------------------------------------
 The PI's correction is added to the command *after* the inverse, so the loop sees the
 stack's raw incremental gain dy/du, and a PI model says how far that varies (Eq. 1.10 with
 the play operator F_r[u] = max(u − r, min(u + r, w))): right after a reversal only ``A`` (and
 any r = 0 operator) moves, ``g_small = A + Σ_{r_i = 0} μ_i``; once the command has travelled
 2 r_i, operator i moves too, up to ``g_max = A + max_j Σ_{i ≤ j} μ_i`` on a long branch (for
-the asymmetric model, ``A`` is P'(u), taken at its smallest and largest on the command range).
-The §3.4 gains were tuned by Ziegler-Nichols at the small-signal gain (the derived rig's K_u
-of issue 10 is the ultimate gain of a 0.1 µm step). A loop that meets a large motion (a jump
-of the reference, the feedforward's first command) sees up to ``g_max / g_small`` times more
-gain: on the derived rig ``hw/pft1110-sim.toml`` that is ~2.8, the PI's gain at the Nyquist
-frequency (K_p + K_i T_s / 2 = 1.38 V/µm) is then above the large-signal ultimate gain
-(~0.73 V/µm), and the loop has a second, large-amplitude equilibrium: a self-sustained
-±40 µm oscillation at half the sampling rate that a 5 V kick starts (tests/
-test_controllers_ff_feedback.py). The variants' default, ``feedback_gains = "sector"``
-(:data:`FEEDBACK_GAIN_RULES`), keeps the Z-N margin at the largest incremental gain instead:
-K_p and K_i are the §3.4 gains times ``g_small / g_max`` of the model the feedforward
-inverts (the ratio comes from the identified model, never from a tracking result);
+the asymmetric model, ``A`` is P'(u), taken at its smallest and largest on the command range;
+:func:`incremental_gain_range`). A linear loop margin computed at the small-signal gain
+therefore says nothing about a large motion (a jump of the reference, the feedforward's first
+command), where the gain is up to ``g_max / g_small`` times larger.
+
+On the derived rig ``hw/pft1110-sim.toml`` (τ = 0.013 ms) this is the y_d4 bug of issue 13:
+with the identified lag (``lag_model``) and PI model, the §3.4 PI's gain margin
+(:func:`gain_margin`) is 2.05 at ``g_small`` but 0.58 at ``g_max`` (ratio 3.5): the phase
+crosses −180° at half the sampling rate, and the loop has a second, large-amplitude
+equilibrium, a self-sustained ±40 µm oscillation at 1 kHz that a 5 V kick starts
+(tests/test_controllers_ff_feedback.py). On the slow rig (τ = 11.9 ms) the lag filters that
+frequency and the margin at ``g_max`` is 38.
+
+The variants' default rule, ``feedback_gains = "gain_margin"`` (:data:`FEEDBACK_GAIN_RULES`),
+keeps the §3.4 gains where the loop has a gain margin of at least
+:data:`REQUIRED_GAIN_MARGIN` = 2 (6 dB, the usual minimum, e.g. Skogestad & Postlethwaite,
+*Multivariable Feedback Control*, 2nd ed., §2.4.3; also the margin the §3.4 gains have at the
+small-signal gain of the derived rig) at the *largest* incremental gain, and otherwise scales
+K_p and K_i together (so K_i/K_p, the Z-N integral time, is kept) until it has exactly that
+margin. Everything comes from the identified models, never from a tracking result.
 ``"thesis"`` keeps the §3.4 gains.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import math
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -43,9 +52,12 @@ import numpy as np
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
 from workbench.controllers.pi import PIController, PIParams
+from workbench.validation import check_positive
 
 #: ``feedback_gains`` of the feedforward + PI variants (module docstring).
-FEEDBACK_GAIN_RULES = ("sector", "thesis")
+FEEDBACK_GAIN_RULES = ("gain_margin", "thesis")
+#: Gain margin the "gain_margin" rule keeps at the largest incremental gain (6 dB).
+REQUIRED_GAIN_MARGIN = 2.0
 
 
 def incremental_gain_range(model: Any, u_range_V: tuple[float, float]) -> tuple[float, float]:
@@ -76,34 +88,57 @@ def incremental_gain_range(model: Any, u_range_V: tuple[float, float]) -> tuple[
     return g_small, g_max
 
 
-def sector_gain_scale(model: Any, u_range_V: tuple[float, float]) -> float:
-    """``g_small / g_max`` of :func:`incremental_gain_range` (≤ 1; module docstring)."""
-    g_small, g_max = incremental_gain_range(model, u_range_V)
-    return g_small / g_max
+def gain_margin(pi: PIParams, dynamics: Any, gain_um_per_V: float, n: int = 8192) -> float:
+    """Gain margin of the PI loop ``L = C(z) · g · G(z) / G(1)`` (``inf`` if it never crosses).
+
+    ``C(z) = K_p + K_i T_s / (1 − z⁻¹)`` (the PI of :class:`PIParams`, its sum including e(k)),
+    ``G`` the linear dynamics (an :class:`~workbench.ident.arx.ARXModel`, Eq. 3.1, delay
+    included) at unit DC gain and ``g = gain_um_per_V``. The margin is ``1 / |L|`` at the
+    frequencies where L crosses the negative real axis, the smallest of them, on ``n``
+    frequencies up to half the sampling rate (a crossing between two is interpolated).
+    """
+    g = check_positive(gain_um_per_V, "gain_um_per_V")
+    w = np.linspace(np.pi / n, np.pi, n)
+    zi = np.exp(-1j * w)
+    a = np.concatenate([[1.0], np.asarray(dynamics.a, dtype=np.float64)])
+    b = np.asarray(dynamics.b, dtype=np.float64)
+    big_g = np.polyval(b[::-1], zi) * zi ** int(dynamics.nk) / np.polyval(a[::-1], zi)
+    loop = (pi.kp + pi.ki_discrete / (1.0 - zi)) * g * big_g / float(dynamics.dc_gain)
+    im, re = loop.imag, loop.real
+    margins = [1.0 / abs(re[-1])] if re[-1] < 0.0 and abs(im[-1]) < 1e-9 * abs(re[-1]) else []
+    for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
+        f = im[i] / (im[i] - im[i + 1])
+        x = re[i] + f * (re[i + 1] - re[i])
+        if x < 0.0:
+            margins.append(-1.0 / x)
+    return min(margins) if margins else math.inf
 
 
 def feedback_pi_params(
     rule: str,
-    model: Any,
+    hysteresis: Any,
+    dynamics: Any,
     u_range_V: tuple[float, float] | None,
     options: dict,
     limits: CommandLimits,
 ) -> PIParams:
-    """The PI of a feedforward + PI variant under ``feedback_gains = rule``.
+    """The PI of a feedforward + PI variant under ``feedback_gains = rule`` (module docstring).
 
     ``options`` are the PI's own (``kp``, ``ki``, ...); given ``kp`` or ``ki`` are used as
-    they are. Otherwise ``"sector"`` scales the §3.4 gains by :func:`sector_gain_scale` of
-    ``model`` (the PI model the feedforward inverts) on ``u_range_V`` (default ``limits``);
-    ``"thesis"`` keeps them.
+    they are. Otherwise ``"gain_margin"`` scales the §3.4 gains by
+    ``min(1, gain_margin / REQUIRED_GAIN_MARGIN)``, the margin taken with ``dynamics`` at the
+    largest incremental gain of ``hysteresis`` (the PI model the feedforward inverts, on
+    ``u_range_V``, default ``limits``); ``"thesis"`` keeps them.
     """
     if rule not in FEEDBACK_GAIN_RULES:
         raise ValueError(f"feedback_gains: must be one of {FEEDBACK_GAIN_RULES}, got {rule!r}")
     opts = {"limits": limits} | dict(options)
-    if rule == "sector" and "kp" not in opts and "ki" not in opts:
-        scale = sector_gain_scale(model, u_range_V or (limits.u_min_V, limits.u_max_V))
-        base = PIParams()
-        opts |= {"kp": base.kp * scale, "ki": base.ki * scale}
-    return PIParams(**opts)
+    pi = PIParams(**opts)
+    if rule == "gain_margin" and "kp" not in opts and "ki" not in opts:
+        _, g_max = incremental_gain_range(hysteresis, u_range_V or (limits.u_min_V, limits.u_max_V))
+        scale = min(1.0, gain_margin(pi, dynamics, g_max) / REQUIRED_GAIN_MARGIN)
+        pi = replace(pi, kp=pi.kp * scale, ki=pi.ki * scale)
+    return pi
 
 
 class FeedforwardFeedbackComposite:
@@ -171,8 +206,6 @@ def _wide(p: FeedforwardParams, limits: CommandLimits) -> FeedforwardParams:
     An asymmetric model's numerical inverse keeps searching ``u_range_V``, by default
     ``limits`` (not the widened ones, where the model is not invertible).
     """
-    from dataclasses import replace
-
     u_range = p.u_range_V
     if u_range is None and p.asymmetric:
         u_range = (limits.u_min_V, limits.u_max_V)

@@ -192,7 +192,7 @@ VARIANTS: dict[str, Variant] = {
             "feedforward + PI",
             "beyond",
             None,
-            ("pi_model",),
+            ("pi_model", "lag_model"),
             f"{_B}:build_ff_pi",
         ),
         Variant(
@@ -208,7 +208,7 @@ VARIANTS: dict[str, Variant] = {
             "asymmetric-PI feedforward + PI",
             "beyond",
             None,
-            ("asym_pi_model",),
+            ("asym_pi_model", "lag_model"),
             f"{_B}:build_ff_asym_pi",
         ),
         Variant(
