@@ -34,7 +34,7 @@ feedforward command between iterations with a law from :mod:`workbench.controlle
   below the best so far multiplies the law's gain by ``gain_decay`` (down to
   ``min_gain_scale``). Near the floor the update is mostly sensor noise, and the fraction
   ``γ/(2-γ)`` of the noise variance that a gain γ writes into the command (for an exact model)
-  then shrinks: with γ = 0.5 the measured error's RMS is √(2/(2-γ)) = 1.15 × the noise, with
+  then shrinks: with γ = 0.6 the measured error's RMS is √(2/(2-γ)) = 1.20 × the noise, with
   γ/8 it is 1.02 ×. ``gain_decay = 1`` turns this off.
 
 The learned feedforward is saved as Parquet (:func:`write_feedforward`): columns ``k``,

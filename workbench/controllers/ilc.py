@@ -32,9 +32,9 @@ forgotten (ρ → 1, never > 1).
 The learned command is clipped to the command limits after every update (a projection, the
 ILC form of anti-windup on the total command: what the rig cannot apply is never learned).
 
-Defaults (ONE set, both rigs): ``γ = 0.5`` (noise: an exact-model law with gain γ leaves
-``√(2/(2-γ))`` × the noise RMS in the measured error, 1.15 × at 0.5, while contracting the
-rest by 0.5 per iteration) and ``Q`` at 950 Hz (4th-order Butterworth, forwards and
+Defaults (ONE set, both rigs): ``γ = 0.6`` (noise: an exact-model law with gain γ leaves
+``√(2/(2-γ))`` × the noise RMS in the measured error, 1.20 × at 0.6, while contracting the
+rest by 0.4 per iteration) and ``Q`` at 950 Hz (4th-order Butterworth, forwards and
 backwards; the cut-off of the issue's feasibility check). Calibration rig: the slow rig
 ``hw/pft1110-slow.toml`` (τ = 11.9 ms); validation rig, defaults unchanged:
 ``hw/pft1110-fast.toml`` (τ = 1.0 ms). (Honest note: the two structural fixes above and the
@@ -42,6 +42,13 @@ gain decay of :func:`workbench.learning.learn` were made while looking at y_d3 r
 rigs.) The model is a first-order lag with static gain identified on each rig by least
 squares (Eqs. 3.2-3.5, :func:`workbench.learning.identify_lag`); the ``arx_models`` of the
 identify stage come from the §3.2 1 Hz record, which does not see the driver lag (issue 10).
+
+How γ was chosen (issue 13, second session): a sweep γ ∈ {0.5, 0.6, 0.7, 0.8} on the
+calibration rig, the slow rig, all four references, 20 iterations, settle 0 s, seeds from 1;
+criterion: the worst reference's first iteration at ≤ 0.1 %, ties to the smaller γ (less
+noise). It gave 8 / 7 / 7 / 11 iterations, so γ = 0.6. Validated unchanged on the default
+rig ``hw/pft1110-sim.toml``: first iteration at ≤ 0.1 % is 9 / 8 / 10 / 8 for y_d1..y_d4
+(γ = 0.5 gave 10 / 10 / 15 / 10). ``benchmarks/bench_learning.py`` re-measures both.
 """
 
 from __future__ import annotations
@@ -58,7 +65,9 @@ from workbench.ident.arx import ARXModel
 from workbench.validation import as_1d_finite, check_int, check_positive
 
 #: Defaults of the learning laws (module docstring: tuned on the slow rig).
-DEFAULT_GAIN = 0.5
+DEFAULT_GAIN = 0.6
+#: The P-type law's γ (its default k_p = γ / 1.2 µm/V; not re-tuned: the comparison law).
+DEFAULT_P_GAIN = 0.5
 DEFAULT_Q_CUTOFF_HZ = 950.0
 DEFAULT_Q_ORDER = 4
 
@@ -120,11 +129,12 @@ def _advance(e: np.ndarray, d: int) -> np.ndarray:
 class PTypeILC:
     """P/PD-type law ``u_{j+1} = Q[u_j + k_p e_j(k+d) + k_d Δe_j(k+d)]`` (module docstring).
 
-    ``k_p`` in V/µm: a guessed gain, not a model (default ``γ / 1.2 µm/V``, the static gain of
-    Table 2.1's PI model). ``k_d`` (V/µm) adds the derivative term (PD type; default 0).
+    ``k_p`` in V/µm: a guessed gain, not a model (default ``γ_P / 1.2 µm/V``, γ_P = 0.5,
+    1.2 µm/V the static gain of Table 2.1's PI model). ``k_d`` (V/µm) adds the derivative
+    term (PD type; default 0).
     """
 
-    kp_V_per_um: float = DEFAULT_GAIN / 1.2
+    kp_V_per_um: float = DEFAULT_P_GAIN / 1.2
     kd_V_per_um: float = 0.0
     delay: int = 1
     q: QFilter = field(default_factory=QFilter)

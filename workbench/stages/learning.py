@@ -1,7 +1,7 @@
 """Stage learning (beyond the thesis): inverse-model ILC per reference on the rig.
 
 For every reference, :func:`workbench.learning.learn` runs the inverse-model law of
-:class:`workbench.controllers.ilc.InverseModelILC` (its defaults: γ = 0.5, a 950 Hz zero-phase
+:class:`workbench.controllers.ilc.InverseModelILC` (its defaults: γ = 0.6, a 950 Hz zero-phase
 Q-filter) on the identified driver lag (``lag_model``), one worker per reference
 (``ctx.map``, the process pool). Every iteration starts from RESET with a new noise seed
 (``seed + j``); the score is the final iteration; the learned command is then replayed once on
