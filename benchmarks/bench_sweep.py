@@ -18,10 +18,12 @@ Issue 15, items 1 and 6. Prints, as medians and ratios:
    With ``--mc-measure M < N`` only M cases run and the time is extrapolated linearly
    (printed as such).
 
-The Monte-Carlo mix: every workbench variant on every reference, in turn; each case's rig
+The Monte-Carlo mix: every workbench variant with a compiled kernel
+(:func:`workbench.campaign.variants.kernel_variants`) on every reference, in turn; each case's rig
 is the default bench with the driver resistance (τ = R·C), hysteresis scale ``a0``, creep
 gains and sensor noise drawn uniformly within ±20 % (noise 0.5-2 nm) from ``--seed``;
-identification models are the printed tables (no per-case re-identification).
+identification models are the printed tables (:func:`~workbench.campaign.variants.
+stand_in_models`; no per-case re-identification).
 
 Run::
 
@@ -39,8 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.campaign import BuildContext, CampaignCase, build_controller, run_case
-from workbench.hysteresis.asymmetric import AsymmetricPIModel
-from workbench.hysteresis.pi_model import PIModel
+from workbench.campaign.variants import kernel_variants, stand_in_models
 from workbench.pipeline.executors import DaskExecutor, LocalPoolExecutor
 from workbench.reference.catalogue import REFERENCES, VARIANTS
 from workbench.rigs.loader import load_rig_spec
@@ -52,26 +53,9 @@ ROOT = Path(__file__).resolve().parents[1]
 FUSED_TRIAL_TARGET_S = 0.03
 MC_TARGET_S = 60.0
 WORKERS = 2
-KERNEL_VARIANTS = (
-    "feedforward",
-    "pi",
-    "mpc",
-    "ampc_np3",
-    "ampc_np5",
-    "mrac",
-    "ff_pi",
-    "ff_asym",
-    "ff_asym_pi",
-)
-_T21 = PIModel.table_2_1()
-#: Printed Table 2.1 as the identified PI model; an asymmetric model invertible on the limits.
-MODELS = {
-    "pi_model": _T21,
-    "asym_pi_model": {
-        "model": AsymmetricPIModel(_T21.thresholds, _T21.weights, np.array([0.22, -0.0005])),
-        "u_range_V": (-30.0, 120.0),
-    },
-}
+#: The variants with a compiled kernel, and the printed-table models they are built on.
+KERNEL_VARIANTS = kernel_variants()
+MODELS = stand_in_models()
 
 
 def _one_trial(fused: bool, duration_s: float):

@@ -8,38 +8,24 @@ import numpy as np
 import pytest
 from numba import njit
 
-from workbench.campaign.variants import BuildContext, Knobs, build_controller, merge_options
+from workbench.campaign.variants import (
+    BuildContext,
+    Knobs,
+    build_controller,
+    kernel_variants,
+    merge_options,
+    stand_in_models,
+)
 from workbench.controllers.pi import PIController, PIParams
 from workbench.fused_loop import NOT_TIMED, ControllerKernel
-from workbench.hysteresis.asymmetric import AsymmetricPIModel
-from workbench.hysteresis.pi_model import PIModel
 from workbench.reference.catalogue import REFERENCES, VARIANTS
 from workbench.rigs.sim import SimulatedBench
 from workbench.signals import reference
 from workbench.trials import command_limits, run_trial
 
-#: The catalogue's variants with a compiled kernel (the thesis's six and the first three beyond it;
-#: the issue-13 controllers run in the step loop).
-KERNEL_VARIANTS = (
-    "feedforward",
-    "pi",
-    "mpc",
-    "ampc_np3",
-    "ampc_np5",
-    "mrac",
-    "ff_pi",
-    "ff_asym",
-    "ff_asym_pi",
-)
-_T21 = PIModel.table_2_1()
-#: Invertible on the command limits: P'(u) = 0.22 - 0.001 u > 0 below 220 V.
-MODELS = {
-    "pi_model": _T21,
-    "asym_pi_model": {
-        "model": AsymmetricPIModel(_T21.thresholds, _T21.weights, np.array([0.22, -0.0005])),
-        "u_range_V": (-30.0, 120.0),
-    },
-}
+#: The catalogue's variants with a compiled kernel, and the stand-in models they are built on.
+KERNEL_VARIANTS = kernel_variants()
+MODELS = stand_in_models()
 
 
 def _controller(key: str, ref: str, rig, options: dict | None = None):
@@ -82,6 +68,9 @@ def _assert_bitwise(step, fused):
 
 
 def test_every_workbench_variant_has_a_kernel():
+    # The thesis's six and every beyond-the-thesis variant but the AMPC-fed ZPETC and the
+    # repetitive controller (they run in the step loop).
+    assert set(VARIANTS) - set(KERNEL_VARIANTS) == {"zpetc_ff_ampc", "repetitive"}
     rig = SimulatedBench()
     assert callable(getattr(rig, "fused_kernel", None))
     for key in KERNEL_VARIANTS:

@@ -56,9 +56,10 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+from numba import njit
 
 from workbench.controllers.base import CommandLimits
-from workbench.controllers.saturation import saturate
+from workbench.controllers.saturation import saturate, saturate_nb
 from workbench.ident.arx import ARXModel
 from workbench.ident.lag import fit_lag, lag_excitation
 from workbench.rigs.protocol import json_ready
@@ -447,6 +448,15 @@ class LearnedFeedforwardParams:
             )
 
 
+@njit(cache=True)
+def _replay_fused(state, y, window, k, diag):  # pragma: no cover - compiled
+    """:meth:`LearnedFeedforward.step` compiled: ``state = (u_ff_V, [u_min, u_max])``."""
+    u_arr, lim = state
+    u, _ = saturate_nb(u_arr[min(k, u_arr.shape[0] - 1)], lim[0], lim[1])
+    diag[0] = u
+    return u
+
+
 class LearnedFeedforward:
     """Replay a learned command through the Controller protocol: ``u(k) = u_ff[k]`` (clipped).
 
@@ -472,6 +482,13 @@ class LearnedFeedforward:
         u = self._u[min(int(k), self._u.size - 1)]
         self._last = saturate(u, self._lo, self._hi)[0]
         return self._last
+
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (the replay has no state)."""
+        from workbench.fused_loop import ControllerKernel
+
+        state = (np.ascontiguousarray(self._u), np.array([self._lo, self._hi]))
+        return ControllerKernel(_replay_fused, state, ("u_ff_V",))
 
     @property
     def status(self) -> tuple[str, str]:

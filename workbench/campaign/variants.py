@@ -48,6 +48,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from workbench.controllers.ampc import AMPC, AMPCParams
 from workbench.controllers.base import CommandLimits, Controller
 from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
@@ -73,6 +75,8 @@ from workbench.validation import check_positive
 
 __all__ = [
     "FEEDFORWARD_SOURCES",
+    "kernel_variants",
+    "stand_in_models",
     "MPC_MODELS",
     "BuildContext",
     "Knobs",
@@ -331,3 +335,44 @@ def build_ilc(context: BuildContext) -> LearnedFeedforward:
     return LearnedFeedforward(
         LearnedFeedforwardParams(cmd.u_ff_V, context.limits, cmd.status, cmd.reason)
     )
+
+
+# ------------------------------------------------------------- stand-ins and fused kernels
+def stand_in_models() -> dict[str, Any]:
+    """Printed-table stand-ins for the artifacts the variants need, for runs without the
+    pipeline (tests, benchmarks): Table 2.1 as ``pi_model``; an asymmetric model on Table
+    2.1's operators, invertible on the default limits (P'(u) = 0.22 − 0.001 u > 0 below
+    220 V); Table 3.1 (a₂ = −0.01666, ERRATA 2) as ``lag_model``; and, as every reference's
+    ``learned_feedforward``, a 0 → 5 V ramp over 0.25 s (then held) with status
+    "converged". (``arx_models`` is left out: the MPC then uses Table 3.1.)"""
+    from workbench.artifact_models import LearnedCommand
+    from workbench.hysteresis.asymmetric import AsymmetricPIModel
+    from workbench.hysteresis.pi_model import PIModel
+    from workbench.reference.catalogue import REFERENCES
+
+    t21 = PIModel.table_2_1()
+    asym = AsymmetricPIModel(t21.thresholds, t21.weights, np.array([0.22, -0.0005]))
+    return {
+        "pi_model": t21,
+        "asym_pi_model": {"model": asym, "u_range_V": (-30.0, 120.0)},
+        "lag_model": ARXModel.table_3_1(a2_sign=-1),
+        "learned_feedforward": {
+            r: LearnedCommand(np.linspace(0.0, 5.0, 500), "converged", "") for r in REFERENCES
+        },
+    }
+
+
+def kernel_variants() -> tuple[str, ...]:
+    """The catalogue's variants whose controller has a compiled step (``fused_kernel``, for
+    :mod:`workbench.fused_loop`), each built with :func:`stand_in_models` on y_d1."""
+    from workbench.reference.catalogue import VARIANTS
+
+    models = stand_in_models()
+    out = []
+    for key, v in VARIANTS.items():
+        needed = {n: models[n] for n in v.needs if n in models}
+        knobs = Knobs(feedforward_inverse="identified")
+        ctx = BuildContext(v, "yd1", CommandLimits(), needed, dict(v.options), knobs)
+        if callable(getattr(build_controller(ctx), "fused_kernel", None)):
+            out.append(key)
+    return tuple(out)

@@ -54,7 +54,7 @@ from numpy.typing import ArrayLike
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.ff_feedback import FeedforwardFeedbackComposite
-from workbench.controllers.pi import PIController, PIParams
+from workbench.controllers.pi import PIController, PIParams, pi_biased_kernel
 from workbench.controllers.saturation import saturate
 from workbench.hysteresis.inverse import inverse_pi
 from workbench.hysteresis.pi_model import PIModel, pi_step_kernel
@@ -181,6 +181,32 @@ def zpetc_step_kernel(window, c, a, bs, v_hist, u_hist):  # pragma: no cover - n
     return u
 
 
+@numba.njit(cache=True)
+def zpetc_started_step(window, c, a, bs, v_hist, u_hist, zs):  # pragma: no cover - numba
+    """:meth:`ZPETCStepper.step` compiled: ``zs = [started, Σc, Σa, Σbs]``; the first call
+    sets the rest state from ``window[0]`` (same operations, same order)."""
+    if zs[0] < 0.5:
+        v0 = window[0] * zs[1]
+        for i in range(v_hist.shape[0]):
+            v_hist[i] = v0
+        u0 = v0 * zs[2] / zs[3]
+        for i in range(u_hist.shape[0]):
+            u_hist[i] = u0
+        zs[0] = 1.0
+    return zpetc_step_kernel(window, c, a, bs, v_hist, u_hist)
+
+
+@numba.njit(cache=True)
+def _zpetc_ff_pi_fused(state, y, window, k, diag):  # pragma: no cover - numba
+    """:class:`ZPETCFeedforwardPI`'s step: ZPETC, the inverse PI model, then the PI."""
+    c, a, bs, vh, uh, zs, r, mu, hp, w, s, pp = state
+    u_ff = zpetc_started_step(window, c, a, bs, vh, uh, zs)
+    if hp[1] > 0.5:
+        u_ff = pi_step_kernel(u_ff, r, mu, hp[0], w)
+    diag[0] = u_ff
+    return pi_biased_kernel(s, pp, y, window[0], u_ff, diag, 1)
+
+
 class ZPETCStepper:
     """Per-sample form of :func:`zpetc_sequence` (same initial rest, same outputs)."""
 
@@ -204,6 +230,13 @@ class ZPETCStepper:
             self._u[:] = v0 * float(np.sum(f.a)) / float(np.sum(f.bs))
             self._started = True
         return zpetc_step_kernel(window, f.c, f.a, f.bs, self._v, self._u)
+
+    def kernel_state(self) -> tuple[np.ndarray, ...]:
+        """``(c, a, bs, v_hist, u_hist, zs)`` of :func:`zpetc_started_step`, current state."""
+        f = self.filt
+        sums = [float(np.sum(f.c)), float(np.sum(f.a)), float(np.sum(f.bs))]
+        zs = np.array([1.0 if self._started else 0.0] + sums)
+        return (f.c, f.a, f.bs, self._v.copy(), self._u.copy(), zs)
 
 
 @dataclass(frozen=True)
@@ -267,6 +300,15 @@ class ZPETCFeedforward:
         self._wd = 0.0
         self._u = 0.0
         self._e = 0.0
+
+    def kernel_state(self) -> tuple[np.ndarray, ...]:
+        """The ZPETC's :meth:`ZPETCStepper.kernel_state`, then ``(r, mu, [Â, hysteresis?], w)``
+        of the inverse PI model (empty arrays without hysteresis), current state."""
+        if self.params.hysteresis is None:
+            inv = (np.zeros(0), np.zeros(0), np.array([0.0, 0.0]), np.zeros(0))
+        else:
+            inv = (self._r, self._mu, np.array([self._a_hat, 1.0]), self._w.copy())
+        return self._zp.kernel_state() + inv
 
     def feedforward(self, yd_preview_um: np.ndarray) -> float:
         """The unclipped feedforward command u_ff(k), V."""
@@ -351,6 +393,14 @@ class ZPETCFeedforwardPI(FeedforwardFeedbackComposite):
         """``u(k) = u_ff(k) + u_PI(k)``, limited, with conditional integration on the total."""
         self._u_ff = self._ff.feedforward(yd_preview_um)
         return self._fb.step_biased(y_um, yd_preview_um, k, self._u_ff)
+
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (from the current state)."""
+        from workbench.controllers.pi import PI_DIAGNOSTICS
+        from workbench.fused_loop import ControllerKernel
+
+        state = self._ff.kernel_state() + self._fb.kernel_arrays()
+        return ControllerKernel(_zpetc_ff_pi_fused, state, ("u_ff_V",) + PI_DIAGNOSTICS)
 
 
 class ZPETCFeedforwardAMPC(FeedforwardFeedbackComposite):
