@@ -86,6 +86,22 @@ def main() -> None:
     print(f"    target {FUSED_TARGET_S} s -> ratio {medf / FUSED_TARGET_S:.2f}")
     print(f"  run_trial default (fused + replay timing) {statistics.median(default_w):.3f} s")
 
+    # Where the fused trial's time goes, in CPU time of this process (less sensitive than wall
+    # time to the other jobs on a shared machine): the PI's kernel is a few operations, so its
+    # fused trial is the rig kernel's floor; AMPC minus that is the AMPC kernel.
+    cpu = {}
+    for key in ("pi", "ampc_np5"):
+        runs = []
+        for _ in range(args.repeats):
+            c0 = time.process_time()
+            _trial(key, "yd1", True, False)
+            runs.append(time.process_time() - c0)
+        cpu[key] = statistics.median(runs)
+    print("  fused trial CPU time (process_time, rig and controller built inside), median:")
+    print(f"    PI (rig kernel floor) {cpu['pi']:.4f} s, AMPC N_p=5 {cpu['ampc_np5']:.4f} s")
+    print(f"    AMPC kernel ~ {cpu['ampc_np5'] - cpu['pi']:.4f} s; rig floor / target "
+          f"{cpu['pi'] / FUSED_TARGET_S:.2f}")  # fmt: skip
+
     meds, p99s, walls_m = [], [], []
     for _ in range(args.repeats):
         w, _, c, status, _ = _trial("mrac", "yd1")
