@@ -11,10 +11,12 @@ from hypothesis import strategies as st
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.ilc import frequency_response
+from workbench.controllers.pi import PIParams
 from workbench.controllers.zpetc import (
     ZPETCFeedbackParams,
     ZPETCFeedforward,
     ZPETCFeedforwardPI,
+    ZPETCInverseLoopPI,
     ZPETCParams,
     zpetc_filter,
     zpetc_sequence,
@@ -164,3 +166,55 @@ def test_zpetc_with_ampc_leaves_an_exact_feedforward_alone_and_keeps_the_limits(
     res = run_trial(rig, ctrl, _sine_reference(30.0, 0.3), stop_on_saturation_s=10.0)
     u = res.trace["u_V"].to_numpy()
     assert np.all((u >= -5.0) & (u <= 5.0)) and np.any(np.abs(u) == 5.0)
+
+
+# ------------------------------------------------------- the PI through the inverse PI model
+def _inverse_loop(kp: float, ki: float, hysteresis: PIModel, limits=None) -> ZPETCInverseLoopPI:
+    lim = limits if limits is not None else CommandLimits()
+    ff = ZPETCParams(dynamics=LAG, hysteresis=hysteresis, limits=lim)
+    return ZPETCInverseLoopPI(ZPETCFeedbackParams(ff, PIParams(kp=kp, ki=ki, limits=lim)))
+
+
+def test_inverse_loop_is_the_zpetc_plus_pi_correction_through_a_linear_inverse():
+    # A PI model with its one operator at weight 0 is y = A u; its inverse is u = w / A.
+    # Then u(k) = (ZPETC{G_n}[y_d](k) + K_p e(k) + K_i T_s Σ e) / A, computed here on whole
+    # sequences (zpetc_sequence, cumsum) for recorded measurements: no saturation.
+    lin = PIModel([1.0], [0.0], 1.25)
+    ctrl = _inverse_loop(0.3, 600.0, lin)
+    n = 400
+    t = np.arange(n) * DT
+    yd = 3.0 * np.sin(2 * np.pi * 5 * t) + 1.0
+    y = yd + np.random.default_rng(4).normal(0.0, 0.05, n)
+    p = ctrl.preview
+    pad = np.concatenate([yd, np.full(p, yd[-1])])
+    u = np.array([ctrl.step(y[k], pad[k : k + p + 1], k) for k in range(n)])
+    e = yd - y
+    wd = zpetc_sequence(zpetc_filter(LAG, unit_dc_gain=True), yd, future="hold")
+    expected = (wd + 0.3 * e + 600.0 * DT * np.cumsum(e)) / 1.25
+    np.testing.assert_allclose(u, expected, rtol=1e-12, atol=1e-12)
+    assert ctrl.diagnostics["correction_um"] == pytest.approx(0.3 * e[-1] + 0.3 * np.sum(e))
+
+
+def test_inverse_loop_keeps_the_limits_and_holds_the_sum_when_saturated():
+    lim = CommandLimits(-5.0, 5.0)
+    ctrl = _inverse_loop(0.3, 600.0, PIModel.table_2_1(), lim)
+    window = np.full(ctrl.preview + 1, 40.0)
+    u = [ctrl.step(0.0, window, k) for k in range(300)]
+    assert max(u) == 5.0 and min(u) >= -5.0
+    s = ctrl.diagnostics["sum_e_um"]
+    ctrl.step(0.0, window, 300)
+    assert ctrl.diagnostics["sum_e_um"] == s and ctrl.diagnostics["integration_held"] == 1.0
+    assert ctrl.step(100.0, np.full(ctrl.preview + 1, -40.0), 301) == -5.0
+
+
+def test_inverse_loop_gains_have_a_gain_margin_of_two_at_unit_gain():
+    from workbench.controllers.ff_feedback import gain_margin, inverse_loop_pi_params
+
+    pi = inverse_loop_pi_params("gain_margin", LAG, {}, CommandLimits())
+    assert gain_margin(pi, LAG, 1.0) == pytest.approx(2.0, rel=1e-6)
+    assert pi.ki / pi.kp == pytest.approx(PIParams().ki / PIParams().kp)
+    assert inverse_loop_pi_params("gain_margin", LAG, {"kp": 0.2}, CommandLimits()).kp == 0.2
+    with pytest.raises(ValueError, match="^feedback_gains: 'thesis' has no meaning"):
+        inverse_loop_pi_params("thesis", LAG, {}, CommandLimits())
+    with pytest.raises(ValueError, match="^feedforward: needs a hysteresis model"):
+        ZPETCInverseLoopPI(ZPETCFeedbackParams(ZPETCParams(dynamics=LAG), pi))

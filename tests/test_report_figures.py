@@ -167,8 +167,8 @@ def test_missing_data_is_reported_not_drawn(tmp_path):
     rep = write_figures(tmp_path, trials={("mpc", "yd1"): make_trace("yd1", 400)})
     assert {w.spec.number for w in rep.written} == {"4.2", "4.3"}
     missing = {s.number: why for s, why in rep.missing}
-    # the 76 other thesis figures, Fig. B.1 (no learning data) and B.2-B.17 (no trials)
-    assert len(missing) == 93
+    # the 76 other thesis figures, Fig. B.1 (no learning data) and B.2-B.21 (no trials)
+    assert len(missing) == 97
     assert missing["B.1"] == "no learning['convergence']"
     assert missing["4.4"] == "no trial (mpc, yd2)"
     assert missing["2.1"] == "no identification['pi']"

@@ -24,6 +24,8 @@ ff_asym     beyond: feedforward by the asymmetric PI model's numerical inverse
 ff_asym_pi  beyond: ff_asym + PI (gains as ff_pi)
 zpetc_ff_pi beyond (issue 13): ZPETC of the identified lag (``lag_model``) + inverse PI
             (identified ``pi_model``) feedforward with preview, + PI feedback (gains as ff_pi)
+zpetc_inv_pi   beyond: the same ZPETC, with the PI (µm/µm) correcting the displacement the
+            inverse PI model is asked for; K_i/K_p of §3.4 at a gain margin of 2
 zpetc_ff_ampc  beyond: the same feedforward + AMPC (N_p = 3) on its deviation
 repetitive  beyond: repetitive control on the ZPETC feedforward, the reference's period
             from the catalogue
@@ -57,6 +59,7 @@ from workbench.controllers.ff_feedback import (
     FeedforwardFeedback,
     FeedforwardFeedbackParams,
     feedback_pi_params,
+    inverse_loop_pi_params,
 )
 from workbench.controllers.mpc import MPC, MPCParams
 from workbench.controllers.mrac import MRACController, table_5_1_settings
@@ -66,6 +69,7 @@ from workbench.controllers.zpetc import (
     ZPETCFeedbackParams,
     ZPETCFeedforwardAMPC,
     ZPETCFeedforwardPI,
+    ZPETCInverseLoopPI,
     ZPETCParams,
 )
 from workbench.ident.arx import ARXModel
@@ -308,6 +312,16 @@ def build_zpetc_ff_pi(context: BuildContext) -> ZPETCFeedforwardPI:
     fb = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
     pi = feedback_pi_params(rule, zp.hysteresis, zp.dynamics, None, fb, context.limits)
     return ZPETCFeedforwardPI(ZPETCFeedbackParams(zp, pi))
+
+
+def build_zpetc_inv_pi(context: BuildContext) -> ZPETCInverseLoopPI:
+    """ZPETC feedforward with the PI through the inverse PI model (issue 13); gains by
+    :func:`workbench.controllers.ff_feedback.inverse_loop_pi_params`."""
+    rule, opts = _feedback_gains(context.options)
+    zp = _zpetc(context, opts)
+    fb = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
+    pi = inverse_loop_pi_params(rule, zp.dynamics, fb, context.limits)
+    return ZPETCInverseLoopPI(ZPETCFeedbackParams(zp, pi))
 
 
 def build_zpetc_ff_ampc(context: BuildContext) -> ZPETCFeedforwardAMPC:

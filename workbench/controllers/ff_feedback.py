@@ -141,6 +141,33 @@ def feedback_pi_params(
     return pi
 
 
+def inverse_loop_pi_params(
+    rule: str, dynamics: Any, options: dict, limits: CommandLimits
+) -> PIParams:
+    """The PI of a feedback *through* the inverse
+    (:class:`~workbench.controllers.zpetc.ZPETCInverseLoopPI`; K_p in µm/µm, K_i in 1/s).
+
+    The inverse linearises the hysteresis, so the loop's gain is that of ``dynamics`` at
+    unit DC gain, and §3.4's volts have no meaning there. ``"gain_margin"`` keeps §3.4's
+    ratio K_i/K_p (the Z-N integral time) and sets the level so that :func:`gain_margin`
+    with ``dynamics`` at gain 1 is :data:`REQUIRED_GAIN_MARGIN`; given ``kp`` or ``ki`` are
+    used as they are. ``"thesis"`` is refused (no §3.4 gain in µm/µm).
+    """
+    if rule not in FEEDBACK_GAIN_RULES:
+        raise ValueError(f"feedback_gains: must be one of {FEEDBACK_GAIN_RULES}, got {rule!r}")
+    opts = {"limits": limits} | dict(options)
+    if "kp" in opts or "ki" in opts:
+        return PIParams(**opts)
+    if rule == "thesis":
+        raise ValueError("feedback_gains: 'thesis' has no meaning through the inverse (um/um)")
+    thesis = PIParams()
+    unit = PIParams(**(opts | {"kp": 1.0, "ki": thesis.ki / thesis.kp}))
+    level = gain_margin(unit, dynamics, 1.0) / REQUIRED_GAIN_MARGIN
+    if not math.isfinite(level):
+        raise ValueError("dynamics: the loop never crosses -180 deg; no gain-margin level")
+    return replace(unit, kp=level, ki=unit.ki * level)
+
+
 class FeedforwardFeedbackComposite:
     """What every feedforward + feedback composite shares: its parts ``_ff`` and ``_fb``,
     the last feedforward command ``_u_ff``, ``reset``, ``diagnostics`` and ``describe``."""

@@ -55,7 +55,7 @@ from numpy.typing import ArrayLike
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.ff_feedback import FeedforwardFeedbackComposite
 from workbench.controllers.pi import PIController, PIParams, pi_biased_kernel
-from workbench.controllers.saturation import saturate
+from workbench.controllers.saturation import saturate, saturate_nb
 from workbench.hysteresis.inverse import inverse_pi
 from workbench.hysteresis.pi_model import PIModel, pi_step_kernel
 from workbench.ident.arx import ARXModel
@@ -321,6 +321,15 @@ class ZPETCFeedforward:
             return wd
         return pi_step_kernel(wd, self._r, self._mu, self._a_hat, self._w)
 
+    def through_inverse(self, yd_preview_um: np.ndarray, correction_um: float) -> float:
+        """``PI⁻¹[ZPETC{G_n}[y_d](k) + correction_um]``, V (unclipped; needs the hysteresis)."""
+        window = np.asarray(yd_preview_um, dtype=np.float64)
+        if window.shape[0] < self.preview + 1:
+            raise ValueError(f"yd_preview_um: needs {self.preview + 1} samples (preview)")
+        wd = self._zp.step(window[: self.preview + 1])
+        self._wd = wd
+        return pi_step_kernel(wd + correction_um, self._r, self._mu, self._a_hat, self._w)
+
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """Return the clipped feedforward command u(k), V (``y_um`` only for diagnostics)."""
         u = self.feedforward(yd_preview_um)
@@ -403,6 +412,143 @@ class ZPETCFeedforwardPI(FeedforwardFeedbackComposite):
         return ControllerKernel(_zpetc_ff_pi_fused, state, ("u_ff_V",) + PI_DIAGNOSTICS)
 
 
+@numba.njit(cache=True)
+def _zpetc_inverse_loop_fused(state, y, window, k, diag):  # pragma: no cover - numba
+    """:meth:`ZPETCInverseLoopPI.step` compiled (same operations, same order)."""
+    c, a, bs, vh, uh, zs, r, mu, hp, w, s, pp, last = state
+    kp = pp[0]
+    kis = pp[1]
+    e = window[0] - y
+    di = kis * e
+    held = 0.0
+    if pp[2] > 0.5 and ((last[0] > 0.0 and di > 0.0) or (last[0] < 0.0 and di < 0.0)):
+        s_new = s[0]
+        held = 1.0
+    else:
+        s_new = s[0] + e
+    s[0] = s_new
+    corr = kp * e + kis * s_new
+    wd = zpetc_started_step(window, c, a, bs, vh, uh, zs)
+    u_unsat = pi_step_kernel(wd + corr, r, mu, hp[0], w)
+    u, sat = saturate_nb(u_unsat, pp[3], pp[4])
+    last[0] = sat
+    diag[0] = wd
+    diag[1] = corr
+    diag[2] = e
+    diag[3] = s_new
+    diag[4] = u_unsat
+    diag[5] = sat
+    diag[6] = held
+    return u
+
+
+#: Diagnostics of :class:`ZPETCInverseLoopPI`, in order (the compiled kernel writes them so).
+INVERSE_LOOP_DIAGNOSTICS = (
+    "wd_um",
+    "correction_um",
+    "e_um",
+    "sum_e_um",
+    "u_unsat_V",
+    "saturated",
+    "integration_held",
+)
+
+
+class ZPETCInverseLoopPI:
+    """ZPETC feedforward with the PI feedback *through* the inverse PI model.
+
+    Beyond the thesis (issue 13). :class:`ZPETCFeedforwardPI` adds the PI's volts after the
+    inverse, so its loop sees the stack's raw incremental gain, which varies 3.5-fold on the
+    derived rig (:mod:`workbench.controllers.ff_feedback`). Here the PI corrects the
+    displacement the inverse is asked for (cf. Fig. 1.8, inverse-feedforward-based feedback):
+
+        e(k)   = y_d(k) − y(k)
+        c(k)   = K_p e(k) + K_i T_s Σ_{i ≤ k} e(i)                              (µm)
+        w_d(k) = ZPETC{G_n}[y_d](k)                      (the dynamics inverse, µm)
+        u(k)   = sat( PI⁻¹[w_d(k) + c(k)] )              (Eqs. 2.1-2.4, V)
+
+    so the loop sees hysteresis ∘ inverse ≈ 1 µm/µm, whatever the amplitude, times the
+    linear dynamics. ``K_p`` is in µm/µm, ``K_i`` in 1/s. The variant's gains
+    (:func:`workbench.controllers.ff_feedback.inverse_loop_pi_params`): the §3.4 ratio
+    K_i/K_p (the Z-N integral time), at the level that gives a gain margin of 2 with the
+    identified lag at unit gain.
+
+    Anti-windup on the total command: the error is not added to the sum while the previous
+    command sat at a limit and adding it would push further out (conditional integration on
+    the last sample's saturation: the inverse has state, so the command cannot be tried
+    twice). The inverse's operators follow the unclipped command.
+    """
+
+    name = "zpetc_inverse_loop_pi"
+
+    def __init__(self, params: ZPETCFeedbackParams) -> None:
+        if not isinstance(params, ZPETCFeedbackParams):
+            raise ValueError("params: must be a ZPETCFeedbackParams")
+        self.params = p = params
+        if p.feedforward.hysteresis is None:
+            raise ValueError("feedforward: needs a hysteresis model (the PI acts through it)")
+        if not isinstance(p.feedback, PIParams):
+            raise ValueError("feedback: must be a PIParams (gains in um/um and 1/s)")
+        self._ff = ZPETCFeedforward(p.feedforward)
+        self._pi = p.feedback
+        self._kp = float(p.feedback.kp)
+        self._kis = float(p.feedback.ki_discrete)
+        self._cond = p.feedback.anti_windup == "conditional"
+        self._u_min, self._u_max = p.feedforward.limits.u_min_V, p.feedforward.limits.u_max_V
+        self.preview = self._ff.preview
+        self.reset()
+
+    def reset(self) -> None:
+        """Rest state of the feedforward; the PI's sum at zero."""
+        self._ff.reset()
+        self._sum = self._e = self._corr = self._u_unsat = 0.0
+        self._sat = self._held = 0.0
+
+    def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
+        """``u(k) = sat(PI⁻¹[w_d(k) + c(k)])`` in V (class docstring)."""
+        e = float(yd_preview_um[0]) - float(y_um)
+        if not math.isfinite(e):
+            raise ValueError(f"y_um: must be finite, got {y_um}")
+        di = self._kis * e
+        held = 0.0
+        if self._cond and ((self._sat > 0.0 and di > 0.0) or (self._sat < 0.0 and di < 0.0)):
+            s_new = self._sum
+            held = 1.0
+        else:
+            s_new = self._sum + e
+        self._sum = s_new
+        corr = self._kp * e + self._kis * s_new
+        u_unsat = self._ff.through_inverse(yd_preview_um, corr)
+        u, sat = saturate(u_unsat, self._u_min, self._u_max)
+        self._e, self._corr, self._u_unsat, self._sat, self._held = e, corr, u_unsat, sat, held
+        return u
+
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (from the current state)."""
+        from workbench.fused_loop import ControllerKernel
+
+        pp = np.array([self._kp, self._kis, 1.0 if self._cond else 0.0, self._u_min, self._u_max])
+        state = self._ff.kernel_state() + (np.array([self._sum]), pp, np.array([self._sat]))
+        return ControllerKernel(_zpetc_inverse_loop_fused, state, INVERSE_LOOP_DIAGNOSTICS)
+
+    @property
+    def diagnostics(self) -> dict[str, float]:
+        """:data:`INVERSE_LOOP_DIAGNOSTICS`: the dynamics-inverted reference, the PI's
+        correction and error sum, the inverse's output, saturation and anti-windup flags."""
+        values = (self._ff._wd, self._corr, self._e, self._sum, self._u_unsat, self._sat)
+        return dict(zip(INVERSE_LOOP_DIAGNOSTICS, values + (self._held,), strict=True))
+
+    def describe(self) -> dict[str, Any]:
+        """Parameters for trace metadata."""
+        pi = self._pi
+        return {
+            "controller": self.name,
+            "feedforward": self._ff.describe(),
+            "feedback": {"kp_um_per_um": pi.kp, "ki_per_s": pi.ki, "ts_s": pi.ts_s,
+                         "anti_windup": pi.anti_windup, "path": "through the inverse"},
+        }  # fmt: skip
+
+
 class ZPETCFeedforwardAMPC(FeedforwardFeedbackComposite):
     """ZPETC + inverse-PI feedforward plus AMPC feedback on the feedforward's deviation.
 
@@ -455,6 +601,7 @@ __all__ = [
     "ZPETCFeedforwardAMPC",
     "ZPETCFeedforwardPI",
     "ZPETCFilter",
+    "ZPETCInverseLoopPI",
     "ZPETCParams",
     "ZPETCStepper",
     "zpetc_filter",

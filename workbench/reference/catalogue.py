@@ -220,6 +220,14 @@ VARIANTS: dict[str, Variant] = {
             f"{_B}:build_zpetc_ff_pi",
         ),
         Variant(
+            "zpetc_inv_pi",
+            "ZPETC feedforward + PI through the inverse",
+            "beyond",
+            None,
+            ("pi_model", "lag_model"),
+            f"{_B}:build_zpetc_inv_pi",
+        ),
+        Variant(
             "zpetc_ff_ampc",
             "ZPETC + inverse-PI feedforward + AMPC",
             "beyond",

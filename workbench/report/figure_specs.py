@@ -222,10 +222,10 @@ BEYOND_FIGURES: tuple[FigureSpec, ...] = (
         "Inverse-model ILC: max steady-state error against iteration, per reference",
         note="The learning stage's learning_convergence; the dashed line is the sensor floor.",
     ),
-) + tuple(  # B.2-B.17: tracking with zoom of the issue-13 variants, four references each
+) + tuple(  # B.2-B.21: tracking with zoom of the issue-13 variants, four references each
     FigureSpec(f"B.{2 + 4 * i + j}", "tracking", "trial", "learning",
                f"Tracking result of {VARIANTS[v].label}, {REFERENCES[r].label}", v, r)
-    for i, v in enumerate(("zpetc_ff_pi", "zpetc_ff_ampc", "repetitive", "ilc"))
+    for i, v in enumerate(("zpetc_ff_pi", "zpetc_ff_ampc", "repetitive", "ilc", "zpetc_inv_pi"))
     for j, r in enumerate(REFERENCES)
 )  # fmt: skip
 #: Every figure the report draws: the thesis's, then those beyond it.
