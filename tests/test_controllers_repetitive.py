@@ -89,3 +89,44 @@ def test_repetitive_control_learns_within_one_trial_on_the_fast_rig():
     assert last < 0.1 * first
     u = res.trace["u_V"].to_numpy()
     assert np.all((u >= -30.0) & (u <= 120.0))
+
+
+def test_inverse_loop_base_learns_within_one_trial_on_the_default_rig():
+    # The variant's base: the PI through the inverse (gain margin 2 with the rig's own lag).
+    # On the derived default rig, with Table 2.1's inverse (far from the rig's hysteresis),
+    # the error of the last 0.1 s period falls below a tenth of the first's and the command
+    # stays within the limits.
+    from workbench.controllers.base import CommandLimits
+    from workbench.controllers.ff_feedback import inverse_loop_pi_params
+    from workbench.hysteresis.pi_model import PIModel
+
+    rig = SimulatedBench.from_toml()
+    lag = identify_lag(rig)
+    base = ZPETCParams(dynamics=lag, hysteresis=PIModel.table_2_1())
+    pi = inverse_loop_pi_params("gain_margin", lag, {}, CommandLimits())
+    ctrl = for_reference("yd2", base, base_feedback=pi)
+    assert type(ctrl.base).__name__ == "ZPETCInverseLoopPI"
+    res = run_trial(rig, ctrl, reference("yd2", DT, duration_s=1.0))
+    assert res.ok and ctrl.status[0] == "ok"
+    e = np.abs(res.trace["e_um"].to_numpy()).reshape(-1, 200)
+    assert e[-1].max() < 0.1 * e[0].max()
+    u = res.trace["u_V"].to_numpy()
+    assert np.all((u >= -30.0) & (u <= 120.0))
+
+
+def test_the_variant_builds_the_inverse_loop_base_by_default():
+    from workbench.campaign.variants import BuildContext, build_controller, stand_in_models
+    from workbench.controllers.base import CommandLimits
+    from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCInverseLoopPI
+    from workbench.reference.catalogue import VARIANTS
+
+    v, models = VARIANTS["repetitive"], stand_in_models()
+    needed = {n: models[n] for n in v.needs}
+
+    def build(options):
+        return build_controller(BuildContext(v, "yd1", CommandLimits(), needed, options))
+
+    assert isinstance(build({}).base, ZPETCInverseLoopPI)
+    assert isinstance(build({"base": "open_loop"}).base, ZPETCFeedforward)
+    with pytest.raises(ValueError, match="^base: must be one of"):
+        build({"base": "pid"})

@@ -27,7 +27,8 @@ zpetc_ff_pi beyond (issue 13): ZPETC of the identified lag (``lag_model``) + inv
 zpetc_inv_pi   beyond: the same ZPETC, with the PI (µm/µm) correcting the displacement the
             inverse PI model is asked for; K_i/K_p of §3.4 at a gain margin of 2
 zpetc_ff_ampc  beyond: the same feedforward + AMPC (N_p = 3) on its deviation
-repetitive  beyond: repetitive control on the ZPETC feedforward, the reference's period
+repetitive  beyond: repetitive control on the ZPETC feedforward with the PI through the
+            inverse (``base``: "inverse_loop_pi", or "open_loop"), the reference's period
             from the catalogue
 ilc         beyond: replay of the learning stage's ``learned_feedforward`` (inverse-model ILC)
 =========== ========================================================================
@@ -333,11 +334,24 @@ def build_zpetc_ff_ampc(context: BuildContext) -> ZPETCFeedforwardAMPC:
     return ZPETCFeedforwardAMPC(ZPETCFeedbackParams(_zpetc(context, context.options), ampc))
 
 
+#: ``base`` option of the repetitive variant: the base loop it learns through.
+REPETITIVE_BASES = ("inverse_loop_pi", "open_loop")
+
+
 def build_repetitive(context: BuildContext) -> RepetitiveController:
-    """Repetitive control on the ZPETC feedforward, period from the catalogue (issue 13)."""
-    rc = {k: v for k, v in context.options.items() if k not in _ZPETC_KEYS}
+    """Repetitive control, period from the catalogue (issue 13), on the ZPETC feedforward
+    with the PI through the inverse (``base = "inverse_loop_pi"``, default; its gains as
+    ``zpetc_inv_pi``'s) or on the feedforward alone (``"open_loop"``)."""
+    opts = dict(context.options)
+    base = opts.pop("base", "inverse_loop_pi")
+    if base not in REPETITIVE_BASES:
+        raise ValueError(f"base: must be one of {REPETITIVE_BASES}, got {base!r}")
+    rc = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
+    zp = _zpetc(context, opts)
+    if base == "inverse_loop_pi":
+        rc["base_feedback"] = inverse_loop_pi_params("gain_margin", zp.dynamics, {}, zp.limits)
     period = reference_info(context.reference).period_s
-    return RepetitiveController(RepetitiveParams(period, _zpetc(context, context.options), **rc))
+    return RepetitiveController(RepetitiveParams(period, zp, **rc))
 
 
 def build_ilc(context: BuildContext) -> LearnedFeedforward:

@@ -9,15 +9,19 @@ reference):
     r(t)    = r(t-N) + γ Σ_{i=-M..M} q_i e(t-N+i),   e = y_d - y     (correction, µm)
     u(k)    = base.step(y(k), [y_d'(k), ..., y_d'(k+P)], k)
 
-- The base is the open-loop dynamics-inverting feedforward of
-  :mod:`workbench.controllers.zpetc` (:class:`ZPETCFeedforward`, ZPETC of the lag then the
-  inverse PI model): its map ``T`` from y_d' to y is close to 1 over the band of the
+- The base is the dynamics-inverting feedforward of :mod:`workbench.controllers.zpetc`
+  (ZPETC of the lag then the inverse PI model), by itself (:class:`ZPETCFeedforward`,
+  ``base_feedback=None``) or with a PI through the inverse
+  (:class:`~workbench.controllers.zpetc.ZPETCInverseLoopPI`, ``base_feedback`` its
+  :class:`PIParams`): its map ``T`` from y_d' to y is close to 1 over the band of the
   references, and the base itself is the learning filter (its ZPETC inverse and preview P are
   the phase lead). For a linear plant the error contracts from period to period by
-  ``|1 - γ Q(ω) T(ω)|``. A base with feedback also works in principle, but with the §3.4 PI
-  its closed loop is lightly damped on the slow rig (a peak near 60 Hz, where
-  ``|1 - γT| > 1``), and learning through it grew the error there; so the default base is
-  open loop.
+  ``|1 - γ Q(ω) T(ω)|``. A base with the §3.4 PI on the *command* is lightly damped on the
+  slow rig (a peak near 60 Hz, where ``|1 - γT| > 1``) and learning through it grew the
+  error there. The PI through the inverse, at a gain margin of 2, is not: the ``repetitive``
+  variant uses it (:func:`workbench.campaign.variants.build_repetitive`; measured in issue
+  13's second session: default rig y_d1/y_d2/y_d4 0.07/0.07/0.09 % against 0.07/0.07/0.37 %
+  with the open-loop base; slow rig 1.4-3.7 % against 12-14 %, stalled in both).
 - The stabilising filter ``q`` is a zero-phase (symmetric) FIR low-pass, by default
   ``[1/4, 1/2, 1/4]`` (``|Q(ω)| = cos²(ω/2)``: 0.998 at 30 Hz, 1/2 at 500 Hz, 0 at Nyquist),
   which keeps the unmodelled sensor lag and stage resonance out of the learning. ``r(t)``
@@ -51,7 +55,13 @@ from typing import Any
 import numba
 import numpy as np
 
-from workbench.controllers.zpetc import ZPETCFeedforward, ZPETCParams
+from workbench.controllers.pi import PIParams
+from workbench.controllers.zpetc import (
+    ZPETCFeedbackParams,
+    ZPETCFeedforward,
+    ZPETCInverseLoopPI,
+    ZPETCParams,
+)
 from workbench.validation import as_1d_finite, check_int, check_positive
 
 #: Memory limit of the period buffers, samples (two float64 buffers of this length: 16 MB).
@@ -133,6 +143,9 @@ class RepetitiveParams:
     stall_error_um : float
         Errors at or below this are not "stalled" (default 0.02 µm = 0.2 % of 10 µm, issue
         13's target for repetitive control: a trial that stops improving above it says so).
+    base_feedback : PIParams or None
+        ``None``: the open-loop base :class:`ZPETCFeedforward`; else the PI (µm/µm, 1/s) of
+        a :class:`~workbench.controllers.zpetc.ZPETCInverseLoopPI` base.
     """
 
     period_s: float | None
@@ -144,10 +157,13 @@ class RepetitiveParams:
     stall_patience: int = 3
     stall_improvement: float = 0.05
     stall_error_um: float = 0.02
+    base_feedback: PIParams | None = None
 
     def __post_init__(self) -> None:
         if not isinstance(self.base, ZPETCParams):
             raise ValueError("base: must be a ZPETCParams")
+        if self.base_feedback is not None and not isinstance(self.base_feedback, PIParams):
+            raise ValueError("base_feedback: must be a PIParams or None")
         g = check_positive(self.gain, "gain")
         if g >= 2.0:
             raise ValueError(f"gain: must be in (0, 2), got {g}")
@@ -180,7 +196,10 @@ class RepetitiveController:
         self.period_s = float(p.period_s)
         self.gain = float(p.gain)
         self.q = q = np.asarray(p.q_taps, dtype=np.float64)
-        self.base = ZPETCFeedforward(p.base)
+        if p.base_feedback is None:
+            self.base = ZPETCFeedforward(p.base)
+        else:
+            self.base = ZPETCInverseLoopPI(ZPETCFeedbackParams(p.base, p.base_feedback))
         self.preview = int(self.base.preview)
         if self.n < self.preview + (q.size - 1) // 2:
             raise ValueError(f"period_s: {self.n} samples is shorter than preview + filter")
