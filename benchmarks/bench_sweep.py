@@ -23,7 +23,8 @@ The Monte-Carlo mix: every workbench variant with a compiled kernel
 is the default bench with the driver resistance (τ = R·C), hysteresis scale ``a0``, creep
 gains and sensor noise drawn uniformly within ±20 % (noise 0.5-2 nm) from ``--seed``;
 identification models are the printed tables (:func:`~workbench.campaign.variants.
-stand_in_models`; no per-case re-identification).
+stand_in_models`) and the lag identified once on the nominal rig (:func:`nominal_models`;
+no per-case re-identification).
 
 Run::
 
@@ -53,9 +54,17 @@ ROOT = Path(__file__).resolve().parents[1]
 FUSED_TRIAL_TARGET_S = 0.03
 MC_TARGET_S = 60.0
 WORKERS = 2
-#: The variants with a compiled kernel, and the printed-table models they are built on.
+#: The variants with a compiled kernel.
 KERNEL_VARIANTS = kernel_variants()
-MODELS = stand_in_models()
+
+
+def nominal_models() -> dict:
+    """The printed-table stand-ins, with the lag identified on the nominal default rig (the
+    feedback gains of the ZPETC and feedforward + PI variants are set from it; Table 3.1's
+    slow pole would give them gains for another plant)."""
+    from workbench.learning import identify_lag
+
+    return stand_in_models() | {"lag_model": identify_lag(SimulatedBench.from_toml())}
 
 
 def _one_trial(fused: bool, duration_s: float):
@@ -79,6 +88,7 @@ def mc_cases(n: int, seed: int, duration_s: float) -> list[CampaignCase]:
     """``n`` Monte-Carlo cases (module docstring): variant and reference in turn, rig drawn."""
     base = load_rig_spec(DEFAULT_RIG_FILE, root=ROOT).params
     rng = np.random.default_rng(seed)
+    models = nominal_models()
     combos = [(v, r) for v in KERNEL_VARIANTS for r in REFERENCES]
     cases = []
     for i in range(n):
@@ -98,7 +108,7 @@ def mc_cases(n: int, seed: int, duration_s: float) -> list[CampaignCase]:
                 duration_s=duration_s,
                 seed=i,
                 rig=load_rig_spec(DEFAULT_RIG_FILE, overrides, root=ROOT),
-                models={m: MODELS[m] for m in v.needs if m in MODELS},
+                models={m: models[m] for m in v.needs if m in models},
                 label=f"mc{i}",
             )
         )
