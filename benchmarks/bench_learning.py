@@ -14,9 +14,10 @@ chosen on, "calibration"; ``hw/pft1110-sim.toml``, the default rig derived by is
    (t >= 5 s, % of 10 µm) per iteration, the first iteration at <= 0.1 %, the final one
    against the floor (ratio), a replay of the learned command on an unseen seed, the true
    displacement's error, and the status; the P-type law for comparison;
-4. runs the single-trial controllers (ZPETC + inverse PI + PI feedback with the broadband lag
-   and with the ``least_squares`` ARX model; the same feedforward with AMPC feedback, with the
-   fraction of samples whose RLS estimate the AMPC guard rejected; repetitive control);
+4. runs the single-trial controllers as the campaign's variants build them (``zpetc_ff_pi``;
+   ``zpetc_inv_pi``, with the broadband lag and with the ``least_squares`` ARX model;
+   ``zpetc_ff_ampc``, with the fraction of samples whose RLS estimate the AMPC guard
+   rejected; ``repetitive``, on its default inverse-loop base and on the open-loop base);
 5. repeats 3-4 with sensor noise x 3 (``BenchParams.sensor_noise_um``) and checks that no
    command left the limits.
 
@@ -36,14 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from workbench.campaign.variants import BuildContext, Knobs, build_controller
 from workbench.controllers.ilc import InverseModelILC, PTypeILC
-from workbench.controllers.repetitive import for_reference
-from workbench.controllers.zpetc import (
-    ZPETCFeedbackParams,
-    ZPETCFeedforwardAMPC,
-    ZPETCFeedforwardPI,
-    ZPETCParams,
-)
 from workbench.ident.arx import ARXModel
 from workbench.learning import (
     identify_lag,
@@ -53,7 +48,7 @@ from workbench.learning import (
     sensor_floor,
     write_feedforward,
 )
-from workbench.reference.catalogue import REFERENCES
+from workbench.reference.catalogue import REFERENCES, VARIANTS
 from workbench.rigs.acquire import acquire
 from workbench.rigs.sim import SimulatedBench, params_from_toml
 from workbench.signals import arx_identification_excitation, pi_identification_excitation
@@ -141,21 +136,22 @@ def run_single(rig, pim, arx, lag, refs):
     rows = []
     for name in refs:
         ref = make_reference(name, rig.dt_s)
-        cases = {
-            "zpetc_ff_pi (lag)": ZPETCFeedforwardPI(
-                ZPETCFeedbackParams(ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim))
+        models = {"pi_model": pim, "lag_model": lag}
+
+        def variant(key, options=None, models=models, name=name):
+            v = VARIANTS[key]
+            ctx = BuildContext(v, name, lim, models, dict(options or {}), Knobs("identified"))
+            return build_controller(ctx)
+
+        cases = {  # the campaign's variants, as the trials stage builds them
+            "zpetc_ff_pi (lag)": variant("zpetc_ff_pi"),
+            "zpetc_inv_pi (lag)": variant("zpetc_inv_pi"),
+            "zpetc_inv_pi (arx least_squares)": variant(
+                "zpetc_inv_pi", models=models | {"lag_model": arx["least_squares"]}
             ),
-            "zpetc_ff_pi (arx least_squares)": ZPETCFeedforwardPI(
-                ZPETCFeedbackParams(
-                    ZPETCParams(dynamics=arx["least_squares"], hysteresis=pim, limits=lim)
-                )
-            ),
-            "zpetc_ff_ampc (lag)": ZPETCFeedforwardAMPC(
-                ZPETCFeedbackParams(ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim))
-            ),
-            "repetitive": for_reference(
-                name, ZPETCParams(dynamics=lag, hysteresis=pim, limits=lim)
-            ),
+            "zpetc_ff_ampc (lag)": variant("zpetc_ff_ampc"),
+            "repetitive (inverse-loop base)": variant("repetitive"),
+            "repetitive (open-loop base)": variant("repetitive", {"base": "open_loop"}),
         }
         for label, ctrl in cases.items():
             tr = run_trial(rig, ctrl, ref)
