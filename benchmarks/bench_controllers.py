@@ -36,6 +36,7 @@ from workbench.controllers.zpetc import (
     ZPETCFeedforward,
     ZPETCFeedforwardAMPC,
     ZPETCFeedforwardPI,
+    ZPETCInverseLoopPI,
     ZPETCParams,
 )
 from workbench.ident.arx import ARXModel
@@ -67,13 +68,29 @@ def controllers():
         # beyond the thesis (issue 13): dynamics-inverting feedforward, repetitive, ILC replay
         ("zpetc_ff (T3.1 + Table 2.1)", lambda: ZPETCFeedforward(_zpetc_params())),
         ("zpetc_ff_pi", lambda: ZPETCFeedforwardPI(ZPETCFeedbackParams(_zpetc_params()))),
+        (
+            "zpetc_inv_pi",
+            lambda: ZPETCInverseLoopPI(ZPETCFeedbackParams(_zpetc_params(), _inv_pi())),
+        ),
         ("zpetc_ff_ampc", lambda: ZPETCFeedforwardAMPC(ZPETCFeedbackParams(_zpetc_params()))),
         (
             "repetitive (yd1 period)",
             lambda: for_reference("yd1", _zpetc_params()),
         ),
+        (
+            "repetitive (yd1, inverse-loop base)",
+            lambda: for_reference("yd1", _zpetc_params(), base_feedback=_inv_pi()),
+        ),
         ("ilc_replay", lambda: LearnedFeedforward(LearnedFeedforwardParams(np.zeros(200_000)))),
     ]
+
+
+def _inv_pi():
+    """The PI through the inverse at a gain margin of 2 on the Table 3.1 model."""
+    from workbench.controllers.base import CommandLimits
+    from workbench.controllers.ff_feedback import inverse_loop_pi_params
+
+    return inverse_loop_pi_params("gain_margin", _zpetc_params().dynamics, {}, CommandLimits())
 
 
 def _zpetc_params() -> ZPETCParams:
