@@ -15,7 +15,7 @@ chosen on, "calibration"; ``hw/pft1110-sim.toml``, the default rig derived by is
    against the floor (ratio), a replay of the learned command on an unseen seed, the true
    displacement's error, and the status; the P-type law for comparison;
 4. runs the single-trial controllers as the campaign's variants build them (``zpetc_ff_pi``;
-   ``zpetc_inv_pi``, with the broadband lag and with the ``least_squares`` ARX model;
+   with the broadband lag and with the ``least_squares`` ARX model; ``zpetc_inv_pi``;
    ``zpetc_ff_ampc``, with the fraction of samples whose RLS estimate the AMPC guard
    rejected; ``repetitive``, on its default inverse-loop base and on the open-loop base);
 5. repeats 3-4 with sensor noise x 3 (``BenchParams.sensor_noise_um``) and checks that no
@@ -55,6 +55,7 @@ from workbench.signals import arx_identification_excitation, pi_identification_e
 from workbench.signals import reference as make_reference
 from workbench.stages.identify import identify
 from workbench.stages.invert import pi_model_from_frame
+from workbench.trial_metrics import loop_status
 from workbench.trials import command_limits, run_trial
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -145,10 +146,10 @@ def run_single(rig, pim, arx, lag, refs):
 
         cases = {  # the campaign's variants, as the trials stage builds them
             "zpetc_ff_pi (lag)": variant("zpetc_ff_pi"),
-            "zpetc_inv_pi (lag)": variant("zpetc_inv_pi"),
-            "zpetc_inv_pi (arx least_squares)": variant(
-                "zpetc_inv_pi", models=models | {"lag_model": arx["least_squares"]}
+            "zpetc_ff_pi (arx least_squares)": variant(
+                "zpetc_ff_pi", models=models | {"lag_model": arx["least_squares"]}
             ),
+            "zpetc_inv_pi (lag)": variant("zpetc_inv_pi"),
             "zpetc_ff_ampc (lag)": variant("zpetc_ff_ampc"),
             "repetitive (inverse-loop base)": variant("repetitive"),
             "repetitive (open-loop base)": variant("repetitive", {"base": "open_loop"}),
@@ -159,7 +160,8 @@ def run_single(rig, pim, arx, lag, refs):
             med_us = float(np.median(tr.trace["compute_ns"])) / 1e3
             deg = tr.trace.get("est_degenerate")
             frozen = float(deg.mean()) if deg is not None else float("nan")
-            rows.append((label, name, steady_percent(tr.trace), tr.status, ok, med_us, frozen))
+            status = tr.status if tr.status != "ok" else loop_status(tr.trace, 10.0)[0]
+            rows.append((label, name, steady_percent(tr.trace), status, ok, med_us, frozen))
     for label in dict.fromkeys(r[0] for r in rows):
         cells = [
             f"{r[1]} {r[2]:.3f} %{'' if r[3] == 'ok' else ' ' + r[3]}"
