@@ -14,10 +14,10 @@ chosen on, "calibration"; ``hw/pft1110-sim.toml``, the default rig derived by is
    (t >= 5 s, % of 10 µm) per iteration, the first iteration at <= 0.1 %, the final one
    against the floor (ratio), a replay of the learned command on an unseen seed, the true
    displacement's error, and the status; the P-type law for comparison;
-4. runs the single-trial controllers as the campaign's variants build them (``zpetc_ff_pi``;
+4. runs the single-trial controllers as the campaign's variants build them: ``zpetc_ff_pi``,
    with the broadband lag and with the ``least_squares`` ARX model; ``zpetc_inv_pi``;
    ``zpetc_ff_ampc``, with the fraction of samples whose RLS estimate the AMPC guard
-   rejected; ``repetitive``, on its default inverse-loop base and on the open-loop base);
+   rejected; ``repetitive``, on its default inverse-loop base and on the open-loop base;
 5. repeats 3-4 with sensor noise x 3 (``BenchParams.sensor_noise_um``) and checks that no
    command left the limits.
 
