@@ -40,6 +40,13 @@ def test_a_mistyped_command_gets_the_closest_name(typo, suggestion):
     assert "Usage: " in r.output  # click's usage line and help hint stay
 
 
+def test_wb_alone_shows_the_help_not_an_error():
+    r = _wb()
+    assert r.exit_code == 2  # click's code for a group called without a command
+    assert r.output.startswith("Usage: ") and "Commands:" in r.output
+    assert ERROR_PREFIX not in r.output
+
+
 def test_a_command_far_from_every_name_gets_no_suggestion():
     r = _wb("zzzzzz")
     assert r.exit_code == 2
@@ -59,6 +66,7 @@ def test_a_mistyped_option_gets_the_closest_name():
         (["status", "sqare"], "error: stage: unknown stage 'sqare'"),
         (["clean", "sqare"], "error: stage: unknown stage 'sqare'"),
         (["pipeline", "all", "--force", "sqare"], "error: --force: unknown stage 'sqare'"),
+        (["pipeline", "--remeasure", "sqare"], "error: --remeasure: unknown stage 'sqare'"),
         (["sweep", "--grid", "make.n=10,20", "--until", "sqare"], "error: --until: unknown"),
         (["pipeline", "--set", "sqare.chunks=2"], "error: --set sqare.chunks: unknown stage"),
         (["pipeline", "--set", "square.chunk=2"], "error: --set square.chunk: unknown parameter"),

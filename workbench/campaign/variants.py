@@ -15,13 +15,20 @@ pi          K_p, K_i of §3.4 applied as K_i·T_s (ERRATA 4)
 mpc         the ARX model chosen by ``mpc_model`` (Table 3.1 with a₂ < 0: ERRATA 2), §4.2.2
 ampc_np3/5  RLS + MPC with N_p = 3 or 5, §4.3.2
 mrac        Table 5.1 per reference (Δt = 0.0005 s, ERRATA 8), Γ × ``mrac_gain_scale``, §5.5
-ff_pi       beyond the thesis (§6.3): the feedforward above + PI
+ff_pi       beyond the thesis (§6.3): the feedforward above + PI, its gains by
+            ``feedback_gains`` (default "gain_margin": the §3.4 gains, scaled down where the
+            loop's gain margin at the inverted model's largest incremental gain, with the
+            identified ``lag_model``, is below 2; :mod:`workbench.controllers.ff_feedback`.
+            "thesis": as §3.4)
 ff_asym     beyond: feedforward by the asymmetric PI model's numerical inverse
-ff_asym_pi  beyond: ff_asym + PI
+ff_asym_pi  beyond: ff_asym + PI (gains as ff_pi)
 zpetc_ff_pi beyond (issue 13): ZPETC of the identified lag (``lag_model``) + inverse PI
-            (identified ``pi_model``) feedforward with preview, + §3.4 PI feedback
+            (identified ``pi_model``) feedforward with preview, + PI feedback (gains as ff_pi)
+zpetc_inv_pi   beyond: the same ZPETC, with the PI (µm/µm) correcting the displacement the
+            inverse PI model is asked for; K_i/K_p of §3.4 at a gain margin of 2
 zpetc_ff_ampc  beyond: the same feedforward + AMPC (N_p = 3) on its deviation
-repetitive  beyond: repetitive control on the ZPETC feedforward, the reference's period
+repetitive  beyond: repetitive control on the ZPETC feedforward with the PI through the
+            inverse (``base``: "inverse_loop_pi", or "open_loop"), the reference's period
             from the catalogue
 ilc         beyond: replay of the learning stage's ``learned_feedforward`` (inverse-model ILC)
 =========== ========================================================================
@@ -44,10 +51,17 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
+
 from workbench.controllers.ampc import AMPC, AMPCParams
 from workbench.controllers.base import CommandLimits, Controller
 from workbench.controllers.feedforward import FeedforwardInversePI, FeedforwardParams
-from workbench.controllers.ff_feedback import FeedforwardFeedback, FeedforwardFeedbackParams
+from workbench.controllers.ff_feedback import (
+    FeedforwardFeedback,
+    FeedforwardFeedbackParams,
+    feedback_pi_params,
+    inverse_loop_pi_params,
+)
 from workbench.controllers.mpc import MPC, MPCParams
 from workbench.controllers.mrac import MRACController, table_5_1_settings
 from workbench.controllers.pi import PIController, PIParams
@@ -56,14 +70,18 @@ from workbench.controllers.zpetc import (
     ZPETCFeedbackParams,
     ZPETCFeedforwardAMPC,
     ZPETCFeedforwardPI,
+    ZPETCInverseLoopPI,
     ZPETCParams,
 )
+from workbench.ident.arx import ARXModel
 from workbench.learning import LearnedFeedforward, LearnedFeedforwardParams
 from workbench.reference.catalogue import Variant, reference_info
 from workbench.validation import check_positive
 
 __all__ = [
     "FEEDFORWARD_SOURCES",
+    "kernel_variants",
+    "stand_in_models",
     "MPC_MODELS",
     "BuildContext",
     "Knobs",
@@ -194,12 +212,26 @@ def _asymmetric_model(context: BuildContext) -> dict:
     return dict(context.model("asym_pi_model"))
 
 
+def _feedback_gains(options: dict) -> tuple[str, dict]:
+    """``(feedback_gains rule, the other options)``; the rule's default is "gain_margin"."""
+    rest = dict(options)
+    return str(rest.pop("feedback_gains", "gain_margin")), rest
+
+
+def _lag(context: BuildContext) -> ARXModel:
+    """The identified lag (``lag_model``); without it Table 3.1 (a₂ = −0.01666, ERRATA 2)."""
+    if "lag_model" in context.models:
+        return context.models["lag_model"]
+    return ARXModel.table_3_1(a2_sign=-1)
+
+
 def _with_feedback(context: BuildContext, feedforward: dict) -> FeedforwardFeedback:
-    opts = feedforward | context.options
-    ff = {k: v for k, v in opts.items() if k in _FF_KEYS}
+    rule, opts = _feedback_gains(feedforward | context.options)
+    ff = FeedforwardParams(**{k: v for k, v in opts.items() if k in _FF_KEYS})
     fb = {k: v for k, v in opts.items() if k not in _FF_KEYS}
-    fb.setdefault("limits", context.limits)
-    return FeedforwardFeedback(FeedforwardFeedbackParams(FeedforwardParams(**ff), PIParams(**fb)))
+    model = ff.model if ff.model is not None else FeedforwardParams().model  # printed: Table 2.1
+    pi = feedback_pi_params(rule, model, _lag(context), ff.u_range_V, fb, context.limits)
+    return FeedforwardFeedback(FeedforwardFeedbackParams(ff, pi))
 
 
 def build_feedforward(context: BuildContext) -> FeedforwardInversePI:
@@ -274,10 +306,23 @@ def _zpetc(context: BuildContext, options: dict) -> ZPETCParams:
 
 
 def build_zpetc_ff_pi(context: BuildContext) -> ZPETCFeedforwardPI:
-    """ZPETC + inverse-PI feedforward with §3.4 PI feedback (beyond the thesis, issue 13)."""
-    fb = {k: v for k, v in context.options.items() if k not in _ZPETC_KEYS}
-    pi = PIParams(**({"limits": context.limits} | fb))
-    return ZPETCFeedforwardPI(ZPETCFeedbackParams(_zpetc(context, context.options), pi))
+    """ZPETC + inverse-PI feedforward with PI feedback (beyond the thesis, issue 13); the PI's
+    gains by ``feedback_gains`` (default "gain_margin", :mod:`.controllers.ff_feedback`)."""
+    rule, opts = _feedback_gains(context.options)
+    zp = _zpetc(context, opts)
+    fb = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
+    pi = feedback_pi_params(rule, zp.hysteresis, zp.dynamics, None, fb, context.limits)
+    return ZPETCFeedforwardPI(ZPETCFeedbackParams(zp, pi))
+
+
+def build_zpetc_inv_pi(context: BuildContext) -> ZPETCInverseLoopPI:
+    """ZPETC feedforward with the PI through the inverse PI model (issue 13); gains by
+    :func:`workbench.controllers.ff_feedback.inverse_loop_pi_params`."""
+    rule, opts = _feedback_gains(context.options)
+    zp = _zpetc(context, opts)
+    fb = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
+    pi = inverse_loop_pi_params(rule, zp.dynamics, fb, context.limits)
+    return ZPETCInverseLoopPI(ZPETCFeedbackParams(zp, pi))
 
 
 def build_zpetc_ff_ampc(context: BuildContext) -> ZPETCFeedforwardAMPC:
@@ -289,11 +334,24 @@ def build_zpetc_ff_ampc(context: BuildContext) -> ZPETCFeedforwardAMPC:
     return ZPETCFeedforwardAMPC(ZPETCFeedbackParams(_zpetc(context, context.options), ampc))
 
 
+#: ``base`` option of the repetitive variant: the base loop it learns through.
+REPETITIVE_BASES = ("inverse_loop_pi", "open_loop")
+
+
 def build_repetitive(context: BuildContext) -> RepetitiveController:
-    """Repetitive control on the ZPETC feedforward, period from the catalogue (issue 13)."""
-    rc = {k: v for k, v in context.options.items() if k not in _ZPETC_KEYS}
+    """Repetitive control, period from the catalogue (issue 13), on the ZPETC feedforward
+    with the PI through the inverse (``base = "inverse_loop_pi"``, default; its gains as
+    ``zpetc_inv_pi``'s) or on the feedforward alone (``"open_loop"``)."""
+    opts = dict(context.options)
+    base = opts.pop("base", "inverse_loop_pi")
+    if base not in REPETITIVE_BASES:
+        raise ValueError(f"base: must be one of {REPETITIVE_BASES}, got {base!r}")
+    rc = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
+    zp = _zpetc(context, opts)
+    if base == "inverse_loop_pi":
+        rc["base_feedback"] = inverse_loop_pi_params("gain_margin", zp.dynamics, {}, zp.limits)
     period = reference_info(context.reference).period_s
-    return RepetitiveController(RepetitiveParams(period, _zpetc(context, context.options), **rc))
+    return RepetitiveController(RepetitiveParams(period, zp, **rc))
 
 
 def build_ilc(context: BuildContext) -> LearnedFeedforward:
@@ -305,3 +363,44 @@ def build_ilc(context: BuildContext) -> LearnedFeedforward:
     return LearnedFeedforward(
         LearnedFeedforwardParams(cmd.u_ff_V, context.limits, cmd.status, cmd.reason)
     )
+
+
+# ------------------------------------------------------------- stand-ins and fused kernels
+def stand_in_models() -> dict[str, Any]:
+    """Printed-table stand-ins for the artifacts the variants need, for runs without the
+    pipeline (tests, benchmarks): Table 2.1 as ``pi_model``; an asymmetric model on Table
+    2.1's operators, invertible on the default limits (P'(u) = 0.22 − 0.001 u > 0 below
+    220 V); Table 3.1 (a₂ = −0.01666, ERRATA 2) as ``lag_model``; and, as every reference's
+    ``learned_feedforward``, a 0 → 5 V ramp over 0.25 s (then held) with status
+    "converged". (``arx_models`` is left out: the MPC then uses Table 3.1.)"""
+    from workbench.artifact_models import LearnedCommand
+    from workbench.hysteresis.asymmetric import AsymmetricPIModel
+    from workbench.hysteresis.pi_model import PIModel
+    from workbench.reference.catalogue import REFERENCES
+
+    t21 = PIModel.table_2_1()
+    asym = AsymmetricPIModel(t21.thresholds, t21.weights, np.array([0.22, -0.0005]))
+    return {
+        "pi_model": t21,
+        "asym_pi_model": {"model": asym, "u_range_V": (-30.0, 120.0)},
+        "lag_model": ARXModel.table_3_1(a2_sign=-1),
+        "learned_feedforward": {
+            r: LearnedCommand(np.linspace(0.0, 5.0, 500), "converged", "") for r in REFERENCES
+        },
+    }
+
+
+def kernel_variants() -> tuple[str, ...]:
+    """The catalogue's variants whose controller has a compiled step (``fused_kernel``, for
+    :mod:`workbench.fused_loop`), each built with :func:`stand_in_models` on y_d1."""
+    from workbench.reference.catalogue import VARIANTS
+
+    models = stand_in_models()
+    out = []
+    for key, v in VARIANTS.items():
+        needed = {n: models[n] for n in v.needs if n in models}
+        knobs = Knobs(feedforward_inverse="identified")
+        ctx = BuildContext(v, "yd1", CommandLimits(), needed, dict(v.options), knobs)
+        if callable(getattr(build_controller(ctx), "fused_kernel", None)):
+            out.append(key)
+    return tuple(out)

@@ -13,6 +13,7 @@ import time
 
 import click
 
+from workbench.cli import ERROR_PREFIX
 from workbench.cli.pipeline import (
     EXIT_FAILED,
     _load,
@@ -96,7 +97,7 @@ def pull(
         )
         res = runner.run(targets or ["all"])
     if res.missing:
-        click.echo(f"error: {len(res.missing)} stage(s) not in {loc}", err=True)
+        click.echo(f"{ERROR_PREFIX}{len(res.missing)} stage(s) not in {loc}", err=True)
         sys.exit(EXIT_FAILED)
 
 
