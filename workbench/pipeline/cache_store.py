@@ -500,6 +500,14 @@ class CacheStore:
         EntryRefused
             An object is missing or its size or sha256 differs from the record; nothing is
             installed.
+
+        Notes
+        -----
+        The fetched files are renamed into place without an ``fsync`` each (only their
+        directories are synced): durability costs most of a fetch's time, and it is not what
+        makes a fetch safe. Every run re-hashes each artifact and tracked file against the
+        manifest, so a file that a crash left short is found, and its stage is fetched or
+        built again.
         """
         staged: list[tuple[Path, Path]] = []
         try:
@@ -542,11 +550,9 @@ class CacheStore:
             except OSError:
                 fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         os.fchmod(fd, 0o666 & ~_umask())
-        with os.fdopen(fd, "wb") as d:
+        with os.fdopen(fd, "wb") as d:  # not fsynced: see fetch()
             with self.backend.open_object(key, sha) as s:
                 got = copy_hashing(s, d)
-            d.flush()
-            os.fsync(d.fileno())
         return got
 
     def push(self, record: StoreRecord, sources: dict[str, tuple[str, Path]]) -> str:
