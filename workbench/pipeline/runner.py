@@ -74,10 +74,11 @@ class Runner:
     cache_from : list of str, optional
         Cache store locations (directories or fsspec URLs) to fetch stages from, in order,
         after the run cache (``wb pipeline --cache-from``).
-    run_cache : bool
-        Keep every built stage in, and fetch from, the local run cache
-        ``<pipeline data_dir>/.store`` (shared by sweep variants). False for builds that must
-        be cold (the determinism check).
+    run_cache : bool or Path
+        Keep every built stage in, and fetch from, a local run cache: True,
+        ``<data_dir>/.store`` (this runner's store); a path, that directory (sweep variants
+        share the pipeline's); False, none (builds that must be cold, such as the
+        determinism check).
     fetch_only : bool
         Never run a stage: one that is neither cached nor in a store is reported ``missing``
         and what depends on it is skipped (``wb cache pull``).
@@ -95,7 +96,7 @@ class Runner:
         use_lock: bool = True,
         rerun_connect: str | None = None,
         cache_from: list[str] | tuple[str, ...] = (),
-        run_cache: bool = True,
+        run_cache: bool | Path = True,
         fetch_only: bool = False,
     ):
         self.pipeline = pipeline
@@ -107,10 +108,10 @@ class Runner:
         self.files_root = files_root
         self.use_lock = use_lock
         self.rerun_connect = rerun_connect
-        self.run_cache = (
-            open_store(Path(pipeline.data_dir) / RUN_CACHE_DIR, link=True) if run_cache else None
-        )
-        if self.run_cache is not None:
+        self.run_cache = None
+        if run_cache is not False:
+            where = self.store.data_dir / RUN_CACHE_DIR if run_cache is True else run_cache
+            self.run_cache = open_store(where, link=True)
             self.run_cache.label = "the run cache"
         self.remotes = [open_store(loc) for loc in cache_from]
         self.fetch_only = fetch_only

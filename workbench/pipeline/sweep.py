@@ -57,7 +57,7 @@ from .errors import ConfigError
 from .executors import Executor
 from .hashing import canonical_json, hash_bytes
 from .progress import Reporter
-from .runner import Runner
+from .runner import RUN_CACHE_DIR, Runner
 from .store import read_artifact, write_frame
 
 #: Distributions of a ``[sample]`` parameter.
@@ -378,6 +378,7 @@ def run_declaration(
                 base=[base, *done],
                 files_root=vdir / "files",
                 use_lock=False,
+                run_cache=base.store.data_dir / RUN_CACHE_DIR,
             )
             result = runner.run([until])
             done.append(runner)
