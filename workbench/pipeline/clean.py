@@ -24,7 +24,6 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from .cache_store import ENTRIES
-from .errors import ConfigError
 from .manifest import Manifest, inside
 from .progress import Reporter
 from .runner import RUN_CACHE_DIR, Runner
@@ -153,9 +152,7 @@ def clean_pipeline(
     reporter = reporter or Reporter()
     runner = Runner(pipeline, reporter=reporter, lock_timeout_s=lock_timeout_s)
     stages = list(stages)
-    for s in stages:
-        if s not in pipeline.stages:
-            raise ConfigError(f"stage: unknown stage {s!r} (stages: {', '.join(pipeline.stages)})")
+    pipeline.check_stages(stages, "stage")
     removed: list[Path] = []
     data_dir = runner.store.data_dir
     with runner.lock():

@@ -37,6 +37,7 @@ from .executors import Executor, SerialExecutor
 from .hashing import FileHashCache, hash_bytes, hash_file
 from .lock import RunLock
 from .manifest import Manifest, ManifestEntry, OutputRecord, PathPolicy
+from .measurement import MeasurementPolicy, bench_stage, record_measurement, status_note
 from .outputs import measured_on, package_version, serialise_outputs
 from .progress import Reporter
 from .spec import Pipeline, StageSpec
@@ -82,6 +83,9 @@ class Runner:
     fetch_only : bool
         Never run a stage: one that is neither cached nor in a store is reported ``missing``
         and what depends on it is skipped (``wb cache pull``).
+    measurements : MeasurementPolicy, optional
+        ``--remeasure`` / ``--yes`` / the prompt for stages that drive a bench
+        (:mod:`.measurement`); default: nothing asked.
     """
 
     def __init__(
@@ -98,6 +102,7 @@ class Runner:
         cache_from: list[str] | tuple[str, ...] = (),
         run_cache: bool | Path = True,
         fetch_only: bool = False,
+        measurements: MeasurementPolicy | None = None,
     ):
         self.pipeline = pipeline
         self.executor = executor or SerialExecutor()
@@ -115,6 +120,7 @@ class Runner:
             self.run_cache.label = "the run cache"
         self.remotes = [open_store(loc) for loc in cache_from]
         self.fetch_only = fetch_only
+        self.measurements = measurements or MeasurementPolicy()
         self.hashes = FileHashCache()
         self._keys = KeyBuilder(pipeline.root, self.hashes, self.store.scan_memo_path)
 
@@ -289,9 +295,12 @@ class Runner:
             if up and entry is not None:
                 reasons = [r for r in reasons if not r.startswith("input changed")]
                 reasons.append(f"upstream will re-run: {', '.join(up)}")
-            if reasons:
+            fresh, reasons, note = status_note(
+                bench_stage(spec, self.pipeline.root), not reasons, reasons, entry
+            )
+            if not fresh:
                 stale.add(name)
-            out.append(StageStatus(name, not reasons, reasons))
+            out.append(StageStatus(name, fresh, reasons, note))
         return out
 
     # ------------------------------------------------------------------ run
@@ -342,10 +351,9 @@ class Runner:
             forced = set(force or ())
             if "all" in forced:
                 forced = set(order)
-            unknown = forced - set(self.pipeline.stages)
-            if unknown:
-                raise ConfigError(f"--force: unknown stage(s) {sorted(unknown)}")
+            self.pipeline.check_stages(sorted(forced), "--force")
         self.pipeline.run_checks()
+        self.measurements.validate(self.pipeline, order)
         lock = self.lock() if self.use_lock else None
         if lock is not None:
             lock.acquire()
@@ -416,6 +424,8 @@ class Runner:
                 continue
             key = self.stage_key(spec, hashes)
             decision = self._decide(manifest, spec, key, name in forced)
+            bench = bench_stage(spec, self.pipeline.root)
+            decision = self.measurements.gate(bench, decision, manifest.get(name))
             if decision.run and name not in forced:
                 shared = self._from_base(bases, spec, key)
                 if shared is not None:
@@ -425,7 +435,8 @@ class Runner:
                     )
                     continue
             if not decision.run:
-                results.append(self._cached(name, [], t0, manifest.stages[name], paths, hashes))
+                entry = manifest.stages[name]
+                results.append(self._cached(name, decision.reasons, t0, entry, paths, hashes))
                 continue
             old = manifest.get(name)
             if name not in forced and (old is None or old.key != key):
@@ -448,6 +459,10 @@ class Runner:
             self.reporter.stage_start(name, reason)
             try:
                 entry = self._execute(spec, key, manifest.get(name), paths)
+                if bench is not None and bench.measures:
+                    entry = record_measurement(
+                        entry, (self._abs(o.path) for o in entry.outputs.values())
+                    )
                 manifest.stages[name] = entry
                 with writing(manifest.path, self.pipeline.root):
                     manifest.save()

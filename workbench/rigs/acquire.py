@@ -12,6 +12,7 @@ responds to u with one sample of delay. ``y_um[0]`` is the reading returned by `
 
 from __future__ import annotations
 
+import gc
 from pathlib import Path
 
 import numpy as np
@@ -63,6 +64,10 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
     seed : int
         Seed passed to ``rig.reset`` (sensor noise).
 
+    A stepped rig with a ``go_safe`` method (a bench on the network) is sent to its safe
+    voltage right after the last command, so that its watchdog does not trip while the
+    record is put together.
+
     Returns
     -------
     df : DataFrame
@@ -111,6 +116,9 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
                 clipped[k] |= rig.last_step.clipped
             y[k + 1] = yk
             v[k] = rig.last_step.v_abs_V
+        go_safe = getattr(rig, "go_safe", None)  # a bench: at its safe voltage when done
+        if callable(go_safe):
+            go_safe()
     # the last command is recorded but not applied (nothing would read its effect): record
     # what the rig's limits would apply, held m periods after the previous drive
     v[-1], clipped[-1] = _unapplied_drive(rig, float(u[-1]), float(v[-2]), m)
@@ -134,6 +142,37 @@ def acquire(rig: Rig, signal: Signal, *, seed: int = 0) -> tuple[pd.DataFrame, d
         "units": dict(UNITS),
     }
     return df, metadata
+
+
+def acquire_on(
+    rig: Rig, signal: Signal, *, seed: int = 0, measurement: dict | None = None
+) -> tuple[pd.DataFrame, dict]:
+    """:func:`acquire`, and on a bench on the network (``kind = "network"``) a measurement.
+
+    On a :class:`~workbench.rigs.guarded.GuardedBench` the bench is first held at its safe
+    voltage for the rig file's ``safe_settle_s``, Ctrl-C sends SAFE before any further
+    command and aborts (:class:`~workbench.rigs.guarded.BenchAbort`, nothing returned), the
+    safe voltage is driven right after the last command (:func:`acquire` does that for any
+    rig with ``go_safe``), and the metadata gets ``measurement``: ``measurement``
+    if given (one record shared by the records of one acquisition), else a new one
+    (:func:`~workbench.rigs.guarded.new_measurement`: id, UTC time, not deterministic, the
+    bench's HELLO reply). Any other rig: exactly :func:`acquire`.
+    """
+    from workbench.rigs.guarded import GuardedBench, new_measurement
+
+    if not isinstance(rig, GuardedBench):
+        return acquire(rig, signal, seed=seed)
+    gc_was_enabled = gc.isenabled()
+    with rig.interrupt_to_safe():
+        rig.rest()
+        gc.disable()  # a collector pause longer than the watchdog would trip it
+        try:
+            df, meta = acquire(rig, signal, seed=seed)  # ends with SAFE
+        finally:
+            if gc_was_enabled:
+                gc.enable()
+    meta["measurement"] = dict(measurement) if measurement else new_measurement(rig)
+    return df, meta
 
 
 def _unapplied_drive(rig: Rig, u_V: float, v_prev_V: float, m: int) -> tuple[float, bool]:
@@ -186,15 +225,17 @@ def acquire_from_rig_file(
     """Load the rig of a rig file (default ``hw/pft1110-sim.toml``) and acquire.
 
     The file's ``kind`` chooses the rig (:func:`workbench.rigs.load_rig`): the simulated
-    bench, or a model rig (``kind = "model"``, :func:`workbench.rigs.model_rig.rig_from_toml`,
-    as ``wb identify --rig-out`` writes it). A missing file raises ``FileNotFoundError``."""
+    bench, a model rig (``kind = "model"``, :func:`workbench.rigs.model_rig.rig_from_toml`,
+    as ``wb identify --rig-out`` writes it) or a bench on the network (``kind = "network"``,
+    e.g. ``hw/bench-network.toml``: a measurement, :func:`acquire_on`). A missing file
+    raises ``FileNotFoundError``."""
     from workbench.rigs.loader import load_rig
     from workbench.rigs.sim import DEFAULT_RIG_FILE
 
     sig = excitation(which)
     bench = load_rig(rig_file if rig_file is not None else DEFAULT_RIG_FILE)
     try:
-        return acquire(bench, sig, seed=seed)
+        return acquire_on(bench, sig, seed=seed)
     finally:
         bench.close()
 
