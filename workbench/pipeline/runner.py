@@ -439,7 +439,9 @@ class Runner:
                 results.append(self._cached(name, decision.reasons, t0, entry, paths, hashes))
                 continue
             old = manifest.get(name)
-            if name not in forced and (old is None or old.key != key):
+            # a stage that drives a bench runs on the bench when it runs (.measurement): it is
+            # never taken from a store instead
+            if name not in forced and bench is None and (old is None or old.key != key):
                 fetched = self._fetch(spec, key, old)
                 if fetched is not None:
                     entry, label = fetched
