@@ -1,6 +1,7 @@
 """``python -m workbench`` is ``wb``, and ``--version`` names the git commit from a checkout
-(with "dirty" when a tracked file has changes) and only the version otherwise (issue 14
-item 6). Real subprocesses and a real git repository."""
+(with "dirty" when the tree has changes; the report's rule,
+:func:`workbench.report.provenance.git_state`, tested in tests/test_report_provenance.py) and
+only the version otherwise (issue 14 item 6). Real subprocesses."""
 
 from __future__ import annotations
 
@@ -14,8 +15,7 @@ import pytest
 from click.testing import CliRunner
 
 import workbench
-from workbench.cli import main
-from workbench.version import Commit, checkout_root, source_commit, version_text
+from workbench.cli import main, version_text
 
 ROOT = Path(__file__).resolve().parents[1]
 needs_git = pytest.mark.skipif(shutil.which("git") is None, reason="git is not installed")
@@ -42,10 +42,9 @@ def _git(repo: Path, *args: str) -> str:
 def test_python_m_workbench_version_names_this_checkouts_commit(tmp_path):
     r = _python_m("--version", pythonpath=ROOT, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    sha = _git(ROOT, "rev-parse", "--short=12", "HEAD")
-    dirty = bool(_git(ROOT, "status", "--porcelain", "--untracked-files=no"))
-    tail = ", dirty" if dirty else ""
-    assert r.stdout == f"piezo-workbench {workbench.__version__} (commit {sha}{tail})\n"
+    sha = _git(ROOT, "rev-parse", "HEAD")
+    dirty = ", dirty" if _git(ROOT, "status", "--porcelain") else ""
+    assert r.stdout == f"piezo-workbench {workbench.__version__} (commit {sha}{dirty})\n"
 
 
 def test_python_m_workbench_runs_the_same_commands_as_wb(tmp_path):
@@ -61,31 +60,20 @@ def test_python_m_workbench_runs_the_same_commands_as_wb(tmp_path):
 def test_an_installed_copy_outside_a_checkout_prints_only_the_version(tmp_path):
     site = tmp_path / "site"
     shutil.copytree(ROOT / "workbench", site / "workbench", ignore=shutil.ignore_patterns("*.pyc"))
-    assert checkout_root(site / "workbench") is None
     r = _python_m("--version", pythonpath=site, cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert r.stdout == f"piezo-workbench {workbench.__version__}\n"
 
 
 @needs_git
-def test_dirty_means_a_tracked_file_changed(tmp_path):
+def test_a_dirty_checkout_says_so(tmp_path):
     repo = tmp_path / "repo"
     (repo / "workbench").mkdir(parents=True)
-    (repo / "tracked.txt").write_text("one\n")
+    (repo / "workbench" / "mod.py").write_text("x = 1\n")
     _git(repo, "init", "-q")
-    _git(repo, "add", "tracked.txt")
+    _git(repo, "add", ".")
     _git(repo, "commit", "-q", "-m", "first")
-    assert checkout_root(repo / "workbench") == repo
-    sha = _git(repo, "rev-parse", "--short=12", "HEAD")
-    assert source_commit(repo) == Commit(sha, dirty=False)
-    (repo / "untracked.txt").write_text("new\n")
-    assert source_commit(repo) == Commit(sha, dirty=False)
-    (repo / "tracked.txt").write_text("two\n")
-    assert source_commit(repo) == Commit(sha, dirty=True)
-    assert version_text(repo).endswith(f"(commit {sha}, dirty)")
-
-
-def test_a_directory_git_cannot_read_has_no_commit(tmp_path):
-    (tmp_path / ".git").write_text("gitdir: /nonexistent\n")  # a broken worktree link
-    assert source_commit(tmp_path) is None
-    assert version_text(tmp_path) == f"piezo-workbench {workbench.__version__}"
+    sha = _git(repo, "rev-parse", "HEAD")
+    assert version_text(repo / "workbench").endswith(f"(commit {sha})")
+    (repo / "workbench" / "mod.py").write_text("x = 2\n")
+    assert version_text(repo / "workbench").endswith(f"(commit {sha}, dirty)")

@@ -109,9 +109,8 @@ class MeasurementPolicy:
     def validate(self, pipeline: Pipeline, order: Iterable[str]) -> None:
         """Refuse ``--remeasure`` of a stage not in this run or that drives no bench."""
         order = list(order)
+        pipeline.check_stages(sorted(self.remeasure), "--remeasure")
         for name in sorted(self.remeasure):
-            if name not in pipeline.stages:
-                raise ConfigError(f"--remeasure: unknown stage {name!r}")
             if name not in order:
                 raise ConfigError(f"--remeasure: stage {name!r} is not part of this run")
             if bench_stage(pipeline.stages[name], pipeline.root) is None:

@@ -8,7 +8,7 @@ flushed as it happens, so a log shows what is running::
       acquire   started (never built)
       acquire   ran (never built)  [3.10 s]
       trials    started (never built)
-      trials    12/52 cases  [5.0 s]
+      trials    12/52 trials  [5.0 s]
       trials    ran (never built)  [14.20 s]
     8 ran, 0 cached in 41.30 s
 
@@ -29,12 +29,12 @@ import click
 
 #: Outcome -> the word a stage line or the summary says for it. ``ran`` and ``cached`` are the
 #: runner's results (their lines are ``ran (why)`` and ``cached``, and CI greps them);
-#: ``started`` begins a running stage's log line without a TTY.
+#: ``fetched`` a stage taken from a cache store (``--cache-from``), ``missing`` one asked of
+#: the stores and not in any; ``started`` begins a running stage's log line without a TTY.
 STATUS_WORDS: dict[str, str] = {
     "started": "started",
     "ran": "ran",
     "cached": "cached",
-    "failed": "FAILED",
     "fetched": "fetched",
     "missing": "not in any store",
 }
@@ -153,9 +153,8 @@ class Reporter:
     ) -> None:
         """Final line of a run: ``N ran, M cached in X s``; ``more`` adds the non-zero counts of
         other outcomes (``fetched=2`` -> ``, 2 fetched``; ``missing`` counts stages asked of a
-        cache store and not in any), the words from :data:`STATUS_WORDS`."""
-        counts = {"ran": ran, "cached": cached}
-        counts.update({k: n for k, n in more.items() if n})
+        cache store and not in any), each by its word in :data:`STATUS_WORDS` (else its name)."""
+        counts = {"ran": ran, "cached": cached, **{k: n for k, n in more.items() if n}}
         text = ", ".join(f"{n} {STATUS_WORDS.get(k, k)}" for k, n in counts.items())
         tail = f", failed at {failed}" if failed else ""
         self._echo(f"{text}{tail} in {seconds:.2f} s")

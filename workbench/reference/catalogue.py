@@ -193,7 +193,7 @@ VARIANTS: dict[str, Variant] = {
             "feedforward + PI",
             "beyond",
             None,
-            ("pi_model",),
+            ("pi_model", "lag_model"),
             f"{_B}:build_ff_pi",
         ),
         Variant(
@@ -209,7 +209,7 @@ VARIANTS: dict[str, Variant] = {
             "asymmetric-PI feedforward + PI",
             "beyond",
             None,
-            ("asym_pi_model",),
+            ("asym_pi_model", "lag_model"),
             f"{_B}:build_ff_asym_pi",
         ),
         Variant(
@@ -219,6 +219,14 @@ VARIANTS: dict[str, Variant] = {
             None,
             ("pi_model", "lag_model"),
             f"{_B}:build_zpetc_ff_pi",
+        ),
+        Variant(
+            "zpetc_inv_pi",
+            "ZPETC feedforward + PI through the inverse",
+            "beyond",
+            None,
+            ("pi_model", "lag_model"),
+            f"{_B}:build_zpetc_inv_pi",
         ),
         Variant(
             "zpetc_ff_ampc",

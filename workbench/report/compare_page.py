@@ -40,12 +40,11 @@ from workbench.report.document import (
     render_html,
     render_markdown,
 )
+from workbench.report.provenance import RUN_RECORD_NAME, read_run_record
 from workbench.report.vocabulary import reference_label, variant_label
 
 #: The manifest's file name in a data folder (:mod:`workbench.pipeline.store`).
 MANIFEST_NAME = "wb.lock.json"
-#: The report's run record beside its index (issue 14 item 2), read when present.
-RUN_RECORD_NAME = "run.json"
 #: Overlays drawn when no ``--trial`` is given: the first moved cells, at most this many.
 DEFAULT_MAX_OVERLAYS = 12
 #: The trace columns an overlay draws.
@@ -137,17 +136,11 @@ def _report_dir(data_dir: Path) -> Path:
 
 
 def _run_record(report_dir: Path) -> dict[str, Any] | None:
-    """``report_dir/run.json`` as a mapping, or None when there is none."""
-    path = report_dir / RUN_RECORD_NAME
-    if not path.is_file():
+    """The report's ``run.json`` (:func:`workbench.report.provenance.read_run_record`) as a
+    mapping, or None when the report has none (a run that stopped before the report)."""
+    if not (report_dir / RUN_RECORD_NAME).is_file():
         return None
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError) as exc:
-        raise ValueError(f"{path}: cannot read the run record ({exc})") from None
-    if not isinstance(record, dict):
-        raise ValueError(f"{path}: expected a JSON object")
-    return record
+    return read_run_record(report_dir).to_dict()
 
 
 def labels(a: str | os.PathLike, b: str | os.PathLike) -> tuple[str, str]:
@@ -270,6 +263,7 @@ class Comparison:
     a: Run
     b: Run
     params: list[compare.ParamChange]
+    one_sided: dict[str, str]
     code: list[str]
     table: pd.DataFrame
     verdicts: list[compare.VerdictChange]
@@ -318,8 +312,8 @@ def build_comparison(
         c: overlay_png(c, tr_a.get(c), tr_b.get(c), la, lb) for c in cells if c in tr_a or c in tr_b
     }
     return Comparison(
-        a, b, compare.diff_params(a.stages, b.stages), compare.code_changes(a.stages, b.stages),
-        table, verdicts, overlays, note, rtol, atol,
+        a, b, compare.diff_params(a.stages, b.stages), compare.one_sided_stages(a.stages, b.stages),
+        compare.code_changes(a.stages, b.stages), table, verdicts, overlays, note, rtol, atol,
     )  # fmt: skip
 
 
@@ -372,7 +366,10 @@ def comparison_document(c: Comparison) -> Document:
             )
         )
     else:
-        doc.add(Paragraph("None: every stage of both runs was built with the same parameters."))
+        doc.add(Paragraph("None: every stage both runs built has the same parameters."))
+    if c.one_sided:
+        built = ", ".join(f"{s} ({side} only)" for s, side in c.one_sided.items())
+        doc.add(Paragraph(f"Stages built in one run only (not compared): {built}."))
     doc.add(
         Paragraph(
             "From each run's manifest (wb.lock.json: every stage's parameters and seed as it was"
