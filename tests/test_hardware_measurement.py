@@ -143,26 +143,29 @@ def test_never_built_bench_stages_refuse_to_run_unasked_and_remeasure_is_checked
         run(root, remeasure=frozenset({"nope"}), yes=True)
 
 
-def test_a_measurement_fetched_from_a_cache_store_keeps_its_record(toy, tmp_path_factory):
-    """A second checkout pulls the first one's measurement from a directory store: it is
-    fetched (the bench is not asked), with the same id, and then kept like its own."""
+def test_a_bench_stage_is_never_fetched_from_a_cache_store(toy, tmp_path_factory):
+    """A second checkout with the first one's store: what only computes is fetched, but the
+    measurement is not taken from the store: that checkout must measure (and be asked)."""
     import shutil
 
     root, _ = toy
     run(root, yes=True)
-    m1 = manifest(root)["measure"]["measurement"]
     store = tmp_path_factory.mktemp("store")
     p = load_pipeline(root / "pipeline.toml", [])
-    Runner(p, reporter=Reporter(live=False)).push(str(store))
+    pushed = dict(Runner(p, reporter=Reporter(live=False)).push(str(store)))
+    assert pushed["measure"] == "pushed"
     other = tmp_path_factory.mktemp("clone") / "proj"
     other.mkdir()
     for f in ("pyproject.toml", "bench.toml", "pipeline.toml"):
         shutil.copy(root / f, other / f)
     q = load_pipeline(other / "pipeline.toml", [])
-    res = Runner(q, reporter=Reporter(live=False), cache_from=[str(store)]).run(["all"])
-    assert [s.status for s in res.stages] == ["fetched"] * 3  # nothing asked, nothing moved
-    assert manifest(other)["measure"]["measurement"] == m1
-    assert run(other)["measure"] == (
-        "cached",
-        [f"measured at {m1['measured_at']} ({m1['id']}), kept"],
-    )
+    with pytest.raises(ConfigError, match="^measure: drives the bench of bench.toml"):
+        Runner(q, reporter=Reporter(live=False), cache_from=[str(store)]).run(["all"])
+    res = Runner(
+        q,
+        reporter=Reporter(live=False),
+        cache_from=[str(store)],
+        measurements=MeasurementPolicy(yes=True),
+    ).run(["all"])
+    assert res["measure"].status == "ran" and res["trial"].status == "ran"
+    assert manifest(other)["measure"]["measurement"] != manifest(root)["measure"]["measurement"]

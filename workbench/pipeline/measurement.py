@@ -23,8 +23,9 @@ A measurement stage that must run (never built, or ``--remeasure``) is asked for
 way. The determinism rule is unchanged for everything else: a simulated acquisition has no
 measurement record and stays byte-identical across clones. A measurement is marked as what
 it is: its record says ``deterministic = false`` in every artifact's metadata, and the
-manifest entry carries its ``measurement`` (id, time), also when the stage was fetched from
-a cache store; the determinism check (:mod:`.determinism`) means nothing on a bench.
+manifest entry carries its ``measurement`` (id, time); the determinism check
+(:mod:`.determinism`) means nothing on a bench. A stage that drives a bench is never fetched
+from a cache store (the runner): when it runs, it runs on the bench, as asked.
 """
 
 from __future__ import annotations
