@@ -16,7 +16,14 @@ from typing import TYPE_CHECKING, Any
 
 from .closure import ImportClosure, ScanMemo, module_ref_target
 from .errors import ConfigError, MissingInputError
-from .hashing import FileHashCache, canonical_json, hash_file, hash_package_data, hash_params
+from .hashing import (
+    FileHashCache,
+    canonical_json,
+    hash_bytes,
+    hash_file,
+    hash_package_data,
+    hash_params,
+)
 
 if TYPE_CHECKING:
     from .manifest import ManifestEntry
@@ -26,6 +33,9 @@ if TYPE_CHECKING:
 ENGINE_VERSION = 1
 #: Suffix of the code-hash key of a declared data package (``"workbench.reference[data]"``).
 DATA_SUFFIX = "[data]"
+#: The hash recorded for an ``optional_path_params`` file that does not exist (a sha256, as
+#: the manifest requires, of a text no file of the store can be confused with).
+ABSENT = hash_bytes(b"workbench: optional dependency absent")
 
 
 def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -240,6 +250,8 @@ class KeyBuilder:
             if h is None:
                 raise ConfigError(f"stages.{spec.name}.deps: file {d!r} not found")
             deps[d] = h
+        for d in spec.optional_deps:
+            deps[d] = self.hashes.get(self.root / d) or ABSENT
         missing = [a for a in spec.inputs if a not in input_hashes]
         if missing:  # pragma: no cover - guarded by closure()
             raise MissingInputError(f"stage '{spec.name}': inputs not available: {missing}")

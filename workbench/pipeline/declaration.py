@@ -33,6 +33,7 @@ _STAGE_KEYS = {
     "code",
     "deps",
     "path_params",
+    "optional_path_params",
     "files_dir",
     "description",
     "uses_overrides",
@@ -72,6 +73,24 @@ def _deps_with_path_params(body: dict, params: dict, root: Path, where: str) -> 
         if params[name] not in deps:
             deps.append(params[name])
     return tuple(deps)
+
+
+def _optional_path_params(body: dict, params: dict, root: Path, where: str) -> tuple[str, ...]:
+    """Files that ``optional_path_params`` name: as ``path_params``, but the file may be
+    missing (a result another command writes, read when present); ``""`` names no file."""
+    out = []
+    for name in _str_list(body.get("optional_path_params", []), f"{where}.optional_path_params"):
+        value = params.get(name)
+        if value == "":
+            continue
+        if not isinstance(value, str):
+            raise ConfigError(
+                f"{where}.optional_path_params: parameter {name!r} must be a file path string,"
+                f" got {value!r}"
+            )
+        params[name] = project_relative(value, root)
+        out.append(params[name])
+    return tuple(out)
 
 
 def _str_list(value: Any, where: str) -> tuple[str, ...]:
@@ -218,6 +237,7 @@ def parse_pipeline(raw: dict[str, Any], path: Path, overrides: Iterable[str] = (
             seed=st_seed,
             code=(*common_code, *_str_list(body.get("code", []), f"{where}.code")),
             deps=_deps_with_path_params(body, params, root, where),
+            optional_deps=_optional_path_params(body, params, root, where),
             files_dir=files_dir,
             description=str(body.get("description", "")),
             overrides=copy.deepcopy(typed) if uses_overrides else None,

@@ -50,6 +50,9 @@ class StageSpec:
     deps: tuple[str, ...]
     files_dir: str | None
     description: str = ""
+    #: Files the stage reads when they exist (``optional_path_params``): hashed if present,
+    #: "absent" otherwise, so the file appearing or changing re-runs the stage.
+    optional_deps: tuple[str, ...] = ()
     #: The run's ``--set`` overrides (key -> type-checked value) for a stage that declares
     #: ``uses_overrides = true``; they are part of its cache key. None for every other stage.
     overrides: dict[str, Any] | None = None

@@ -5,6 +5,7 @@ One sweep format, a declaration file (TOML; ``wb sweep --from FILE``)::
     [sweep]
     pipeline = "../thesis.toml"        # the pipeline, relative to this file
     until = "metrics"                  # optional: last stage each variant runs
+    name = "my_study"                  # optional: the result directory (default sweep-<id>)
     collect = ["case_metrics"]         # optional: default [sweep].collect of the pipeline
     set = ['trials.references=["yd1"]']   # optional: --set strings for every variant
 
@@ -27,15 +28,17 @@ One sweep format, a declaration file (TOML; ``wb sweep --from FILE``)::
 
 Keys are ``--set`` keys (``stage.param[.sub]``: the value replaces the parameter, a table
 for a table) or ``rig.<BenchParams field>``, which goes into ``rig_overrides`` of every stage
-that has one (acquire and trials: :func:`workbench.rigs.load_rig`). ``wb sweep --grid
-KEY=V1,V2`` is the same format with one grid axis per ``--grid``.
+that has one (acquire and trials: :func:`workbench.rigs.load_rig`); the key ``rig`` takes a
+table of such fields, set together (``[grid.rig]`` ``"12" = { a0_um_per_V = 0.71, ... }``).
+``wb sweep --grid KEY=V1,V2`` is the same format with one grid axis per ``--grid``.
 
 Each variant runs the stages up to ``until`` in its own store
 ``data/<pipeline>/sweeps/<variant-id>/``; stages the variant does not touch are built once in
 the main store and shared (a variant stage whose key matches the main store's entry is reused,
 not rerun). The ``collect`` artifacts of all variants are concatenated, with one leading
 column per axis (the value, or the label of a named value), and written to
-``data/<pipeline>/sweeps/sweep-<id>/<artifact>.parquet``.
+``data/<pipeline>/sweeps/sweep-<id>/<artifact>.parquet`` (``<name>/`` when ``[sweep] name``
+is given, a stable place for a reader such as the report).
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from __future__ import annotations
 import copy
 import itertools
 import math
+import re
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -64,6 +68,8 @@ from .store import read_artifact, write_frame
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal")
 #: Key prefix of a rig override.
 RIG_PREFIX = "rig."
+#: A ``[sweep] name``: one directory name.
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 
 
 @dataclass
@@ -94,6 +100,7 @@ class SweepDeclaration:
     collect: tuple[str, ...] = ()
     until: str | None = None
     describe: dict[str, Any] = field(default_factory=dict)
+    name: str | None = None
 
 
 def parse_grid(raw: dict, grid: Iterable[str]) -> dict[str, list]:
@@ -152,7 +159,14 @@ def _typed(key: str, value: Any, current: Any) -> Any:
 
 
 def assign(raw: dict, key: str, value: Any) -> None:
-    """Set ``key`` (a ``--set`` key, or ``rig.<field>``) to ``value`` in ``raw`` (in place)."""
+    """Set ``key`` (a ``--set`` key, ``rig.<field>``, or ``rig`` with a table of fields) to
+    ``value`` in ``raw`` (in place)."""
+    if key == RIG_PREFIX[:-1]:  # one axis value sets several rig fields together
+        if not isinstance(value, dict) or not value:
+            raise ConfigError(f"sweep {key}: give a table of rig fields, got {value!r}")
+        for name, v in value.items():
+            assign(raw, RIG_PREFIX + name, v)
+        return
     if key.startswith(RIG_PREFIX):
         name = key[len(RIG_PREFIX) :]
         stages = rig_stages(raw)
@@ -243,6 +257,9 @@ def parse_sweep(path: str | Path, overrides: Iterable[str] = ()) -> SweepDeclara
     if ("grid" in raw) == ("sample" in raw):
         raise ConfigError(f"{path}: give either [grid] or [sample]")
     points = _grid_points(raw["grid"]) if "grid" in raw else _sample_points(raw["sample"])
+    name = head.get("name")
+    if name is not None and not (isinstance(name, str) and _NAME.match(name)):
+        raise ConfigError(f"{path}: [sweep] name must be a plain directory name, got {name!r}")
     return SweepDeclaration(
         pipeline=(path.parent / head["pipeline"]).resolve(),
         points=points,
@@ -251,6 +268,7 @@ def parse_sweep(path: str | Path, overrides: Iterable[str] = ()) -> SweepDeclara
         collect=tuple(head.get("collect", ())),
         until=head.get("until"),
         describe={k: raw[k] for k in ("grid", "sample", "rig") if k in raw},
+        name=name,
     )
 
 
@@ -389,7 +407,7 @@ def run_declaration(
                     df.insert(j, k, v)
                 df.attrs = {"units": units}
                 frames[a].append(df)
-        out_dir = sweeps_dir / f"sweep-{sweep_id}"
+        out_dir = sweeps_dir / (decl.name or f"sweep-{sweep_id}")
         tables: dict[str, pd.DataFrame] = {}
         paths: dict[str, Path] = {}
         for a in collect:

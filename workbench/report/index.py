@@ -182,8 +182,10 @@ def build_index_document(
     tables: Sequence[TableOutput],
     recording: Path | None,
     overrides: Mapping[str, Any] | None = None,
+    sections: Sequence = (),
 ) -> Document:
-    """The index as a :class:`~workbench.report.document.Document`."""
+    """The index as a :class:`~workbench.report.document.Document`; ``sections`` are extra
+    blocks placed after the claims (the conclusion map)."""
     doc = Document(title)
     doc.add(Heading(title, 1))
     n_fig = len(figures.written) if figures else 0
@@ -194,6 +196,8 @@ def build_index_document(
         )
     )
     _claims_section(doc, claims)
+    for block in sections:
+        doc.add(block)
     _run_settings_section(doc, overrides or {})
     doc.add(Heading("Rig and parameters"))
     prow = flatten_parameters(parameters)
@@ -231,6 +235,7 @@ def write_index(
     title: str | None = None,
     run_name: str | None = None,
     overrides: Mapping[str, Any] | None = None,
+    sections: Sequence = (),
 ) -> tuple[Path, Path]:
     """Write ``index.md`` and ``index.html`` in ``run_dir`` (``reports/<run>``).
 
@@ -254,6 +259,8 @@ def write_index(
     overrides : mapping, optional
         The run's ``--set`` overrides (key -> type-checked value), listed under "Run
         settings" ("none" when empty or not given).
+    sections : sequence of blocks
+        Extra document blocks after the claims (the conclusion map).
 
     Returns
     -------
@@ -283,6 +290,7 @@ def write_index(
         tables=list(tables),
         recording=rec,
         overrides=overrides,
+        sections=sections,
     )
     md = rd / "index.md"
     ht = rd / "index.html"

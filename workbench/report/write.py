@@ -15,6 +15,7 @@ from typing import Any
 
 from workbench.report.campaign_tables import compute_time_table, table_6_1
 from workbench.report.claims import Claim, report_claims
+from workbench.report.conclusion_map import conclusion_map_section, read_result
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
 from workbench.report.inputs import ReportInputs
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
@@ -40,6 +41,9 @@ class ReportOptions:
         The report stage's parameters, listed under ``report.`` in the index.
     overrides : mapping
         The run's ``--set`` overrides (``ctx.overrides``), listed under "Run settings".
+    conclusion_map : Path, optional
+        The conclusion-map sweep's result (:mod:`workbench.report.conclusion_map`); None: no
+        such section. A path to a missing file: the section names the sweep command.
     """
 
     formats: tuple[str, ...] = ("png",)
@@ -47,6 +51,7 @@ class ReportOptions:
     run_name: str | None = None
     settings: Mapping[str, Any] = field(default_factory=dict)
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    conclusion_map: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -131,6 +136,11 @@ def write_report(
     tables = write_tables(inputs, rd / "tables")
     claims = report_claims(inputs)
     parameters = run_parameters(inputs, options.settings)
+    sections: list = []
+    if options.conclusion_map is not None:
+        sections, _ = conclusion_map_section(
+            read_result(options.conclusion_map), parameters["rig"], rd, options.formats
+        )
     recording = None
     if options.recording:
         recording = _write_recording(rd / RECORDING_NAME, inputs, data.trials, parameters)
@@ -143,6 +153,7 @@ def write_report(
         recording=recording,
         run_name=options.run_name,
         overrides=options.overrides,
+        sections=sections,
     )
     return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims))
 

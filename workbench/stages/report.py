@@ -54,6 +54,9 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             run_name=ctx.pipeline,
             settings=dict(params),
             overrides=dict(ctx.overrides),
+            conclusion_map=ctx.root / params["conclusion_map"]
+            if params.get("conclusion_map")
+            else None,
         ),
         map_fn=lambda fn, items: ctx.map(fn, items, what="figure families"),
     )
