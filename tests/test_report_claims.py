@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pandas as pd
+import pytest
 
 from workbench import comparison
 from workbench.reference import load_table
@@ -198,3 +199,173 @@ def test_the_rule_itself():
     assert cell_verdict("failed", 1.0, 2.0) == "failed"
     assert cell_verdict("ok", math.nan, 2.0) == NOT_MEASURED
     assert cell_verdict("ok", 3.0, 2.0) == "does not reproduce"
+
+
+# ---------------------------------------------------------------- verdict kinds (issue 10)
+def _arx_frame(swap: bool = False) -> pd.DataFrame:
+    from workbench.ident.arx import ARXModel
+
+    rows = []
+    for name, sign in (("thesis_table_3_1_a2_minus", -1), ("thesis_table_3_1_a2_plus", +1)):
+        m = ARXModel.table_3_1(a2_sign=-sign if swap else sign)
+        rows.append(
+            {
+                "model": name,
+                "a1": m.a[0],
+                "a2": m.a[1],
+                "b1": m.b[0],
+                "b2": m.b[1],
+                "dc_gain_um_per_V": m.dc_gain,
+                "sim_rmse_um": 1.0 if sign < 0 else 6.0,
+                "pole1_abs": 0.97,
+                "pole2_abs": 0.02,
+                "fit_percent": 90.0,
+            }
+        )
+    for name in ("least_squares", "output_error"):
+        rows.append(dict(rows[0], model=name))
+    return pd.DataFrame(rows)
+
+
+def test_the_errata_are_thesis_internal_and_quote_the_printed_sign():
+    from workbench.hysteresis.inverse import compare_to_printed
+    from workbench.report.claims import (
+        CALIBRATED,
+        ERRATUM_CONFIRMED,
+        THESIS_INTERNAL,
+        errata_claims,
+    )
+
+    c = _by_claim(errata_claims(compare_to_printed(None), _arx_frame(), "pft1110-sim"))
+    t22 = c["Table 2.2 follows from Table 2.1 by Eqs. (2.2)-(2.4)"]
+    printed = load_table("table_2_2_inverse_pi_as_printed").set_index("i")
+    assert printed.loc[1, "weight_mu_hat"] > 0  # printed with a + sign (ERRATA 1)
+    assert f"μ̂₁ = +{printed.loc[1, 'weight_mu_hat']:.4f}" in t22.thesis_value
+    assert t22.verdict == ERRATUM_CONFIRMED and t22.kind == THESIS_INTERNAL
+    assert "contradicts itself" in t22.note
+    a2 = c["Table 3.1's printed a₂ agrees with the thesis's other numbers"]
+    assert a2.verdict == ERRATUM_CONFIRMED and a2.kind == THESIS_INTERNAL
+    rig_run = [x for x in c.values() if x.claim.startswith("Table 3.1 with §4.2.2's a₂")][0]
+    assert rig_run.kind == CALIBRATED and rig_run.verdict == "calibrated"
+    assert "pft1110-sim" in rig_run.calibrated_from
+
+
+def test_the_errata_rules_can_fail():
+    from workbench.hysteresis.inverse import compare_to_printed
+    from workbench.report.claims import ERRATUM_NOT_CONFIRMED, errata_claims
+
+    agreeing = compare_to_printed(None).assign(r_hat_agrees_4dp=True, mu_hat_agrees_4dp=True)
+    c = _by_claim(errata_claims(agreeing, _arx_frame(swap=True)))
+    assert c["Table 2.2 follows from Table 2.1 by Eqs. (2.2)-(2.4)"].verdict == (
+        ERRATUM_NOT_CONFIRMED
+    )
+    # With the signs swapped, the printed sign is the one near Table 2.1's gain.
+    a2 = c["Table 3.1's printed a₂ agrees with the thesis's other numbers"]
+    assert a2.verdict == ERRATUM_NOT_CONFIRMED
+
+
+def test_table_2_1_gain_is_the_errata_1_2_um_per_V():
+    from workbench.report.claims import table_2_1_gain_um_per_V
+
+    assert 1.1 < table_2_1_gain_um_per_V() < 1.3  # ERRATA 2: "about 1.2 µm/V over ±22 V"
+
+
+def test_a_cell_is_calibrated_only_where_the_rig_was_chosen_from_its_row():
+    from workbench.report.claims import CALIBRATED, HELD_OUT, RIG_BASIS
+
+    m = _metrics(dict(THESIS_LIKE, pi=(1, 6, 60, 1)))
+    t = comparison.table_6_1(m)
+    derived = _by_claim(claims_from_table_6_1(t, rig_name="pft1110-sim"))
+    slow = _by_claim(claims_from_table_6_1(t, rig_name="pft1110-slow"))
+    assert RIG_BASIS["pft1110-slow"].calibrated_rows == ("pi",)
+    assert derived["pi max steady-state error, yd1"].kind == HELD_OUT
+    assert derived["pi max steady-state error, yd1"].verdict == "reproduces"
+    assert slow["pi max steady-state error, yd1"].kind == CALIBRATED
+    assert slow["pi max steady-state error, yd1"].verdict == "calibrated"
+    assert slow["pi max steady-state error, yd3"].verdict == "calibrated, yet does not reproduce"
+    assert slow["mpc max steady-state error, yd1"].kind == HELD_OUT
+    for c in derived.values():  # every verdict names what it was calibrated from
+        assert c.calibrated_from
+    assert "§3.4's K_p" in derived["pi max steady-state error, yd1"].calibrated_from
+    assert "Table 6.1's PI row" in slow["pi max steady-state error, yd1"].calibrated_from
+    unknown = _by_claim(claims_from_table_6_1(t, rig_name="my-bench"))
+    assert "my-bench" in unknown["pi max steady-state error, yd1"].calibrated_from
+
+
+def test_mrac_and_feedforward_cells_say_they_depend_on_the_plant():
+    t = comparison.table_6_1(_metrics(dict(THESIS_LIKE, mrac=(0.2, 1, 20, 0.5))))
+    c = _by_claim(claims_from_table_6_1(t))
+    assert "conclusion map" in c["mrac max steady-state error, yd1"].note
+    assert "conclusion map" in c["feedforward max steady-state error, yd1"].note
+    assert "ERRATA 6" in c["mrac max steady-state error, yd3"].note
+    assert "ERRATA 6" not in c["mrac max steady-state error, yd1"].note  # it reproduces
+    assert "conclusion map" not in c["pi max steady-state error, yd1"].note
+
+
+def test_an_unknown_kind_is_refused():
+    from workbench.report.claims import Claim
+
+    with pytest.raises(ValueError, match="kind: must be one of"):
+        Claim("c", 1.0, 1.0, "reproduces", kind="vibes")
+
+
+def test_the_slowest_transient_needs_mrac_to_have_converged():
+    # MRAC's transient is the longest, but its y_d1 and y_d4 errors are 3x the thesis's.
+    errs = dict(THESIS_LIKE, mrac=(0.6, 1, 2, 1.5))
+    c = _by_claim(chapter_6_claims(_metrics(errs, transient={"mrac": 1.5})))
+    tr = c["MRAC has the slowest transient (1-2 s)"]
+    assert tr.verdict == "not comparable" and "has not converged" in tr.our_value
+    ok = dict(THESIS_LIKE, mrac=(0.4, 1, 2, 1.0))  # exactly 2x: converged
+    c = _by_claim(chapter_6_claims(_metrics(ok, transient={"mrac": 1.5})))
+    assert c["MRAC has the slowest transient (1-2 s)"].verdict == "reproduces"
+
+
+def test_text_and_table_disagreements_show_both_numbers_and_ours():
+    from workbench.reference.catalogue import thesis_text_percent
+    from workbench.report.claims import ERRATUM_CONFIRMED, text_vs_table_claims
+
+    m = _metrics(dict(THESIS_LIKE, mpc=(3, 4, 9, 4)))
+    claims = text_vs_table_claims(m)
+    differing = {
+        k for k, (v, _) in thesis_text_percent().items() if v != thesis_cell_of(*k) and v == v
+    }
+    assert len(claims) == len(differing) >= 2
+    (mpc,) = [c for c in claims if c.claim.startswith("mpc at yd3")]
+    assert mpc.verdict == ERRATUM_CONFIRMED
+    assert "Table 6.1 18 %" in mpc.thesis_value and "8 %" in mpc.thesis_value
+    assert mpc.our_value == "9 % (nearer the text)"
+
+
+def thesis_cell_of(variant: str, reference: str) -> float:
+    from workbench.reference.catalogue import thesis_cell
+
+    return thesis_cell(variant, reference)
+
+
+def test_the_printed_ki_reading_is_confirmed_only_if_it_fails():
+    from workbench.report.claims import (
+        ERRATUM_CONFIRMED,
+        ERRATUM_NOT_CONFIRMED,
+        pi_discretisation_claims,
+    )
+
+    m = _metrics(THESIS_LIKE)
+    extra = m[(m.controller == "pi") & (m.reference == "yd1")].assign(label="unstable")
+    (c,) = pi_discretisation_claims(pd.concat([m, extra.assign(status="diverged")]))
+    assert c.verdict == ERRATUM_CONFIRMED and "per sample: diverged" in c.our_value
+    (c,) = pi_discretisation_claims(pd.concat([m, extra]))
+    assert c.verdict == ERRATUM_NOT_CONFIRMED
+    assert pi_discretisation_claims(m) == []
+
+
+def test_the_mrac_constants_and_table_5_1_sampling_are_named():
+    from workbench.report.claims import mrac_constants_claims
+    from workbench.stages.report import mrac_settings_frame
+
+    c = _by_claim(mrac_constants_claims(mrac_settings_frame()))
+    assert "a_m = 0" in c["Table 5.1 gives every constant of the MRAC"].our_value
+    dt = c["Table 5.1's sampling time is the chapter's"]
+    printed = load_table("table_5_1_mrac_settings").set_index("reference")
+    odd = printed["sampling_time_s_as_printed"] != printed["sampling_time_s_as_printed"].mode()[0]
+    assert dt.note.startswith(", ".join(printed.index[odd]))
+    assert mrac_constants_claims(pd.DataFrame()) == []

@@ -5,8 +5,19 @@ from the catalogue, :mod:`workbench.reference.catalogue`, or the shipped CSVs), 
 verdict whose rule is stated in the note. Verdicts are computed, never written by hand.
 :func:`report_claims` gathers them all for the report, in the index's order.
 
-One concept, the claims, in one module (issue 9): it runs over 500 lines because each claim's
-rule and note are spelled out where its verdict is computed.
+Verdict kinds (issue 10, :attr:`Claim.kind`): a comparison is **held out** when nothing in
+it was chosen from the thesis number it is compared with (then the verdict is "reproduces" or
+"does not reproduce": evidence), **calibrated** when a rig or controller parameter was chosen
+from that number (the verdict is "calibrated": agreement by construction, not evidence),
+**thesis-internal** when the thesis's own numbers are checked against each other (ERRATA.md:
+"erratum confirmed" when the thesis contradicts itself, so a disagreement is the thesis's and
+not this run's), or **beyond the thesis**. Every claim names what its parameters were chosen
+from (:attr:`Claim.calibrated_from`): :data:`RIG_BASIS` for the rig, :data:`CONTROLLER_BASIS`
+for the controllers; Table 6.1 is never among them on the default rig.
+
+One concept, the claims, in one module (issue 9): it runs over 500 lines (about 900) because
+each claim's rule, note and basis are spelled out where its verdict is computed, and the
+verdict vocabulary is defined beside the rules that use it.
 """
 
 from __future__ import annotations
@@ -17,12 +28,14 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from workbench.hysteresis.pi_model import PIModel, pi_output
 from workbench.reference import load_table
 from workbench.reference.catalogue import (
     REFERENCES,
     main_campaign,
     thesis_cell,
     thesis_compute_ms,
+    thesis_text_percent,
     thesis_variants,
 )
 from workbench.report.inputs import ReportInputs
@@ -34,11 +47,102 @@ HIGH_FREQ: tuple[str, ...] = tuple(
 )
 #: The variants the thesis compares (Table 6.1 with AMPC at N_p = 3 and 5).
 THESIS_ROWS: tuple[str, ...] = thesis_variants()
+#: A trial has converged when its steady-state error is at most this many times its Table 6.1
+#: cell (the transient claim of §5.6 compares only converged trials; issue 10).
+CONVERGED_FACTOR = 2.0
 
 
 #: The verdict of a cell whose trial ran ok but whose measurement is NaN (an empty
 #: steady-state window, a missing trial): no data, so no verdict and no rank.
 NOT_MEASURED = "not measured"
+
+# ------------------------------------------------------------------ verdict kinds (issue 10)
+#: Nothing compared was chosen from the thesis number: the verdict is evidence.
+HELD_OUT = "held out"
+#: A rig or controller parameter was chosen from the thesis number: agreement by construction.
+CALIBRATED = "calibrated"
+#: The thesis's numbers checked against each other (ERRATA.md).
+THESIS_INTERNAL = "thesis-internal"
+#: Beyond the thesis (§6.3 future work, issue 13): nothing printed to reproduce.
+BEYOND_THESIS = "beyond the thesis"
+KINDS = (HELD_OUT, CALIBRATED, THESIS_INTERNAL, BEYOND_THESIS)
+#: The verdict of a calibrated comparison inside the band (outside: "calibrated, yet ...").
+CALIBRATED_VERDICT = "calibrated"
+#: The thesis contradicts itself (a thesis-internal check): the disagreement is the thesis's.
+ERRATUM_CONFIRMED = "erratum confirmed"
+ERRATUM_NOT_CONFIRMED = "erratum not confirmed"
+#: Verdicts that are not a disagreement with the thesis (the index lists the others).
+AGREEING = ("reproduces", CALIBRATED_VERDICT)
+
+
+@dataclass(frozen=True)
+class RigBasis:
+    """What a rig file's parameters were chosen from (its ``source`` fields, in words).
+
+    Attributes
+    ----------
+    text : str
+        The rig's parameters and their evidence.
+    calibrated_rows : tuple of str
+        Variant keys whose Table 6.1 row was looked at to choose a rig parameter: their cells
+        are "calibrated", not "held out".
+    """
+
+    text: str
+    calibrated_rows: tuple[str, ...] = ()
+
+
+#: Rig name (the rig file's ``name``) -> what it was derived or calibrated from.
+RIG_BASIS: dict[str, RigBasis] = {
+    "pft1110-sim": RigBasis(
+        "rig hw/pft1110-sim.toml, derived (workbench.rigs.derivation): R from §3.4's K_p by "
+        "Z–N, loop from Table 1.1's 15 % at Table 3.1's DC gain; Table 6.1 held out"
+    ),
+    "pft1110-slow": RigBasis(
+        "rig hw/pft1110-slow.toml: R chosen by looking at Table 6.1's PI row; loop "
+        "calibrated to Table 2.1's gain over the §2.2 excitation",
+        calibrated_rows=("pi",),
+    ),
+    "pft1110-fast": RigBasis(
+        "rig hw/pft1110-fast.toml: R chosen by looking at Table 6.1's feedforward row; loop "
+        "calibrated to Table 2.1's gain over the §2.2 excitation",
+        calibrated_rows=("feedforward",),
+    ),
+}
+
+
+def rig_basis(rig_name: str | None) -> RigBasis:
+    """:data:`RIG_BASIS` of ``rig_name``; an unknown rig's basis says to read its rig file."""
+    if rig_name in RIG_BASIS:
+        return RIG_BASIS[rig_name]
+    return RigBasis(f"rig {rig_name or '(unnamed)'}: see the sources in its rig file")
+
+
+#: Variant key -> what its parameters were chosen from (none from Table 6.1).
+CONTROLLER_BASIS: dict[str, str] = {
+    "feedforward": "the inverse (Eqs. 2.2–2.4) of the PI model identified on the rig",
+    "pi": "§3.4's K_p and K_i (K_i·T_s, ERRATA 4)",
+    "mpc": "Table 3.1 (§4.2.2's a₂, ERRATA 2), §4.2.2's ρ and N_p, reference 'preview' "
+    "(Eq. 4.1, ERRATA 5)",
+    "ampc_np3": "§4.3.2's θ̂₀ and P₀, N_p = 3",
+    "ampc_np5": "§4.3.2's θ̂₀ and P₀, N_p = 5",
+    "mrac": "Table 5.1 as printed (T_s = 0.0005 s for every reference, ERRATA 8); not "
+    "printed (ERRATA 6): a_m = 0 (the derived rig's driver pole exp(−T_s/τ)), α₀ = 1e-4",
+}
+
+#: Variants whose Table 6.1 cells depend strongly on the plant (the conclusion map shows how).
+PLANT_DEPENDENT: dict[str, str] = {
+    "mrac": "plant-dependent: MRAC's default a_m is the derived rig's driver pole, and its "
+    "error grows by orders of magnitude as the driver slows (the conclusion map)",
+    "feedforward": "plant-dependent: open loop, the driver lag adds phase the inverse PI "
+    "model does not undo, most at 30 Hz (the conclusion map)",
+}
+
+
+def basis_of(variant: str, rig_name: str | None) -> str:
+    """What a variant's Table 6.1 cell was calibrated from: the rig and the controller."""
+    ctrl = CONTROLLER_BASIS.get(variant, "the variant's own settings")
+    return f"{rig_basis(rig_name).text}; controller: {ctrl}"
 
 
 def judged_error(status: str, error: float) -> float:
@@ -100,6 +204,11 @@ class Claim:
         Unit of the two values, if numeric.
     note : str
         How the comparison was made, ERRATA items, caveats.
+    kind : str
+        One of :data:`KINDS`: held out, calibrated, thesis-internal, beyond the thesis.
+    calibrated_from : str
+        What the parameters behind ``our_value`` were chosen from ("" when no rig or
+        controller parameter enters, e.g. a thesis-internal check).
     """
 
     claim: str
@@ -109,6 +218,12 @@ class Claim:
     where: str = ""
     unit: str = ""
     note: str = ""
+    kind: str = HELD_OUT
+    calibrated_from: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise ValueError(f"kind: must be one of {KINDS}, got {self.kind!r}")
 
 
 def format_claim_value(x: str | float, unit: str = "") -> str:
@@ -121,15 +236,25 @@ def format_claim_value(x: str | float, unit: str = "") -> str:
     return f"{s} {unit}".strip() if unit and s != "—" else s
 
 
-def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[Claim]:
+def calibrated_verdict(verdict: str) -> str:
+    """A calibrated cell's verdict: "calibrated" inside the band, else "calibrated, yet
+    <verdict>" (a calibrated number that still misses says so)."""
+    return CALIBRATED_VERDICT if verdict == "reproduces" else f"{CALIBRATED_VERDICT}, yet {verdict}"
+
+
+def claims_from_table_6_1(
+    frame: pd.DataFrame, *, factor: float = 2.0, rig_name: str | None = None
+) -> list[Claim]:
     """Claims from the metrics stage's ``table_6_1`` artifact
     (:func:`workbench.comparison.table_6_1`), in the report's case order.
 
     One claim per cell with a thesis value: "reproduces" when ours is within ``factor`` of
     the thesis's (either way), "better than the thesis" when ours is more than ``factor``
     times smaller, "does not reproduce" when more than ``factor`` times larger, and
-    "diverged" for a trial that did. Plus §6.1's ranking claim that MRAC has the smallest
-    error, checked per reference.
+    "diverged" for a trial that did. A cell is held out unless the rig ``rig_name`` was
+    calibrated on its row (:data:`RIG_BASIS`): then its verdict is :func:`calibrated_verdict`.
+    Each names what it was calibrated from (:func:`basis_of`). Plus §6.1's ranking claim that
+    MRAC has the smallest error, checked per reference.
     """
     if factor <= 1.0 or not math.isfinite(factor):
         raise ValueError(f"factor: must be a finite number > 1, got {factor}")
@@ -145,20 +270,28 @@ def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[C
             continue
         ours = float(rec["measured_percent"])
         ratio = float(rec["ratio"])
+        controller = str(rec["controller"])
         verdict = cell_verdict(str(rec.get("status", "ok")), ratio, factor)
+        calibrated = controller in rig_basis(rig_name).calibrated_rows
         note = f"ours ÷ thesis = {ratio:.3g}; agreement band ×{factor:g}"
         text = rec.get("thesis_text_percent", float("nan"))
         if text is not None and math.isfinite(float(text)) and float(text) != th:
             note += f"; the thesis's text says {float(text):g} % (ERRATA 9)"
+        if controller in PLANT_DEPENDENT:
+            note += f"; {PLANT_DEPENDENT[controller]}"
+        if controller == "mrac" and verdict == "does not reproduce":
+            note += "; the thesis does not print a_m and α₀ (ERRATA 6)"
         claims.append(
             Claim(
-                claim=f"{rec['controller']} max steady-state error, {rec['reference']}",
+                claim=f"{controller} max steady-state error, {rec['reference']}",
                 thesis_value=th,
                 our_value=ours,
-                verdict=verdict,
+                verdict=calibrated_verdict(verdict) if calibrated else verdict,
                 where="Table 6.1",
                 unit="%",
                 note=note,
+                kind=CALIBRATED if calibrated else HELD_OUT,
+                calibrated_from=basis_of(controller, rig_name),
             )
         )
     # Every controller the thesis tabulates (both AMPC horizons), not variants beyond it,
@@ -193,7 +326,8 @@ def claims_from_table_6_1(frame: pd.DataFrame, *, factor: float = 2.0) -> list[C
                 where="§6.1, Table 6.1",
                 note="rule: smallest max steady-state error among the thesis's controllers "
                 "(a diverged or failed trial counts as the worst; a reference where one was "
-                "not measured is not ranked)",
+                f"not measured is not ranked); {PLANT_DEPENDENT['mrac']}",
+                calibrated_from=rig_basis(rig_name).text,
             )
         )
     return claims
@@ -208,35 +342,80 @@ def _cell(metrics: pd.DataFrame, controller: str, reference: str, col: str) -> f
     return float(sel[col].iloc[0]) if len(sel) else math.nan
 
 
-def errata_claims(inverse_cmp: pd.DataFrame, arx: pd.DataFrame) -> list[Claim]:
-    """ERRATA 1 (Table 2.2 vs Eqs. 2.2-2.4), ERRATA 2 (sign of a₂), ERRATA 3 (LS vs Table 3.1)."""
+def table_2_1_gain_um_per_V() -> float:
+    """Table 2.1's PI model (Eq. 1.10) over the §2.2 excitation: output range ÷ input range,
+    µm/V (ERRATA 2: "averages about 1.2 µm/V over ±22 V")."""
+    from workbench.signals import pi_identification_excitation
+
+    u = pi_identification_excitation().values
+    y = pi_output(PIModel.table_2_1(), u)
+    return float((y.max() - y.min()) / (u.max() - u.min()))
+
+
+def _table_2_2_printed() -> pd.DataFrame:
+    """Table 2.2 as printed (signs as printed: every weight +; ERRATA 1), indexed by i."""
+    return load_table("table_2_2_inverse_pi_as_printed").set_index("i")
+
+
+def errata_claims(
+    inverse_cmp: pd.DataFrame, arx: pd.DataFrame, rig_name: str | None = None
+) -> list[Claim]:
+    """ERRATA 1 (Table 2.2 vs Eqs. 2.2-2.4), ERRATA 2 (sign of a₂: the thesis against itself,
+    and the calibrated rig run), ERRATA 3 (LS vs Table 3.1)."""
     out = []
+    printed = _table_2_2_printed()
     row2 = inverse_cmp[inverse_cmp["i"] == 2].iloc[0]
     row1 = inverse_cmp[inverse_cmp["i"] == 1].iloc[0]
     n_agree = int(inverse_cmp["r_hat_agrees_4dp"].sum() + inverse_cmp["mu_hat_agrees_4dp"].sum())
+    n_all = 2 * len(inverse_cmp)
     out.append(
         Claim(
             claim="Table 2.2 follows from Table 2.1 by Eqs. (2.2)-(2.4)",
-            thesis_value=f"r̂₂ = {row2['r_hat_printed']:.4f}, μ̂₁ = {row1['mu_hat_printed']:+.4f}",
-            our_value=f"r̂₂ = {row2['r_hat_computed']:.4f}, μ̂₁ = {row1['mu_hat_computed']:+.4f}",
-            verdict=_verdict(n_agree == 2 * len(inverse_cmp)),
+            thesis_value=f"r̂₂ = {printed.loc[2, 'threshold_r_hat']:.4f}, "
+            f"μ̂₁ = {printed.loc[1, 'weight_mu_hat']:+.4f} (as printed)",
+            our_value=f"r̂₂ = {row2['r_hat_computed']:.4f}, μ̂₁ = {row1['mu_hat_computed']:+.4f} "
+            "(Eqs. 2.2-2.4 on Table 2.1)",
+            verdict=ERRATUM_CONFIRMED if n_agree < n_all else ERRATUM_NOT_CONFIRMED,
             where="Table 2.2, ERRATA 1",
-            note=f"{n_agree} of {2 * len(inverse_cmp)} entries agree to 4 decimals; the computed "
-            "inverse composed with Table 2.1 is the identity (tests/test_hysteresis_inverse.py)",
+            note=f"the thesis contradicts itself: {n_agree} of {n_all} entries agree to 4 "
+            "decimals; the computed inverse composed with Table 2.1 is the identity "
+            "(tests/test_hysteresis_inverse.py); the feedforward inverts the PI model "
+            "identified on the rig by the equations",
+            kind=THESIS_INTERNAL,
         )
     )
     a = arx.set_index("model")
     minus, plus = a.loc["thesis_table_3_1_a2_minus"], a.loc["thesis_table_3_1_a2_plus"]
+    g21 = table_2_1_gain_um_per_V()
+    dc_m, dc_p = float(minus["dc_gain_um_per_V"]), float(plus["dc_gain_um_per_V"])
     out.append(
         Claim(
-            claim="Table 3.1's a₂ = +0.01666 (vs −0.01666 in §4.2.2)",
-            thesis_value="DC gain ≈ 1.2 µm/V (Table 2.1 over ±22 V)",
-            our_value=f"DC gain {plus['dc_gain_um_per_V']:.3f} (+) vs "
-            f"{minus['dc_gain_um_per_V']:.3f} (−) µm/V; simulation RMSE on the rig's §3.2 run "
-            f"{plus['sim_rmse_um']:.2f} vs {minus['sim_rmse_um']:.2f} µm",
-            verdict="− sign fits" if minus["sim_rmse_um"] < plus["sim_rmse_um"] else "+ sign fits",
+            claim="Table 3.1's printed a₂ agrees with the thesis's other numbers",
+            thesis_value=f"a₂ = {_printed_a2():+g} (Table 3.1), {-_printed_a2():+g} (§4.2.2)",
+            our_value=f"DC gain {dc_p:.3f} (+) vs {dc_m:.3f} (−) µm/V; Table 2.1's gain over the "
+            f"§2.2 excitation {g21:.3f} µm/V",
+            verdict=ERRATUM_CONFIRMED
+            if abs(dc_m - g21) < abs(dc_p - g21)
+            else ERRATUM_NOT_CONFIRMED,
             where="Table 3.1, §4.2.2, ERRATA 2",
-            note="the pipeline's MPC uses a₂ = −0.01666",
+            note="rule: the sign whose DC gain is nearer Table 2.1's gain is the thesis's own; "
+            "the thesis's numbers only (no rig). The pipeline's MPC uses a₂ = −0.01666",
+            kind=THESIS_INTERNAL,
+        )
+    )
+    minus_fits = minus["sim_rmse_um"] < plus["sim_rmse_um"]
+    out.append(
+        Claim(
+            claim="Table 3.1 with §4.2.2's a₂ simulates the rig's §3.2 run better than as printed",
+            thesis_value="Table 3.1 (ARX, §3.2)",
+            our_value=f"simulation RMSE {minus['sim_rmse_um']:.2f} (−) vs "
+            f"{plus['sim_rmse_um']:.2f} (+) µm",
+            verdict=calibrated_verdict("reproduces" if minus_fits else "does not reproduce"),
+            where="§3.2, ERRATA 2",
+            note="not evidence for the sign: the rig's gain was chosen from the DC gain of "
+            "this model (or Table 2.1's, which agrees with it)",
+            kind=CALIBRATED,
+            calibrated_from=rig_basis(rig_name).text,
         )
     )
     ls = a.loc["least_squares"]
@@ -254,10 +433,117 @@ def errata_claims(inverse_cmp: pd.DataFrame, arx: pd.DataFrame) -> list[Claim]:
             verdict=_verdict(rel <= 0.1),
             where="§3.2, ERRATA 3",
             note=f"rule: every coefficient within 10 % of Table 3.1 (largest relative difference "
-            f"{rel:.3g}); the thesis says its values were 'manually refined'",
+            f"{rel:.3g}); the thesis says its values were 'manually refined', so a miss is "
+            "expected and says nothing against the rig",
+            calibrated_from=rig_basis(rig_name).text,
         )
     )
     return out
+
+
+def text_vs_table_claims(metrics: pd.DataFrame) -> list[Claim]:
+    """ERRATA 9: where the thesis's text and Table 6.1 print different numbers for one cell,
+    both numbers, this run's, and which one it is nearer (on a log scale)."""
+    m = main_campaign(metrics)
+    out = []
+    for (variant, ref), (text, where) in sorted(thesis_text_percent().items()):
+        table = thesis_cell(variant, ref)
+        if not (math.isfinite(text) and math.isfinite(table)) or text == table:
+            continue
+        rows = m[(m["controller"] == variant) & (m["reference"] == ref)]
+        ours = float(rows["max_ss_error_percent"].iloc[0]) if len(rows) else math.nan
+        ok = len(rows) and str(rows["status"].iloc[0]) == "ok" and math.isfinite(ours)
+        nearer = "—"
+        if ok and ours > 0:
+            to_text, to_table = abs(math.log(ours / text)), abs(math.log(ours / table))
+            nearer = "the text" if to_text < to_table else "Table 6.1"
+        out.append(
+            Claim(
+                claim=f"{variant} at {ref}: Table 6.1 and the text print the same error",
+                thesis_value=f"Table 6.1 {table:g} %, {where} {text:g} %",
+                our_value=f"{ours:.3g} % (nearer {nearer})" if ok else NOT_MEASURED,
+                verdict=ERRATUM_CONFIRMED,
+                where=f"Table 6.1, {where}, ERRATA 9",
+                note="the thesis contradicts itself; the Table 6.1 row compares with the table",
+                kind=THESIS_INTERNAL,
+            )
+        )
+    return out
+
+
+def pi_discretisation_claims(metrics: pd.DataFrame) -> list[Claim]:
+    """ERRATA 4: §3.4's K_i applied per sample (no T_s) diverges; with K_i·T_s it does not."""
+    per_sample = metrics[(metrics["controller"] == "pi") & (metrics["label"] == "unstable")]
+    main = main_campaign(metrics)
+    main = main[(main["controller"] == "pi") & (main["reference"].isin(per_sample["reference"]))]
+    if per_sample.empty or main.empty:
+        return []
+    lit = per_sample.iloc[0]
+    ts = main[main["reference"] == lit["reference"]].iloc[0]
+    lit_failed = str(lit["status"]) != "ok"
+    return [
+        Claim(
+            claim="§3.4's K_i works as printed (per sample, without T_s)",
+            thesis_value="K_i as printed (§3.4)",
+            our_value=f"per sample: {lit['status']}; with K_i·T_s: {ts['status']} "
+            f"({float(ts['max_ss_error_percent']):.3g} %) at {lit['reference']}",
+            verdict=ERRATUM_CONFIRMED
+            if lit_failed and str(ts["status"]) == "ok"
+            else ERRATUM_NOT_CONFIRMED,
+            where="§3.4, ERRATA 4",
+            note="the literal reading without anti-windup ends with a recorded reason; the "
+            "campaign's PI uses K_i·T_s",
+            kind=THESIS_INTERNAL,
+            calibrated_from=CONTROLLER_BASIS["pi"],
+        )
+    ]
+
+
+def mrac_constants_claims(mrac_settings: pd.DataFrame) -> list[Claim]:
+    """ERRATA 6 and 8: the MRAC constants the thesis does not print, and Table 5.1's sampling
+    time, with the settings this run used."""
+    if mrac_settings.empty:
+        return []
+    printed = load_table("table_5_1_mrac_settings").set_index("reference")
+    used = mrac_settings.set_index("reference")
+    dt = printed["sampling_time_s_as_printed"]
+    odd = printed[dt != dt.mode()[0]]
+    out = [
+        Claim(
+            claim="Table 5.1 gives every constant of the MRAC",
+            thesis_value="Table 5.1: θ̂₀, T_s, Γ, λ, ϑ",
+            our_value=f"not printed, set: a_m = {used['a_m'].iloc[0]:g}, "
+            f"α₀ = {used['alpha_0'].iloc[0]:g}, recursion '{used['recursion'].iloc[0]}', "
+            "r(k) = y_d(k) − a_m·y_d(k−1)",
+            verdict=ERRATUM_CONFIRMED,
+            where="§5.3, Table 5.1, ERRATA 6",
+            note="each is a setting of workbench.controllers.mrac with its reasoning; "
+            "pipelines/sweeps/mrac_sensitivity.toml varies them",
+            kind=THESIS_INTERNAL,
+            calibrated_from=CONTROLLER_BASIS["mrac"],
+        )
+    ]
+    if not odd.empty:
+        out.append(
+            Claim(
+                claim="Table 5.1's sampling time is the chapter's",
+                thesis_value=", ".join(
+                    f"{r}: {v:g} s" for r, v in printed["sampling_time_s_as_printed"].items()
+                ),
+                our_value=", ".join(f"{r}: {v:g} s" for r, v in used["sampling_time_s"].items()),
+                verdict=ERRATUM_CONFIRMED,
+                where="Table 5.1, §5.5, ERRATA 8",
+                note=f"{', '.join(odd.index)} differ from the rest of the chapter; this run uses "
+                "the chapter's (sampling = 'as_printed' runs the table's)",
+                kind=THESIS_INTERNAL,
+            )
+        )
+    return out
+
+
+def _printed_a2() -> float:
+    """Table 3.1's a₂ as printed (ERRATA 2: §4.2.2 writes it with the other sign)."""
+    return float(load_table("table_3_1_arx").set_index("parameter")["value"]["a2"])
 
 
 def _table_3_1_text() -> str:
@@ -284,9 +570,11 @@ def _high_frequency_text() -> str:
     )
 
 
-def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
-    """The qualitative conclusions of §6.1, each checked with a stated rule. Claims whose
+def chapter_6_claims(metrics: pd.DataFrame, rig_name: str | None = None) -> list[Claim]:
+    """The qualitative conclusions of §6.1, each checked with a stated rule on ``metrics``
+    (held out unless the rig was calibrated on a row the rule reads). Claims whose
     controllers or references were not run are left out."""
+    basis = rig_basis(rig_name)
     m = main_campaign(metrics)
     ok = m[m["status"] == "ok"]
     ranked = {r: _ranked(m, r) for r in sorted(set(m["reference"]))}
@@ -314,22 +602,31 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
                 where="§6.1, Table 6.1",
                 note="rule: highest max steady-state error among the thesis's controllers "
                 "(a diverged trial counts as the worst; a reference where one was not "
-                "measured is not ranked)",
+                f"measured is not ranked); {PLANT_DEPENDENT['feedforward']}",
+                calibrated_from=basis.text,
             )
         )
     pi1, pi3 = _cell(ok, "pi", "yd1", err), _cell(ok, "pi", "yd3", err)
     if not (math.isnan(pi1) or math.isnan(pi3)):
+        pi_calibrated = "pi" in basis.calibrated_rows
+        verdict = _verdict(pi1 <= 2.0 and pi3 >= 10.0)
         out.append(
             Claim(
                 claim="PI control is good at 1 Hz and poor at 30 Hz",
                 thesis_value=f"{thesis_cell('pi', 'yd1'):g} % at 1 Hz, "
                 f"{thesis_cell('pi', 'yd3'):g} % at 30 Hz",
                 our_value=f"{pi1:.3g} % at 1 Hz, {pi3:.3g} % at 30 Hz",
-                verdict=_verdict(pi1 <= 2.0 and pi3 >= 10.0),
+                verdict=calibrated_verdict(verdict) if pi_calibrated else verdict,
                 where="§3.4, §6.1",
-                note="rule: ≤ 2 % at 1 Hz and ≥ 10 % at 30 Hz. The rig's driver resistance was "
-                "chosen with the §3.4 PI loop in view (hw/pft1110-sim.toml), so this row is not "
-                "an independent check",
+                note="rule: ≤ 2 % at 1 Hz and ≥ 10 % at 30 Hz"
+                + (
+                    "; the rig's driver was chosen by looking at this row: not evidence"
+                    if pi_calibrated
+                    else "; the rig's driver R comes from the same §3.4 gains (Z–N), not "
+                    "from this row"
+                ),
+                kind=CALIBRATED if pi_calibrated else HELD_OUT,
+                calibrated_from=basis_of("pi", rig_name),
             )
         )
     for c in ("mpc", "ampc_np3", "ampc_np5"):
@@ -345,6 +642,7 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
                 verdict=_verdict(all(a < b for _, a, b in pairs)),
                 where="§4.4, §6.1",
                 note="rule: lower max steady-state error than PI at both",
+                calibrated_from=basis.text,
             )
         )
     pairs = [(r, _cell(ok, "ampc_np3", r, err), _cell(ok, "ampc_np5", r, err)) for r in refs]
@@ -358,13 +656,18 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
                 verdict=_verdict(all(max(a, b) <= 1.5 * min(a, b) for _, a, b in pairs)),
                 where="§4.4",
                 note="rule: within a factor 1.5 at every reference",
+                calibrated_from=basis.text,
             )
         )
-    # Transients: only trials that converge (steady-state error ≤ 10 %) have one to compare.
+    # Transients: a trial has one to compare only where it converged, i.e. its steady-state
+    # error is no more than CONVERGED_FACTOR x its Table 6.1 cell (MRAC's above all: §5.6's
+    # "slowest transient" is a claim about a converging adaptation).
     tr = {}
     for c in (c for c in THESIS_ROWS if c in set(ok["controller"])):
         vals = [
-            _cell(ok, c, r, "transient_s") for r in ("yd1", "yd4") if _cell(ok, c, r, err) <= 10.0
+            _cell(ok, c, r, "transient_s")
+            for r in ("yd1", "yd4")
+            if _cell(ok, c, r, err) <= CONVERGED_FACTOR * thesis_cell(c, r)
         ]
         vals = [v for v in vals if not math.isnan(v)]
         if vals:
@@ -376,12 +679,18 @@ def chapter_6_claims(metrics: pd.DataFrame) -> list[Claim]:
                 claim="MRAC has the slowest transient (1-2 s)",
                 thesis_value="1-2 s",
                 our_value=", ".join(f"{c} {v:.2f} s" for c, v in tr.items())
-                + ("" if "mrac" in tr else "; MRAC does not converge (error > 10 %)"),
+                + (
+                    ""
+                    if "mrac" in tr
+                    else f"; MRAC has not converged (error > {CONVERGED_FACTOR:g} × Table 6.1)"
+                ),
                 verdict=_verdict(slowest == "mrac") if "mrac" in tr else "not comparable",
                 where="§5.6",
                 note="transient_s (workbench.trial_metrics): time after which |e| stays within "
                 "1.5 × the trial's steady-state maximum; the larger of y_d1 and y_d4, counted only "
-                "where the steady-state error is ≤ 10 %",
+                f"where a controller converged (steady-state error ≤ {CONVERGED_FACTOR:g} × its "
+                "Table 6.1 cell)",
+                calibrated_from=basis.text,
             )
         )
     return out
@@ -489,6 +798,7 @@ def asymmetric_fit_claims(pi_fit_summary: pd.DataFrame) -> list[Claim]:
             verdict=_verdict(a["rms_error_percent"] < c["rms_error_percent"]),
             where="§1.3.2, §6.3",
             note="same thresholds r = 1..16 V and data; rule: lower RMS error",
+            kind=BEYOND_THESIS,
         )
     ]
 
@@ -547,32 +857,57 @@ def beyond_claims(metrics: pd.DataFrame) -> list[Claim]:
                 verdict=f"better at {n_better} of {len(rows)} references",
                 where="§2.5, §6.3",
                 note=note,
+                kind=BEYOND_THESIS,
             )
         )
     return out
 
 
 def report_claims(inputs: ReportInputs, *, factor: float = 2.0) -> list[Claim]:
-    """Every "Does it reproduce?" row of the report, in the index's order: ERRATA 1-3, §6.1's
-    conclusions, ERRATA 5, §4.4's timing, §5.4's simulation, §6.3's asymmetric model and the
-    variants beyond the thesis, then one row per Table 6.1 cell (agreement band ``factor``)
-    with §6.1's ranking."""
+    """Every "Does it reproduce?" row of the report, in the index's order: ERRATA 1-4 and 6-9,
+    §6.1's conclusions, ERRATA 5, §4.4's timing, §5.4's simulation, §6.3's asymmetric model and
+    the variants beyond the thesis, then one row per Table 6.1 cell (agreement band
+    ``factor``) with §6.1's ranking. The rig's name (the acquire stage's metadata) says what
+    was calibrated (:data:`RIG_BASIS`)."""
     m = inputs.case_metrics
+    rig = inputs.pi_ident_run.attrs.get("meta", {}).get("rig", {}).get("name")
     return (
-        errata_claims(inputs.inverse_table_2_2, inputs.arx_models)
-        + chapter_6_claims(m)
+        errata_claims(inputs.inverse_table_2_2, inputs.arx_models, rig)
+        + pi_discretisation_claims(m)
+        + mrac_constants_claims(inputs.mrac_settings)
+        + text_vs_table_claims(m)
+        + chapter_6_claims(m, rig)
         + mpc_reference_claims(m)
         + timing_claims(inputs.compute_time)
         + simulation_claims(inputs.mrac_simulation)
         + asymmetric_fit_claims(inputs.pi_fit_summary)
         + beyond_claims(m)
-        + claims_from_table_6_1(inputs.table_6_1, factor=factor)
+        + claims_from_table_6_1(inputs.table_6_1, factor=factor, rig_name=rig)
     )
 
 
 __all__ = [
+    "AGREEING",
+    "BEYOND_THESIS",
+    "CALIBRATED",
+    "CALIBRATED_VERDICT",
+    "CONTROLLER_BASIS",
+    "ERRATUM_CONFIRMED",
+    "ERRATUM_NOT_CONFIRMED",
+    "HELD_OUT",
+    "KINDS",
     "NOT_MEASURED",
+    "RIG_BASIS",
+    "THESIS_INTERNAL",
     "Claim",
+    "RigBasis",
+    "basis_of",
+    "calibrated_verdict",
+    "mrac_constants_claims",
+    "pi_discretisation_claims",
+    "rig_basis",
+    "table_2_1_gain_um_per_V",
+    "text_vs_table_claims",
     "cell_verdict",
     "judged_error",
     "rank_by_error",

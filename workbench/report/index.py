@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.report.claims import Claim, format_claim_value
+from workbench.report.claims import AGREEING, Claim, format_claim_value
 from workbench.report.document import (
     Bullets,
     Code,
@@ -81,7 +81,7 @@ def _claims_section(doc: Document, claims: Sequence[Claim]) -> None:
     doc.add(
         Paragraph("Verdicts: " + ", ".join(f"{v}: {n}" for v, n in sorted(counts.items())) + ".")
     )
-    header = ("claim", "where", "thesis", "this run", "verdict", "note")
+    header = ("claim", "where", "thesis", "this run", "verdict", "kind", "note")
     rows = tuple(
         (
             c.claim,
@@ -89,12 +89,13 @@ def _claims_section(doc: Document, claims: Sequence[Claim]) -> None:
             format_claim_value(c.thesis_value, c.unit),
             format_claim_value(c.our_value, c.unit),
             c.verdict,
-            c.note,
+            c.kind,
+            c.note + (f" — calibrated from: {c.calibrated_from}" if c.calibrated_from else ""),
         )
         for c in claims
     )
     doc.add(Table(header, rows))
-    disagree = [c for c in claims if c.verdict not in ("reproduces",)]
+    disagree = [c for c in claims if c.verdict not in AGREEING]
     if disagree:
         doc.add(Heading("Where this run disagrees with the thesis", 3))
         doc.add(
