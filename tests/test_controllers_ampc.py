@@ -225,6 +225,9 @@ def test_never_leaves_limits(n_p, rho, reference, lo, width, data):
         ({"forgetting": 1.5}, "forgetting"),
         ({"b1_min_um_per_V": math.nan}, "b1_min_um_per_V"),
         ({"limits": "default"}, "limits"),
+        ({"b1_guard": "clip"}, "b1_guard"),
+        ({"b1_guard": "project", "b1_min_um_per_V": None}, "b1_guard"),
+        ({"forgetting": "table_5_2"}, "forgetting"),
     ],
 )
 def test_bad_parameters_raise_naming_argument(kwargs, name):
@@ -258,3 +261,70 @@ def test_tracks_y_d1_on_default_rig(n_p):
         assert col in res.trace.columns
     m = trial_metrics(res.trace, reference_amplitude_um("yd1"))
     assert m["max_ss_error_percent"] < 20.0
+
+
+def _wrong_sign_loop(ctrl, n=2000):
+    """The opposite-sign plant of test_degenerate_estimate_guard; per-step diagnostics."""
+    plant = ARXModel(a=PLANT.a, b=(-PLANT.b[0], -PLANT.b[1]))
+    t = np.arange(n) * 0.0005
+    yd = 10 * np.sin(2 * np.pi * 10 * t)
+    pad = np.concatenate([yd, np.full(ctrl.preview, yd[-1])])
+    a1, a2 = plant.a
+    b1, b2 = plant.b
+    y1 = y2 = u1 = u2 = 0.0
+    rows = []
+    for k in range(n):
+        y = -a1 * y1 - a2 * y2 + b1 * u1 + b2 * u2
+        u = ctrl.step(y, pad[k : k + ctrl.preview + 1], k)
+        assert math.isfinite(u) and -30.0 <= u <= 120.0
+        rows.append(dict(ctrl.diagnostics))
+        y2, y1, u2, u1 = y1, y, u1, u
+    return rows
+
+
+def test_projection_replaces_the_freeze_by_the_bound():
+    """b1_guard = "project": an estimate with b̂1 < b1_min is moved onto b̂1 = b1_min and
+    used (accepted, marked projected); the freeze rejects the same steps."""
+    frozen = _wrong_sign_loop(AMPC(AMPCParams(b1_guard="freeze")))
+    projected = _wrong_sign_loop(AMPC(AMPCParams(b1_guard="project")))
+    n_frozen = sum(r["degenerate"] for r in frozen)
+    n_proj = sum(r["projected"] for r in projected)
+    assert n_frozen > 0 and n_proj > 0
+    assert all(r["projected"] == 0.0 for r in frozen)
+    for r in projected:
+        if r["projected"] == 1.0:
+            assert r["est_b1"] == 1e-6 and r["degenerate"] == 0.0
+        assert r["est_b1"] >= 1e-6 or r["rls_updated"] == 0.0
+
+
+def test_projection_is_inactive_while_b1_is_inside_the_bound():
+    """On the Table 3.1 plant b̂1 stays positive after the start-up: freeze and project
+    give identical commands wherever neither guard acted."""
+    t = np.arange(3000) * 0.0005
+    yd = 10 * np.sin(2 * np.pi * 1 * t)
+    y_f, u_f, _ = _loop(AMPC(AMPCParams(b1_guard="freeze")), yd)
+    ctrl = AMPC(AMPCParams(b1_guard="project"))
+    y_p, u_p, th = _loop(ctrl, yd)
+    first = int(np.argmax(th[:, 2] < 1e-6)) if (th[:, 2] < 1e-6).any() else len(yd)
+    np.testing.assert_array_equal(u_f[:first], u_p[:first])
+
+
+def test_forgetting_from_table_5_1_is_read_from_the_catalogue():
+    from workbench.reference.catalogue import table_5_1_forgetting
+
+    p = AMPCParams(forgetting="table_5_1")
+    assert p.forgetting == table_5_1_forgetting()[0] < 1.0
+    assert AMPC(p).describe()["forgetting"] == p.forgetting
+
+
+def test_forgetting_is_exact_rls_with_forgetting():
+    """With λ < 1 the in-loop estimate is the standard RLS with forgetting on the same data."""
+    lam = 0.99
+    t = np.arange(400) * 0.0005
+    yd = 10 * np.sin(2 * np.pi * 10 * t)
+    ys, us, th = _loop(AMPC(AMPCParams(forgetting=lam)), yd)
+    Phi, y = _regressors(ys, us)
+    rls = RLS(theta0=np.full(4, 0.2), P0=0.1 * np.eye(4), forgetting=lam)
+    for k in range(Phi.shape[0]):
+        rls.update(Phi[k], y[k])
+        np.testing.assert_allclose(th[k + 2], rls.theta_hat, rtol=1e-12, atol=1e-12)

@@ -369,3 +369,34 @@ def test_the_mrac_constants_and_table_5_1_sampling_are_named():
     odd = printed["sampling_time_s_as_printed"] != printed["sampling_time_s_as_printed"].mode()[0]
     assert dt.note.startswith(", ".join(printed.index[odd]))
     assert mrac_constants_claims(pd.DataFrame()) == []
+
+
+def test_the_rejected_fraction_marks_frozen_adaptation():
+    from workbench.report.claims import FROZEN_FRACTION, rejected_fractions
+
+    t = np.arange(20) * 0.5  # 0 .. 9.5 s; steady state from 5 s: 10 samples
+    rej3 = np.r_[np.ones(10), np.ones(6), np.zeros(4)]  # 60 % of the steady state
+    rej5 = np.r_[np.ones(10), np.ones(2), np.zeros(8)]  # 20 %
+    traces = pd.concat(
+        [
+            pd.DataFrame({"case_id": "ampc_np3-yd3", "t_s": t, "est_degenerate": rej3}),
+            pd.DataFrame({"case_id": "ampc_np5-yd3", "t_s": t, "est_degenerate": rej5}),
+            pd.DataFrame({"case_id": "pi-yd3", "t_s": t, "est_degenerate": np.nan}),
+        ]
+    )
+    frac = rejected_fractions(traces, 5.0)
+    assert frac == pytest.approx({"ampc_np3-yd3": 0.6, "ampc_np5-yd3": 0.2})
+    assert frac["ampc_np3-yd3"] > FROZEN_FRACTION > frac["ampc_np5-yd3"]
+    t61 = comparison.table_6_1(_metrics(THESIS_LIKE))
+    c = _by_claim(claims_from_table_6_1(t61, rejected=frac))
+    assert "adaptation frozen: the estimate was rejected at 60 %" in (
+        c["ampc_np3 max steady-state error, yd3"].note
+    )
+    np5 = c["ampc_np5 max steady-state error, yd3"].note
+    assert "rejected at 20 %" in np5 and "frozen" not in np5
+    assert "rejected" not in c["ampc_np3 max steady-state error, yd1"].note
+    same = _by_claim(chapter_6_claims(_metrics(THESIS_LIKE), rejected=frac))
+    assert "adaptation frozen in ampc_np3-yd3" in (
+        same["AMPC with N_p = 3 and 5 give almost the same error"].note
+    )
+    assert rejected_fractions(traces.drop(columns="est_degenerate"), 5.0) == {}

@@ -20,17 +20,37 @@ Each sample ``k``:
 
 All three run in one numba kernel on preallocated arrays; :meth:`AMPC.step` only unpacks.
 
-Degenerate estimates (guard)
-----------------------------
+Degenerate estimates (guard) and the per-step accept/reject record
+-------------------------------------------------------------------
 The RLS can, early on or under poor excitation, produce an estimate that the MPC cannot use.
 A new estimate is **accepted for control** only if every ``θ̂`` entry is finite,
 ``b̂1 >= b1_min_um_per_V`` (default 1e-6 µm/V: the actuator expands with voltage, and with
 ``b̂1 <= 0`` the one-step gain ``QN = b̂1`` has the wrong sign or vanishes) and the Cholesky
 factorisation of ``HᵀH + ρI`` succeeds (pivot above ``1e-12`` of its largest diagonal).
-Otherwise the controller keeps the last accepted model and gain and sets ``degenerate = 1`` in
-the diagnostics (``n_degenerate`` counts such samples). If the RLS update itself produces a
-non-finite ``θ̂`` or ``P`` (overflow on wild data) that update is discarded (``θ̂``, ``P``
-keep their previous values). The RLS keeps running on every other sample.
+Otherwise the estimate is **rejected**: the controller keeps the last accepted model and gain
+and sets ``degenerate = 1`` in the diagnostics for that step (``n_degenerate`` counts such
+samples), so the trace records every step's accept (0) or reject (1) as ``est_degenerate``.
+A trial whose steady state rejects more than half of its estimates has its adaptation
+**frozen**: it runs a fixed model (the report marks such cells, issue 10). If the RLS update
+itself produces a non-finite ``θ̂`` or ``P`` (overflow on wild data) that update is discarded
+(``θ̂``, ``P`` keep their previous values). The RLS keeps running on every other sample.
+
+Two options replace the freeze (beyond the thesis, which states no guard at all):
+
+* ``b1_guard = "project"``: an estimate with ``b̂1 < b1_min`` is projected orthogonally onto
+  the half-space ``{b̂1 >= b1_min}`` (``b̂1 := b1_min``, the other entries unchanged; the
+  standard parameter projection of RLS, e.g. Goodwin & Sin §3.7), and the projected estimate
+  is used for control and kept in the RLS. ``projected = 1`` marks the step; such a step is
+  accepted, not rejected.
+* ``forgetting = λ < 1``: the RLS with exponential forgetting (the standard form in
+  :mod:`workbench.ident.rls`), so old data stop pinning the estimate. ``"table_5_1"`` takes
+  Table 5.1's λ (the one forgetting-type constant the thesis prints, used by Eq. 5.27;
+  :func:`workbench.reference.catalogue.table_5_1_forgetting`), not a tuned value.
+
+θ̂ signs against the thesis's figures: Figs. 4.11-4.26 plot θ̂₁..θ̂₄ of Eq. (4.22), which
+start at +0.2; the diagnostics give the ARX coefficients of Eq. (4.10), ``est_a1 = −θ̂₁``,
+``est_a2 = −θ̂₂`` (start −0.2), ``est_b1 = θ̂₃``, ``est_b2 = θ̂₄``, so the a-panels of the
+report's figures are the thesis's mirrored about zero (:data:`ESTIMATE_NOTE`).
 
 Observed behaviour with the thesis settings (tests/test_controllers_ampc.py): starting from
 ``θ̂(0) = 0.2`` each, ``b̂1`` dips below zero for a few tens of samples early on (around
@@ -56,6 +76,7 @@ from workbench.controllers.mpc import validate_horizon
 from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
 from workbench.controllers.saturation import saturate_nb
 from workbench.ident.rls import rls_update_kernel  # the njit RLS kernel (Eqs. 4.20-4.21)
+from workbench.reference.catalogue import table_5_1_forgetting
 from workbench.validation import as_1d_finite, check_finite_scalar, check_in_range, check_positive
 
 _F64 = np.dtype(np.float64)
@@ -63,7 +84,18 @@ _F64 = np.dtype(np.float64)
 # Layout of the 1-D history/state vector ``hist``.
 _Y1, _Y2, _U1, _U2, _NHIST = 0, 1, 2, 3, 4
 # Layout of the 1-D output vector ``out``.
-_O_U, _O_DU, _O_UUNSAT, _O_SAT, _O_PERR, _O_DEGEN, _O_NDEGEN, _O_UPDATED = range(8)
+_O_U, _O_DU, _O_UUNSAT, _O_SAT, _O_PERR, _O_DEGEN, _O_NDEGEN, _O_UPDATED, _O_PROJ = range(9)
+_N_OUT = 9
+#: ``b1_guard`` settings and their kernel codes.
+B1_GUARDS = {"freeze": 0.0, "project": 1.0}
+#: Units of the estimates (Eq. 4.10: y in µm, u in V).
+ESTIMATE_UNITS = {"a1": "-", "a2": "-", "b1": "um/V", "b2": "um/V"}
+#: How the report's AMPC estimate figures relate to the thesis's (module docstring).
+ESTIMATE_NOTE = (
+    "Plotted as the ARX coefficients of Eq. (4.10): â₁ = −θ̂₁ and â₂ = −θ̂₂ start at −0.2, where "
+    "the thesis's θ̂₁, θ̂₂ of Eq. (4.22) start at +0.2 (same estimate, the sign of Eq. 3.1). "
+    "Shaded: steps whose estimate was rejected (the model held, 'adaptation frozen')."
+)
 
 
 @njit(cache=True)
@@ -72,10 +104,11 @@ def ampc_step_kernel(
 ):  # pragma: no cover - numba
     """One AMPC sample (RLS Eqs. 4.20-4.22, then Eqs. 4.13-4.14), all in place.
 
-    ``fpar = [rho, omega, u_min_V, u_max_V, b1_min, lam, n3]``; ``hist = [y(k-1), y(k-2),
-    u(k-1), u(k-2), n_hist]``; ``bak`` (>= 27) holds the pre-update ``θ̂`` and ``P``, then
-    ``φ`` and the RLS kernel's ``[e, d, trace P]``;
-    ``out`` receives ``[u, du, u_unsat, sat, pred_err, degenerate, n_degenerate, updated]``.
+    ``fpar = [rho, omega, u_min_V, u_max_V, b1_min, lam, n3, b1_guard]`` (``b1_guard``: 0
+    freeze, 1 project); ``hist = [y(k-1), y(k-2), u(k-1), u(k-2), n_hist]``; ``bak`` (>= 27)
+    holds the pre-update ``θ̂`` and ``P``, then ``φ`` and the RLS kernel's ``[e, d, trace P]``;
+    ``out`` receives ``[u, du, u_unsat, sat, pred_err, degenerate, n_degenerate, updated,
+    projected]``.
     """
     rho = fpar[0]
     omega = fpar[1]
@@ -84,12 +117,14 @@ def ampc_step_kernel(
     b1_min = fpar[4]
     lam = fpar[5]
     n3 = fpar[6]
+    project = fpar[7] > 0.5
     nh = hist[_NHIST]
     if nh < 1.0:
         hist[_Y1] = y  # no y(k-1) yet: take y(k)
     pred_err = np.nan
     updated = 0.0
     degen = 0.0
+    projected = 0.0
     if nh >= 2.0:
         for i in range(4):
             bak[i] = theta[i]
@@ -118,6 +153,9 @@ def ampc_step_kernel(
             degen = 1.0
         else:
             updated = 1.0
+            if project and theta[2] < b1_min:
+                theta[2] = b1_min  # orthogonal projection onto {b1 >= b1_min}
+                projected = 1.0
             a1 = -theta[0]
             a2 = -theta[1]
             b1 = theta[2]
@@ -142,6 +180,7 @@ def ampc_step_kernel(
     out[_O_DEGEN] = degen
     out[_O_NDEGEN] += degen
     out[_O_UPDATED] = updated
+    out[_O_PROJ] = projected
     hist[_Y2] = hist[_Y1]
     hist[_Y1] = y
     hist[_U2] = hist[_U1]
@@ -163,6 +202,7 @@ AMPC_DIAGNOSTICS = (
     "degenerate",
     "n_degenerate",
     "rls_updated",
+    "projected",
 )
 
 
@@ -182,6 +222,7 @@ def _ampc_fused(state, y, window, k, diag):  # pragma: no cover - compiled
     diag[8] = out[_O_DEGEN]
     diag[9] = out[_O_NDEGEN]
     diag[10] = out[_O_UPDATED]
+    diag[11] = out[_O_PROJ]
     return u
 
 
@@ -212,11 +253,16 @@ class AMPCParams:
         ``θ̂(0)`` in regression coordinates ``[-a1, -a2, b1, b2]`` (§4.3.2: 0.2 each).
     p0 : float
         ``P(-1) = p0 · I`` (§4.3.2: 0.1).
-    forgetting : float
-        RLS forgetting factor ``λ`` in (0, 1] (thesis: none, i.e. 1).
+    forgetting : float or "table_5_1"
+        RLS forgetting factor ``λ`` in (0, 1] (thesis: none, i.e. 1); ``"table_5_1"`` is
+        Table 5.1's λ from the catalogue (module docstring; stored resolved).
     b1_min_um_per_V : float or None
         Smallest ``b̂1`` accepted for control (default 1e-6 µm/V); ``None`` disables this
         check (the finiteness and singularity guards stay).
+    b1_guard : {"freeze", "project"}
+        What happens to an estimate with ``b̂1 < b1_min``: rejected, the last accepted model
+        kept (``"freeze"``, default), or projected onto ``b̂1 = b1_min`` and used
+        (``"project"``; module docstring).
     limits : CommandLimits
         Command limits in V relative to the 30 V driver offset (default [-30, 120] V).
     """
@@ -228,8 +274,9 @@ class AMPCParams:
     n_form: str = "consistent"
     theta0: tuple[float, float, float, float] = THETA0_THESIS
     p0: float = P0_SCALE_THESIS
-    forgetting: float = 1.0
+    forgetting: float | str = 1.0
     b1_min_um_per_V: float | None = 1e-6
+    b1_guard: str = "freeze"
     limits: CommandLimits = field(default_factory=CommandLimits)
 
     def __post_init__(self) -> None:
@@ -239,7 +286,15 @@ class AMPCParams:
             raise ValueError(f"theta0: must have 4 entries [-a1, -a2, b1, b2], got {th.size}")
         object.__setattr__(self, "theta0", tuple(float(v) for v in th))
         check_positive(self.p0, "p0")
+        if self.forgetting == "table_5_1":
+            object.__setattr__(self, "forgetting", table_5_1_forgetting()[0])
+        elif isinstance(self.forgetting, str):
+            raise ValueError(f"forgetting: a number or 'table_5_1', got {self.forgetting!r}")
         check_in_range(self.forgetting, "forgetting", 0.0, 1.0, lo_open=True)
+        if self.b1_guard not in B1_GUARDS:
+            raise ValueError(f"b1_guard: must be one of {sorted(B1_GUARDS)}, got {self.b1_guard!r}")
+        if self.b1_guard == "project" and self.b1_min_um_per_V is None:
+            raise ValueError("b1_guard: 'project' needs a b1_min_um_per_V")
         if self.b1_min_um_per_V is not None:
             check_finite_scalar(self.b1_min_um_per_V, "b1_min_um_per_V")
         if not isinstance(self.limits, CommandLimits):
@@ -280,6 +335,7 @@ class AMPC:
                 b1_min,
                 float(p.forgetting),
                 N_FORMS[p.n_form],
+                B1_GUARDS[p.b1_guard],
             ]
         )
         self._hist = np.zeros(5)
@@ -292,7 +348,7 @@ class AMPC:
         self._z = np.zeros(max(n, 4))
         self._K = np.zeros(n)
         self._Kx = np.zeros(3)
-        self._out = np.zeros(8)
+        self._out = np.zeros(_N_OUT)
         self.reset()
 
     def reset(self) -> None:
@@ -400,7 +456,8 @@ class AMPC:
         """``est_a1, est_a2, est_b1, est_b2`` (ARX coordinates of Eq. 4.10), ``pred_err_um``
         a-priori RLS error ``y(k) - φᵀθ̂(k-1)`` (NaN before updates start), ``du_V``,
         ``u_unsat_V``, ``saturated`` (+1/-1/0), ``degenerate`` (1 if this sample's estimate
-        was rejected, see the module docstring), ``n_degenerate``, ``rls_updated``."""
+        was rejected, see the module docstring), ``n_degenerate``, ``rls_updated``,
+        ``projected`` (1 if ``b1_guard = "project"`` moved this sample's b̂1)."""
         th = self._theta
         o = self._out
         return {
@@ -415,6 +472,7 @@ class AMPC:
             "degenerate": float(o[_O_DEGEN]),
             "n_degenerate": float(o[_O_NDEGEN]),
             "rls_updated": float(o[_O_UPDATED]),
+            "projected": float(o[_O_PROJ]),
         }
 
     def describe(self) -> dict[str, Any]:
@@ -432,9 +490,19 @@ class AMPC:
             "p0": float(p.p0),
             "forgetting": float(p.forgetting),
             "b1_min_um_per_V": p.b1_min_um_per_V,
+            "b1_guard": p.b1_guard,
             "u_min_V": p.limits.u_min_V,
             "u_max_V": p.limits.u_max_V,
         }
 
 
-__all__ = ["AMPC", "AMPCParams", "ampc_step_kernel", "THETA0_THESIS", "P0_SCALE_THESIS"]
+__all__ = [
+    "AMPC",
+    "AMPCParams",
+    "B1_GUARDS",
+    "ESTIMATE_NOTE",
+    "ESTIMATE_UNITS",
+    "P0_SCALE_THESIS",
+    "THETA0_THESIS",
+    "ampc_step_kernel",
+]

@@ -99,6 +99,10 @@ __all__ = [
 
 #: Table 5.1: λ and ϑ used in every MRAC experiment.
 TABLE_5_1_LAMBDA, TABLE_5_1_VARTHETA = table_5_1_forgetting()
+#: Units of the estimates, from Eq. (5.10) with y in µm and u_x = (u(k) − λu(k−1))/Δt in V/s
+#: (Eq. 5.8): α u_x is µm, so α is µm·s/V; β |u_x| y(k−1) and γ u_x |y(k−1)| are µm, so β
+#: and γ are s/V (α = Δt α_m, Eq. 5.10, with α_m in µm/V).
+ESTIMATE_UNITS = {"alpha": "um*s/V", "beta": "s/V", "gamma": "s/V"}
 #: Default reference-model pole (ERRATA 6; module docstring).
 DEFAULT_A_M = 0.0
 #: §5.5: sampling time 0.0005 s (ERRATA 8 for y_d3, y_d4).

@@ -139,6 +139,29 @@ PLANT_DEPENDENT: dict[str, str] = {
 }
 
 
+#: A cell's adaptation is "frozen" when more than this fraction of its steady-state steps
+#: rejected the estimate (AMPC's ``est_degenerate``; workbench.controllers.ampc).
+FROZEN_FRACTION = 0.5
+
+
+def rejected_fractions(traces: pd.DataFrame, steady_state_start_s: float) -> dict[str, float]:
+    """Per case, the fraction of steady-state steps (``t_s >= steady_state_start_s``) whose
+    estimate the controller rejected (``est_degenerate == 1``), for the cases that record it."""
+    if "est_degenerate" not in traces.columns or not math.isfinite(steady_state_start_s):
+        return {}
+    ss = traces[traces["t_s"] >= steady_state_start_s]
+    ss = ss[np.isfinite(ss["est_degenerate"].to_numpy(dtype=float))]
+    return {str(c): float(g.mean()) for c, g in ss.groupby("case_id")["est_degenerate"]}
+
+
+def adaptation_note(fraction: float | None) -> str:
+    """The note of a cell whose controller rejects estimates: "" when it never does."""
+    if fraction is None or not fraction > 0.0:
+        return ""
+    frozen = "adaptation frozen: " if fraction > FROZEN_FRACTION else ""
+    return f"{frozen}the estimate was rejected at {100 * fraction:.3g} % of steady-state steps"
+
+
 def basis_of(variant: str, rig_name: str | None) -> str:
     """What a variant's Table 6.1 cell was calibrated from: the rig and the controller."""
     ctrl = CONTROLLER_BASIS.get(variant, "the variant's own settings")
@@ -243,7 +266,11 @@ def calibrated_verdict(verdict: str) -> str:
 
 
 def claims_from_table_6_1(
-    frame: pd.DataFrame, *, factor: float = 2.0, rig_name: str | None = None
+    frame: pd.DataFrame,
+    *,
+    factor: float = 2.0,
+    rig_name: str | None = None,
+    rejected: dict[str, float] | None = None,
 ) -> list[Claim]:
     """Claims from the metrics stage's ``table_6_1`` artifact
     (:func:`workbench.comparison.table_6_1`), in the report's case order.
@@ -253,8 +280,9 @@ def claims_from_table_6_1(
     times smaller, "does not reproduce" when more than ``factor`` times larger, and
     "diverged" for a trial that did. A cell is held out unless the rig ``rig_name`` was
     calibrated on its row (:data:`RIG_BASIS`): then its verdict is :func:`calibrated_verdict`.
-    Each names what it was calibrated from (:func:`basis_of`). Plus §6.1's ranking claim that
-    MRAC has the smallest error, checked per reference.
+    Each names what it was calibrated from (:func:`basis_of`); ``rejected`` (case id ->
+    fraction, :func:`rejected_fractions`) marks "adaptation frozen" cells. Plus §6.1's ranking
+    claim that MRAC has the smallest error, checked per reference.
     """
     if factor <= 1.0 or not math.isfinite(factor):
         raise ValueError(f"factor: must be a finite number > 1, got {factor}")
@@ -281,6 +309,9 @@ def claims_from_table_6_1(
             note += f"; {PLANT_DEPENDENT[controller]}"
         if controller == "mrac" and verdict == "does not reproduce":
             note += "; the thesis does not print a_m and α₀ (ERRATA 6)"
+        adapt = adaptation_note((rejected or {}).get(f"{controller}-{rec['reference']}"))
+        if adapt:
+            note += f"; {adapt}"
         claims.append(
             Claim(
                 claim=f"{controller} max steady-state error, {rec['reference']}",
@@ -570,10 +601,15 @@ def _high_frequency_text() -> str:
     )
 
 
-def chapter_6_claims(metrics: pd.DataFrame, rig_name: str | None = None) -> list[Claim]:
+def chapter_6_claims(
+    metrics: pd.DataFrame,
+    rig_name: str | None = None,
+    rejected: dict[str, float] | None = None,
+) -> list[Claim]:
     """The qualitative conclusions of §6.1, each checked with a stated rule on ``metrics``
-    (held out unless the rig was calibrated on a row the rule reads). Claims whose
-    controllers or references were not run are left out."""
+    (held out unless the rig was calibrated on a row the rule reads; ``rejected`` as for
+    :func:`claims_from_table_6_1`). Claims whose controllers or references were not run are
+    left out."""
     basis = rig_basis(rig_name)
     m = main_campaign(metrics)
     ok = m[m["status"] == "ok"]
@@ -647,6 +683,12 @@ def chapter_6_claims(metrics: pd.DataFrame, rig_name: str | None = None) -> list
         )
     pairs = [(r, _cell(ok, "ampc_np3", r, err), _cell(ok, "ampc_np5", r, err)) for r in refs]
     pairs = [p for p in pairs if not (math.isnan(p[1]) or math.isnan(p[2]))]
+    frozen = [
+        f"{c}-{r}"
+        for r, _, _ in pairs
+        for c in ("ampc_np3", "ampc_np5")
+        if (rejected or {}).get(f"{c}-{r}", 0.0) > FROZEN_FRACTION
+    ]
     if pairs:
         out.append(
             Claim(
@@ -655,7 +697,12 @@ def chapter_6_claims(metrics: pd.DataFrame, rig_name: str | None = None) -> list
                 our_value="; ".join(f"{r}: {a:.3g} vs {b:.3g} %" for r, a, b in pairs),
                 verdict=_verdict(all(max(a, b) <= 1.5 * min(a, b) for _, a, b in pairs)),
                 where="§4.4",
-                note="rule: within a factor 1.5 at every reference",
+                note="rule: within a factor 1.5 at every reference"
+                + (
+                    f"; adaptation frozen in {', '.join(frozen)}: those compare fixed models"
+                    if frozen
+                    else ""
+                ),
                 calibrated_from=basis.text,
             )
         )
@@ -871,18 +918,20 @@ def report_claims(inputs: ReportInputs, *, factor: float = 2.0) -> list[Claim]:
     was calibrated (:data:`RIG_BASIS`)."""
     m = inputs.case_metrics
     rig = inputs.pi_ident_run.attrs.get("meta", {}).get("rig", {}).get("name")
+    ss = inputs.table_6_1.attrs.get("meta", {}).get("steady_state_start_s")
+    rejected = rejected_fractions(inputs.traces, float("nan" if ss is None else ss))
     return (
         errata_claims(inputs.inverse_table_2_2, inputs.arx_models, rig)
         + pi_discretisation_claims(m)
         + mrac_constants_claims(inputs.mrac_settings)
         + text_vs_table_claims(m)
-        + chapter_6_claims(m, rig)
+        + chapter_6_claims(m, rig, rejected)
         + mpc_reference_claims(m)
         + timing_claims(inputs.compute_time)
         + simulation_claims(inputs.mrac_simulation)
         + asymmetric_fit_claims(inputs.pi_fit_summary)
         + beyond_claims(m)
-        + claims_from_table_6_1(inputs.table_6_1, factor=factor, rig_name=rig)
+        + claims_from_table_6_1(inputs.table_6_1, factor=factor, rig_name=rig, rejected=rejected)
     )
 
 
@@ -894,6 +943,7 @@ __all__ = [
     "CONTROLLER_BASIS",
     "ERRATUM_CONFIRMED",
     "ERRATUM_NOT_CONFIRMED",
+    "FROZEN_FRACTION",
     "HELD_OUT",
     "KINDS",
     "NOT_MEASURED",
@@ -901,7 +951,9 @@ __all__ = [
     "THESIS_INTERNAL",
     "Claim",
     "RigBasis",
+    "adaptation_note",
     "basis_of",
+    "rejected_fractions",
     "calibrated_verdict",
     "mrac_constants_claims",
     "pi_discretisation_claims",

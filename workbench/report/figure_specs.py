@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
+from workbench.controllers.ampc import ESTIMATE_NOTE as AMPC_ESTIMATE_NOTE
 from workbench.reference.catalogue import REFERENCES
 
 
@@ -150,6 +151,8 @@ def _build_registry() -> tuple[FigureSpec, ...]:
         ]
         for j, (kind, what_) in enumerate(five):
             note = ""
+            if kind == "estimates":
+                note = AMPC_ESTIMATE_NOTE
             if base + j == 13:
                 note = (
                     "The list of figures captions Fig. 4.13 'Tracking results'; §4.3.2.1 says "

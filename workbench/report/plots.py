@@ -31,6 +31,8 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
+from workbench.controllers.ampc import ESTIMATE_UNITS as AMPC_ESTIMATE_UNITS  # noqa: E402
+from workbench.controllers.mrac import ESTIMATE_UNITS as MRAC_ESTIMATE_UNITS  # noqa: E402
 from workbench.reference.catalogue import REFERENCES  # noqa: E402
 from workbench.report.figure_specs import FigureSpec  # noqa: E402
 from workbench.report.vocabulary import reference_label, variant_label  # noqa: E402
@@ -62,15 +64,11 @@ _MODEL_LABELS = {
 #: Colours of model outputs (measured data are always tab:blue).
 _MODEL_COLOURS = ("tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown", "tab:olive")
 
-#: Units of the estimates: ARX (Eq. 3.2, y in µm, u in V) and pseudo Bouc-Wen (Eq. 5.10).
+#: Units of the estimates: ARX (Eq. 4.10, y in µm, u in V) and pseudo Bouc-Wen (Eq. 5.10),
+#: as the controllers derive them, written for an axis label.
 _EST_UNITS = {
-    "a1": "–",
-    "a2": "–",
-    "b1": "µm/V",
-    "b2": "µm/V",
-    "alpha": "µm/V",
-    "beta": "1/V",
-    "gamma": "1/V",
+    k: v.replace("um", "µm").replace("*", "·").replace("-", "–")
+    for k, v in {**AMPC_ESTIMATE_UNITS, **MRAC_ESTIMATE_UNITS}.items()
 }
 
 #: Length of the zoomed window when a reference is not in the catalogue, s.
@@ -328,10 +326,14 @@ def plot_estimates(spec: FigureSpec, df: pd.DataFrame):
     if not est:
         raise ValueError(f"trial (Fig. {spec.number}): no est_* columns to plot")
     fig, axes = _new_figure(spec, _trial_subtitle(spec), len(est))
+    rejected = _col(df, "est_degenerate") == 1.0 if "est_degenerate" in df.columns else None
     for ax, c in zip(axes, est, strict=True):
         short = str(c)[4:]
         ax.plot(t, _col(df, c), lw=1.0, label=f"estimate {_EST_LABELS.get(short, short)}")
         ax.set_ylabel(f"{_EST_LABELS.get(short, short)} ({_EST_UNITS.get(short, '–')})")
+        if rejected is not None and rejected.any():  # AMPC: the estimate rejected, model held
+            band = {"color": "tab:red", "alpha": 0.15, "lw": 0, "label": "estimate rejected"}
+            ax.fill_between(t, 0, 1, where=rejected, transform=ax.get_xaxis_transform(), **band)
     axes[-1].set_xlabel("time t (s)")
     return fig, axes
 
