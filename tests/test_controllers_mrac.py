@@ -7,6 +7,8 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from workbench.controllers.base import CommandLimits, Controller
 from workbench.controllers.mrac import (
@@ -219,3 +221,64 @@ def test_bad_inputs_raise_named_errors():
         table_5_1_settings("yd9")
     with pytest.raises(ValueError, match="^yd_um"):
         mrac_replay(MRACParams(), np.zeros(5), np.zeros(3))
+
+
+# ---------------------------------------------------------------- Lemma 1: the projections
+_coord = st.floats(-10.0, 10.0, allow_nan=False, allow_infinity=False)
+
+
+@given(_coord, _coord, _coord, _coord)
+@settings(max_examples=300, deadline=None)
+def test_orthogonal_projection_is_the_nearest_point_of_the_cone(b, g, cb, cg):
+    from workbench.controllers.mrac import project_beta_gamma
+
+    pb, pg = project_beta_gamma(b, g, True)
+    assert pg <= -abs(pb) + 1e-12  # inside C = {γ ≤ −|β|}
+    assert project_beta_gamma(pb, pg, True) == pytest.approx((pb, pg), abs=1e-12)  # idempotent
+    # Any point of C is at least as far from (b, g) as the projection.
+    cg = min(cg, -abs(cb))
+    assert math.hypot(pb - b, pg - g) <= math.hypot(cb - b, cg - g) + 1e-9
+
+
+@given(_coord, _coord)
+@settings(max_examples=200, deadline=None)
+def test_the_printed_projection_moves_gamma_alone(b, g):
+    from workbench.controllers.mrac import project_beta_gamma
+
+    pb, pg = project_beta_gamma(b, g, False)
+    assert pb == b and pg == (g if g < -abs(b) else -abs(b))
+
+
+def test_the_orthogonal_projection_keeps_the_lyapunov_function_non_increasing():
+    """§5.4 (Lemma 1): with the orthogonal projection L(k) of Eq. (5.25) never grows beyond
+    rounding; with the printed (5.24b) it grows at some steps (module docstring)."""
+    from workbench.stages.simulate import _section_5_4
+
+    df = _section_5_4(20000, 1.2, 0.5)
+    lt, lo = df["lyapunov_thesis"].to_numpy(), df["lyapunov_orthogonal"].to_numpy()
+    assert lt[0] == lo[0] > 0
+    assert (np.diff(lo) <= 1e-12 * lo[0]).all()
+    assert (np.diff(lt) > 1e-12 * lt[0]).any()
+    assert lt[-1] < 1e-20 and lo[-1] < 1e-20  # both converge (Theorem 1)
+
+
+def test_lyapunov_5_25_is_the_squared_distance_to_the_truth():
+    from workbench.controllers.mrac import lyapunov_5_25
+
+    truth = {"alpha": 1.0, "beta": 2.0, "gamma": -3.0}
+    L = lyapunov_5_25(np.array([1.0, 2.0]), np.array([2.0, 2.0]), np.array([-3.0, -1.0]), truth)
+    np.testing.assert_array_equal(L, [0.0, 1.0 + 4.0])
+
+
+def test_an_unknown_projection_is_refused():
+    from workbench.controllers.mrac import MRACParams
+
+    with pytest.raises(ValueError, match="^projection:"):
+        MRACParams(projection="oblique")
+
+
+def test_estimate_units_follow_eq_5_10():
+    from workbench.controllers.mrac import ESTIMATE_UNITS
+
+    # y [um] = alpha u_x - beta |u_x| y - gamma u_x |y| with u_x in V/s (Eq. 5.8).
+    assert ESTIMATE_UNITS == {"alpha": "um*s/V", "beta": "s/V", "gamma": "s/V"}

@@ -54,10 +54,18 @@ Readings of the thesis (each one a setting of :class:`MRACParams`, see ERRATA.md
   printed value with ``sampling="as_printed"``. The value enters the controller as the Δt of
   Eq. (5.27).
 
-Note on Lemma 1: the projection (5.24b) moves γ̂ alone onto −|β̂|; it is not the orthogonal
-projection onto {γ ≤ −|β|}, so L(k) = α̃² + β̃² + γ̃² (5.25) can grow while it is active (in
-the §5.4 simulation with a_m = 0.97, L rises from 0.79 to 2.4 before it converges to 0).
-The estimates stay bounded there; the monotone bound (5.26) holds only between projections.
+Note on Lemma 1 (``projection``): the projection (5.24b) moves γ̂ alone onto −|β̂|
+(``projection="thesis"``, default); it is not the orthogonal projection onto the convex cone
+C = {(β, γ): γ ≤ −|β|}, so L(k) = α̃² + β̃² + γ̃² (5.25) can grow while it is active (in the
+§5.4 simulation with a_m = 0.97, L rises from 0.79 to 2.4 before it converges to 0). The
+estimates stay bounded there; the monotone bound (5.26) holds only between projections.
+``projection="orthogonal"`` (beyond the thesis) uses the Euclidean projection onto C
+(:func:`project_beta_gamma`): C is convex and holds the true (β, γ) whenever (5.29) can hold
+for every y, so the projection never increases the distance to the truth and L(k) keeps
+the non-increasing bound (5.26) through projections too (the projection algorithm the
+proof cites, Goodwin & Sin). α̂'s projection (5.22b) onto α ≥ α₀ is orthogonal already. With
+``recursion="printed"`` β̂ continues from its projected value (the printed (5.23) has no
+projection of its own). :func:`lyapunov_5_25` evaluates L; the report plots both (§5.4).
 
 Indexing on the rig (``target``): in Eq. (5.10) y(k) is the output *after* u(k) is applied,
 i.e. the measurement a rig returns one period later. At controller call k the newest
@@ -87,10 +95,14 @@ from workbench.reference.catalogue import table_5_1_forgetting
 from workbench.validation import as_1d_finite, check_in_range, check_positive
 
 __all__ = [
+    "ESTIMATE_UNITS",
+    "PROJECTIONS",
     "MRACController",
     "MRACParams",
     "MRACState",
+    "lyapunov_5_25",
     "mrac_replay",
+    "project_beta_gamma",
     "section_5_4_reference",
     "section_5_4_settings",
     "table_5_1",
@@ -114,7 +126,10 @@ _S_U_PREV, _S_UX_PREV, _S_Y_PREV, _S_YD_PREV, _S_EPS, _S_STARTED, _S_SAT = 5, 6,
 _N_STATE = 12
 # Parameter vector layout.
 _P_GAIN, _P_LAM, _P_VARTHETA, _P_DT, _P_ALPHA0, _P_AM, _P_PROJ, _P_UMIN, _P_UMAX = range(9)
-_N_PARAM = 9
+_P_ORTHO = 9
+_N_PARAM = 10
+#: ``projection`` settings (Lemma 1; module docstring).
+PROJECTIONS = ("thesis", "orthogonal")
 
 
 @dataclass(frozen=True)
@@ -144,6 +159,9 @@ class MRACParams:
         unprojected ones as printed (ERRATA 6).
     target : {"next", "current"}
         Which reference sample the command aims the next measurement at (module docstring).
+    projection : {"thesis", "orthogonal"}
+        The projection of (β̂, γ̂) onto {γ ≤ −|β|}: γ̂ alone onto −|β̂| as (5.24b) prints it
+        (default), or the orthogonal projection (Lemma 1; module docstring).
     limits : CommandLimits
         Command limits in V relative to the 30 V driver offset (default [−30, 120] V).
     """
@@ -157,6 +175,7 @@ class MRACParams:
     a_m: float = DEFAULT_A_M
     recursion: str = "projected"
     target: str = "next"
+    projection: str = "thesis"
     limits: CommandLimits = field(default_factory=CommandLimits)
 
     def __post_init__(self) -> None:
@@ -176,6 +195,8 @@ class MRACParams:
             raise ValueError(f"recursion: must be 'projected' or 'printed', got {self.recursion!r}")
         if self.target not in ("next", "current"):
             raise ValueError(f"target: must be 'next' or 'current', got {self.target!r}")
+        if self.projection not in PROJECTIONS:
+            raise ValueError(f"projection: must be one of {PROJECTIONS}, got {self.projection!r}")
 
     @property
     def preview(self) -> int:
@@ -210,6 +231,7 @@ def _param_vector(settings: MRACParams) -> np.ndarray:
     p[_P_PROJ] = 1.0 if settings.recursion == "projected" else 0.0
     p[_P_UMIN] = settings.limits.u_min_V
     p[_P_UMAX] = settings.limits.u_max_V
+    p[_P_ORTHO] = 1.0 if settings.projection == "orthogonal" else 0.0
     return p
 
 
@@ -221,9 +243,43 @@ def _initial_state(settings: MRACParams) -> np.ndarray:
     # The initial estimates are passed through the projections (5.22b), (5.24b) so that
     # (5.29) holds from the first step.
     s[_S_ALPHA] = a0 if a0 > settings.alpha0 else settings.alpha0
-    s[_S_BETA] = b0
-    s[_S_GAMMA] = g0 if g0 < -abs(b0) else -abs(b0)
+    s[_S_BETA], s[_S_GAMMA] = project_beta_gamma(b0, g0, settings.projection == "orthogonal")
     return s
+
+
+@njit(cache=True)
+def project_beta_gamma(beta, gamma, orthogonal):  # pragma: no cover - compiled
+    """(β̂, γ̂) projected onto C = {γ ≤ −|β|} (Eqs. 5.24b, 5.29; Lemma 1).
+
+    ``orthogonal=False``: γ̂ alone onto −|β̂| as (5.24b) prints it. ``orthogonal=True``: the
+    Euclidean projection onto the cone C (edges along (1, −1) and (−1, −1)): a point inside
+    C stays; one in the polar cone {γ ≥ |β|} goes to the apex (0, 0); any other goes to the
+    nearer edge, ((β − γ)/2, (γ − β)/2) for β ≥ 0 and ((β + γ)/2, (β + γ)/2) for β < 0.
+    """
+    if gamma < -abs(beta):
+        return beta, gamma
+    if not orthogonal:
+        return beta, -abs(beta)
+    if gamma >= abs(beta):
+        return 0.0, 0.0
+    if beta >= 0.0:
+        return 0.5 * (beta - gamma), 0.5 * (gamma - beta)
+    return 0.5 * (beta + gamma), 0.5 * (beta + gamma)
+
+
+def lyapunov_5_25(
+    alpha_hat: np.ndarray,
+    beta_hat: np.ndarray,
+    gamma_hat: np.ndarray,
+    truth: dict[str, float],
+) -> np.ndarray:
+    """L(k) = α̃² + β̃² + γ̃² of Eq. (5.25), with θ̃ = θ̂ − θ and ``truth`` holding
+    ``alpha``, ``beta``, ``gamma`` (e.g. :data:`SECTION_5_4_PLANT`). The terms are in
+    (µm·s/V)² and (s/V)² (:data:`ESTIMATE_UNITS`): the thesis adds them as numbers."""
+    a = np.asarray(alpha_hat, dtype=float) - truth["alpha"]
+    b = np.asarray(beta_hat, dtype=float) - truth["beta"]
+    g = np.asarray(gamma_hat, dtype=float) - truth["gamma"]
+    return a * a + b * b + g * g
 
 
 @njit(cache=True)
@@ -242,6 +298,7 @@ def _mrac_step(s, p, y, yd_next, yd_now):  # pragma: no cover - compiled
     projected = p[6] > 0.5
     u_min = p[7]
     u_max = p[8]
+    orthogonal = p[9] > 0.5
 
     alpha = s[0]
     beta = s[1]
@@ -259,7 +316,7 @@ def _mrac_step(s, p, y, yd_next, yd_now):  # pragma: no cover - compiled
         beta = beta + g * abs(ux1) * y2  # Eq. (5.23)
         base_g = gamma if projected else s[4]
         g_raw = base_g + g * ux1 * abs(y2)  # Eq. (5.24a)
-        gamma = g_raw if g_raw < -abs(beta) else -abs(beta)  # Eq. (5.24b)
+        beta, gamma = project_beta_gamma(beta, g_raw, orthogonal)  # Eq. (5.24b) / Lemma 1
         s[0] = alpha
         s[1] = beta
         s[2] = gamma
@@ -428,6 +485,7 @@ class MRACController:
             "a_m": st.a_m,
             "recursion": st.recursion,
             "target": st.target,
+            "projection": st.projection,
             "u_min_V": st.limits.u_min_V,
             "u_max_V": st.limits.u_max_V,
         }

@@ -225,6 +225,15 @@ BEYOND_FIGURES: tuple[FigureSpec, ...] = (
         "Inverse-model ILC: max steady-state error against iteration, per reference",
         note="The learning stage's learning_convergence; the dashed line is the sensor floor.",
     ),
+    FigureSpec(
+        "B.2",
+        "lyapunov",
+        "sim:mrac_simulation",
+        "bouc_wen",
+        "Lyapunov function (5.25) of the §5.4 simulation, both projections",
+        note="Beyond the thesis: L(k) = α̃² + β̃² + γ̃²; steps where L grew are marked "
+        "(workbench.controllers.mrac, projection).",
+    ),
 )
 #: Every figure the report draws: the thesis's, then those beyond it.
 REPORT_FIGURES: tuple[FigureSpec, ...] = FIGURES + BEYOND_FIGURES

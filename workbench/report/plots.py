@@ -263,6 +263,25 @@ def plot_sim_error_input(spec: FigureSpec, df: pd.DataFrame):
     return fig, [a1, a2]
 
 
+def plot_lyapunov(spec: FigureSpec, df: pd.DataFrame):
+    """L(k) of Eq. (5.25) for both projections of the §5.4 run; the steps where L grew by more
+    than rounding (1e-12 of L(0)) are marked (the bound (5.26) says it may not)."""
+    fig, (ax,) = _new_figure(spec, "this run: MRAC on the model (5.10), §5.4")
+    t = _col(df, "t_s")
+    for col, colour, name in (
+        ("lyapunov_thesis", "tab:red", "printed projection (5.24b)"),
+        ("lyapunov_orthogonal", "tab:blue", "orthogonal projection (Lemma 1)"),
+    ):
+        L = _col(df, col)
+        grew = np.r_[False, np.diff(L) > 1e-12 * L[0]]
+        ax.plot(t, L, color=colour, lw=1.0, label=f"{name}: L grew at {int(grew.sum())} steps")
+        ax.plot(t[grew], L[grew], "x", ms=3, color=colour)
+    ax.set_yscale("log")
+    ax.set_ylabel("L(k) = α̃² + β̃² + γ̃² (Eq. 5.25, mixed units)")
+    ax.set_xlabel("time t (s)")
+    return fig, [ax]
+
+
 # --------------------------------------------------------------------------- trials
 def plot_input(spec: FigureSpec, df: pd.DataFrame):
     """A trial's control input, clipped samples marked."""
@@ -411,6 +430,7 @@ PLOTS: dict[str, Plot] = {
     "measured_loop": Plot(("u_V", "y_um"), plot_measured_loop),
     "model_loop": Plot((), plot_model_loop),
     "sim_error_input": Plot(("t_s", "e_um", "u_V"), plot_sim_error_input),
+    "lyapunov": Plot(("t_s", "lyapunov_thesis", "lyapunov_orthogonal"), plot_lyapunov),
     "input": Plot(("t_s", "u_V"), plot_input),
     "error": Plot(("t_s", "e_um"), plot_error),
     "tracking": Plot(("t_s", "yd_um", "y_um"), plot_tracking),

@@ -28,10 +28,12 @@ def _figure_5_1(n: int) -> pd.DataFrame:
     )
 
 
-def _section_5_4(n: int, y0_um: float, gain: float) -> pd.DataFrame:
+def _section_5_4(n: int, y0_um: float, gain: float, projection: str = "thesis") -> pd.DataFrame:
     from workbench.controllers.base import CommandLimits
     from workbench.controllers.mrac import (
+        SECTION_5_4_PLANT,
         MRACController,
+        lyapunov_5_25,
         section_5_4_reference,
         section_5_4_settings,
     )
@@ -41,7 +43,9 @@ def _section_5_4(n: int, y0_um: float, gain: float) -> pd.DataFrame:
     from workbench.trials import run_trial
 
     plant = PseudoBoucWenParams.section_5_4()
-    settings = section_5_4_settings(gain=gain, limits=CommandLimits(-1e9, 1e9))
+    settings = section_5_4_settings(
+        gain=gain, limits=CommandLimits(-1e9, 1e9), projection=projection
+    )
     rig = ModelRig(
         PseudoBoucWenStepper(plant, y0=y0_um),
         dt_s=plant.dt_s,
@@ -55,9 +59,15 @@ def _section_5_4(n: int, y0_um: float, gain: float) -> pd.DataFrame:
     if not res.ok:
         raise ValueError(f"simulate: the §5.4 simulation did not complete: {res.reason}")
     df = res.trace.drop(columns=["compute_ns"])
+    # L(k) of Eq. (5.25); Lemma 1: the same run with the orthogonal projection beside it.
+    est = (df.est_alpha, df.est_beta, df.est_gamma)
+    df[f"lyapunov_{projection}"] = lyapunov_5_25(*est, SECTION_5_4_PLANT)
+    if projection == "thesis":
+        ortho = _section_5_4(n, y0_um, gain, "orthogonal")
+        df["lyapunov_orthogonal"] = ortho["lyapunov_orthogonal"].to_numpy()
     return with_units(
         df,
-        TRACE_UNITS,
+        TRACE_UNITS | dict.fromkeys(("lyapunov_thesis", "lyapunov_orthogonal"), "Eq. (5.25)"),
         alpha=plant.alpha,
         beta=plant.beta,
         gamma=plant.gamma,
@@ -71,7 +81,9 @@ def simulate(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """The pseudo Bouc-Wen loop of Fig. 5.1 and the MRAC simulation of §5.4 (Fig. 5.3).
 
     Parameters: ``fig_5_1_samples``; ``sec_5_4_samples``, ``sec_5_4_y0_um`` (§5.4: 1.2),
-    ``sec_5_4_gain`` (Γ, not printed: ERRATA 6).
+    ``sec_5_4_gain`` (Γ, not printed: ERRATA 6). The §5.4 frame also holds the Lyapunov
+    function (5.25) of its run (``lyapunov_thesis``, the printed projection 5.24b) and of the
+    same run with Lemma 1's orthogonal projection (``lyapunov_orthogonal``).
     """
     return {
         "bouc_wen_loop": _figure_5_1(int(params["fig_5_1_samples"])),
