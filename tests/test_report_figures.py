@@ -56,6 +56,12 @@ def make_ident(n: int = 1500, dt_s: float = 0.001) -> pd.DataFrame:
     return pd.DataFrame({"t_s": t, "u_V": u, "y_um": y, "y_model_um": ym})
 
 
+def make_sim(n: int) -> pd.DataFrame:
+    """A §5.4 simulation frame: a trace with the Lyapunov function of both projections."""
+    L = np.geomspace(1.0, 1e-9, n)
+    return make_trace("yd1", n).assign(lyapunov_thesis=L, lyapunov_orthogonal=0.5 * L)
+
+
 def make_trace(ref: str, n: int = 2000, est: tuple[str, ...] = ()) -> pd.DataFrame:
     k = np.arange(n)
     t = k * 0.0005
@@ -151,7 +157,7 @@ def test_one_figure_of_every_kind_is_a_valid_png(tmp_path):
     u = np.linspace(0, 1, 500)
     sims = {
         "bouc_wen_loop": pd.DataFrame({"u": np.sin(2 * np.pi * 2 * u), "y": np.cos(u)}),
-        "mrac_simulation": make_trace("yd1", 600),
+        "mrac_simulation": make_sim(600),
     }
     ident = {"pi": make_ident(), "arx": make_ident(dt_s=0.0005)}
     rep = write_figures(tmp_path, trials=trials, identification=ident, simulations=sims)
@@ -167,8 +173,9 @@ def test_missing_data_is_reported_not_drawn(tmp_path):
     rep = write_figures(tmp_path, trials={("mpc", "yd1"): make_trace("yd1", 400)})
     assert {w.spec.number for w in rep.written} == {"4.2", "4.3"}
     missing = {s.number: why for s, why in rep.missing}
-    assert len(missing) == 77  # the 76 other thesis figures and Fig. B.1 (no learning data)
+    assert len(missing) == 78  # the 76 other thesis figures, Figs. B.1 and B.2 (no data)
     assert missing["B.1"] == "no learning['convergence']"
+    assert missing["B.2"] == "no simulations['mrac_simulation']"
     assert missing["4.4"] == "no trial (mpc, yd2)"
     assert missing["2.1"] == "no identification['pi']"
     with pytest.raises(ValueError, match="^trials: Fig. 2.6 needs data"):
@@ -271,7 +278,7 @@ def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_pa
         ("ampc_np3", "yd2"): make_trace("yd2", 400, est=("a1", "a2", "b1", "b2")),
         ("mrac", "yd1"): make_trace("yd1", 400, est=("alpha", "beta", "gamma")),
     }
-    data = FigureData(trials, {"pi": make_ident(600)}, {"mrac_simulation": make_trace("yd1", 300)})
+    data = FigureData(trials, {"pi": make_ident(600)}, {"mrac_simulation": make_sim(300)})
 
     tasks = figure_tasks(data)
     assert sorted(t.family for t in tasks) == sorted(FAMILIES)
@@ -292,8 +299,8 @@ def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_pa
     def files(d):
         return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
 
-    # Figs. 2.1-2.4; 2 feedforward, 2 PI, 5 AMPC; 4 MRAC + 5.8; 5.2 and 5.3 (ident, sim).
-    assert len(ser.written) == 4 + 2 + 2 + 5 + 5 + 2
+    # Figs. 2.1-2.4; 2 feedforward, 2 PI, 5 AMPC; 4 MRAC + 5.8; 5.2, 5.3 and B.2 (ident, sim).
+    assert len(ser.written) == 4 + 2 + 2 + 5 + 5 + 3
     assert files(par_dir) == files(ser_dir)
 
     def summary(rep, d):

@@ -149,7 +149,10 @@ def _inputs(trials: dict) -> ReportInputs:
         bouc_wen_loop=pd.DataFrame(
             {"u": np.sin(np.linspace(0, 6, 200)), "y": np.linspace(0, 1, 200)}
         ),
-        mrac_simulation=_trace(1.0, 600),
+        mrac_simulation=_trace(1.0, 600).assign(  # L(k) of Eq. (5.25), both projections
+            lyapunov_thesis=np.geomspace(1.0, 1e-9, 600),
+            lyapunov_orthogonal=np.geomspace(1.0, 1e-10, 600),
+        ),
         traces=pd.concat(parts, ignore_index=True),
         compute_times=pd.concat(times, ignore_index=True),
         trial_status=trial_status,
@@ -187,7 +190,7 @@ def test_every_linked_file_exists_and_figures_are_pngs(report):
     # Figs. 2.1-2.4, 5.2 from identification, 3.1-3.2 (ARX), 5.1 and 5.3 (simulations);
     # 4.2, 4.3 (mpc yd1); 5.9-5.12 (mrac yd2).
     expected = {"2_01", "2_02", "2_03", "2_04", "3_01", "3_02", "4_02", "4_03", "5_02"}
-    expected |= {"5_01", "5_03"}
+    expected |= {"5_01", "5_03", "B_02"}  # B.2: the §5.4 Lyapunov function
     expected |= {"5_09", "5_10", "5_11", "5_12"}
     assert {Path(f).stem.removeprefix("fig_") for f in figs} == expected
     for rel in links:
