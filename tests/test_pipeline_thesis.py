@@ -158,7 +158,7 @@ def test_sweep_of_a_rig_and_a_controller_parameter_gives_one_table(built: Path, 
     assert r.exit_code == 0, r.output
     table = pd.read_csv(csv)
     assert {"trials.sensor_noise_scale", "trials.mrac_gain_scale"} <= set(table.columns)
-    assert len(table) == 4 * 9  # 4 grid points x (3 controllers x 2 references + 3 extras)
+    assert len(table) == 4 * 13  # 4 grid points x (3 controllers x 2 references + 7 extras)
     pi = table[(table["case_id"] == "pi-yd1")].set_index(
         ["trials.sensor_noise_scale", "trials.mrac_gain_scale"]
     )

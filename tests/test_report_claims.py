@@ -400,3 +400,18 @@ def test_the_rejected_fraction_marks_frozen_adaptation():
         same["AMPC with N_p = 3 and 5 give almost the same error"].note
     )
     assert rejected_fractions(traces.drop(columns="est_degenerate"), 5.0) == {}
+
+
+def test_the_printed_n_case_is_compared_with_the_consistent_default():
+    from workbench.report.claims import mpc_n_form_claims
+
+    m = _metrics(dict(THESIS_LIKE, mpc=(6, 8, 36, 8)))  # consistent: 2x the thesis
+    near = m[m.controller == "mpc"].assign(label="printed_n")  # printed: the thesis itself
+    near["max_ss_error_percent"] = list(THESIS_LIKE["mpc"])
+    (c,) = mpc_n_form_claims(pd.concat([m, near]))
+    assert c.verdict == "printed closer to the thesis"
+    assert "yd3: consistent 36 %, printed 18 %" in c.our_value
+    far = near.assign(status="diverged")
+    (c,) = mpc_n_form_claims(pd.concat([m, far]))
+    assert c.verdict == "consistent closer to the thesis" and "printed diverged" in c.our_value
+    assert mpc_n_form_claims(m) == []

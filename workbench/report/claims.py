@@ -773,6 +773,43 @@ def mpc_reference_claims(metrics: pd.DataFrame) -> list[Claim]:
     ]
 
 
+def mpc_n_form_claims(metrics: pd.DataFrame) -> list[Claim]:
+    """Eq. (4.12): MPC with the input vector N as printed, [0, b₁, 0]ᵀ (the "printed_n" extra
+    cases), beside the consistent default [0, b₁, 1]ᵀ (workbench.controllers.mpc)."""
+    err = "max_ss_error_percent"
+    main = main_campaign(metrics)
+    main = main[(main["controller"] == "mpc") & (main["status"] == "ok")]
+    printed = metrics[(metrics["label"] == "printed_n") & (metrics["controller"] == "mpc")]
+    rows = []
+    for r in sorted(set(printed["reference"])):
+        p = printed[printed["reference"] == r].iloc[0]
+        ours = _cell(main, "mpc", r, err)
+        said = f"{float(p[err]):.3g} %" if str(p["status"]) == "ok" else str(p["status"])
+        rows.append((r, ours, float(p[err]) if str(p["status"]) == "ok" else math.inf, said))
+    rows = [x for x in rows if not math.isnan(x[1])]
+    if not rows:
+        return []
+
+    def distance(col: int) -> float:
+        return sum(abs(math.log(x[col] / thesis_cell("mpc", x[0]))) for x in rows)
+
+    return [
+        Claim(
+            claim="MPC input vector N: consistent [0, b₁, 1]ᵀ vs printed [0, b₁, 0]ᵀ (Eq. 4.12)",
+            thesis_value="; ".join(f"{r}: {thesis_cell('mpc', r):g} %" for r, *_ in rows),
+            our_value="; ".join(f"{r}: consistent {a:.3g} %, printed {s}" for r, a, _, s in rows),
+            verdict="printed closer to the thesis"
+            if distance(2) < distance(1)
+            else "consistent closer to the thesis",
+            where="§4.2.1, Eq. (4.12), Table 6.1",
+            note="rule: smaller summed |log(ours ÷ thesis)| over the references (a diverged "
+            "trial is infinitely far); the printed N contradicts the state u(k) = u(k−1) + "
+            "Δu(k) of the same equation; the pipeline's default is 'consistent'",
+            calibrated_from=CONTROLLER_BASIS["mpc"],
+        )
+    ]
+
+
 def timing_claims(compute_time: pd.DataFrame) -> list[Claim]:
     """§4.4: AMPC's mean computation time, and its growth with N_p."""
     ct = compute_time
@@ -927,6 +964,7 @@ def report_claims(inputs: ReportInputs, *, factor: float = 2.0) -> list[Claim]:
         + text_vs_table_claims(m)
         + chapter_6_claims(m, rig, rejected)
         + mpc_reference_claims(m)
+        + mpc_n_form_claims(m)
         + timing_claims(inputs.compute_time)
         + simulation_claims(inputs.mrac_simulation)
         + asymmetric_fit_claims(inputs.pi_fit_summary)
@@ -955,6 +993,7 @@ __all__ = [
     "basis_of",
     "rejected_fractions",
     "calibrated_verdict",
+    "mpc_n_form_claims",
     "mrac_constants_claims",
     "pi_discretisation_claims",
     "rig_basis",
