@@ -297,6 +297,10 @@ def clean(stages, everything, config, overrides, lock_timeout, debug):
     click.echo(f"removed {len(removed)} file(s) from {p.name}")
 
 
+#: Rows of each collected table that ``wb sweep`` prints (the Parquet file has them all).
+SWEEP_ROWS_SHOWN = 200
+
+
 @click.command("sweep")
 @click.option(
     "--from",
@@ -388,7 +392,9 @@ def sweep(
     with pd.option_context("display.width", 160, "display.max_columns", 30):
         for name, table in res.tables.items():
             click.echo(f"\n{name} ({len(res.variants)} variants) -> {res.paths[name]}")
-            click.echo(table.to_string(index=False))
+            click.echo(table.head(SWEEP_ROWS_SHOWN).to_string(index=False))
+            if len(table) > SWEEP_ROWS_SHOWN:  # a traces table has ~1e5 rows per variant
+                click.echo(f"... {len(table) - SWEEP_ROWS_SHOWN} more rows in {res.paths[name]}")
     if csv_path:
         first = next(iter(res.tables.values()))
         first.to_csv(csv_path, index=False)

@@ -343,7 +343,8 @@ def conclusion_map_section(
 
 
 def read_result(path: Path) -> pd.DataFrame | None:
-    """The sweep's collected case metrics (Parquet), or None when the sweep has not been run."""
+    """A sweep's collected case metrics (Parquet; the conclusion map's, the seed spread's),
+    or None when the sweep has not been run."""
     return pd.read_parquet(path) if Path(path).is_file() else None
 
 

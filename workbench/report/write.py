@@ -19,6 +19,7 @@ from workbench.report.conclusion_map import conclusion_map_section, read_result
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
 from workbench.report.inputs import ReportInputs
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
+from workbench.report.seed_spread import seed_spread_section
 from workbench.report.table_files import TableOutput
 from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
 from workbench.trace.columns import model_columns
@@ -44,6 +45,8 @@ class ReportOptions:
     conclusion_map : Path, optional
         The conclusion-map sweep's result (:mod:`workbench.report.conclusion_map`); None: no
         such section. A path to a missing file: the section names the sweep command.
+    seed_spread : Path, optional
+        The seed sweep's result (:mod:`workbench.report.seed_spread`), as ``conclusion_map``.
     """
 
     formats: tuple[str, ...] = ("png",)
@@ -52,6 +55,7 @@ class ReportOptions:
     settings: Mapping[str, Any] = field(default_factory=dict)
     overrides: Mapping[str, Any] = field(default_factory=dict)
     conclusion_map: Path | None = None
+    seed_spread: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -141,6 +145,8 @@ def write_report(
         sections, _ = conclusion_map_section(
             read_result(options.conclusion_map), parameters["rig"], rd, options.formats
         )
+    if options.seed_spread is not None:
+        sections += seed_spread_section(read_result(options.seed_spread), rd)[0]
     recording = None
     if options.recording:
         recording = _write_recording(rd / RECORDING_NAME, inputs, data.trials, parameters)

@@ -57,6 +57,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             conclusion_map=ctx.root / params["conclusion_map"]
             if params.get("conclusion_map")
             else None,
+            seed_spread=ctx.root / params["seed_spread"] if params.get("seed_spread") else None,
         ),
         map_fn=lambda fn, items: ctx.map(fn, items, what="figure families"),
     )
