@@ -18,10 +18,13 @@ Issue 15, items 1 and 6. Prints, as medians and ratios:
    With ``--mc-measure M < N`` only M cases run and the time is extrapolated linearly
    (printed as such).
 
-The Monte-Carlo mix: every workbench variant on every reference, in turn; each case's rig
+The Monte-Carlo mix: every workbench variant with a compiled kernel
+(:func:`workbench.campaign.variants.kernel_variants`) on every reference, in turn; each case's rig
 is the default bench with the driver resistance (τ = R·C), hysteresis scale ``a0``, creep
 gains and sensor noise drawn uniformly within ±20 % (noise 0.5-2 nm) from ``--seed``;
-identification models are the printed tables (no per-case re-identification).
+identification models are the printed tables (:func:`~workbench.campaign.variants.
+stand_in_models`) and the lag identified once on the nominal rig (:func:`nominal_models`;
+no per-case re-identification).
 
 Run::
 
@@ -39,8 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.campaign import BuildContext, CampaignCase, build_controller, run_case
-from workbench.hysteresis.asymmetric import AsymmetricPIModel
-from workbench.hysteresis.pi_model import PIModel
+from workbench.campaign.variants import kernel_variants, stand_in_models
 from workbench.pipeline.executors import DaskExecutor, LocalPoolExecutor
 from workbench.reference.catalogue import REFERENCES, VARIANTS
 from workbench.rigs.loader import load_rig_spec
@@ -52,26 +54,17 @@ ROOT = Path(__file__).resolve().parents[1]
 FUSED_TRIAL_TARGET_S = 0.03
 MC_TARGET_S = 60.0
 WORKERS = 2
-KERNEL_VARIANTS = (
-    "feedforward",
-    "pi",
-    "mpc",
-    "ampc_np3",
-    "ampc_np5",
-    "mrac",
-    "ff_pi",
-    "ff_asym",
-    "ff_asym_pi",
-)
-_T21 = PIModel.table_2_1()
-#: Printed Table 2.1 as the identified PI model; an asymmetric model invertible on the limits.
-MODELS = {
-    "pi_model": _T21,
-    "asym_pi_model": {
-        "model": AsymmetricPIModel(_T21.thresholds, _T21.weights, np.array([0.22, -0.0005])),
-        "u_range_V": (-30.0, 120.0),
-    },
-}
+#: The variants with a compiled kernel.
+KERNEL_VARIANTS = kernel_variants()
+
+
+def nominal_models() -> dict:
+    """The printed-table stand-ins, with the lag identified on the nominal default rig (the
+    feedback gains of the ZPETC and feedforward + PI variants are set from it; Table 3.1's
+    slow pole would give them gains for another plant)."""
+    from workbench.learning import identify_lag
+
+    return stand_in_models() | {"lag_model": identify_lag(SimulatedBench.from_toml())}
 
 
 def _one_trial(fused: bool, duration_s: float):
@@ -95,6 +88,7 @@ def mc_cases(n: int, seed: int, duration_s: float) -> list[CampaignCase]:
     """``n`` Monte-Carlo cases (module docstring): variant and reference in turn, rig drawn."""
     base = load_rig_spec(DEFAULT_RIG_FILE, root=ROOT).params
     rng = np.random.default_rng(seed)
+    models = nominal_models()
     combos = [(v, r) for v in KERNEL_VARIANTS for r in REFERENCES]
     cases = []
     for i in range(n):
@@ -114,7 +108,7 @@ def mc_cases(n: int, seed: int, duration_s: float) -> list[CampaignCase]:
                 duration_s=duration_s,
                 seed=i,
                 rig=load_rig_spec(DEFAULT_RIG_FILE, overrides, root=ROOT),
-                models={m: MODELS[m] for m in v.needs if m in MODELS},
+                models={m: models[m] for m in v.needs if m in models},
                 label=f"mc{i}",
             )
         )

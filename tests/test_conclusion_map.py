@@ -75,8 +75,9 @@ def test_an_optional_path_param_reruns_its_stage_when_the_file_appears_changes_o
     proj.save()
 
     def ran() -> list[str]:
+        """Stages rebuilt, from scratch or from the run cache (an earlier key's result)."""
         res, _ = proj.run()
-        return sorted(res.ran)
+        return sorted(res.ran + res.fetched)
 
     assert "summarize" in ran()
     assert ran() == []
@@ -195,7 +196,9 @@ def test_the_report_section_draws_the_map_and_the_tau_range_table(small_map, tmp
 
     _, sweep = small_map
     rig = {"driver_tau_s": 1.3e-5, "params": {"capacitance_uF": 10.8}}
-    blocks, tables = cm.conclusion_map_section(sweep, rig, tmp_path, ("png",))
+    sec, tables = cm.conclusion_map_section(sweep, rig, tmp_path, ("png",))
+    blocks = sec.blocks
+    assert sec.anchor == "conclusion-map"
     assert (tmp_path / "figures" / "conclusion_map.png").stat().st_size > 10_000
     assert any(isinstance(b, Image) and "conclusion_map" in b.src for b in blocks)
     ranges = tables[0].frame
@@ -208,5 +211,5 @@ def test_the_report_section_draws_the_map_and_the_tau_range_table(small_map, tmp
 
 
 def test_without_the_sweep_the_section_names_the_command(tmp_path):
-    blocks, tables = cm.conclusion_map_section(None, {}, tmp_path)
-    assert tables == [] and cm.COMMAND in blocks[-1].text
+    sec, tables = cm.conclusion_map_section(None, {}, tmp_path)
+    assert tables == [] and cm.COMMAND in sec.blocks[-1].text

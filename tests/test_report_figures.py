@@ -173,9 +173,11 @@ def test_missing_data_is_reported_not_drawn(tmp_path):
     rep = write_figures(tmp_path, trials={("mpc", "yd1"): make_trace("yd1", 400)})
     assert {w.spec.number for w in rep.written} == {"4.2", "4.3"}
     missing = {s.number: why for s, why in rep.missing}
-    assert len(missing) == 78  # the 76 other thesis figures, Figs. B.1 and B.2 (no data)
+    # the 76 other thesis figures, Fig. B.1 (no learning data), B.2-B.21 (no trials) and
+    # B.22 (no §5.4 simulation)
+    assert len(missing) == 98
     assert missing["B.1"] == "no learning['convergence']"
-    assert missing["B.2"] == "no simulations['mrac_simulation']"
+    assert missing["B.22"] == "no simulations['mrac_simulation']"
     assert missing["4.4"] == "no trial (mpc, yd2)"
     assert missing["2.1"] == "no identification['pi']"
     with pytest.raises(ValueError, match="^trials: Fig. 2.6 needs data"):
@@ -299,7 +301,7 @@ def test_parallel_figure_tasks_in_a_process_pool_write_what_serial_writes(tmp_pa
     def files(d):
         return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
 
-    # Figs. 2.1-2.4; 2 feedforward, 2 PI, 5 AMPC; 4 MRAC + 5.8; 5.2, 5.3 and B.2 (ident, sim).
+    # Figs. 2.1-2.4; 2 feedforward, 2 PI, 5 AMPC; 4 MRAC + 5.8; 5.2, 5.3 and B.22 (ident, sim).
     assert len(ser.written) == 4 + 2 + 2 + 5 + 5 + 3
     assert files(par_dir) == files(ser_dir)
 

@@ -49,11 +49,11 @@ def test_a_diverged_seed_gives_the_cell_its_status():
 
 
 def test_the_section_writes_the_table_or_names_the_command(tmp_path):
-    blocks, tables = ss.seed_spread_section(_sweep({0: 1.0, 1: 2.5}), tmp_path)
+    sec, tables = ss.seed_spread_section(_sweep({0: 1.0, 1: 2.5}), tmp_path)
     assert (tmp_path / "tables" / "table_6_1_seeds.csv").is_file()
-    assert any(isinstance(b, Table) and len(b.rows) == 24 for b in blocks)
-    assert "24 of 24 thesis cells" in blocks[1].text[0]  # median 1.75x: all inside
-    blocks, tables = ss.seed_spread_section(None, tmp_path)
-    assert tables == [] and ss.COMMAND in blocks[-1].text
+    assert any(isinstance(b, Table) and len(b.rows) == 24 for b in sec.blocks)
+    assert "24 of 24 thesis cells" in sec.blocks[0].text[0]  # median 1.75x: all inside
+    sec, tables = ss.seed_spread_section(None, tmp_path)
+    assert tables == [] and ss.COMMAND in sec.blocks[-1].text
     with pytest.raises(ValueError, match="missing columns"):
         ss.seed_table(pd.DataFrame({"controller": ["pi"]}))

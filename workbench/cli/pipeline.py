@@ -42,7 +42,9 @@ def find_config(config: str | None) -> Path:
 
 
 def _fail(message: str, code: int) -> None:
-    click.echo(f"error: {message}", err=True)
+    from workbench.cli import ERROR_PREFIX
+
+    click.echo(f"{ERROR_PREFIX}{message}", err=True)
     sys.exit(code)
 
 
@@ -189,6 +191,31 @@ def _load(config, overrides):
     " artifacts and caching are unchanged, so a cached trials stage streams nothing (add"
     " `--force trials`).",
 )
+@click.option(
+    "--cache-from",
+    "cache_from",
+    multiple=True,
+    metavar="LOCATION",
+    help="A cache store (directory or fsspec URL) to fetch a stage from when its key is"
+    " there, instead of running it; the stage says `fetched`. Repeatable (tried in order).",
+)
+@click.option(
+    "--remeasure",
+    "remeasure",
+    multiple=True,
+    metavar="STAGE",
+    help="Drive the bench again for STAGE (its rig file is kind = 'network'): a new"
+    " measurement (acquire) or the bench trials again. A kept measurement is otherwise"
+    " re-used whatever changed. Repeatable.",
+)
+@click.option(
+    "--yes",
+    "-y",
+    "yes",
+    is_flag=True,
+    help="Let every stage that drives a bench and must run do so without asking (no"
+    " prompt). Without it, such a stage asks on a terminal and elsewhere does not run.",
+)
 @executor_options
 @common_options
 @handle_errors
@@ -196,6 +223,9 @@ def pipeline(
     targets,
     force,
     rerun_connect,
+    cache_from,
+    remeasure,
+    yes,
     executor,
     jobs,
     scheduler,
@@ -222,6 +252,13 @@ def pipeline(
       wb pipeline all --force trials        rebuild trials (and whatever then changes)
       wb pipeline all --set trials.mrac_gain_scale=2 --jobs 4
       wb pipeline all --executor dask --scheduler tcp://10.0.0.5:8786
+      wb pipeline all --set acquire.rig=hw/bench-network.toml --remeasure acquire --yes
+
+    \b
+    Stages that drive a bench (rig file kind = "network", README "Running on a real
+    bench"): an acquisition there is a measurement, kept until --remeasure acquire; bench
+    trials run when never built or stale only when asked (--yes, --remeasure trials, or "y"
+    at the prompt on a terminal), else their last artifacts are kept and the line says so.
 
     \b
     Exit codes: 0 ok; 1 a stage failed (one-line message; --debug for the traceback);
@@ -229,11 +266,26 @@ def pipeline(
     the lock; 130 interrupted; 143 terminated (SIGTERM).
     """
     from workbench.pipeline import Reporter, Runner
+    from workbench.pipeline.measurement import MeasurementPolicy
 
     p = _load(config, overrides)
     reporter = Reporter(quiet=quiet)
+    interactive = sys.stdin.isatty() and sys.stdout.isatty()
+    bench = MeasurementPolicy(
+        frozenset(remeasure),
+        yes,
+        (lambda q: click.confirm(q, default=False)) if interactive else None,
+    )
     with _make_executor(executor, jobs, scheduler) as ex:
-        runner = Runner(p, ex, reporter, lock_timeout, rerun_connect=rerun_connect)
+        runner = Runner(
+            p,
+            ex,
+            reporter,
+            lock_timeout,
+            rerun_connect=rerun_connect,
+            cache_from=cache_from,
+            measurements=bench,
+        )
         runner.run(targets or ["all"], list(force))
 
 
@@ -261,7 +313,7 @@ def status(targets, check, config, overrides, lock_timeout, debug):
     rows = Runner(p).status(targets or ["all"])
     width = max(len(r.name) for r in rows)
     for r in rows:
-        state = "fresh" if r.fresh else f"stale ({'; '.join(r.reasons)})"
+        state = (r.note or "fresh") if r.fresh else f"stale ({'; '.join(r.reasons)})"
         click.echo(f"  {r.name:<{width}}  {state}")
     n_stale = sum(not r.fresh for r in rows)
     click.echo(f"{len(rows) - n_stale} fresh, {n_stale} stale ({p.data_dir})")
@@ -402,18 +454,90 @@ def sweep(
 
 
 @click.command("report")
+@click.option(
+    "--compare",
+    "compare_runs",
+    nargs=2,
+    type=click.Path(file_okay=False),
+    default=None,
+    metavar="RUN_A RUN_B",
+    help="Compare two runs instead of building the report: two data folders (data/<pipeline>)"
+    " or report folders (reports/<pipeline>), e.g. of two clones. Writes a page with the"
+    " parameters that differ, Table 6.1's deltas, the verdicts that changed and overlay"
+    " figures.",
+)
+@click.option(
+    "--trial",
+    "trials",
+    multiple=True,
+    metavar="VARIANT/REFERENCE",
+    help="With --compare: a trial to overlay, e.g. mrac/yd1. Repeatable (default: the Table"
+    " 6.1 cells that moved).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False),
+    default=None,
+    help="With --compare: the output folder (default: reports/compare-<A>-<B>).",
+)
+@click.option(
+    "--rtol",
+    type=float,
+    default=None,
+    help="With --compare: a Table 6.1 cell moved when |B - A| > atol + rtol * max(|A|, |B|)"
+    " (default 1e-6).",
+)
+@click.option(
+    "--atol",
+    type=float,
+    default=None,
+    metavar="PERCENT",
+    help="With --compare: the absolute part of that tolerance, percentage points (default 1e-9).",
+)
 @executor_options
 @common_options
 @handle_errors
-def report(executor, jobs, scheduler, quiet, config, overrides, lock_timeout, debug):
-    """Build only the report stage, from the artifacts already in the store.
+def report(
+    compare_runs,
+    trials,
+    out_dir,
+    rtol,
+    atol,
+    executor,
+    jobs,
+    scheduler,
+    quiet,
+    config,
+    overrides,
+    lock_timeout,
+    debug,
+):
+    """Build only the report stage, from the artifacts already in the store; or, with
+    --compare, compare two runs.
 
     Upstream stages are not re-run (a note says if they are stale); a missing or damaged
     input is an error that names the stage to build. The report stage is
     [pipeline].report_stage (default `report`).
+
+    \b
+    Examples:
+      wb report
+      wb report --compare ../clone-a/data/thesis data/thesis
+      wb report --compare data/thesis /tmp/run2/data/thesis --trial mrac/yd1 --out /tmp/cmp
     """
     from workbench.pipeline import ConfigError, Reporter, Runner
 
+    if compare_runs is None:
+        given = [n for n, v in (("--trial", trials), ("--out", out_dir), ("--rtol", rtol),
+                                ("--atol", atol)) if v]  # fmt: skip
+        if given:
+            raise click.UsageError(f"{given[0]} needs --compare RUN_A RUN_B")
+    else:
+        from workbench.cli.compare import compare
+
+        compare(*compare_runs, trials=trials, out_dir=out_dir, rtol=rtol, atol=atol)
+        return
     p = _load(config, overrides)
     if p.report_stage not in p.stages:
         raise ConfigError(f"report: the pipeline has no stage {p.report_stage!r}")

@@ -38,6 +38,7 @@ __all__ = [
     "main_campaign",
     "reference_info",
     "table_5_1_forgetting",
+    "table_5_1_thesis",
     "table_6_1_thesis",
     "thesis_compute_ms",
     "thesis_number",
@@ -192,7 +193,7 @@ VARIANTS: dict[str, Variant] = {
             "feedforward + PI",
             "beyond",
             None,
-            ("pi_model",),
+            ("pi_model", "lag_model"),
             f"{_B}:build_ff_pi",
         ),
         Variant(
@@ -208,7 +209,7 @@ VARIANTS: dict[str, Variant] = {
             "asymmetric-PI feedforward + PI",
             "beyond",
             None,
-            ("asym_pi_model",),
+            ("asym_pi_model", "lag_model"),
             f"{_B}:build_ff_asym_pi",
         ),
         Variant(
@@ -218,6 +219,14 @@ VARIANTS: dict[str, Variant] = {
             None,
             ("pi_model", "lag_model"),
             f"{_B}:build_zpetc_ff_pi",
+        ),
+        Variant(
+            "zpetc_inv_pi",
+            "ZPETC feedforward + PI through the inverse",
+            "beyond",
+            None,
+            ("pi_model", "lag_model"),
+            f"{_B}:build_zpetc_inv_pi",
         ),
         Variant(
             "zpetc_ff_ampc",
@@ -371,6 +380,14 @@ def table_5_1_forgetting() -> tuple[float, float]:
     if len(lam) != 1 or len(vartheta) != 1:
         raise ValueError("table_5_1_mrac_settings: lambda/vartheta differ between references")
     return float(lam.pop()), float(vartheta.pop())
+
+
+@cache
+def table_5_1_thesis() -> pd.DataFrame:
+    """Table 5.1 as printed, indexed by reference name; the sampling time as printed is
+    ``sampling_time_s`` (0.005 s for y_d3, y_d4: ERRATA 8 reads it as 0.0005 s)."""
+    t = load_table("table_5_1_mrac_settings").set_index("reference")
+    return t.rename(columns={"sampling_time_s_as_printed": "sampling_time_s"})
 
 
 @cache

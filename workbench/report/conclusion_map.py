@@ -33,7 +33,7 @@ from workbench.report.claims import (
     claims_from_table_6_1,
     rank_by_error,
 )
-from workbench.report.document import Heading, Image, Link, Paragraph, Table, format_value
+from workbench.report.document import Image, Link, Paragraph, Section, Table, format_value
 from workbench.report.table_files import TableOutput, write_table
 from workbench.report.vocabulary import reference_label, variant_label
 
@@ -48,6 +48,9 @@ R_COLUMN = "rig.driver_R_ohm"
 WIDTH_COLUMN = "rig"
 #: File stem of the figure.
 FIGURE_STEM = "conclusion_map"
+#: The index section's title and anchor.
+SECTION_TITLE = "Conclusion map: Table 6.1 as a function of the plant"
+SECTION_ANCHOR = "conclusion-map"
 #: The issue-10 goal at a plant point: this many of the 24 thesis cells within the ×2 band,
 #: and MRAC within this factor at every reference.
 GOAL_CELLS = 22
@@ -263,22 +266,23 @@ def conclusion_map_section(
     rig_meta: dict,
     run_dir: Path,
     formats: tuple[str, ...] = ("png",),
-) -> tuple[list, list[TableOutput]]:
-    """The index blocks of the conclusion map and its table files: the figure
+) -> tuple[Section, list[TableOutput]]:
+    """The index section of the conclusion map and its table files: the figure
     (``figures/conclusion_map.<fmt>``) and the τ-range and per-point tables, or a paragraph
     naming :data:`COMMAND` when ``sweep`` is None (the sweep has not been run)."""
-    head = Heading("Conclusion map: Table 6.1 as a function of the plant")
+    sec = Section(SECTION_TITLE, SECTION_ANCHOR, collapsible=True, toc="Conclusion map")
     if sweep is None:
-        return [
-            head,
+        sec.add(
             Paragraph(
                 f"The conclusion map (Table 6.1 over the driver τ and the loop width) has not "
                 f"been computed: run `{COMMAND}`, then rebuild the report."
-            ),
-        ], []
+            )
+        )
+        return sec, []
     tau, cap = run_tau_ms(rig_meta)
     if not math.isfinite(cap):
-        return [head, Paragraph("The conclusion map needs the rig's capacitance (metadata).")], []
+        sec.add(Paragraph("The conclusion map needs the rig's capacitance (metadata)."))
+        return sec, []
     points = plant_columns(sweep, cap)
     summary = point_summary(points)
     ranges = tau_ranges(conclusion_verdicts(points))
@@ -320,7 +324,6 @@ def conclusion_map_section(
     rel = lambda p: p.relative_to(run_dir).as_posix()  # noqa: E731
     n_goal = int(summary["goal_met"].sum())
     blocks: list = [
-        head,
         Paragraph(
             (
                 f"Table 6.1 recomputed on {len(summary)} plant points (`{COMMAND}`; each "
@@ -339,7 +342,8 @@ def conclusion_map_section(
             tuple(tuple(format_value(v) for v in r) for r in ranges.itertuples(index=False)),
         ),
     ]
-    return blocks, [t_ranges, t_points]
+    sec.blocks.extend(blocks)
+    return sec, [t_ranges, t_points]
 
 
 def read_result(path: Path) -> pd.DataFrame | None:

@@ -20,7 +20,7 @@ import pandas as pd
 
 from workbench.reference.catalogue import thesis_cell
 from workbench.report.claims import THESIS_ROWS, cell_verdict
-from workbench.report.document import Heading, Link, Paragraph, Table, format_value
+from workbench.report.document import Link, Paragraph, Section, Table, format_value
 from workbench.report.table_files import write_table
 from workbench.report.vocabulary import sort_cases
 
@@ -69,18 +69,20 @@ def seed_table(sweep: pd.DataFrame, factor: float = 2.0) -> pd.DataFrame:
     return sort_cases(pd.DataFrame(rows))
 
 
-def seed_spread_section(sweep: pd.DataFrame | None, run_dir: Path) -> tuple[list, list]:
-    """The index blocks of the seed spread and its table file, or a paragraph naming
+def seed_spread_section(sweep: pd.DataFrame | None, run_dir: Path) -> tuple[Section, list]:
+    """The index section of the seed spread and its table file, or a paragraph naming
     :data:`COMMAND` when ``sweep`` is None (the sweep has not been run)."""
-    head = Heading("Table 6.1 over seeds: median and min–max")
+    sec = Section(
+        "Table 6.1 over seeds: median and min–max", "seed-spread", collapsible=True, toc="Seeds"
+    )
     if sweep is None:
-        return [
-            head,
+        sec.add(
             Paragraph(
                 f"The seed spread of Table 6.1 has not been computed: run `{COMMAND}`, then "
                 "rebuild the report."
-            ),
-        ], []
+            )
+        )
+        return sec, []
     table = seed_table(sweep)
     out = write_table(
         table,
@@ -96,7 +98,6 @@ def seed_spread_section(sweep: pd.DataFrame | None, run_dir: Path) -> tuple[list
     seeds = int(table["n_seeds"].max()) if len(table) else 0
     rel = out.csv_path.relative_to(run_dir).as_posix()
     blocks = [
-        head,
         Paragraph(
             (
                 f"{int(within.sum())} of {len(table)} thesis cells are within ×2 of Table 6.1 "
@@ -115,7 +116,8 @@ def seed_spread_section(sweep: pd.DataFrame | None, run_dir: Path) -> tuple[list
             ),
         ),
     ]
-    return blocks, [out]
+    sec.blocks.extend(blocks)
+    return sec, [out]
 
 
 __all__ = ["COMMAND", "RESULT", "SWEEP_FILE", "seed_spread_section", "seed_table"]

@@ -1,7 +1,8 @@
 """One call writes a run's report: :func:`write_report(run_dir, inputs, options)`.
 
 Layout of ``run_dir`` (``reports/<run>``): ``figures/fig_<ch>_<nn>.<format>``,
-``tables/<table>.{csv,md}``, ``recording.rrd`` and ``index.{md,html}``. The report renders the
+``tables/<table>.{csv,md}``, ``recording.rrd``, ``run.json`` (the provenance, when given) and
+``index.{md,html}``. The report renders the
 artifacts in :class:`~workbench.report.inputs.ReportInputs` and computes no table of its own:
 Table 6.1 and the compute-time table are the metrics stage's.
 """
@@ -14,10 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from workbench.report.campaign_tables import compute_time_table, table_6_1
+from workbench.report.captions import caption_facts, figure_caption
 from workbench.report.claims import Claim, report_claims
 from workbench.report.conclusion_map import conclusion_map_section, read_result
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
 from workbench.report.inputs import ReportInputs
+from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
 from workbench.report.seed_spread import seed_spread_section
 from workbench.report.table_files import TableOutput
@@ -42,6 +45,10 @@ class ReportOptions:
         The report stage's parameters, listed under ``report.`` in the index.
     overrides : mapping
         The run's ``--set`` overrides (``ctx.overrides``), listed under "Run settings".
+    provenance : RunRecord, optional
+        What built the report (:func:`workbench.report.provenance.gather_run_record`): shown
+        at the top of the index, written to ``run.json`` and into the recording's
+        properties. None: no provenance block and no ``run.json``.
     conclusion_map : Path, optional
         The conclusion-map sweep's result (:mod:`workbench.report.conclusion_map`); None: no
         such section. A path to a missing file: the section names the sweep command.
@@ -54,6 +61,7 @@ class ReportOptions:
     run_name: str | None = None
     settings: Mapping[str, Any] = field(default_factory=dict)
     overrides: Mapping[str, Any] = field(default_factory=dict)
+    provenance: RunRecord | None = None
     conclusion_map: Path | None = None
     seed_spread: Path | None = None
 
@@ -68,6 +76,7 @@ class ReportOutput:
     tables: tuple[TableOutput, ...]
     recording: Path | None
     claims: tuple[Claim, ...]
+    run_record: Path | None = None
 
 
 def run_parameters(inputs: ReportInputs, settings: Mapping[str, Any]) -> dict:
@@ -96,7 +105,14 @@ def write_tables(inputs: ReportInputs, out_dir: Path) -> list[TableOutput]:
     ]
 
 
-def _write_recording(path: Path, inputs: ReportInputs, trials: Mapping, parameters: dict) -> Path:
+def _write_recording(
+    path: Path,
+    inputs: ReportInputs,
+    trials: Mapping,
+    parameters: dict,
+    provenance: RunRecord | None,
+    run_name: str,
+) -> Path:
     from workbench.trace.rerun_sink import build_recording  # rerun is loaded only here
 
     identification = {
@@ -105,7 +121,12 @@ def _write_recording(path: Path, inputs: ReportInputs, trials: Mapping, paramete
         if {"t_s", "u_V", "y_um"} <= set(v.columns) and model_columns(v)
     }
     return build_recording(
-        path, trials, identification, parameters=dict(flatten_parameters(parameters))
+        path,
+        trials,
+        identification,
+        parameters=dict(flatten_parameters(parameters)),
+        recording_name=run_name,
+        properties=provenance.properties() if provenance is not None else None,
     )
 
 
@@ -140,16 +161,25 @@ def write_report(
     tables = write_tables(inputs, rd / "tables")
     claims = report_claims(inputs)
     parameters = run_parameters(inputs, options.settings)
-    sections: list = []
+    sections = []
     if options.conclusion_map is not None:
-        sections, _ = conclusion_map_section(
-            read_result(options.conclusion_map), parameters["rig"], rd, options.formats
+        sections.append(
+            conclusion_map_section(
+                read_result(options.conclusion_map), parameters["rig"], rd, options.formats
+            )[0]
         )
     if options.seed_spread is not None:
-        sections += seed_spread_section(read_result(options.seed_spread), rd)[0]
+        sections.append(seed_spread_section(read_result(options.seed_spread), rd)[0])
+    facts = caption_facts(inputs)
+    captions = {w.spec.number: figure_caption(w.spec, facts) for w in figures.written}
+    name = options.run_name or rd.name
+    prov = options.provenance
     recording = None
     if options.recording:
-        recording = _write_recording(rd / RECORDING_NAME, inputs, data.trials, parameters)
+        recording = _write_recording(
+            rd / RECORDING_NAME, inputs, data.trials, parameters, prov, name
+        )
+    record = write_run_record(rd / RUN_RECORD_NAME, prov) if prov is not None else None
     md, ht = write_index(
         rd,
         parameters=parameters,
@@ -159,9 +189,11 @@ def write_report(
         recording=recording,
         run_name=options.run_name,
         overrides=options.overrides,
+        provenance=prov,
+        captions=captions,
         sections=sections,
     )
-    return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims))
+    return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims), record)
 
 
 __all__ = ["ReportOptions", "ReportOutput", "run_parameters", "write_report", "write_tables"]
