@@ -17,10 +17,12 @@ from typing import Any
 from workbench.report.campaign_tables import compute_time_table, table_6_1
 from workbench.report.captions import caption_facts, figure_caption
 from workbench.report.claims import Claim, report_claims
+from workbench.report.conclusion_map import conclusion_map_section, read_result
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
 from workbench.report.inputs import ReportInputs
 from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
+from workbench.report.seed_spread import seed_spread_section
 from workbench.report.table_files import TableOutput
 from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
 from workbench.trace.columns import model_columns
@@ -47,6 +49,11 @@ class ReportOptions:
         What built the report (:func:`workbench.report.provenance.gather_run_record`): shown
         at the top of the index, written to ``run.json`` and into the recording's
         properties. None: no provenance block and no ``run.json``.
+    conclusion_map : Path, optional
+        The conclusion-map sweep's result (:mod:`workbench.report.conclusion_map`); None: no
+        such section. A path to a missing file: the section names the sweep command.
+    seed_spread : Path, optional
+        The seed sweep's result (:mod:`workbench.report.seed_spread`), as ``conclusion_map``.
     """
 
     formats: tuple[str, ...] = ("png",)
@@ -55,6 +62,8 @@ class ReportOptions:
     settings: Mapping[str, Any] = field(default_factory=dict)
     overrides: Mapping[str, Any] = field(default_factory=dict)
     provenance: RunRecord | None = None
+    conclusion_map: Path | None = None
+    seed_spread: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -152,6 +161,15 @@ def write_report(
     tables = write_tables(inputs, rd / "tables")
     claims = report_claims(inputs)
     parameters = run_parameters(inputs, options.settings)
+    sections = []
+    if options.conclusion_map is not None:
+        sections.append(
+            conclusion_map_section(
+                read_result(options.conclusion_map), parameters["rig"], rd, options.formats
+            )[0]
+        )
+    if options.seed_spread is not None:
+        sections.append(seed_spread_section(read_result(options.seed_spread), rd)[0])
     facts = caption_facts(inputs)
     captions = {w.spec.number: figure_caption(w.spec, facts) for w in figures.written}
     name = options.run_name or rd.name
@@ -173,6 +191,7 @@ def write_report(
         overrides=options.overrides,
         provenance=prov,
         captions=captions,
+        sections=sections,
     )
     return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims), record)
 
