@@ -149,7 +149,10 @@ def _inputs(trials: dict) -> ReportInputs:
         bouc_wen_loop=pd.DataFrame(
             {"u": np.sin(np.linspace(0, 6, 200)), "y": np.linspace(0, 1, 200)}
         ),
-        mrac_simulation=_trace(1.0, 600),
+        mrac_simulation=_trace(1.0, 600).assign(  # L(k) of Eq. (5.25), both projections
+            lyapunov_thesis=np.geomspace(1.0, 1e-9, 600),
+            lyapunov_orthogonal=np.geomspace(1.0, 1e-10, 600),
+        ),
         traces=pd.concat(parts, ignore_index=True),
         compute_times=pd.concat(times, ignore_index=True),
         trial_status=trial_status,
@@ -187,7 +190,7 @@ def test_every_linked_file_exists_and_figures_are_pngs(report):
     # Figs. 2.1-2.4, 5.2 from identification, 3.1-3.2 (ARX), 5.1 and 5.3 (simulations);
     # 4.2, 4.3 (mpc yd1); 5.9-5.12 (mrac yd2).
     expected = {"2_01", "2_02", "2_03", "2_04", "3_01", "3_02", "4_02", "4_03", "5_02"}
-    expected |= {"5_01", "5_03"}
+    expected |= {"5_01", "5_03", "B_22"}  # B.22: the §5.4 Lyapunov function
     expected |= {"5_09", "5_10", "5_11", "5_12"}
     assert {Path(f).stem.removeprefix("fig_") for f in figs} == expected
     anchors = set(re.findall(r'<a id="([^"]+)"></a>', md))
@@ -462,14 +465,16 @@ def test_contents_lead_by_chapter_then_beyond_and_reproduce(report):
 
 
 def test_captions_add_to_the_title(report):
+    from workbench.report.navigation import figure_anchor
+
     _, out = report
     page = out.index_html.read_text(encoding="utf-8")
     captions = dict(
         re.findall(r'<figure id="([^"]+)">.*?<span class="caption">(.*?)</span>', page, re.S)
     )
-    assert set(captions) == {"fig-" + w.spec.number.replace(".", "-") for w in out.figures.written}
+    assert set(captions) == {figure_anchor(w.spec.number) for w in out.figures.written}
     for w in out.figures.written:
-        cap = captions["fig-" + w.spec.number.replace(".", "-")]
+        cap = captions[figure_anchor(w.spec.number)]
         assert cap and cap not in w.spec.title and w.spec.caption not in cap
     # mpc on yd1 (Fig. 4.3): what ran, on which rig, and the headline number beside the thesis.
     assert captions["fig-4-3"].startswith("MPC (N_p = 3) on y_d1 1 Hz:")

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 
+from workbench.controllers.ampc import ESTIMATE_NOTE as AMPC_ESTIMATE_NOTE
 from workbench.reference.catalogue import REFERENCES, VARIANTS
 
 
@@ -150,6 +151,8 @@ def _build_registry() -> tuple[FigureSpec, ...]:
         ]
         for j, (kind, what_) in enumerate(five):
             note = ""
+            if kind == "estimates":
+                note = AMPC_ESTIMATE_NOTE
             if base + j == 13:
                 note = (
                     "The list of figures captions Fig. 4.13 'Tracking results'; §4.3.2.1 says "
@@ -228,6 +231,18 @@ BEYOND_FIGURES: tuple[FigureSpec, ...] = (
     for i, v in enumerate(("zpetc_ff_pi", "zpetc_ff_ampc", "repetitive", "ilc", "zpetc_inv_pi"))
     for j, r in enumerate(REFERENCES)
 )  # fmt: skip
+#: B.22: Lemma 1's projections in the §5.4 simulation (issue 10).
+BEYOND_FIGURES += (
+    FigureSpec(
+        "B.22",
+        "lyapunov",
+        "sim:mrac_simulation",
+        "bouc_wen",
+        "Lyapunov function (5.25) of the §5.4 simulation, both projections",
+        note="Beyond the thesis: L(k) = α̃² + β̃² + γ̃²; steps where L grew are marked "
+        "(workbench.controllers.mrac, projection).",
+    ),
+)
 #: Every figure the report draws: the thesis's, then those beyond it.
 REPORT_FIGURES: tuple[FigureSpec, ...] = FIGURES + BEYOND_FIGURES
 if (

@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.report.claims import Claim, format_claim_value
+from workbench.report.claims import AGREEING, Claim, format_claim_value
 from workbench.report.document import (
     Bullets,
     Code,
@@ -104,7 +104,7 @@ def _claims_section(claims: Sequence[Claim]) -> Section:
         sec.add(Paragraph("No claims were given to this report."))
         return sec
     sec.add(Paragraph("Verdicts: " + _verdict_counts(claims) + "."))
-    header = ("claim", "where", "thesis", "this run", "verdict", "note")
+    header = ("claim", "where", "thesis", "this run", "verdict", "kind", "note")
     rows = tuple(
         (
             c.claim,
@@ -112,12 +112,13 @@ def _claims_section(claims: Sequence[Claim]) -> Section:
             format_claim_value(c.thesis_value, c.unit),
             format_claim_value(c.our_value, c.unit),
             c.verdict,
-            c.note,
+            c.kind,
+            c.note + (f" — calibrated from: {c.calibrated_from}" if c.calibrated_from else ""),
         )
         for c in claims
     )
     sec.add(Table(header, rows, "claims"))
-    disagree = [c for c in claims if c.verdict not in ("reproduces",)]
+    disagree = [c for c in claims if c.verdict not in AGREEING]
     if disagree:
         sub = sec.add(
             Section(
@@ -296,10 +297,12 @@ def build_index_document(
     overrides: Mapping[str, Any] | None = None,
     provenance: RunRecord | None = None,
     captions: Mapping[str, str] | None = None,
+    sections: Sequence[Section] = (),
 ) -> Document:
     """The index as a :class:`~workbench.report.document.Document`: the title, a summary,
     the provenance beside the contents, then one collapsible section per thesis chapter
-    (its tables, then its figure families), "Beyond the thesis", "Does it reproduce?" and
+    (its tables, then its figure families), "Beyond the thesis", "Does it reproduce?",
+    ``sections`` (the conclusion map and the seed spread, :mod:`workbench.report.write`) and
     the run's details."""
     doc = Document(title)
     doc.add(Heading(title, 1))
@@ -315,6 +318,8 @@ def build_index_document(
     if beyond:
         doc.add(Section(TAIL_TITLES[BEYOND], BEYOND, blocks=beyond, collapsible=True))
     doc.add(_claims_section(claims))
+    for extra in sections:
+        doc.add(extra)
     doc.add(_run_section(run_name, parameters, overrides or {}, figures, recording, run_dir))
     return doc
 
@@ -332,6 +337,7 @@ def write_index(
     overrides: Mapping[str, Any] | None = None,
     provenance: RunRecord | None = None,
     captions: Mapping[str, str] | None = None,
+    sections: Sequence[Section] = (),
 ) -> tuple[Path, Path]:
     """Write ``index.md`` and ``index.html`` in ``run_dir`` (``reports/<run>``).
 
@@ -359,6 +365,8 @@ def write_index(
         The provenance block at the top (:mod:`workbench.report.provenance`).
     captions : mapping, optional
         Figure number -> the caption under its title (:mod:`workbench.report.captions`).
+    sections : sequence of Section
+        Extra sections after "Does it reproduce?" (the conclusion map, the seed spread).
 
     Returns
     -------
@@ -390,6 +398,7 @@ def write_index(
         overrides=overrides,
         provenance=provenance,
         captions=captions,
+        sections=sections,
     )
     md = rd / "index.md"
     ht = rd / "index.html"
