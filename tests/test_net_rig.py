@@ -153,7 +153,9 @@ def test_every_tick_moves_the_grid_by_exactly_one_period():
         if k % 2:
             bench.handle(net.STEP, 2 + k, net.STEP_REQ.pack(1.0))
         bench.tick()
-        assert bench.t_next == pytest.approx(t1 + k * DT, abs=1e-12)
+        # 1 ns: far below the period, above the rounding of a monotonic clock's seconds
+        # (one ulp of t is ~4e-12 s after a few hours of uptime)
+        assert bench.t_next == pytest.approx(t1 + k * DT, abs=1e-9)
     assert bench.stats.ticks == 5 and bench.stats.steps == 3 and bench.stats.missed_ticks == 2
     assert [t for t, _ in replies] == [net.RESET | net.REPLY] + [net.STEP | net.REPLY] * 3
 
