@@ -114,6 +114,18 @@ def test_a_measurement_is_kept_until_remeasure_even_when_code_or_params_change(t
     assert manifest(root)["measure"]["measurement"]["id"] != m1["id"]
 
 
+def test_force_re_takes_a_measurement_whose_artifact_is_gone(toy):
+    """--force keeps an intact measurement, but one whose artifact was deleted is taken
+    again (else the readers would meet a missing file)."""
+    root, _ = toy
+    run(root, yes=True)
+    m1 = manifest(root)["measure"]["measurement"]
+    next((root / "data" / "bench_toy" / "measure").glob("*.parquet")).unlink()
+    forced = run(root, force=["measure"], yes=True)
+    assert forced["measure"][0] == "ran" and "forced" in forced["measure"][1]
+    assert manifest(root)["measure"]["measurement"]["id"] != m1["id"]
+
+
 def test_a_bench_run_is_stale_but_kept_until_asked(toy):
     root, _ = toy
     run(root, yes=True)

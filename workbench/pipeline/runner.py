@@ -424,6 +424,12 @@ class Runner:
                 continue
             key = self.stage_key(spec, hashes)
             decision = self._decide(manifest, spec, key, name in forced)
+            bench = bench_stage(spec, self.pipeline.root)
+            if bench is not None and bench.measures and name in forced:
+                # --force keeps a measurement (settle() says so), unless its outputs are gone:
+                # judge that on the unforced decision's reasons
+                unforced = self._decide(manifest, spec, key, False)
+                decision = Decision(True, ["forced", *unforced.reasons])
             again = forced | self.measurements.remeasure  # never from a base store or a fetch
             if decision.run and name not in again:
                 shared = self._from_base(bases, spec, key)
@@ -433,7 +439,6 @@ class Runner:
                         self._cached(name, [f"shared with {label}"], t0, entry, paths, hashes)
                     )
                     continue
-            bench = bench_stage(spec, self.pipeline.root)
             decision = self.measurements.settle(bench, decision, manifest.get(name))
             if not decision.run:
                 entry = manifest.stages[name]
