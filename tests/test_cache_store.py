@@ -293,3 +293,21 @@ def test_pull_of_a_store_without_the_stages_says_so_and_fails(clones):
     assert st["make"].startswith("fetched") and st["square"].startswith("not in any store")
     assert st["summarize"] == "skipped (needs squared)"
     assert " ran (" not in r.stdout and "error: 3 stage(s) not in" in r.stderr
+
+
+def test_gc_collects_an_fsspec_push_that_left_objects_without_a_record(tmp_path):
+    """A killed fsspec push writes objects and no record: untrusted, and once older than the
+    leftover age, ``wb cache gc`` removes it; a young one (a push in progress) is kept."""
+    pytest.importorskip("fsspec")
+    store = open_store(f"file://{tmp_path / 'store'}")
+    old, young = "a" * 64, "b" * 64
+    for key in (old, young):
+        obj = tmp_path / "store" / "entries" / key[:2] / key / "objects" / ("c" * 64)
+        obj.parent.mkdir(parents=True)
+        obj.write_bytes(b"partial")
+    stale = tmp_path / "store" / "entries" / old[:2] / old / "objects" / ("c" * 64)
+    os.utime(stale, (time.time() - 7200, time.time() - 7200))
+    assert store.backend.keys() == []  # neither is an entry anyone trusts
+    assert store.backend.remove_leftovers() == 1
+    assert not (tmp_path / "store" / "entries" / old[:2] / old).exists()
+    assert (tmp_path / "store" / "entries" / young[:2] / young).exists()

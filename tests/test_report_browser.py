@@ -27,6 +27,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from test_report_run_settings import SHORT  # the short campaign, given as --set
 
 from workbench.cli import main
 from workbench.report.provenance import read_run_record
@@ -41,20 +42,6 @@ needs_chromium = pytest.mark.skipif(
     reason="no Chromium found (chromium, chromium-browser or google-chrome on PATH); "
     ".ci/run installs the OS package",
 )
-#: A short campaign (tests/test_report_run_settings.py's), given as --set overrides.
-SHORT = {
-    "trials.duration_s": "2.0",
-    "metrics.steady_state_start_s": "1.0",
-    "trials.controllers": '["pi", "mrac"]',
-    "trials.references": '["yd1"]',
-    "acquire.pi_duration_s": "3.0",
-    "acquire.arx_duration_s": "3.0",
-    "simulate.sec_5_4_samples": "4000",
-    "learning.duration_s": "2.0",
-    "learning.iterations": "2",
-    "learning.references": '["yd1"]',
-    "learning.steady_state_start_s": "1.0",
-}
 _FLAGS = (
     "--headless",
     "--no-sandbox",

@@ -266,6 +266,8 @@ def run_cases_on_bench(
       ``bench_watchdog_trips``, ``bench_miss_fraction``), the clamp count ``bench_clamps``
       (0 in a normal run) and the rig file's ``bench_flag_fraction``.
     """
+    from workbench.rigs.guarded import collector_paused
+
     results: list[tuple[pd.DataFrame, dict] | None] = [None] * len(cases)
     for i, (case, check) in enumerate(zip(cases, checks, strict=True)):
         log(check.line())
@@ -294,7 +296,8 @@ def run_cases_on_bench(
                     continue
                 n = int(round(case.duration_s / case.dt_s))
                 lent = _TrialOnBench(bench, n)
-                trace, row = run_case(case, lambda _c, r=lent: r)
+                with collector_paused():  # as the acquisition: no collector pause mid-trial
+                    trace, row = run_case(case, lambda _c, r=lent: r)
                 row.update(lent.stats)
                 row["bench_flag_fraction"] = spec.bench.deadline_flag_fraction
                 if bench.abort_reason:

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from workbench.nested import flatten
+
 from .closure import ImportClosure, ScanMemo, module_ref_target
 from .environment import environment
 from .errors import ConfigError, MissingInputError
@@ -38,18 +40,6 @@ DATA_SUFFIX = "[data]"
 #: The hash recorded for an ``optional_path_params`` file that does not exist (a sha256, as
 #: the manifest requires, of a text no file of the store can be confused with).
 ABSENT = hash_bytes(b"workbench: optional dependency absent")
-
-
-def flatten(d: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    """``{"a": {"b": 1}} -> {"a.b": 1}`` (lists are leaves)."""
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, dict) and v:
-            out.update(flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
 
 
 def _changed_keys(old: dict[str, Any], new: dict[str, Any]) -> list[str]:

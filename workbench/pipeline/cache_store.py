@@ -421,7 +421,31 @@ class FsspecBackend:
             pass
 
     def remove_leftovers(self, older_than_s: float = LEFTOVER_AGE_S) -> int:
-        return 0  # objects without a record are removed with their entry directory
+        """Delete killed pushes' objects: entry directories with no record whose newest
+        object is older than ``older_than_s`` (a push in progress is younger). A store
+        whose file system reports no modification time keeps them (nothing trusts them)."""
+        n, now = 0, time.time()
+        for entry in self.fs.glob(f"{self.root}/{ENTRIES}/*/*"):
+            if not _is_sha(PurePosixPath(entry).name) or self.fs.exists(f"{entry}/{RECORD}"):
+                continue
+            times = [_mtime(self.fs.info(p)) for p in self.fs.find(entry)]
+            if times and None not in times and now - max(times) > older_than_s:
+                self.fs.rm(entry, recursive=True)
+                n += 1
+        return n
+
+
+def _mtime(info: dict) -> float | None:
+    """A file's modification time, s since the epoch, from an fsspec ``info()`` record
+    (local and memory file systems say ``mtime`` or ``created``, object stores
+    ``LastModified``), or None."""
+    for k in ("mtime", "LastModified", "last_modified", "created"):
+        v = info.get(k)
+        if isinstance(v, int | float):
+            return float(v)
+        if hasattr(v, "timestamp"):
+            return float(v.timestamp())
+    return None
 
 
 class _FsTxn:

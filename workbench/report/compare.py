@@ -24,6 +24,7 @@ from typing import Any
 
 import pandas as pd
 
+from workbench.nested import flatten
 from workbench.report.claims import (
     Claim,
     beyond_claims,
@@ -91,18 +92,6 @@ class VerdictChange:
     ours_a: str | float
     ours_b: str | float
     unit: str = ""
-
-
-def flatten(params: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
-    """Nested parameter tables as ``{dotted key: value}``; lists and scalars are leaves."""
-    out: dict[str, Any] = {}
-    for k, v in params.items():
-        key = f"{prefix}{k}"
-        if isinstance(v, Mapping) and v:
-            out.update(flatten(v, key + "."))
-        else:
-            out[key] = v
-    return out
 
 
 def _same(a: Any, b: Any) -> bool:

@@ -12,7 +12,6 @@ responds to u with one sample of delay. ``y_um[0]`` is the reading returned by `
 
 from __future__ import annotations
 
-import gc
 from pathlib import Path
 
 import numpy as np
@@ -161,19 +160,14 @@ def acquire_on(
     time, not deterministic, the bench's HELLO reply). Any other rig: exactly
     :func:`acquire`.
     """
-    from workbench.rigs.guarded import GuardedBench, new_measurement
+    from workbench.rigs.guarded import GuardedBench, collector_paused, new_measurement
 
     if not isinstance(rig, GuardedBench):
         return acquire(rig, signal, seed=seed)
-    gc_was_enabled = gc.isenabled()
     with rig.interrupt_to_safe():
         rig.rest()
-        gc.disable()  # a collector pause longer than the watchdog would trip it
-        try:
+        with collector_paused():
             df, meta = acquire(rig, signal, seed=seed)  # ends with SAFE
-        finally:
-            if gc_was_enabled:
-                gc.enable()
         meta["bench_deadline"] = rig.trial_stats()  # how faithfully the record is paced
     meta["measurement"] = dict(measurement) if measurement else new_measurement(rig)
     return df, meta

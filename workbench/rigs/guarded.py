@@ -28,6 +28,7 @@ cannot vouch for and stops at once when something is wrong:
 from __future__ import annotations
 
 import contextlib
+import gc
 import math
 import signal
 import threading
@@ -41,7 +42,7 @@ from workbench.rigs.net.wire import ST_CLIPPED, ST_RESTART
 from workbench.rigs.network_file import NetworkBenchParams
 from workbench.rigs.protocol import StepRecord, VoltageLimits
 
-__all__ = ["BenchAbort", "GuardedBench", "hello_mismatches", "new_measurement"]
+__all__ = ["BenchAbort", "GuardedBench", "collector_paused", "hello_mismatches", "new_measurement"]
 
 #: Numerical slack of the limit checks, V (far below the 16-bit DAC step of 2.3 mV).
 LIMIT_TOL_V = 1e-9
@@ -270,6 +271,20 @@ class GuardedBench:
         except (OSError, TimeoutError, RuntimeError, ValueError):
             pass  # the server's watchdog drives the safe voltage if SAFE cannot reach it
         raise BenchAbort(reason)
+
+
+@contextlib.contextmanager
+def collector_paused() -> Iterator[None]:
+    """Python's cyclic garbage collector off while the bench is paced (an acquisition, a
+    trial): one collector pause longer than the watchdog would trip it and abort for nothing.
+    Restored on exit, whatever happens."""
+    was_enabled = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was_enabled:
+            gc.enable()
 
 
 def new_measurement(bench: GuardedBench) -> dict:
