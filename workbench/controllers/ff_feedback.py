@@ -25,11 +25,11 @@ command), where the gain is up to ``g_max / g_small`` times larger.
 
 On the derived rig ``hw/pft1110-sim.toml`` (τ = 0.013 ms) this is the y_d4 bug of issue 13:
 with the identified lag (``lag_model``) and PI model, the §3.4 PI's gain margin
-(:func:`gain_margin`) is 2.05 at ``g_small`` but 0.58 at ``g_max`` (ratio 3.5): the phase
-crosses −180° at half the sampling rate, and the loop has a second, large-amplitude
-equilibrium, a self-sustained ±40 µm oscillation at 1 kHz that a 5 V kick starts
-(tests/test_controllers_ff_feedback.py). On the slow rig (τ = 11.9 ms) the lag filters that
-frequency and the margin at ``g_max`` is 38.
+(:func:`gain_margin`) is above 1 at ``g_small`` but below 1 at ``g_max``: the phase crosses
+−180° at half the sampling rate, and the loop has a second, large-amplitude equilibrium, a
+self-sustained oscillation of tens of µm at 1 kHz that a 5 V kick starts (all three
+asserted by tests/test_controllers_ff_feedback.py). On the slow rig (τ = 11.9 ms) the lag
+filters that frequency and the margin of a stand-in slow lag is above 20 (tested).
 
 The variants' default rule, ``feedback_gains = "gain_margin"`` (:data:`FEEDBACK_GAIN_RULES`),
 keeps the §3.4 gains where the loop has a gain margin of at least
