@@ -458,13 +458,15 @@ def _claim_value(x: str | float, unit: str) -> str:
     return format_claim_value(x, unit)
 
 
-def default_out_dir(c: Comparison, reports_dir: str | os.PathLike = "reports") -> Path:
-    """``reports/compare-<A>-<B>`` (labels made file-name safe)."""
+def default_out_dir(c: Comparison, reports_dir: str | os.PathLike | None = None) -> Path:
+    """``<reports_dir>/compare-<A>-<B>`` (labels made file-name safe); by default in run B's
+    project, beside its report (``<project>/reports``, whatever the current directory)."""
 
     def safe(s: str) -> str:
         return re.sub(r"[^A-Za-z0-9_.-]+", "_", s).strip("_") or "run"
 
-    return Path(reports_dir) / f"compare-{safe(c.a.label)}-{safe(c.b.label)}"
+    top = _report_dir(c.b.data_dir).parent if reports_dir is None else Path(reports_dir)
+    return top / f"compare-{safe(c.a.label)}-{safe(c.b.label)}"
 
 
 def write_comparison(c: Comparison, out_dir: str | os.PathLike) -> tuple[Path, Path]:
