@@ -7,8 +7,9 @@ Usage::
 
 The block between ``<!-- results:begin -->`` and ``<!-- results:end -->`` in README.md is
 replaced by tables built from ``data/thesis/``: Table 6.1 (ours beside the thesis, with the
-count of thesis cells no more than 2x worse than printed), the identified PI and ARX models
-and the §4.4 compute times of the run. Labels come from the catalogue.
+count of thesis cells no more than 2x worse than printed), the identified PI and ARX models,
+the learning stage's ILC convergence and the §4.4 compute times of the run. Labels come from
+the catalogue.
 """
 
 from __future__ import annotations
@@ -116,11 +117,48 @@ def compute_block(ct: pd.DataFrame) -> str:
     return pipe_table(["controller", "median (µs)", "p99 (µs)", "thesis mean (µs)"], rows)
 
 
+def learning_block(conv: pd.DataFrame) -> str:
+    """Inverse-model ILC per reference (the learning stage, beyond the thesis): measured max
+    error at iteration 1, 10 and the last, the first iteration at <= 0.1 %, the sensor floor,
+    the replay on an unseen noise seed, the true displacement error and the stop status."""
+    rows = []
+    for ref in [r for r in REFERENCES if r in set(conv["reference"])]:
+        g = conv[conv.reference == ref].sort_values("iteration")
+        at = dict(zip(g.iteration, g.max_error_percent, strict=True))
+        last = g.iloc[-1]
+        hit = g[g.max_error_percent <= 0.1]
+        rows.append(
+            [
+                REFERENCES[ref].short_label,
+                " / ".join(_g(at.get(k, math.nan)) for k in (1, 10, int(last.iteration))),
+                str(int(hit.iteration.iloc[0])) if len(hit) else "—",
+                f"{_g(last.sensor_floor_percent)}; {_g(last.final_floor_ratio)}",
+                _g(last.replay_max_error_percent),
+                _g(last.final_max_true_error_percent),
+                str(last.status),
+            ]
+        )
+    n = int(conv.iteration.max())
+    return pipe_table(
+        [
+            "reference",
+            f"iteration 1 / 10 / {n} (%)",
+            "first ≤ 0.1 %",
+            "sensor floor (%); final ÷ floor",
+            "replay, unseen seed (%)",
+            "true displacement (%)",
+            "status",
+        ],
+        rows,
+    )
+
+
 def results_block(data: Path) -> str:
     t61 = pd.read_parquet(data / "metrics" / "table_6_1.parquet")
     ct = pd.read_parquet(data / "metrics" / "compute_time.parquet")
     pi = pd.read_parquet(data / "identify" / "pi_fit_summary.parquet")
     arx = pd.read_parquet(data / "identify" / "arx_models.parquet")
+    conv = pd.read_parquet(data / "learning" / "learning_convergence.parquet")
     return "\n".join(
         [
             BEGIN,
@@ -133,6 +171,10 @@ def results_block(data: Path) -> str:
             "#### Identification on the rig (§2.2 PI fit, §3.2 ARX; ERRATA 2, 3)",
             "",
             identification_block(pi, arx),
+            "",
+            "#### Inverse-model ILC, the learning stage (beyond the thesis; max error, % of 10 µm)",
+            "",
+            learning_block(conv),
             "",
             "#### §4.4 computation time per step (one sample run; not deterministic)",
             "",
