@@ -241,7 +241,7 @@ def plot_conclusion_map(points: pd.DataFrame, summary: pd.DataFrame, run_tau_ms:
     ax.set_xscale("log")
     ax.set_yticks(range(len(refs)), [reference_label(r) for r in refs])
     ax.set_ylim(-0.5, len(refs) - 0.5)
-    ax.set_title(f"best thesis controller ({mid:g} % loop; colours as in the 1 Hz panel)")
+    ax.set_title(f"best thesis controller, {mid:g} % loop")
     ax.set_xlabel("driver τ = R·C [ms]")
     for a in axes.flat:
         if math.isfinite(run_tau_ms) and run_tau_ms > 0:
