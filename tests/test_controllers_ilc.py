@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from lag_plant import LagStepper
 from scipy.signal import butter, freqz
 
 from workbench.controllers.ilc import InverseModelILC, PTypeILC, QFilter, contraction
@@ -16,21 +17,6 @@ from workbench.signals import Signal, reference
 
 DT = 0.0005
 PLANT = ARXModel(a=(-0.959,), b=(0.041 * 1.2,))  # 11.9 ms lag, 1.2 um/V (the slow driver)
-
-
-class LagStepper:
-    """First-order lag y(k+1) = -a y(k) + b u(k) as a per-sample model."""
-
-    def __init__(self, model: ARXModel) -> None:
-        self.a, self.b = float(model.a[0]), float(model.b[0])
-        self.reset()
-
-    def reset(self) -> None:
-        self.y = 0.0
-
-    def step(self, u: float) -> float:
-        self.y = -self.a * self.y + self.b * u
-        return self.y
 
 
 def _ref(seconds: float = 0.5) -> Signal:
@@ -52,7 +38,7 @@ def test_inverse_model_ilc_contracts_at_the_predicted_rate(gain_error):
     w = np.linspace(0.01, np.pi, 64)
     predicted = contraction(law, PLANT, w)
     np.testing.assert_allclose(predicted, abs(1 - 0.5 / gain_error), rtol=1e-12)
-    rig = ModelRig(LagStepper(PLANT), DT)
+    rig = ModelRig(LagStepper.of(PLANT), DT)
     res = learn(rig, _ref(), law, iterations=6, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
     np.testing.assert_allclose(_rms_ratios(res.history), predicted[0], rtol=1e-6)
 
@@ -66,7 +52,7 @@ def test_wrong_lag_contraction_is_bounded_by_the_worst_frequency():
     law = InverseModelILC(model, q=QFilter(cutoff_hz=None))
     rho = contraction(law, PLANT, np.linspace(1e-3, np.pi, 2000))
     assert rho.max() < 1.0
-    rig = ModelRig(LagStepper(PLANT), DT)
+    rig = ModelRig(LagStepper.of(PLANT), DT)
     res = learn(rig, _ref(), law, iterations=8, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
     ratios = _rms_ratios(res.history)
     assert np.all(ratios <= rho.max() + 1e-6) and np.all(ratios >= rho.min() - 1e-6)
@@ -76,7 +62,7 @@ def test_wrong_lag_contraction_is_bounded_by_the_worst_frequency():
 def test_p_type_on_a_static_gain_plant_contracts_by_one_minus_kp_b():
     plant = ARXModel(a=(0.0,), b=(1.2,))  # y(k+1) = 1.2 u(k)
     law = PTypeILC(kp_V_per_um=0.5, q=QFilter(cutoff_hz=None))
-    rig = ModelRig(LagStepper(plant), DT)
+    rig = ModelRig(LagStepper.of(plant), DT)
     res = learn(rig, _ref(), law, iterations=5, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
     np.testing.assert_allclose(_rms_ratios(res.history), abs(1 - 0.5 * 1.2), rtol=1e-6)
 

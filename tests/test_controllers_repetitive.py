@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from lag_plant import LagStepper
 
 from workbench.controllers.repetitive import (
     MAX_PERIOD_SAMPLES,
@@ -23,19 +24,6 @@ from workbench.trials import run_trial
 
 DT = 0.0005
 PLANT = ARXModel(a=(-0.959,), b=(0.041 * 1.2,))
-
-
-class LagStepper:
-    def __init__(self, model: ARXModel) -> None:
-        self.a, self.b = float(model.a[0]), float(model.b[0])
-        self.reset()
-
-    def reset(self) -> None:
-        self.y = 0.0
-
-    def step(self, u: float) -> float:
-        self.y = -self.a * self.y + self.b * u
-        return self.y
 
 
 def test_periods_come_from_the_catalogue():
@@ -69,7 +57,7 @@ def test_period_to_period_contraction_matches_the_theory():
     )
     t = np.arange(1000) * DT
     ref = Signal("yd", t, 10 * np.sin(2 * np.pi * 20 * t), "um")
-    res = run_trial(ModelRig(LagStepper(PLANT), DT), ctrl, ref)
+    res = run_trial(ModelRig(LagStepper.of(PLANT), DT), ctrl, ref)
     e = res.trace["e_um"].to_numpy().reshape(-1, 100)  # one row per period
     w = 2 * np.pi * 20 * DT
     amp = np.abs(e @ np.exp(-1j * w * np.arange(100)))  # the 20 Hz component per period

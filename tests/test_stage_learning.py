@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from lag_plant import LagStepper
 
 from workbench.artifact_models import decode_artifacts
 from workbench.campaign.cases import CampaignCase
@@ -46,19 +47,6 @@ class Ctx:
 
     def map(self, fn, items, what="items"):
         return SerialExecutor().map(fn, items)
-
-
-class LagStepper:
-    def __init__(self, a: float, b: float) -> None:
-        self.a, self.b = a, b
-        self.reset()
-
-    def reset(self) -> None:
-        self.y = 0.0
-
-    def step(self, u: float) -> float:
-        self.y = -self.a * self.y + self.b * u
-        return self.y
 
 
 def test_fit_lag_recovers_a_known_lag_from_its_prbs_record():
