@@ -36,6 +36,10 @@ _TABLE_6_1_VIEW = {
 }
 
 
+#: The seeds stage's columns the long form keeps when the table has them.
+_SEED_COLUMNS = ("min_percent", "max_percent", "n_seeds")
+
+
 def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) -> TableOutput:
     """Table 6.1: our maximum steady-state tracking errors beside the thesis's, with ratios.
 
@@ -44,7 +48,10 @@ def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) ->
     table : pandas.DataFrame
         The metrics stage's ``table_6_1`` artifact (:func:`workbench.comparison.table_6_1`):
         one row per main-campaign trial, ``controller, reference, status,
-        measured_percent, thesis_percent, ratio, thesis_text_percent``.
+        measured_percent, thesis_percent, ratio, thesis_text_percent``; with the seeds
+        stage's columns (:func:`workbench.report.seed_medians.table_6_1_by_median`:
+        ``min_percent, max_percent, n_seeds``) the thesis's cells are medians over seeds
+        and the long form and the grid show their min–max.
     decimals : int
         Decimals of ours in the Markdown (the CSV keeps full precision).
 
@@ -62,7 +69,8 @@ def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) ->
             "table_6_1: duplicate (controller, reference) rows; give one row per trial "
             "(the main campaign only)"
         )
-    view = list(_TABLE_6_1_VIEW) + [c for c in ("deadline_flag",) if c in table.columns]
+    seeded = [c for c in _SEED_COLUMNS if c in table.columns]
+    view = list(_TABLE_6_1_VIEW) + [c for c in ("deadline_flag", *seeded) if c in table.columns]
     frame = sort_cases(table[view].rename(columns=_TABLE_6_1_VIEW))
     grid = table_6_1_grid(table, decimals=decimals)
     beyond = table_6_1_grid(table, decimals=decimals, beyond=True)
@@ -77,6 +85,12 @@ def table_6_1(table: pd.DataFrame, out_dir: str | Path, *, decimals: int = 2) ->
         f"Ours rounded to {decimals} decimals here; table_6_1.csv keeps full precision in "
         "long format.",
     )
+    if seeded:
+        notes += (
+            "The thesis's cells give ours as the median over the trial seeds of the seeds stage "
+            "(workbench.stages.seeds), with the min–max in brackets and in the long form's "
+            "min_percent and max_percent; the cells beyond the thesis are the trials seed's.",
+        )
     return write_table(
         frame,
         Path(out_dir),

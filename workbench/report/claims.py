@@ -39,6 +39,7 @@ from workbench.reference.catalogue import (
     thesis_variants,
 )
 from workbench.report.inputs import ReportInputs
+from workbench.report.seed_medians import case_metrics_by_median, table_6_1_by_median
 from workbench.report.vocabulary import sort_cases
 
 #: The references the thesis calls high frequency (§4.4, §6.1: 10 Hz and 30 Hz).
@@ -265,6 +266,15 @@ def calibrated_verdict(verdict: str) -> str:
     return CALIBRATED_VERDICT if verdict == "reproduces" else f"{CALIBRATED_VERDICT}, yet {verdict}"
 
 
+def _seed_note(rec: dict) -> str:
+    """ "; median of N seeds (min–max a–b %)" for a cell of the seeds table, else ""."""
+    n = rec.get("n_seeds")
+    if n is None or not math.isfinite(float(n)) or int(n) < 2:
+        return ""
+    lo, hi = float(rec["min_percent"]), float(rec["max_percent"])
+    return f"; ours is the median of {int(n)} seeds (min–max {lo:.3g}–{hi:.3g} %)"
+
+
 def claims_from_table_6_1(
     frame: pd.DataFrame,
     *,
@@ -302,6 +312,7 @@ def claims_from_table_6_1(
         verdict = cell_verdict(str(rec.get("status", "ok")), ratio, factor)
         calibrated = controller in rig_basis(rig_name).calibrated_rows
         note = f"ours ÷ thesis = {ratio:.3g}; agreement band ×{factor:g}"
+        note += _seed_note(rec)
         text = rec.get("thesis_text_percent", float("nan"))
         if text is not None and math.isfinite(float(text)) and float(text) != th:
             note += f"; the thesis's text says {float(text):g} % (ERRATA 9)"
@@ -952,8 +963,11 @@ def report_claims(inputs: ReportInputs, *, factor: float = 2.0) -> list[Claim]:
     §6.1's conclusions, ERRATA 5, §4.4's timing, §5.4's simulation, §6.3's asymmetric model and
     the variants beyond the thesis, then one row per Table 6.1 cell (agreement band
     ``factor``) with §6.1's ranking. The rig's name (the acquire stage's metadata) says what
-    was calibrated (:data:`RIG_BASIS`)."""
-    m = inputs.case_metrics
+    was calibrated (:data:`RIG_BASIS`). Where the seeds stage ran (``table_6_1_seeds``), every
+    verdict on a Table 6.1 cell judges its median over the seeds
+    (:mod:`workbench.report.seed_medians`)."""
+    m = case_metrics_by_median(inputs.case_metrics, inputs.table_6_1_seeds)
+    table = table_6_1_by_median(inputs.table_6_1, inputs.table_6_1_seeds)
     rig = inputs.pi_ident_run.attrs.get("meta", {}).get("rig", {}).get("name")
     ss = inputs.table_6_1.attrs.get("meta", {}).get("steady_state_start_s")
     rejected = rejected_fractions(inputs.traces, float("nan" if ss is None else ss))
@@ -969,7 +983,7 @@ def report_claims(inputs: ReportInputs, *, factor: float = 2.0) -> list[Claim]:
         + simulation_claims(inputs.mrac_simulation)
         + asymmetric_fit_claims(inputs.pi_fit_summary)
         + beyond_claims(m)
-        + claims_from_table_6_1(inputs.table_6_1, factor=factor, rig_name=rig, rejected=rejected)
+        + claims_from_table_6_1(table, factor=factor, rig_name=rig, rejected=rejected)
     )
 
 

@@ -142,6 +142,9 @@ def _error_cell(rec: pd.Series | None, thesis: float, decimals: int) -> GridCell
     text_value = float(rec.get("thesis_text_percent", math.nan))
     if math.isfinite(text_value) and text_value != thesis:
         extra.append(f"(text {format_value(text_value)})")
+    lo, hi = float(rec.get("min_percent", math.nan)), float(rec.get("max_percent", math.nan))
+    if math.isfinite(lo) and math.isfinite(hi):  # a cell of the seeds table: its range
+        extra.append(f"[{format_value(lo, decimals)}–{format_value(hi, decimals)}]")
     if status != "ok":
         extra.append(f"[{status}]")
     deadline = rec.get("deadline_flag", "")
@@ -187,6 +190,12 @@ def table_6_1_grid(table: pd.DataFrame, *, decimals: int = 2, beyond: bool = Fal
         title = "Table 6.1 — Maximum steady-state tracking error (% of amplitude): ours / thesis"
         legend = _legend(("within", "better", "worse", "not measured"))
         legend += ("each cell: ours / thesis ×(ours ÷ thesis)",)
+        n = table["n_seeds"].max() if "n_seeds" in table.columns else math.nan
+        if math.isfinite(float(n)) and n > 1:
+            legend += (
+                f"ours is the median over {int(n)} trial seeds, [min–max] after the ratio; "
+                "the verdict judges the median",
+            )
     return Grid("6.1", title, "controller", _reference_columns(refs), tuple(rows), legend, beyond)
 
 

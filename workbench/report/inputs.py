@@ -40,6 +40,9 @@ class ReportInputs:
     learning_convergence : DataFrame
         The learning stage's convergence record (beyond the thesis; empty when the pipeline
         has no learning stage: Fig. B.1 is then listed as missing).
+    table_6_1_seeds : DataFrame
+        The seeds stage's Table 6.1 by the median over seeds, with min and max (empty when
+        the pipeline has no seeds stage: Table 6.1 and its verdicts are then the one seed's).
     """
 
     pi_ident_run: pd.DataFrame
@@ -60,6 +63,7 @@ class ReportInputs:
     compute_time: pd.DataFrame
     mrac_settings: pd.DataFrame
     learning_convergence: pd.DataFrame = field(default_factory=pd.DataFrame)
+    table_6_1_seeds: pd.DataFrame = field(default_factory=pd.DataFrame)
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -72,12 +76,14 @@ class ReportInputs:
         cls, artifacts: Mapping[str, pd.DataFrame], mrac_settings: pd.DataFrame
     ) -> ReportInputs:
         """From the report stage's inputs (a mapping artifact name -> frame)."""
-        optional = {"mrac_settings", "learning_convergence"}
+        optional = {"mrac_settings", "learning_convergence", "table_6_1_seeds"}
         names = [f.name for f in fields(cls) if f.name not in optional]
         missing = [n for n in names if n not in artifacts]
         if missing:
             raise ValueError(f"artifacts: missing {missing}")
-        extra = {n: artifacts[n] for n in ("learning_convergence",) if n in artifacts}
+        extra = {
+            n: artifacts[n] for n in ("learning_convergence", "table_6_1_seeds") if n in artifacts
+        }
         return cls(**{n: artifacts[n] for n in names}, mrac_settings=mrac_settings, **extra)
 
     def figure_data(self) -> FigureData:

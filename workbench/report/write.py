@@ -22,6 +22,7 @@ from workbench.report.index import RECORDING_NAME, flatten_parameters, write_ind
 from workbench.report.inputs import ReportInputs
 from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
+from workbench.report.seed_medians import table_6_1_by_median
 from workbench.report.seed_spread import seed_spread_section
 from workbench.report.table_files import TableOutput
 from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
@@ -100,7 +101,7 @@ def write_tables(inputs: ReportInputs, out_dir: Path) -> list[TableOutput]:
         table_2_2(inputs.inverse_table_2_2, out_dir, identified_inverse=inputs.inverse_pi),
         table_3_1(inputs.arx_models, out_dir),
         table_5_1(inputs.mrac_settings, out_dir),
-        table_6_1(inputs.table_6_1, out_dir),
+        table_6_1(table_6_1_by_median(inputs.table_6_1, inputs.table_6_1_seeds), out_dir),
         compute_time_table(inputs.compute_time, out_dir),
     ]
 
