@@ -283,29 +283,59 @@ def plot_lyapunov(spec: FigureSpec, df: pd.DataFrame):
 
 
 # --------------------------------------------------------------------------- trials
+#: Reference frequency from which the input and error figures get a zoom panel, Hz: at the
+#: 10 Hz and 30 Hz references the start-up transient sets the full trial's scale.
+ZOOM_FROM_HZ = 10.0
+
+
+def zooms_input_and_error(reference: str | None) -> bool:
+    """True for a single-frequency reference at :data:`ZOOM_FROM_HZ` or above (y_d2, y_d3)."""
+    r = REFERENCES.get(reference or "")
+    return r is not None and len(r.frequencies_hz) == 1 and r.frequencies_hz[0] >= ZOOM_FROM_HZ
+
+
+def _trial_axes(spec: FigureSpec, t: np.ndarray):
+    """The figure and axes of an input or error figure: one panel, or the full trial and a
+    zoom on the reference's last window (:func:`zooms_input_and_error`); and that window."""
+    lo, hi = _steady_window(t, spec.reference)
+    zoom = zooms_input_and_error(spec.reference) and (hi - lo) < 0.5 * (float(t[-1]) - float(t[0]))
+    fig, axes = _new_figure(spec, _trial_subtitle(spec), 2 if zoom else 1)
+    if zoom:
+        axes[1].set_title(f"zoom: last {hi - lo:.3g} s", fontsize=9, color="0.25")
+    return fig, axes, (lo, hi)
+
+
 def plot_input(spec: FigureSpec, df: pd.DataFrame):
-    """A trial's control input, clipped samples marked."""
-    t = _col(df, "t_s")
-    fig, (ax,) = _new_figure(spec, _trial_subtitle(spec))
-    ax.plot(t, _col(df, "u_V"), color="tab:green", lw=0.8, label="control input u")
-    if "clipped" in df.columns and np.any(np.asarray(df["clipped"], dtype=bool)):
-        m = np.asarray(df["clipped"], dtype=bool)
-        ax.plot(t[m], _col(df, "u_V")[m], "x", ms=3, color="tab:red", label="drive clipped")
-    ax.set_xlabel("time t (s)")
-    ax.set_ylabel("input u (V, rel. 30 V offset)")
-    return fig, [ax]
+    """A trial's control input, clipped samples marked; a zoom on the last window at 10 and
+    30 Hz."""
+    t, u = _col(df, "t_s"), _col(df, "u_V")
+    fig, axes, (lo, hi) = _trial_axes(spec, t)
+    clipped = np.asarray(df["clipped"], dtype=bool) if "clipped" in df.columns else None
+    for i, ax in enumerate(axes):
+        m = (t >= lo) & (t <= hi) if i else np.ones(t.shape, dtype=bool)
+        ax.plot(t[m], u[m], color="tab:green", lw=0.8 if not i else 1.0, label="control input u")
+        if clipped is not None and np.any(clipped & m):
+            c = clipped & m
+            ax.plot(t[c], u[c], "x", ms=3, color="tab:red", label="drive clipped")
+        ax.set_ylabel("input u (V, rel. 30 V offset)")
+    axes[-1].set_xlabel("time t (s)")
+    return fig, axes
 
 
 def plot_error(spec: FigureSpec, df: pd.DataFrame):
-    """A trial's tracking error, with a % of amplitude axis."""
-    t = _col(df, "t_s")
-    fig, (ax,) = _new_figure(spec, _trial_subtitle(spec))
-    ax.plot(t, _col(df, "e_um"), color="tab:red", lw=0.7, label="tracking error e = y_d − y")
-    ax.axhline(0.0, color="0.4", lw=0.7)
-    ax.set_xlabel("time t (s)")
-    ax.set_ylabel("error e (µm)")
-    _percent_axis(ax, df)
-    return fig, [ax]
+    """A trial's tracking error, with a % of amplitude axis; a zoom on the last window at 10
+    and 30 Hz."""
+    t, e = _col(df, "t_s"), _col(df, "e_um")
+    fig, axes, (lo, hi) = _trial_axes(spec, t)
+    for i, ax in enumerate(axes):
+        m = (t >= lo) & (t <= hi) if i else np.ones(t.shape, dtype=bool)
+        ax.plot(t[m], e[m], color="tab:red", lw=0.7 if not i else 1.0,
+                label="tracking error e = y_d − y")  # fmt: skip
+        ax.axhline(0.0, color="0.4", lw=0.7)
+        ax.set_ylabel("error e (µm)")
+        _percent_axis(ax, df)
+    axes[-1].set_xlabel("time t (s)")
+    return fig, axes
 
 
 def plot_tracking(spec: FigureSpec, df: pd.DataFrame):

@@ -1,15 +1,15 @@
 """Table 6.1 at the derived point and both ends of its evidence interval (issue 10).
 
-The sweep ``pipelines/sweeps/table_6_1_ends.toml`` (``wb sweep --from ...``) runs the
-pipeline up to the seeds stage (:mod:`workbench.stages.seeds`) on three rigs (the default
-rig ``hw/pft1110-sim.toml`` and the two corners of its evidence interval) and collects their
-``table_6_1_seeds``: each thesis cell's median and min–max over five trial seeds. It writes
-them to :data:`RESULT`; the report stage names that file in ``optional_path_params`` (the
-``seed_spread`` parameter, read by :func:`workbench.report.conclusion_map.read_result`).
-When it exists, :func:`seed_spread_section` shows one Table 6.1 grid per rig (the report's
-one rule, :func:`workbench.report.grid_tables.table_6_1_grid`, on the median) with the count
-of cells within ×2 and MRAC's ratios, and writes ``tables/table_6_1_ends.{csv,md}``;
-otherwise the section names :data:`COMMAND`.
+The derived point is this run's own seeds stage (:mod:`workbench.stages.seeds`) on the
+default rig ``hw/pft1110-sim.toml``. The sweep ``pipelines/sweeps/table_6_1_ends.toml``
+(``wb sweep --from ...``) runs the pipeline up to the seeds stage on the two corners of the
+evidence interval and collects their ``table_6_1_seeds`` (each thesis cell's median and
+min–max over five trial seeds) in :data:`RESULT`. The report stage names that file in
+``optional_path_params`` (its ``seed_spread`` parameter). When it exists,
+:func:`seed_spread_section` shows one Table 6.1 grid per rig (the report's one rule,
+:func:`workbench.report.grid_tables.table_6_1_grid`, on the median) with the count of cells
+within ×2 and MRAC's ratios, and writes ``tables/table_6_1_ends.{csv,md}``; otherwise the
+section names :data:`COMMAND`.
 """
 
 from __future__ import annotations
@@ -73,9 +73,12 @@ def _summary_text(rig: str, table: pd.DataFrame) -> str:
     )
 
 
-def seed_spread_section(sweep: pd.DataFrame | None, run_dir: Path) -> tuple[Section, list]:
-    """The index section of the three Table 6.1 grids and its table file, or a paragraph
-    naming :data:`COMMAND` when ``sweep`` is None (the sweep has not been run)."""
+def seed_spread_section(
+    derived: pd.DataFrame, sweep: pd.DataFrame | None, run_dir: Path
+) -> tuple[Section, list]:
+    """The index section of the three Table 6.1 grids (``derived``: this run's
+    ``table_6_1_seeds``; the ends from ``sweep``) and its table file, or a paragraph naming
+    :data:`COMMAND` when ``sweep`` is None (the sweep has not been run)."""
     sec = Section(
         "Table 6.1 at the derived point and both ends of the evidence interval",
         "table-6-1-ends",
@@ -92,6 +95,8 @@ def seed_spread_section(sweep: pd.DataFrame | None, run_dir: Path) -> tuple[Sect
         return sec, []
     if RIG_COLUMN not in sweep.columns:
         raise ValueError(f"sweep: no {RIG_COLUMN!r} column (is it {RESULT}?)")
+    if derived is not None and not derived.empty:
+        sweep = pd.concat([derived.assign(**{RIG_COLUMN: "derived"}), sweep], ignore_index=True)
     rigs = [r for r in RIGS if r in set(sweep[RIG_COLUMN])]
     rigs += [r for r in dict.fromkeys(sweep[RIG_COLUMN]) if r not in rigs]
     long = pd.concat([sort_cases(sweep[sweep[RIG_COLUMN] == r]) for r in rigs], ignore_index=True)

@@ -170,7 +170,8 @@ def write_report(
             )[0]
         )
     if options.seed_spread is not None:
-        sections.append(seed_spread_section(read_result(options.seed_spread), rd)[0])
+        ends = read_result(options.seed_spread)
+        sections.append(seed_spread_section(inputs.table_6_1_seeds, ends, rd)[0])
     facts = caption_facts(inputs)
     captions = {w.spec.number: figure_caption(w.spec, facts) for w in figures.written}
     name = options.run_name or rd.name
