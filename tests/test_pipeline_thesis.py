@@ -57,14 +57,14 @@ def _wb(project: Path, *args: str):
 def built(project: Path) -> Path:
     r = _wb(project, "pipeline", "all", "--jobs", "2")
     assert r.exit_code == 0, r.output
-    assert "8 ran, 0 cached" in r.output
+    assert "9 ran, 0 cached" in r.output
     return project
 
 
 def test_second_run_does_no_work(built: Path):
     r = _wb(built, "pipeline", "all", "--jobs", "2")
     assert r.exit_code == 0, r.output
-    assert "0 ran, 8 cached" in r.output
+    assert "0 ran, 9 cached" in r.output
 
 
 def test_artifacts_carry_units_and_provenance(built: Path):
@@ -104,13 +104,42 @@ def test_report_figures_exist_and_table_6_1_matches_the_metrics(built: Path):
         assert width > 100 and height > 100, rel
     ours = pd.read_csv(run_dir / "tables" / "table_6_1.csv")
     metrics = read_artifact(built / "data" / "thesis" / "metrics" / "case_metrics.parquet")
+    seeds = read_artifact(built / "data" / "thesis" / "seeds" / "table_6_1_seeds.parquet")
+    median = {(r.controller, r.reference): r.measured_percent for r in seeds.itertuples()}
     main_cases = metrics[metrics["label"] == ""]
     value_col = next(c for c in ours.columns if c.startswith("ours"))
     for rec in main_cases.itertuples():
         sel = ours[(ours["controller"] == rec.controller) & (ours["reference"] == rec.reference)]
         assert len(sel) == 1
-        assert sel[value_col].iloc[0] == pytest.approx(rec.max_ss_error_percent, rel=1e-12)
+        # A thesis cell is the seeds stage's median over the seeds, the others this seed's.
+        want = median.get((rec.controller, rec.reference), rec.max_ss_error_percent)
+        assert sel[value_col].iloc[0] == pytest.approx(want, rel=1e-12)
     assert (run_dir / "recording.rrd").stat().st_size > 0
+
+
+def test_the_seeds_stage_runs_the_trials_cases_with_four_more_seeds(built: Path):
+    """Issue 10, item 9: the thesis cells the trials ran (pi, mpc, mrac on yd1 and yd3 in this
+    short run) with trial seeds 1-4 beside seed 0, whose rows are the metrics stage's."""
+    data = built / "data" / "thesis"
+    per_seed = read_artifact(data / "seeds" / "seed_metrics.parquet")
+    table = read_artifact(data / "seeds" / "table_6_1_seeds.parquet")
+    metrics = read_artifact(data / "metrics" / "case_metrics.parquet").set_index("case_id")
+    cells = {(c, r) for c in ("pi", "mpc", "mrac") for r in ("yd1", "yd3")}
+    assert set(zip(table["controller"], table["reference"], strict=True)) == cells
+    assert sorted(set(per_seed["seed"])) == [0, 1, 2, 3, 4] and len(per_seed) == 5 * len(cells)
+    zero = per_seed[per_seed["seed"] == 0].set_index("case_id")
+    assert zero["max_ss_error_percent"].to_dict() == pytest.approx(
+        metrics.loc[zero.index, "max_ss_error_percent"].to_dict(), rel=1e-12
+    )
+    # Another seed is another noise realisation, through the same cases and steady state.
+    other = per_seed[per_seed["seed"] == 1].set_index("case_id")["max_ss_error_percent"]
+    assert (other != zero["max_ss_error_percent"].loc[other.index]).any()
+    for rec in table.itertuples():
+        got = per_seed[
+            (per_seed.controller == rec.controller) & (per_seed.reference == rec.reference)
+        ]
+        assert rec.measured_percent == pytest.approx(got["max_ss_error_percent"].median())
+        assert rec.n_seeds == 5 and table.attrs["meta"]["steady_state_start_s"] == 1.0
 
 
 def test_two_cold_builds_are_byte_identical(project: Path):

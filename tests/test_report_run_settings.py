@@ -89,7 +89,7 @@ def test_the_report_lists_the_runs_overrides_and_reruns_when_they_change(project
 
     # Same overrides again: everything cached, the list still says none.
     r = _wb(project, "pipeline", "all", "--jobs", "1")
-    assert r.exit_code == 0 and "0 ran, 8 cached" in r.output, r.output
+    assert r.exit_code == 0 and "0 ran, 9 cached" in r.output, r.output
     assert "none" in _run_settings(project)
 
 
