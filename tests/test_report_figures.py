@@ -336,3 +336,25 @@ def test_the_learning_convergence_figure_is_drawn_from_the_learning_stage_record
             learning={"convergence": conv.drop(columns="sensor_floor_percent")},
             families=["learning"],
         )
+
+
+@pytest.mark.parametrize(
+    ("number", "panels"),
+    [("5.9", 2), ("5.12", 2), ("5.13", 2), ("5.16", 2), ("5.4", 1), ("5.20", 1), ("2.8", 2)],
+)
+def test_input_and_error_figures_zoom_at_10_and_30_hz_only(number, panels):
+    """Issue 10: at the 10 Hz and 30 Hz references the start-up transient sets the scale of the
+    input and error figures, so they get a zoom on the reference's last window
+    (``REFERENCES[...].zoom_window_s``); 1 Hz and y_d4 keep one panel."""
+    from workbench.reference.catalogue import REFERENCES
+
+    spec = figure_spec(number)
+    assert spec.kind in ("input", "error")
+    df = make_trace(spec.reference, n=20000)
+    fig, axes = PLOTS[spec.kind].draw(spec, df)
+    assert len(axes) == panels
+    if panels == 2:
+        lo, hi = axes[1].get_xlim()
+        window = REFERENCES[spec.reference].zoom_window_s
+        assert hi - lo < 1.2 * window and hi >= float(df["t_s"].iloc[-1]) - 1e-9
+        assert axes[1].get_title().startswith("zoom: last")
