@@ -23,6 +23,7 @@ import pandas as pd
 
 from workbench.markdown import pipe_table
 from workbench.reference.catalogue import REFERENCES, variant
+from workbench.report.seed_medians import table_6_1_by_median
 
 ROOT = Path(__file__).resolve().parents[1]
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
@@ -47,6 +48,8 @@ def table_6_1_block(t61: pd.DataFrame) -> str:
                 continue
             x = sel.iloc[0]
             ours = f"**{_g(x.measured_percent)}**"
+            if math.isfinite(x.get("min_percent", math.nan)):  # a median over seeds
+                ours += f" [{_g(x.min_percent)}–{_g(x.max_percent)}]"
             if x.status != "ok":
                 ours += f" ({x.status})"
             if math.isfinite(x.thesis_percent):
@@ -60,9 +63,11 @@ def table_6_1_block(t61: pd.DataFrame) -> str:
             cells.append(ours)
         rows.append([variant(key).label, *cells])
     head = ["controller", *(f"{REFERENCES[r].short_label}" for r in refs)]
+    n = t61["n_seeds"].max() if "n_seeds" in t61.columns else math.nan
+    seeds = f"the median over {int(n)} trial seeds" if math.isfinite(n) else "seed 0 only"
     note = (
         f"\n\n{within} of the {counted} thesis cells are no more than 2× worse than printed "
-        "(the issue-10 criterion; seed 0 only)."
+        f"(the issue-10 criterion; {seeds})."
     )
     return pipe_table(head, rows) + note
 
@@ -155,6 +160,9 @@ def learning_block(conv: pd.DataFrame) -> str:
 
 def results_block(data: Path) -> str:
     t61 = pd.read_parquet(data / "metrics" / "table_6_1.parquet")
+    seeds = data / "seeds" / "table_6_1_seeds.parquet"  # the thesis cells over seeds
+    if seeds.is_file():
+        t61 = table_6_1_by_median(t61, pd.read_parquet(seeds))
     ct = pd.read_parquet(data / "metrics" / "compute_time.parquet")
     pi = pd.read_parquet(data / "identify" / "pi_fit_summary.parquet")
     arx = pd.read_parquet(data / "identify" / "arx_models.parquet")
@@ -164,7 +172,8 @@ def results_block(data: Path) -> str:
             BEGIN,
             "#### Table 6.1: maximum steady-state tracking error, % of the 10 µm amplitude",
             "",
-            "Each cell: **ours** (thesis Table 6.1; the thesis's text where it differs, ERRATA 9).",
+            "Each cell: **ours** (a thesis cell: the median [min–max] over the seeds stage's "
+            "trial seeds) (thesis Table 6.1; the thesis's text where it differs, ERRATA 9).",
             "",
             table_6_1_block(t61),
             "",
