@@ -57,7 +57,7 @@ def two_clones(tmp_path_factory):
     r = wb(a, "pipeline", "all", "--jobs", "2", *SETS)
     assert r.returncode == 0, r.stdout + r.stderr
     r = wb(a, "cache", "push", "--to", str(store), *SETS)
-    assert r.returncode == 0 and "8 pushed" in r.stdout, r.stdout + r.stderr
+    assert r.returncode == 0 and "9 pushed" in r.stdout, r.stdout + r.stderr
     return a, b, store
 
 
@@ -65,7 +65,7 @@ def test_the_second_clone_fetches_every_stage_byte_identical_and_runs_none(two_c
     a, b, store = two_clones
     r = wb(b, "pipeline", "all", "--jobs", "2", "--cache-from", str(store), *SETS)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "0 ran, 0 cached, 8 fetched" in r.stdout, r.stdout
+    assert "0 ran, 0 cached, 9 fetched" in r.stdout, r.stdout
     assert " ran (" not in r.stdout
     data_a = tree_bytes(a, "data/thesis")
     data_b = tree_bytes(b, "data/thesis")
