@@ -164,3 +164,16 @@ def test_the_ends_are_the_corners_of_the_evidence_interval():
             assert k_u >= ku, label  # at the bound
         else:
             assert k_u == pytest.approx(ku, rel=0.01), label
+
+
+def test_a_trial_caption_quotes_its_seed_and_judges_the_median():
+    from workbench.report.captions import CaptionFacts, _error_text
+
+    facts = CaptionFacts(
+        errors={("mrac", "yd2"): (1.5, 1.0, "ok")}, medians={("mrac", "yd2"): (2.5, 5, "ok")}
+    )
+    text = _error_text(facts, "mrac", "yd2")
+    assert "1.5 % (this trial); median over 5 seeds 2.5 %" in text
+    assert "×2.5" in text and "worse" in text  # the median's verdict, not this trial's
+    alone = _error_text(CaptionFacts(errors={("mrac", "yd2"): (1.5, 1.0, "ok")}), "mrac", "yd2")
+    assert "median" not in alone and "×1.5" in alone

@@ -40,7 +40,12 @@ class CaptionFacts:
     models : dict
         Controller key -> the model it was built from ("" when none).
     errors : dict
-        ``(controller, reference) -> (ours %, thesis %, status)`` from ``table_6_1``.
+        ``(controller, reference) -> (ours %, thesis %, status)`` from ``table_6_1`` (the
+        drawn trial's seed).
+    medians : dict
+        ``(controller, reference) -> (median %, n seeds, status)`` from ``table_6_1_seeds``
+        (the seeds stage; empty without it): the caption's verdict judges the median, as
+        Table 6.1 does.
     compute : dict
         ``(controller, reference) -> (mean µs, thesis mean µs)`` from ``compute_time``.
     pi_fit, arx_fit, pi_duration_s, arx_duration_s, simulations, learning_final
@@ -55,6 +60,7 @@ class CaptionFacts:
     models: dict[str, str] = field(default_factory=dict)
     errors: dict[tuple[str, str], tuple[float, float, str]] = field(default_factory=dict)
     compute: dict[tuple[str, str], tuple[float, float]] = field(default_factory=dict)
+    medians: dict[tuple[str, str], tuple[float, int, str]] = field(default_factory=dict)
     pi_fit: str = ""
     arx_fit: str = ""
     pi_duration_s: float = math.nan
@@ -125,6 +131,15 @@ def caption_facts(inputs: ReportInputs) -> CaptionFacts:
         )
         for r in inputs.table_6_1.itertuples()
     }
+    seeds = inputs.table_6_1_seeds
+    medians = {
+        (str(r.controller), str(r.reference)): (
+            float(r.measured_percent),
+            int(r.n_seeds),
+            str(r.status),
+        )
+        for r in (seeds.itertuples() if not seeds.empty else ())
+    }
     ct = inputs.compute_time
     compute = {}
     if {"controller", "reference", "mean_us", "thesis_mean_us"} <= set(ct.columns):
@@ -143,6 +158,7 @@ def caption_facts(inputs: ReportInputs) -> CaptionFacts:
         trial_dt_ms=1000.0 * float(dt_s),
         models=_models(tp, pi_method),
         errors=errors,
+        medians=medians,
         compute=compute,
         pi_fit=pi_text,
         arx_fit=_arx_fit(inputs.arx_models),
@@ -160,6 +176,10 @@ def _error_text(facts: CaptionFacts, c: str, r: str) -> str:
     if status != "ok":
         return f"The trial {status}."
     text = f"Max steady-state error {_g(ours)} %"
+    if (c, r) in facts.medians:  # Table 6.1 judges the median over the seeds
+        med, n, med_status = facts.medians[(c, r)]
+        text += f" (this trial); median over {n} seeds {_g(med)} %"
+        ours, status = med, med_status
     if math.isfinite(thesis):
         verdict = VERDICTS[error_verdict(status, ours, thesis)][2].split(" (")[0]
         text += f" (thesis Table 6.1: {_g(thesis)} %; ×{_g(ours / thesis, 2)}, {verdict})"
