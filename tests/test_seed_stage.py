@@ -114,7 +114,7 @@ def test_the_section_shows_three_grids_or_names_the_command(tmp_path):
     grids = [b for b in sec.blocks if isinstance(b, Table)]
     assert len(grids) == 3 and all(len(g.rows) == 6 for g in grids)
     text = " ".join(str(b.text) for b in sec.blocks if hasattr(b, "text"))
-    assert "derived default rig" in text and "24 of 24" in text and "0 of 24" in text
+    assert "The derived default rig" in text and "24 of 24" in text and "0 of 24" in text
     written = pd.read_csv(tmp_path / "tables" / "table_6_1_ends.csv")
     assert list(dict.fromkeys(written["rig"])) == ["derived", "fast-end", "slow-end"]
     sec, tables = ss.seed_spread_section(derived, None, tmp_path)

@@ -66,8 +66,9 @@ def _summary_text(rig: str, table: pd.DataFrame) -> str:
     s = rig_summary(table)
     n = int(table["n_seeds"].max()) if len(table) else 0
     mrac = ", ".join(f"{r} {v:.2f}" for r, v in s["mrac_ratios"].items())
+    what = RIG_TEXT.get(rig, rig)
     return (
-        f"{RIG_TEXT.get(rig, rig)}: {s['n_within']} of {s['n_cells']} thesis cells within "
+        f"{what[:1].upper() + what[1:]}: {s['n_within']} of {s['n_cells']} thesis cells within "
         f"×{FACTOR:g} of Table 6.1 (or better) by their median over {n} seeds; MRAC's median "
         f"ratios {mrac} ({'all' if s['mrac_within'] else 'not all'} within ×{MRAC_FACTOR:g})."
     )
