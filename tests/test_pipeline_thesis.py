@@ -281,3 +281,18 @@ def test_a_rig_file_chosen_with_set_is_a_tracked_dependency(tmp_path_factory):
     assert "dependency changed: hw/custom.toml" in r.output, r.output
     r = CliRunner().invoke(main, ["pipeline", *cfg, "--set", "acquire.rig=hw/missing.toml"])
     assert r.exit_code == 2 and "hw/missing.toml" in r.output
+
+
+def test_a_seed_of_the_seeds_stage_is_what_the_trials_stage_gives_with_that_seed(built: Path):
+    """The seeds stage's row for seed 1 equals the metrics stage's when the trials stage
+    itself runs with ``trials.seed = 1`` (the same cases, noise and steady-state window).
+    Last in the module: it leaves the built project at seed 1 up to the metrics stage."""
+    data = built / "data" / "thesis"
+    per_seed = read_artifact(data / "seeds" / "seed_metrics.parquet")
+    one = per_seed[per_seed["seed"] == 1].set_index("case_id")["max_ss_error_percent"]
+    r = _wb(built, "pipeline", "metrics", "--jobs", "2", "--set", "trials.seed=1")
+    assert r.exit_code == 0, r.output
+    metrics = read_artifact(data / "metrics" / "case_metrics.parquet").set_index("case_id")
+    assert one.to_dict() == pytest.approx(
+        metrics.loc[one.index, "max_ss_error_percent"].to_dict(), rel=1e-12
+    )
