@@ -69,7 +69,8 @@ def test_the_second_clone_fetches_every_stage_byte_identical_and_runs_none(two_c
     assert " ran (" not in r.stdout
     data_a = tree_bytes(a, "data/thesis")
     data_b = tree_bytes(b, "data/thesis")
-    parquet = [k for k in data_a if k.endswith(".parquet") and not k.startswith("trials/cases/")]
+    per_case = ("trials/cases/", "seeds/rows/")  # the stages' per-case caches stay local
+    parquet = [k for k in data_a if k.endswith(".parquet") and not k.startswith(per_case)]
     assert len(parquet) >= 20
     for k in parquet:
         assert data_b[k] == data_a[k], k
