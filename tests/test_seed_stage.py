@@ -78,12 +78,14 @@ def test_the_report_overlay_replaces_only_the_cells_the_seeds_table_has():
         [{"controller": "ff_pi", "reference": "yd1", "status": "ok", "measured_percent": 0.3}]
     )
     t61 = pd.concat([one.drop(columns=["min_percent", "max_percent"]), beyond])
+    t61["deadline_flag"] = "late"  # a bench's column the seeds table does not have
     t61.attrs["meta"] = {"steady_state_start_s": 5.0}
     out = table_6_1_by_median(t61, seeds)
     assert len(out) == 25 and out.attrs["meta"] == {"steady_state_start_s": 5.0}
     thesis = out[out["controller"].isin(THESIS_ROWS)]
     assert thesis["ratio"].tolist() == pytest.approx([2.0] * 24)
     assert out.iloc[-1]["measured_percent"] == 0.3 and math.isnan(out.iloc[-1]["n_seeds"])
+    assert (out["deadline_flag"] == "late").all()
     assert table_6_1_by_median(t61, pd.DataFrame()) is t61
 
     cm = _per_seed({0: 1.0}).assign(label="")

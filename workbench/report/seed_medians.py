@@ -21,15 +21,16 @@ def _keys(frame: pd.DataFrame) -> pd.Series:
 
 def table_6_1_by_median(table_6_1: pd.DataFrame, seeds: pd.DataFrame) -> pd.DataFrame:
     """``table_6_1`` (the metrics stage's, one seed) with every cell that ``seeds`` has
-    replaced by its row there (median, ``min_percent``, ``max_percent``, ``n_seeds``, ...);
-    the other rows keep their values, with NaN in the seed columns. Row order as
+    given its row's values there (median, ``min_percent``, ``max_percent``, ``n_seeds``, ...;
+    a column only ``table_6_1`` has, such as a bench's ``deadline_flag``, is kept); the
+    other rows keep their values, with NaN in the seed columns. Row order as
     ``table_6_1``, then any cell only ``seeds`` has."""
     if seeds is None or seeds.empty:
         return table_6_1
     by_key = dict(zip(_keys(seeds), range(len(seeds)), strict=True))
     rows = []
     for key, rec in zip(_keys(table_6_1), table_6_1.to_dict("records"), strict=True):
-        rows.append(seeds.iloc[by_key.pop(key)].to_dict() if key in by_key else rec)
+        rows.append(rec | seeds.iloc[by_key.pop(key)].to_dict() if key in by_key else rec)
     rows += [seeds.iloc[i].to_dict() for i in by_key.values()]
     out = pd.DataFrame(rows, columns=list(dict.fromkeys([*table_6_1.columns, *seeds.columns])))
     out.attrs = dict(table_6_1.attrs)
