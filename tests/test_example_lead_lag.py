@@ -69,13 +69,13 @@ def test_external_variant_is_traced_and_described_in_metadata(built: Path):
 
 
 def test_report_and_recording_show_the_external_variant(built: Path):
-    from workbench.trace.rerun_sink import read_recording_summary, trial_entity
+    from workbench.trace.rerun_sink import read_recording_summary, trial_path
 
     reports = built / "reports" / "lead_lag_example"
     index = (reports / "index.md").read_text(encoding="utf-8")
     assert "lead-lag + integral (example)" in index  # its label, from the catalogue
     samples = read_recording_summary(reports / "recording.rrd")  # rerun's own reader
-    base = trial_entity("lead_lag", "yd1")
+    base = trial_path("lead_lag", "yd1")
     assert any(entity.startswith(base) and n > 0 for entity, n in samples.items())
 
 

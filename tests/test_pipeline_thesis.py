@@ -216,8 +216,8 @@ def test_rerun_connect_streams_every_trial_live(built: Path, tmp_path):
     steps = int(2.0 / 0.0005)
     for c in ("pi", "mpc", "mrac"):
         for ref in ("yd1", "yd3"):
-            assert summary[f"trials/{c}/{ref}/y_um"] == steps, (c, ref)
-    assert 0 < summary["trials/pi_unstable/yd1/y_um"] < steps
+            assert summary[f"trials/{ref}/{c}/y_um"] == steps, (c, ref)
+    assert 0 < summary["trials/yd1/pi_unstable/y_um"] < steps
 
 
 def test_a_rig_file_chosen_with_set_is_a_tracked_dependency(tmp_path_factory):

@@ -256,8 +256,8 @@ def test_report_recording_holds_the_trials(report):
     run_dir, out = report
     assert out.recording == run_dir / "recording.rrd"
     counts = read_recording_summary(out.recording)
-    assert counts["trials/mpc/yd1/y_um"] == 1000
-    assert counts["trials/mrac/yd2/est/gamma"] == 1000
+    assert counts["trials/yd1/mpc/y_um"] == 1000
+    assert counts["trials/yd2/mrac/est_gamma"] == 1000
     assert counts["identification/pi/loop/measured"] == 1000
     assert resolve_recording(None, reports_dir=run_dir.parent) == out.recording
     assert resolve_recording("run-a", reports_dir=run_dir.parent) == out.recording

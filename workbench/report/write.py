@@ -19,13 +19,13 @@ from workbench.report.captions import caption_facts, figure_caption
 from workbench.report.claims import Claim, report_claims
 from workbench.report.conclusion_map import conclusion_map_section, read_result
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
-from workbench.report.inputs import ReportInputs
+from workbench.report.inputs import ReportInputs, trials_from_artifacts
 from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
 from workbench.report.seed_spread import seed_spread_section
 from workbench.report.table_files import TableOutput
 from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
-from workbench.trace.columns import model_columns
+from workbench.trace.columns import model_columns, trial_controller_part
 
 
 @dataclass(frozen=True)
@@ -105,6 +105,27 @@ def write_tables(inputs: ReportInputs, out_dir: Path) -> list[TableOutput]:
     ]
 
 
+def labelled_trials(inputs: ReportInputs) -> dict[tuple[str, str], Any]:
+    """The labelled extra trials (the unstable PI, MPC "hold", "printed_n", ...), keyed
+    ``(<controller>_<label>, reference)`` as the recording files them
+    (:func:`workbench.trace.columns.trial_controller_part`); the figures draw none of them."""
+    status = inputs.trial_status
+    if status.empty or "label" not in status.columns:
+        return {}
+    extras = status[status["label"].fillna("") != ""]
+    ids = set(extras["case_id"])
+    traces = inputs.traces[inputs.traces["case_id"].isin(ids)]
+    times = inputs.compute_times[inputs.compute_times["case_id"].isin(ids)]
+    out: dict[tuple[str, str], Any] = {}
+    for label in dict.fromkeys(extras["label"]):
+        split = trials_from_artifacts(
+            traces, compute_times=times, trial_status=extras, label=str(label)
+        )
+        for (c, r), df in split.items():
+            out[(trial_controller_part(c, str(label)), r)] = df
+    return out
+
+
 def _write_recording(
     path: Path,
     inputs: ReportInputs,
@@ -115,6 +136,7 @@ def _write_recording(
 ) -> Path:
     from workbench.trace.rerun_sink import build_recording  # rerun is loaded only here
 
+    trials = {**trials, **labelled_trials(inputs)}
     identification = {
         k: v
         for k, v in {"pi": inputs.pi_fit_trace, "arx": inputs.arx_fit_trace}.items()

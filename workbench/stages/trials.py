@@ -123,9 +123,10 @@ def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
 
 
 def _log_trial(sink, case: CampaignCase, trace: pd.DataFrame) -> None:
+    from workbench.trace.columns import trial_controller_part
+
     if not trace.empty:
-        label = case.controller + (f"_{case.label}" if case.label else "")
-        sink.log_trial(label, case.reference, trace)
+        sink.log_trial(trial_controller_part(case.controller, case.label), case.reference, trace)
 
 
 def _run_streaming(ctx, cases: list[CampaignCase], address: str, cached: list) -> list:

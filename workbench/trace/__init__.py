@@ -12,16 +12,24 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from workbench.trace.columns import PART_RE, model_columns, normalise_trials
+from workbench.trace.columns import (
+    PART_RE,
+    model_columns,
+    normalise_trials,
+    trial_controller_part,
+)
 
 _LAZY = {
     "RerunSink",
     "build_recording",
     "open_viewer",
+    "read_recording_loop",
     "read_recording_properties",
     "read_recording_series",
     "read_recording_summary",
-    "trial_entity",
+    "read_recording_trials",
+    "reference_entity",
+    "trial_path",
     "ident_entity",
 }
 
@@ -33,10 +41,14 @@ __all__ = [
     "model_columns",
     "normalise_trials",
     "open_viewer",
+    "read_recording_loop",
     "read_recording_properties",
     "read_recording_series",
     "read_recording_summary",
-    "trial_entity",
+    "read_recording_trials",
+    "reference_entity",
+    "trial_controller_part",
+    "trial_path",
 ]
 
 

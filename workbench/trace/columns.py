@@ -38,6 +38,13 @@ def normalise_trials(trials: Mapping) -> dict[tuple[str, str], pd.DataFrame]:
     return out
 
 
+def trial_controller_part(controller: str, label: str = "") -> str:
+    """The controller part of a trial's entity path in the recording: the variant key, with
+    a labelled extra's label appended (``pi_unstable``, ``mpc_hold``, ``mpc_printed_n``), so
+    that an extra never shares a path with its main-campaign trial."""
+    return f"{controller}_{label}" if label else controller
+
+
 def model_columns(df: pd.DataFrame) -> dict[str, str]:
     """Model-output columns of an identification frame: ``{model name: column}``.
 

@@ -8,32 +8,64 @@ rerun-sdk 0.41.0, pinned in ``pyproject.toml``), so everything else in the workb
 the viewer through :class:`RerunSink`. Parquet artifacts are the permanent record; an ``.rrd``
 file is a *view* that :func:`build_recording` rebuilds from them at any time.
 
-Entity layout (all time series are on the ``t`` timeline, a duration in seconds taken from the
-trace's ``t_s`` column):
+Storage, chosen for size (the default run's recording is smaller than its traces' Parquet;
+``benchmarks/bench_recording.py`` measures both)
+    * One row per sample, shared. rerun stores a row id (16 B) and the time (8 B) per row and
+      per chunk; one entity per channel paid that for every channel of every trial. Here the
+      trials of one reference are columns of one entity, ``trials/<reference>``: the
+      component ``trial:<controller>`` of each trial is an Arrow struct with one field per
+      channel, and :func:`build_recording` sends the trials that share a time axis in one
+      ``send_columns`` call, so all of them share the row ids and times.
+    * float32 channels. 24 bits of mantissa are a relative resolution of 6e-8: 0.6 pm at
+      10 µm, 6 µV at 100 V, far below the sensor's nm resolution. ``compute_ns`` stays the
+      exact integer (uint32) and ``clipped`` a boolean.
+    * Duplicates stored once. The reference ``yd_um`` is the same for every controller on a
+      reference: it is the component ``reference:samples`` of ``trials/<reference>`` (a trial
+      whose ``yd_um`` differs keeps its own field). An ``est_*`` column equal sample for
+      sample to a channel already stored (``est_e_um`` = ``e_um`` of the PI family,
+      ``est_u_unsat_V`` = ``u_V`` when nothing saturates, an all-zero flag = ``clipped``) is
+      not stored again: the static ``trial_same_as:<controller>`` lists ``"est_e_um=e_um"``,
+      and the views draw the twin under the column's name.
+    * Full rate: nothing is decimated.
 
-``trials/<controller>/<reference>/``
-    ``yd_um``, ``y_um``, ``e_um``, ``u_V``, ``v_abs_V``, ``clipped`` (0/1), ``compute_us``
-    (from ``compute_ns``) and ``est/<name>`` for every ``est_<name>`` column: the closed-loop
-    traces of Figs. 2.6-2.13, 3.4-3.11, 4.2-4.37 and 5.4-5.20.
-``identification/<name>/``
-    ``u_V``, ``y_measured_um``, ``y_model_um``, ``error_um`` (measured minus model) over time,
-    and ``loop/measured``, ``loop/model``: the hysteresis loop as one static
-    :class:`rerun.Points2D` batch of (u in V, y in µm) per series (Figs. 2.1-2.4, 3.2, 5.2).
-    A frame with several model outputs ``y_<model>_um`` (the ARX fits) gets
-    ``y_<model>_um``, ``error_<model>_um`` and ``loop/<model>`` per model.
+    The time-series views plot struct fields through rerun's component mappings ("plot any
+    scalar": ``Scalars:scalars`` sourced from ``trial:<controller>`` with the selector
+    ``.y_um``). :func:`read_recording_trials` reads the trials back, undoing the sharing.
+
+Entity layout (the file written by :func:`build_recording` and the live stream of
+``wb pipeline --rerun-connect``, which sends each trial as it finishes, have the same layout);
+all time series are on the ``t`` timeline, a duration in seconds from the trace's ``t_s``:
+
+``trials/<reference>``
+    ``reference:samples`` {``yd_um``}, and per trial ``trial:<controller>`` {``y_um``,
+    ``e_um``, ``u_V``, ``v_abs_V``, ``clipped``, ``compute_ns`` and every ``est_<name>``
+    column that is not NaN throughout}: the closed-loop traces of Figs. 2.6-2.13, 3.4-3.11,
+    4.2-4.37 and 5.4-5.20. A labelled extra trial (the unstable PI, MPC "hold",
+    "printed_n") has the controller part ``<controller>_<label>``
+    (:func:`workbench.trace.columns.trial_controller_part`). Series paths (as
+    :func:`read_recording_summary` names them): ``trials/<reference>/yd_um`` and
+    ``trials/<reference>/<controller>/<channel>``.
+``identification/<name>``
+    ``trace:samples`` {``u_V``, ``y_measured_um``, ``y_model_um``, ``error_um`` (measured
+    minus model)}; a frame with several model outputs ``y_<model>_um`` (the ARX fits) gets
+    ``y_<model>_um`` and ``error_<model>_um`` per model.
+``identification/<name>/loop/<series>``
+    The hysteresis loop as one static :class:`rerun.Points2D` batch of (u in V, y in µm) per
+    series (``measured`` and each model; Figs. 2.1-2.4, 3.2, 5.2), stored with the sign as
+    measured. rerun's 2D view draws +y downwards and offers no y-up setting, so
+    ``identification/<name>/loop`` carries a static :class:`rerun.Transform3D` with scale
+    (1, -1, 1): a display transform that draws +y up and leaves the stored points as they are.
 ``run/parameters``
     The run's rig and parameters as a Markdown table.
 ``__properties/provenance`` (a recording property)
     The run's provenance (package version, commit, date, rig files, overrides, executor,
     seeds) and the recording's name, when :func:`build_recording` is given them.
 
-Estimates in the ``est/`` group named in :data:`ESTIMATED_PARAMETERS` get the "estimated
-parameters" view; the other ``est_*`` diagnostics a "controller diagnostics" view.
-
-rerun's 2D view draws +y downwards (image convention) and 0.41.0 offers no y-up setting for
-2D views, so by default the loops are stored as (u, -y) so that they read like the thesis's
-figures; pass ``flip_loop_y=False`` to store (u, y) as measured. The time series always hold
-the values as measured.
+Blueprint: a tab "compare <reference>" per reference with every controller's y (and y_d) in one
+plot and every controller's error in another; a tab per controller with a tab per reference
+(tracking, error, command, estimates, diagnostics, compute time); a tab with the identification
+data and loops. Estimates named in :data:`ESTIMATED_PARAMETERS` get the "estimated parameters"
+view; the other ``est_*`` diagnostics a "controller diagnostics" view.
 """
 
 from __future__ import annotations
@@ -44,8 +76,10 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 import rerun as rr
 import rerun.blueprint as rrb
+from rerun.blueprint.encodings import ComponentSourceKind, VisualizerComponentMapping
 
 from workbench.markdown import pipe_table
 from workbench.trace.columns import PART_RE as _PART_RE
@@ -60,30 +94,36 @@ TIMELINE = "t"
 #: Entity-path roots.
 TRIALS_ROOT = "trials"
 IDENT_ROOT = "identification"
+#: Components: the reference on ``trials/<reference>``, one trial (``trial:<controller>``),
+#: the static duplicate list of a trial, and the samples of an identification data set.
+REFERENCE_SAMPLES = "reference:samples"
+TRIAL_ARCHETYPE = "trial"
+SAME_AS_ARCHETYPE = "trial_same_as"
+SAMPLES = "trace:samples"
+#: The dtype of every stored channel but ``compute_ns`` (uint32) and ``clipped`` (bool).
+STORED_DTYPE = np.float32
 
 #: Estimates shown in the "estimated parameters" view (ARX θ̂ of AMPC, Eq. 4.10; α̂, β̂, γ̂ of
 #: MRAC, Eq. 5.10); the other ``est_*`` diagnostics get a view of their own.
 ESTIMATED_PARAMETERS = ("a1", "a2", "b1", "b2", "alpha", "beta", "gamma")
 #: Columns a trial trace must have (docs/CONTRACTS.md, workbench.trials).
 TRIAL_REQUIRED = ("t_s", "yd_um", "y_um", "e_um", "u_V")
+#: Trial channels stored as float32, in order (then ``clipped``, ``compute_ns``, ``est_*``).
+_TRIAL_FLOATS = ("y_um", "e_um", "u_V", "v_abs_V")
 
-# Series name, colour (RGB) per logged trial channel.
-_TRIAL_STYLE: dict[str, tuple[str, tuple[int, int, int]]] = {
+# Series name, colour (RGB) per logged channel.
+_STYLE: dict[str, tuple[str, tuple[int, int, int]]] = {
     "yd_um": ("reference y_d (µm)", (120, 120, 120)),
     "y_um": ("measured y (µm)", (31, 119, 180)),
     "e_um": ("error e = y_d - y (µm)", (214, 39, 40)),
     "u_V": ("command u (V, rel. offset)", (44, 160, 44)),
     "v_abs_V": ("applied drive (V, absolute)", (148, 103, 189)),
     "clipped": ("clipped (0/1)", (255, 127, 14)),
-    "compute_us": ("controller compute time (µs)", (140, 86, 75)),
-}
-_IDENT_STYLE: dict[str, tuple[str, tuple[int, int, int]]] = {
-    "u_V": ("input u (V)", (44, 160, 44)),
+    "compute_ns": ("controller compute time (ns)", (140, 86, 75)),
     "y_measured_um": ("measured y (µm)", (31, 119, 180)),
-    "y_model_um": ("model y (µm)", (255, 127, 14)),
     "error_um": ("measured - model (µm)", (214, 39, 40)),
 }
-_EST_COLOURS = [
+_PALETTE = [
     (31, 119, 180),
     (255, 127, 14),
     (44, 160, 44),
@@ -92,6 +132,8 @@ _EST_COLOURS = [
     (140, 86, 75),
     (227, 119, 194),
     (127, 127, 127),
+    (188, 189, 34),
+    (23, 190, 207),
 ]
 
 
@@ -104,12 +146,15 @@ def _check_part(value: str, name: str) -> str:
     return value
 
 
-def trial_entity(controller: str, reference: str) -> str:
-    """Entity path of one trial: ``trials/<controller>/<reference>``."""
-    return (
-        f"{TRIALS_ROOT}/{_check_part(controller, 'controller')}/"
-        f"{_check_part(reference, 'reference')}"
-    )
+def reference_entity(reference: str) -> str:
+    """Entity path of one reference and every trial on it: ``trials/<reference>``."""
+    return f"{TRIALS_ROOT}/{_check_part(reference, 'reference')}"
+
+
+def trial_path(controller: str, reference: str) -> str:
+    """Series-path prefix of one trial: ``trials/<reference>/<controller>`` (its channels are
+    the component ``trial:<controller>`` of the entity ``trials/<reference>``)."""
+    return f"{reference_entity(reference)}/{_check_part(controller, 'controller')}"
 
 
 def ident_entity(name: str) -> str:
@@ -131,14 +176,24 @@ def _time_axis(df: pd.DataFrame, name: str) -> np.ndarray:
 
 
 def _column(df: pd.DataFrame, col: str, name: str) -> np.ndarray:
-    """A column as float64; NaN is allowed (drawn as a gap), infinity is not."""
+    """A column as float64; NaN is allowed (drawn as a gap), infinity is not, nor a value
+    beyond float32's range (the stored dtype)."""
     try:
         v = np.asarray(df[col], dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name}: column {col!r} must be numeric ({exc})") from None
     if np.any(np.isinf(v)):
         raise ValueError(f"{name}: column {col!r} contains infinity")
+    if np.any(np.abs(v[np.isfinite(v)]) > np.finfo(STORED_DTYPE).max):
+        raise ValueError(f"{name}: column {col!r} exceeds the float32 range")
     return v
+
+
+def _compute_ns(df: pd.DataFrame, name: str) -> np.ndarray:
+    v = _column(df, "compute_ns", name)
+    if not np.all(np.isfinite(v)) or np.any(v < 0) or np.any(v > np.iinfo(np.uint32).max):
+        raise ValueError(f"{name}: column 'compute_ns' must be whole nanoseconds in uint32 range")
+    return v.astype(np.uint32)
 
 
 def _normalise_address(address: str) -> str:
@@ -158,6 +213,77 @@ def _normalise_address(address: str) -> str:
     return f"rerun+http://{host}:{port}/proxy"
 
 
+def _struct(channels: Mapping[str, np.ndarray]) -> pa.StructArray:
+    """One struct row per sample; float channels stored as float32, others as given."""
+    fields = [
+        pa.array(v.astype(STORED_DTYPE) if v.dtype.kind == "f" else v) for v in channels.values()
+    ]
+    return pa.StructArray.from_arrays(fields, names=list(channels))
+
+
+#: A line of a plot: (entity, source component, channel, series name, colour).
+Series = tuple[str, str, str, str, tuple[int, int, int]]
+
+
+def _plot(name: str, series: list[Series]) -> Any:
+    """A time-series view drawing each series' struct field through a component mapping."""
+    overrides: dict[str, list[Any]] = {}
+    for entity, source, channel, label, colour in series:
+        line = rr.SeriesLines(names=label, colors=[colour]).visualizer(
+            mappings=[
+                VisualizerComponentMapping(
+                    target="Scalars:scalars",
+                    source_kind=ComponentSourceKind.SourceComponent,
+                    source_component=source,
+                    selector=f".{channel}",
+                )
+            ]
+        )
+        overrides.setdefault(entity, []).append(line)
+    return rrb.TimeSeriesView(
+        origin="/", contents=[f"/{e}" for e in overrides], overrides=overrides, name=name
+    )
+
+
+class _Trial:
+    """One trial's stored channels (validated), before sending."""
+
+    def __init__(self, controller: str, reference: str, trace_df: pd.DataFrame) -> None:
+        _check_part(controller, "controller")
+        _check_part(reference, "reference")
+        if not isinstance(trace_df, pd.DataFrame):
+            raise ValueError("trace_df: must be a pandas DataFrame")
+        missing = [c for c in TRIAL_REQUIRED if c not in trace_df.columns]
+        if missing:
+            raise ValueError(f"trace_df: missing columns {missing}")
+        self.controller, self.reference = controller, reference
+        self.t = _time_axis(trace_df, "trace_df")
+        self.yd = _column(trace_df, "yd_um", "trace_df")
+        ch: dict[str, np.ndarray] = {
+            c: _column(trace_df, c, "trace_df") for c in _TRIAL_FLOATS if c in trace_df.columns
+        }
+        if "clipped" in trace_df.columns:
+            ch["clipped"] = np.asarray(trace_df["clipped"], dtype=bool)
+        if "compute_ns" in trace_df.columns:
+            ch["compute_ns"] = _compute_ns(trace_df, "trace_df")
+        self.same_as: dict[str, str] = {}
+        for col in (str(c) for c in trace_df.columns if str(c).startswith("est_")):
+            _check_part(col, "trace_df estimate column")
+            values = _column(trace_df, col, "trace_df")
+            if not np.isfinite(values).any():
+                continue  # another controller's estimate (NaN throughout in the artifact)
+            twin = next((k for k, v in ch.items() if np.array_equal(v, values)), None)
+            if twin is None:
+                ch[col] = values
+            else:
+                self.same_as[col] = twin
+        self.channels = ch
+
+    @property
+    def component(self) -> str:
+        return f"{TRIAL_ARCHETYPE}:{self.controller}"
+
+
 class RerunSink:
     """Write workbench traces to a rerun recording (a file or a live viewer).
 
@@ -167,9 +293,10 @@ class RerunSink:
         rerun application id (default ``"piezo-workbench"``).
     recording_id : str, optional
         rerun recording id; a fixed id makes rebuilt recordings of one run merge in the viewer.
-    flip_loop_y : bool
-        Store hysteresis loops as (u, -y) so that +y points up in rerun's 2D view (which
-        draws +y downwards). Time series are never flipped.
+
+    A live sink (:meth:`connect`) re-sends the blueprint after each trial, so that the viewer
+    lays out every trial as it arrives (the struct channels are drawn through the blueprint's
+    component mappings).
 
     Examples
     --------
@@ -179,16 +306,13 @@ class RerunSink:
     """
 
     def __init__(
-        self,
-        application_id: str = APPLICATION_ID,
-        recording_id: str | None = None,
-        *,
-        flip_loop_y: bool = True,
+        self, application_id: str = APPLICATION_ID, recording_id: str | None = None
     ) -> None:
         self._rec = rr.RecordingStream(application_id, recording_id=recording_id)
-        self._flip = bool(flip_loop_y)
-        self._trials: dict[tuple[str, str], list[str]] = {}
+        self._trials: dict[tuple[str, str], _Trial] = {}
+        self._yd_shared: dict[tuple[str, str], bool] = {}
         self._idents: dict[str, list[str]] = {}
+        self._references: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._has_parameters = False
         self._closed = False
         self._sink_kind: str | None = None
@@ -224,24 +348,87 @@ class RerunSink:
             raise ValueError("sink: call open_file(path) or connect(address) first")
 
     # ---------------------------------------------------------------- logging
-    def _send_series(
-        self,
-        entity: str,
-        t_s: np.ndarray,
-        values: np.ndarray,
-        label: str,
-        colour: tuple[int, int, int],
-    ) -> None:
-        self._rec.log(entity, rr.SeriesLines(names=label, colors=[colour]), static=True)
+    def _send(self, entity: str, t_s: np.ndarray, components: Mapping[str, pa.Array]) -> None:
+        """One ``send_columns`` call: a row per sample for all ``components`` (``arch:name``)."""
+        columns: list[Any] = []
+        for key, struct in components.items():
+            arch, _, name = key.partition(":")
+            columns += rr.DynamicArchetype.columns(archetype=arch, components={name: struct})
         rr.send_columns(
             entity,
             indexes=[rr.TimeColumn(TIMELINE, duration=t_s)],
-            columns=rr.Scalars.columns(scalars=values),
+            columns=columns,
             recording=self._rec,
         )
 
+    def _reference_rows(self, reference: str, t: np.ndarray, yd: np.ndarray) -> slice | None:
+        """Which samples of ``yd`` still need storing as the shared reference: all of them
+        (new reference), the part beyond the stored prefix, or none; ``None`` when ``yd``
+        differs from the stored reference (the trial then keeps its own ``yd_um``)."""
+        known = self._references.get(reference)
+        if known is None:
+            self._references[reference] = (t, yd)
+            return slice(0, t.size)
+        kt, ky = known
+        n = min(t.size, kt.size)
+        if not (np.array_equal(t[:n], kt[:n]) and np.array_equal(yd[:n], ky[:n], equal_nan=True)):
+            return None
+        if t.size > kt.size:
+            self._references[reference] = (t, yd)
+        return slice(n, max(n, t.size))
+
+    def log_trials(self, reference: str, traces: Mapping[str, pd.DataFrame]) -> dict[str, int]:
+        """Log every trial on one ``reference`` (``{controller: trace}``): trials with the
+        same time axis go out in one ``send_columns`` call and share its rows.
+
+        Traces as in :meth:`log_trial`. Returns series path -> number of samples stored.
+        """
+        self._require_open()
+        if not isinstance(traces, Mapping):
+            raise ValueError("traces: must be a mapping controller -> DataFrame")
+        trials = [_Trial(str(c), reference, df) for c, df in traces.items()]
+        entity = reference_entity(reference)
+        groups: dict[bytes, list[_Trial]] = {}
+        for tr in sorted(trials, key=lambda x: -x.t.size):
+            groups.setdefault(tr.t.tobytes(), []).append(tr)
+        logged: dict[str, int] = {}
+        for members in groups.values():
+            t = members[0].t
+            comps: dict[str, pa.Array] = {}
+            for tr in members:
+                rows = self._reference_rows(reference, tr.t, tr.yd)
+                shared = rows is not None
+                self._yd_shared[(tr.controller, reference)] = shared
+                if rows is not None and rows.stop > rows.start:
+                    if rows.start == 0:
+                        comps[REFERENCE_SAMPLES] = _struct({"yd_um": tr.yd})
+                    else:  # a longer run of a reference stored before: its remaining samples
+                        self._send(
+                            entity, tr.t[rows], {REFERENCE_SAMPLES: _struct({"yd_um": tr.yd[rows]})}
+                        )
+                channels = tr.channels if shared else {"yd_um": tr.yd, **tr.channels}
+                comps[tr.component] = _struct(channels)
+                self._trials[(tr.controller, reference)] = tr
+                base = trial_path(tr.controller, reference)
+                logged.update({f"{base}/{c}": t.size for c in channels})
+            self._send(entity, t, comps)
+        same_as = {
+            tr.controller: [f"{k}={v}" for k, v in tr.same_as.items()]
+            for tr in trials
+            if tr.same_as
+        }
+        if same_as:
+            self._rec.log(
+                entity, rr.DynamicArchetype(SAME_AS_ARCHETYPE, components=same_as), static=True
+            )
+        if reference in self._references:
+            logged[f"{entity}/yd_um"] = self._references[reference][0].size
+        if self._sink_kind == "grpc":
+            self.send_blueprint()
+        return logged
+
     def log_trial(self, controller: str, reference: str, trace_df: pd.DataFrame) -> dict[str, int]:
-        """Log one closed-loop trial in bulk (one ``send_columns`` call per channel).
+        """Log one closed-loop trial in bulk (one ``send_columns`` call for all its channels).
 
         Parameters
         ----------
@@ -250,46 +437,16 @@ class RerunSink:
         trace_df : pandas.DataFrame
             A trial trace (docs/CONTRACTS.md): ``t_s`` [s], ``yd_um``, ``y_um``, ``e_um`` [µm],
             ``u_V`` [V rel. offset], optional ``v_abs_V`` [V], ``clipped`` [bool],
-            ``compute_ns`` [ns, logged as µs] and ``est_*`` columns (an ``est_*`` column that
-            is NaN throughout is skipped: the trials artifact carries every controller's).
+            ``compute_ns`` [ns] and ``est_*`` columns (an ``est_*`` column that is NaN
+            throughout is skipped: the trials artifact carries every controller's).
 
         Returns
         -------
         dict
-            Entity path -> number of samples logged.
+            Series path (``trials/<reference>/<controller>/<channel>``, and
+            ``trials/<reference>/yd_um`` for the shared reference) -> number of samples.
         """
-        self._require_open()
-        base = trial_entity(controller, reference)
-        if not isinstance(trace_df, pd.DataFrame):
-            raise ValueError("trace_df: must be a pandas DataFrame")
-        missing = [c for c in TRIAL_REQUIRED if c not in trace_df.columns]
-        if missing:
-            raise ValueError(f"trace_df: missing columns {missing}")
-        t = _time_axis(trace_df, "trace_df")
-        logged: dict[str, int] = {}
-        channels = ["yd_um", "y_um", "e_um", "u_V", "v_abs_V", "clipped"]
-        for col in channels:
-            if col not in trace_df.columns:
-                continue
-            label, colour = _TRIAL_STYLE[col]
-            self._send_series(f"{base}/{col}", t, _column(trace_df, col, "trace_df"), label, colour)
-            logged[f"{base}/{col}"] = t.size
-        if "compute_ns" in trace_df.columns:
-            us = _column(trace_df, "compute_ns", "trace_df") / 1000.0
-            label, colour = _TRIAL_STYLE["compute_us"]
-            self._send_series(f"{base}/compute_us", t, us, label, colour)
-            logged[f"{base}/compute_us"] = t.size
-        est_cols = [c for c in trace_df.columns if str(c).startswith("est_")]
-        for i, col in enumerate(est_cols):
-            short = _check_part(str(col)[4:], "trace_df estimate column")
-            values = _column(trace_df, col, "trace_df")
-            if not np.isfinite(values).any():
-                continue  # another controller's estimate (NaN throughout in the artifact)
-            colour = _EST_COLOURS[i % len(_EST_COLOURS)]
-            self._send_series(f"{base}/est/{short}", t, values, short, colour)
-            logged[f"{base}/est/{short}"] = t.size
-        self._trials[(controller, reference)] = list(logged)
-        return logged
+        return self.log_trials(reference, {controller: trace_df})
 
     def log_identification(self, name: str, df_measured_vs_model: pd.DataFrame) -> dict[str, int]:
         """Log an identification data set: measured against model output, and its loop.
@@ -307,7 +464,7 @@ class RerunSink:
         Returns
         -------
         dict
-            Entity path -> number of samples (for the loops: number of points).
+            Series path -> number of samples (for the loops: number of points).
         """
         self._require_open()
         base = ident_entity(name)
@@ -325,33 +482,26 @@ class RerunSink:
         t = _time_axis(df, "df_measured_vs_model")
         u = _column(df, "u_V", "df_measured_vs_model")
         y = _column(df, "y_um", "df_measured_vs_model")
-        logged: dict[str, int] = {}
-        for key, values in (("u_V", u), ("y_measured_um", y)):
-            label, colour = _IDENT_STYLE[key]
-            self._send_series(f"{base}/{key}", t, values, label, colour)
-            logged[f"{base}/{key}"] = t.size
-        loops = [("measured", y, (31, 119, 180))]
+        channels = {"u_V": u, "y_measured_um": y}
+        loops = [("measured", y, _STYLE["y_measured_um"][1])]
         for i, (model, col) in enumerate(models.items()):
             ym = _column(df, col, "df_measured_vs_model")
-            colour = _EST_COLOURS[(i + 1) % len(_EST_COLOURS)]
-            err = "error_um" if col == "y_model_um" else f"error_{model}_um"
-            err_colour = _IDENT_STYLE["error_um"][1] if len(models) == 1 else colour
-            self._send_series(f"{base}/{col}", t, ym, f"{model} y (µm)", colour)
-            self._send_series(f"{base}/{err}", t, y - ym, f"measured - {model} (µm)", err_colour)
-            logged[f"{base}/{col}"] = t.size
-            logged[f"{base}/{err}"] = t.size
-            loops.append((model, ym, colour))
-        sign = -1.0 if self._flip else 1.0
+            channels[col] = ym
+            channels["error_um" if col == "y_model_um" else f"error_{model}_um"] = y - ym
+            loops.append((model, ym, _PALETTE[(i + 1) % len(_PALETTE)]))
+        self._send(base, t, {SAMPLES: _struct(channels)})
+        logged = {f"{base}/{c}": t.size for c in channels}
+        self._rec.log(f"{base}/loop", rr.Transform3D(scale=[1.0, -1.0, 1.0]), static=True)
         for key, values, colour in loops:
             ok = np.isfinite(u) & np.isfinite(values)
-            pos = np.column_stack([u[ok], sign * values[ok]])
+            pos = np.column_stack([u[ok], values[ok]])
             self._rec.log(
                 f"{base}/loop/{key}",
                 rr.Points2D(pos, radii=[-1.5], colors=[colour]),
                 static=True,
             )
             logged[f"{base}/loop/{key}"] = int(ok.sum())
-        self._idents[name] = list(logged)
+        self._idents[name] = list(channels)
         return logged
 
     def log_parameters(self, parameters: Mapping[str, Any]) -> None:
@@ -386,93 +536,107 @@ class RerunSink:
             self._rec.send_property(PROVENANCE_PROPERTY, rr.AnyValues(**dict(properties)))
 
     # -------------------------------------------------------------- blueprint
+    def _series(self, controller: str, reference: str, cols: list[str]) -> list[Series]:
+        """Lines of one trial's channels; an ``est_*`` column stored once as its twin is drawn
+        from the twin under its own name, ``yd_um`` from the shared reference."""
+        tr = self._trials[(controller, reference)]
+        entity = reference_entity(reference)
+        out: list[Series] = []
+        for i, c in enumerate(cols):
+            label, colour = _STYLE.get(c, (c[4:], _PALETTE[i % len(_PALETTE)]))
+            if c == "yd_um" and self._yd_shared[(controller, reference)]:
+                out.append((entity, REFERENCE_SAMPLES, c, label, colour))
+            else:
+                out.append((entity, tr.component, tr.same_as.get(c, c), label, colour))
+        return out
+
+    def _comparison_tab(self, reference: str, controllers: list[str]) -> Any:
+        """Every controller on ``reference``: y (with y_d) in one plot, the error in another."""
+        ys: list[Series] = self._series(controllers[0], reference, ["yd_um"])
+        es: list[Series] = []
+        for i, c in enumerate(controllers):
+            colour = _PALETTE[i % len(_PALETTE)]
+            (line,) = self._series(c, reference, ["y_um"])
+            ys.append((*line[:3], f"{c}: y (µm)", colour))
+            (line,) = self._series(c, reference, ["e_um"])
+            es.append((*line[:3], f"{c}: e (µm)", colour))
+        return rrb.Vertical(
+            _plot(f"{reference}: y_d and y of every controller (µm)", ys),
+            _plot(f"{reference}: error e of every controller (µm)", es),
+            name=f"compare {reference}",
+        )
+
+    def _trial_views(self, controller: str, reference: str) -> Any:
+        tr = self._trials[(controller, reference)]
+        views = [
+            _plot(
+                "tracking: y_d and y (µm)", self._series(controller, reference, ["yd_um", "y_um"])
+            ),
+            _plot("error (µm)", self._series(controller, reference, ["e_um"])),
+            _plot("command u (V rel. offset)", self._series(controller, reference, ["u_V"])),
+        ]
+        est = [c for c in [*tr.channels, *tr.same_as] if c.startswith("est_")]
+        params = [c for c in est if c[4:] in ESTIMATED_PARAMETERS]
+        others = [c for c in est if c not in params]
+        if params:
+            views.append(_plot("estimated parameters", self._series(controller, reference, params)))
+        if others:
+            views.append(
+                _plot("controller diagnostics (est_*)", self._series(controller, reference, others))
+            )
+        if "compute_ns" in tr.channels:
+            views.append(
+                _plot("compute time (ns)", self._series(controller, reference, ["compute_ns"]))
+            )
+        return rrb.Vertical(*views, name=reference)
+
+    def _identification_tab(self) -> Any:
+        views = []
+        for name, channels in self._idents.items():
+            o = ident_entity(name)
+            lines = {
+                c: (o, SAMPLES, c, *_STYLE.get(c, (c, _PALETTE[(i + 1) % len(_PALETTE)])))
+                for i, c in enumerate(channels)
+            }
+            views.append(
+                rrb.Vertical(
+                    _plot(
+                        f"{name}: measured vs model (µm)",
+                        [v for c, v in lines.items() if c.startswith("y_")],
+                    ),
+                    _plot(
+                        f"{name}: error (µm)",
+                        [v for c, v in lines.items() if c.startswith("error_")],
+                    ),
+                    _plot(f"{name}: input (V)", [lines["u_V"]]),
+                    name=f"{name} over time",
+                )
+            )
+            views.append(
+                rrb.Spatial2DView(
+                    origin=o, contents=["$origin/loop/**"], name=f"{name}: loop u (V) vs y (µm)"
+                )
+            )
+        return rrb.Grid(*views, name="identification")
+
     def blueprint(self) -> rrb.Blueprint:
         """The view layout for what has been logged so far.
 
-        One tab for identification (measured vs model, error, input, and a 2D loop view per
-        data set) and one tab per controller holding a tab per reference, each with time-series
-        views for tracking (y_d and y), error, command, estimates and compute time.
+        A tab per reference comparing every controller (y with y_d in one plot, the error in
+        another), a tab per controller holding a tab per reference (tracking, error, command,
+        estimates, diagnostics, compute time), a tab for identification (measured vs model,
+        error, input, and the 2D loop of each data set, drawn y up), and the parameters.
         """
-        tabs: list[Any] = []
-        if self._idents:
-            id_views = []
-            for name, paths in self._idents.items():
-                o = ident_entity(name)
-                rel = [p[len(o) + 1 :] for p in paths]
-                outputs = [p for p in rel if p.startswith("y_")]
-                errors = [p for p in rel if p.startswith("error_")]
-                id_views.append(
-                    rrb.Vertical(
-                        rrb.TimeSeriesView(
-                            origin=o,
-                            contents=[f"$origin/{p}" for p in outputs],
-                            name=f"{name}: measured vs model (µm)",
-                        ),
-                        rrb.TimeSeriesView(
-                            origin=o,
-                            contents=[f"$origin/{p}" for p in errors],
-                            name=f"{name}: error (µm)",
-                        ),
-                        rrb.TimeSeriesView(
-                            origin=o, contents=["$origin/u_V"], name=f"{name}: input (V)"
-                        ),
-                        name=f"{name} over time",
-                    )
-                )
-                flip = " (y drawn up: stored as -y)" if self._flip else ""
-                id_views.append(
-                    rrb.Spatial2DView(
-                        origin=f"{o}/loop",
-                        name=f"{name}: loop u (V) vs y (µm){flip}",
-                    )
-                )
-            tabs.append(rrb.Grid(*id_views, name="identification"))
-        controllers: dict[str, list[str]] = {}
+        by_ref: dict[str, list[str]] = {}
+        by_controller: dict[str, list[str]] = {}
         for c, r in self._trials:
-            controllers.setdefault(c, []).append(r)
-        for c, refs in controllers.items():
-            ref_tabs = []
-            for r in refs:
-                o = trial_entity(c, r)
-                paths = self._trials[(c, r)]
-                views: list[Any] = [
-                    rrb.TimeSeriesView(
-                        origin=o,
-                        contents=["$origin/yd_um", "$origin/y_um"],
-                        name="tracking: y_d and y (µm)",
-                    ),
-                    rrb.TimeSeriesView(origin=o, contents=["$origin/e_um"], name="error (µm)"),
-                    rrb.TimeSeriesView(
-                        origin=o, contents=["$origin/u_V"], name="command u (V rel. offset)"
-                    ),
-                ]
-                est = [p[len(o) + 1 :] for p in paths if "/est/" in p]
-                params = [p for p in est if p.rsplit("/", 1)[-1] in ESTIMATED_PARAMETERS]
-                others = [p for p in est if p not in params]
-                if params:
-                    views.append(
-                        rrb.TimeSeriesView(
-                            origin=o,
-                            contents=[f"$origin/{p}" for p in params],
-                            name="estimated parameters",
-                        )
-                    )
-                if others:
-                    views.append(
-                        rrb.TimeSeriesView(
-                            origin=o,
-                            contents=[f"$origin/{p}" for p in others],
-                            name="controller diagnostics (est_*)",
-                        )
-                    )
-                if any(p.endswith("/compute_us") for p in paths):
-                    views.append(
-                        rrb.TimeSeriesView(
-                            origin=o, contents=["$origin/compute_us"], name="compute time (µs)"
-                        )
-                    )
-                ref_tabs.append(rrb.Vertical(*views, name=r))
-            tabs.append(rrb.Tabs(*ref_tabs, name=c))
+            by_ref.setdefault(r, []).append(c)
+            by_controller.setdefault(c, []).append(r)
+        tabs: list[Any] = [self._comparison_tab(r, cs) for r, cs in by_ref.items()]
+        for c, refs in by_controller.items():
+            tabs.append(rrb.Tabs(*(self._trial_views(c, r) for r in refs), name=c))
+        if self._idents:
+            tabs.append(self._identification_tab())
         if self._has_parameters:
             tabs.append(rrb.TextDocumentView(origin="run/parameters", name="parameters"))
         if not tabs:
@@ -512,7 +676,6 @@ def build_recording(
     *,
     parameters: Mapping[str, Any] | None = None,
     recording_id: str | None = "piezo-workbench-report",
-    flip_loop_y: bool = True,
     recording_name: str | None = None,
     properties: Mapping[str, str | bool | int | float] | None = None,
 ) -> Path:
@@ -524,7 +687,9 @@ def build_recording(
         Output ``.rrd`` file (overwritten).
     trials : mapping
         ``{(controller, reference): trace_df}`` or ``{controller: {reference: trace_df}}``;
-        traces as in :meth:`RerunSink.log_trial`.
+        traces as in :meth:`RerunSink.log_trial` (a labelled extra's controller part is
+        ``<controller>_<label>``). The trials of one reference are sent together
+        (:meth:`RerunSink.log_trials`).
     identification : mapping
         ``{name: df}`` with ``t_s, u_V, y_um, y_model_um`` (see
         :meth:`RerunSink.log_identification`).
@@ -532,8 +697,6 @@ def build_recording(
         Rig and run parameters, logged as a Markdown table.
     recording_id : str, optional
         Fixed by default so that rebuilds of the same run are the same recording.
-    flip_loop_y : bool
-        See :class:`RerunSink`.
     recording_name : str, optional
         The name the viewer shows (the run's name).
     properties : mapping, optional
@@ -548,28 +711,40 @@ def build_recording(
     tr = normalise_trials(trials)
     if not isinstance(identification, Mapping):
         raise ValueError("identification: must be a mapping name -> DataFrame")
+    by_ref: dict[str, dict[str, pd.DataFrame]] = {}
+    for (c, r), df in tr.items():
+        by_ref.setdefault(r, {})[c] = df
     p = Path(path)
-    with RerunSink(recording_id=recording_id, flip_loop_y=flip_loop_y).open_file(p) as sink:
+    with RerunSink(recording_id=recording_id).open_file(p) as sink:
         if recording_name or properties:
             sink.send_properties(recording_name, properties or {})
         if parameters:
             sink.log_parameters(parameters)
         for name, df in identification.items():
             sink.log_identification(str(name), df)
-        for (c, r), df in tr.items():
-            sink.log_trial(c, r, df)
+        for r, traces in by_ref.items():
+            sink.log_trials(r, traces)
         sink.send_blueprint()
     return p
 
 
-def _scalar_chunks(path: Path):
+# ------------------------------------------------------------------ reading back
+def _existing(path: str | Path) -> Path:
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"path: no such recording {str(p)!r}")
+    return p
+
+
+def _data_chunks(path: Path):
+    """``(entity path, record batch)`` of every data chunk, read with rerun's own
+    :class:`rerun.chunk.RrdReader`."""
     from rerun.chunk import RrdReader
 
     for chunk in RrdReader(str(path)).stream():
-        ent = chunk.entity_path.lstrip("/")
-        if ent.startswith("__"):
-            continue
-        yield ent, chunk, chunk.to_record_batch()
+        ent = chunk.entity_path.strip("/")
+        if not ent.startswith("__"):
+            yield ent, chunk.to_record_batch()
 
 
 def read_recording_properties(path: str | Path) -> dict[str, Any]:
@@ -577,9 +752,7 @@ def read_recording_properties(path: str | Path) -> dict[str, Any]:
     ``{"name": ..., <property>: value, ...}`` (the last value logged of each)."""
     from rerun.chunk import RrdReader
 
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"path: no such recording {str(p)!r}")
+    p = _existing(path)
     out: dict[str, Any] = {}
     prop = f"/__properties/{PROVENANCE_PROPERTY}"
     for chunk in RrdReader(str(p)).stream():
@@ -595,54 +768,131 @@ def read_recording_properties(path: str | Path) -> dict[str, Any]:
     return out
 
 
-def read_recording_summary(path: str | Path) -> dict[str, int]:
-    """Read an ``.rrd`` back with rerun's own reader: entity path -> number of samples.
+def _series_prefix(entity: str, component: str) -> str:
+    """The series-path prefix of a struct component: a trial's adds its controller."""
+    arch, _, name = component.partition(":")
+    return f"{entity}/{name}" if arch == TRIAL_ARCHETYPE else entity
 
-    For time series the count is the number of logged rows (one scalar each); for the static
-    loop batches it is the number of points. Used by tests and by ``wb view`` to describe a
-    file before opening it.
-    """
+
+def _read(p: Path) -> dict[str, Any]:
+    """Everything stored, by series prefix: ``{"t": ns, "samples": {channel: values}}`` per
+    struct component, ``"same_as"`` per trial, ``"points"`` per loop entity,
+    ``"transform_scale"`` per transformed entity."""
     import pyarrow.compute as pc
 
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"path: no such recording {str(p)!r}")
-    counts: dict[str, int] = {}
-    for ent, chunk, batch in _scalar_chunks(p):
-        n = 0
+    parts: dict[str, list[tuple[np.ndarray, pa.StructArray]]] = {}
+    out: dict[str, Any] = {"same_as": {}, "points": {}, "transform_scale": {}}
+    for ent, batch in _data_chunks(p):
         names = batch.schema.names
-        if "Scalars:scalars" in names:
-            n = chunk.num_rows
-        elif "Points2D:positions" in names:
-            col = batch.column(names.index("Points2D:positions"))
-            n = int(pc.sum(pc.list_value_length(col)).as_py() or 0)
-        if n:
-            counts[ent] = counts.get(ent, 0) + n
+        for i, name in enumerate(names):
+            col = batch.column(i)
+            if (
+                TIMELINE in names
+                and pa.types.is_list(col.type)
+                and pa.types.is_struct(col.type.value_type)
+            ):
+                t_ns = batch.column(names.index(TIMELINE)).cast(pa.int64()).to_numpy()
+                present = pc.fill_null(pc.list_value_length(col), 0).to_numpy() > 0
+                parts.setdefault(_series_prefix(ent, name), []).append(
+                    (t_ns[present], pc.list_flatten(col))
+                )
+            elif name.startswith(f"{SAME_AS_ARCHETYPE}:"):
+                pairs = col.to_pylist()[-1] or []
+                out["same_as"][f"{ent}/{name.partition(':')[2]}"] = dict(
+                    pair.split("=", 1) for pair in pairs
+                )
+            elif name == "Points2D:positions":
+                pos = col.to_pylist()[-1]
+                out["points"][ent] = np.asarray(pos, dtype=np.float64).reshape(-1, 2)
+            elif name == "Transform3D:scale":
+                out["transform_scale"][ent] = np.asarray(
+                    col.to_pylist()[-1], dtype=np.float64
+                ).reshape(-1)
+    series: dict[str, dict[str, Any]] = {}
+    for prefix, chunks in parts.items():
+        t = np.concatenate([c[0] for c in chunks])
+        order = np.argsort(t, kind="stable")
+        fields = list(dict.fromkeys(f.name for _, s in chunks for f in s.type))
+        series[prefix] = {
+            "t": t[order],
+            "samples": {
+                f: np.concatenate([s.field(f).to_numpy(zero_copy_only=False) for _, s in chunks])[
+                    order
+                ]
+                for f in fields
+            },
+        }
+    out["series"] = series
+    return out
+
+
+def read_recording_summary(path: str | Path) -> dict[str, int]:
+    """Read an ``.rrd`` back with rerun's own reader: series path -> number of samples.
+
+    Series paths: ``trials/<reference>/<controller>/<channel>``, ``trials/<reference>/yd_um``,
+    ``identification/<name>/<channel>``, and the static loop batches
+    ``identification/<name>/loop/<series>`` (the number of points). A column stored once as
+    its twin (``trial_same_as``) is listed with the twin's count. Used by tests and by
+    ``wb view`` to describe a file before opening it.
+    """
+    stored = _read(_existing(path))
+    counts: dict[str, int] = {}
+    for prefix, rec in stored["series"].items():
+        for f in rec["samples"]:
+            counts[f"{prefix}/{f}"] = int(rec["t"].size)
+        for name in stored["same_as"].get(prefix, {}):
+            counts[f"{prefix}/{name}"] = int(rec["t"].size)
+    for ent, pos in stored["points"].items():
+        counts[ent] = int(pos.shape[0])
     return counts
 
 
-def read_recording_series(path: str | Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
-    """Read one scalar series back from an ``.rrd``: (t in s, values), sorted by time."""
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"path: no such recording {str(p)!r}")
-    ent = entity.strip("/")
-    ts: list[np.ndarray] = []
-    vs: list[np.ndarray] = []
-    for e, _chunk, batch in _scalar_chunks(p):
-        names = batch.schema.names
-        if e != ent or "Scalars:scalars" not in names or TIMELINE not in names:
+def read_recording_series(path: str | Path, series: str) -> tuple[np.ndarray, np.ndarray]:
+    """Read one series back (a path of :func:`read_recording_summary`; a ``same_as`` column
+    reads its twin): (t in s, values as float64), sorted by time."""
+    prefix, _, channel = series.strip("/").rpartition("/")
+    stored = _read(_existing(path))
+    rec = stored["series"].get(prefix, {})
+    channel = stored["same_as"].get(prefix, {}).get(channel, channel)
+    if channel not in rec.get("samples", {}):
+        raise ValueError(f"series: no stored series {series!r} in {str(path)!r}")
+    return rec["t"].astype(np.float64) * 1e-9, rec["samples"][channel].astype(np.float64)
+
+
+def read_recording_trials(path: str | Path) -> dict[tuple[str, str], pd.DataFrame]:
+    """Every trial back as a trace, ``{(controller, reference): trace}``: ``t_s`` and every
+    channel as logged, ``yd_um`` from the shared reference (cut to the trial's samples) and
+    the ``same_as`` columns restored. Values are the stored ones (float32, ``compute_ns``
+    uint32, ``clipped`` bool)."""
+    stored = _read(_existing(path))
+    out: dict[tuple[str, str], pd.DataFrame] = {}
+    for prefix, rec in stored["series"].items():
+        root, reference, *rest = prefix.split("/")
+        if root != TRIALS_ROOT or not rest:
             continue
-        t_ns = batch.column(names.index(TIMELINE)).cast("int64").to_numpy()
-        vals = batch.column(names.index("Scalars:scalars")).flatten().to_numpy()
-        ts.append(t_ns.astype(np.float64) * 1e-9)
-        vs.append(np.asarray(vals, dtype=np.float64))
-    if not ts:
-        raise ValueError(f"entity: no scalar series {entity!r} in {str(p)!r}")
-    t = np.concatenate(ts)
-    v = np.concatenate(vs)
-    order = np.argsort(t, kind="stable")
-    return t[order], v[order]
+        trace: dict[str, np.ndarray] = {"t_s": rec["t"].astype(np.float64) * 1e-9}
+        trace.update(rec["samples"])
+        if "yd_um" not in trace:
+            ref = stored["series"][reference_entity(reference)]
+            n = rec["t"].size
+            if not np.array_equal(ref["t"][:n], rec["t"]):
+                raise ValueError(f"trial: {prefix!r} and its reference differ in time")
+            trace["yd_um"] = ref["samples"]["yd_um"][:n]
+        for name, twin in stored["same_as"].get(prefix, {}).items():
+            trace[name] = trace[twin]
+        out[(rest[0], reference)] = pd.DataFrame(trace)
+    return out
+
+
+def read_recording_loop(path: str | Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    """The (u in V, y in µm) points of one loop entity as stored, and the display scale of
+    the ``Transform3D`` above them (``(1, -1, 1)``: drawn y up)."""
+    stored = _read(_existing(path))
+    ent = entity.strip("/")
+    if ent not in stored["points"]:
+        raise ValueError(f"entity: no loop {entity!r} in {str(path)!r}")
+    scale = stored["transform_scale"].get(ent.rpartition("/")[0], np.ones(3))
+    return stored["points"][ent], scale
 
 
 def open_viewer(
@@ -682,13 +932,19 @@ def open_viewer(
 __all__ = [
     "APPLICATION_ID",
     "PROVENANCE_PROPERTY",
+    "REFERENCE_SAMPLES",
+    "SAMPLES",
     "TIMELINE",
+    "TRIAL_ARCHETYPE",
     "RerunSink",
     "build_recording",
+    "ident_entity",
     "open_viewer",
+    "read_recording_loop",
     "read_recording_properties",
     "read_recording_series",
     "read_recording_summary",
-    "trial_entity",
-    "ident_entity",
+    "read_recording_trials",
+    "reference_entity",
+    "trial_path",
 ]
