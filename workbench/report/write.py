@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
 from workbench.report.campaign_tables import compute_time_table, table_6_1
 from workbench.report.captions import caption_facts, figure_caption
 from workbench.report.claims import Claim, report_claims
@@ -105,18 +107,20 @@ def write_tables(inputs: ReportInputs, out_dir: Path) -> list[TableOutput]:
     ]
 
 
-def labelled_trials(inputs: ReportInputs) -> dict[tuple[str, str], Any]:
-    """The labelled extra trials (the unstable PI, MPC "hold", "printed_n", ...), keyed
-    ``(<controller>_<label>, reference)`` as the recording files them
-    (:func:`workbench.trace.columns.trial_controller_part`); the figures draw none of them."""
-    status = inputs.trial_status
-    if status.empty or "label" not in status.columns:
+def labelled_trials(
+    traces: pd.DataFrame, compute_times: pd.DataFrame, trial_status: pd.DataFrame
+) -> dict[tuple[str, str], pd.DataFrame]:
+    """The labelled extra trials (the unstable PI, MPC "hold", "printed_n", ...) of the
+    trials stage's artifacts, keyed ``(<controller>_<label>, reference)`` as the recording
+    files them (:func:`workbench.trace.columns.trial_controller_part`); the figures draw
+    none of them."""
+    if trial_status.empty or "label" not in trial_status.columns:
         return {}
-    extras = status[status["label"].fillna("") != ""]
+    extras = trial_status[trial_status["label"].fillna("") != ""]
     ids = set(extras["case_id"])
-    traces = inputs.traces[inputs.traces["case_id"].isin(ids)]
-    times = inputs.compute_times[inputs.compute_times["case_id"].isin(ids)]
-    out: dict[tuple[str, str], Any] = {}
+    traces = traces[traces["case_id"].isin(ids)]
+    times = compute_times[compute_times["case_id"].isin(ids)]
+    out: dict[tuple[str, str], pd.DataFrame] = {}
     for label in dict.fromkeys(extras["label"]):
         split = trials_from_artifacts(
             traces, compute_times=times, trial_status=extras, label=str(label)
@@ -136,7 +140,10 @@ def _write_recording(
 ) -> Path:
     from workbench.trace.rerun_sink import build_recording  # rerun is loaded only here
 
-    trials = {**trials, **labelled_trials(inputs)}
+    trials = {
+        **trials,
+        **labelled_trials(inputs.traces, inputs.compute_times, inputs.trial_status),
+    }
     identification = {
         k: v
         for k, v in {"pi": inputs.pi_fit_trace, "arx": inputs.arx_fit_trace}.items()
@@ -218,4 +225,11 @@ def write_report(
     return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims), record)
 
 
-__all__ = ["ReportOptions", "ReportOutput", "run_parameters", "write_report", "write_tables"]
+__all__ = [
+    "ReportOptions",
+    "ReportOutput",
+    "labelled_trials",
+    "run_parameters",
+    "write_report",
+    "write_tables",
+]
