@@ -113,6 +113,34 @@ def test_report_figures_exist_and_table_6_1_matches_the_metrics(built: Path):
     assert (run_dir / "recording.rrd").stat().st_size > 0
 
 
+def test_the_recording_holds_every_trial_at_float32_precision(built: Path):
+    # every case of the trials stage, the labelled extras included, read back with rerun's
+    # own reader (read_recording_trials streams the file with rerun.chunk.RrdReader)
+    import numpy as np
+
+    from workbench.trace.columns import trial_controller_part
+    from workbench.trace.rerun_sink import read_recording_trials
+
+    data = built / "data" / "thesis" / "trials"
+    status = read_artifact(data / "trial_status.parquet")
+    traces = read_artifact(data / "traces.parquet")
+    back = read_recording_trials(built / "reports" / "thesis" / "recording.rrd")
+    logged = status[status["case_id"].isin(set(traces["case_id"]))]
+    assert (logged["label"] != "").any()  # the extras are part of what is checked
+    want = {
+        (trial_controller_part(r.controller, r.label), r.reference): r.case_id
+        for r in logged.itertuples()
+    }
+    assert set(back) == set(want)
+    for key, case_id in want.items():
+        trace = traces[traces["case_id"] == case_id].sort_values("k")
+        got = back[key]
+        assert len(got) == len(trace), key
+        for col in ("yd_um", "y_um", "e_um", "u_V"):
+            x = trace[col].to_numpy(dtype=np.float64)
+            np.testing.assert_array_equal(got[col], x.astype(np.float32), err_msg=str(key))
+
+
 def test_two_cold_builds_are_byte_identical(project: Path):
     # Serial build, then a 2-process build, both from cold in scratch stores; every
     # deterministic Parquet artifact must come out byte-identical.

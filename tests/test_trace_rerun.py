@@ -275,6 +275,13 @@ def test_bad_inputs_raise_named_errors(tmp_path):
         build_recording(tmp_path / "y.rrd", {"pi": 3}, {})
     with pytest.raises(ValueError, match="^path: no such recording"):
         read_recording_summary(tmp_path / "missing.rrd")
+    # a bad trial after good ones: no partial file, an earlier recording left as it was
+    good = build_recording(tmp_path / "keep.rrd", {("pi", "yd1"): df}, {})
+    before = good.read_bytes()
+    with pytest.raises(ValueError, match="^trace_df: column 'u_V' contains infinity"):
+        build_recording(good, {("pi", "yd1"): df, ("pi", "yd2"): inf}, {})
+    assert good.read_bytes() == before
+    assert sorted(q.name for q in tmp_path.iterdir()) == ["keep.rrd", "x.rrd"]
 
 
 def test_nan_samples_are_kept_as_gaps(tmp_path):

@@ -70,6 +70,7 @@ view; the other ``est_*`` diagnostics a "controller diagnostics" view.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -100,6 +101,9 @@ REFERENCE_SAMPLES = "reference:samples"
 TRIAL_ARCHETYPE = "trial"
 SAME_AS_ARCHETYPE = "trial_same_as"
 SAMPLES = "trace:samples"
+#: A live sink re-sends the layout after a trial at most this often (seconds): building and
+#: sending the blueprint of a full campaign takes a few tenths of a second.
+LIVE_LAYOUT_S = 2.0
 #: The dtype of every stored channel but ``compute_ns`` (uint32) and ``clipped`` (bool).
 STORED_DTYPE = np.float32
 
@@ -272,7 +276,10 @@ class _Trial:
             values = _column(trace_df, col, "trace_df")
             if not np.isfinite(values).any():
                 continue  # another controller's estimate (NaN throughout in the artifact)
-            twin = next((k for k, v in ch.items() if np.array_equal(v, values)), None)
+            twin = next(
+                (k for k, v in ch.items() if v.dtype.kind == "f" and np.array_equal(v, values)),
+                None,
+            )
             if twin is None:
                 ch[col] = values
             else:
@@ -294,9 +301,10 @@ class RerunSink:
     recording_id : str, optional
         rerun recording id; a fixed id makes rebuilt recordings of one run merge in the viewer.
 
-    A live sink (:meth:`connect`) re-sends the blueprint after each trial, so that the viewer
-    lays out every trial as it arrives (the struct channels are drawn through the blueprint's
-    component mappings).
+    A live sink (:meth:`connect`) re-sends the blueprint after a trial when the last one is
+    :data:`LIVE_LAYOUT_S` old, so that the viewer lays out the trials as they arrive (the
+    struct channels are drawn through the blueprint's component mappings); call
+    :meth:`send_blueprint` once at the end for the complete layout.
 
     Examples
     --------
@@ -314,6 +322,7 @@ class RerunSink:
         self._idents: dict[str, list[str]] = {}
         self._references: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self._has_parameters = False
+        self._blueprint_sent = -np.inf
         self._closed = False
         self._sink_kind: str | None = None
 
@@ -423,7 +432,7 @@ class RerunSink:
             )
         if reference in self._references:
             logged[f"{entity}/yd_um"] = self._references[reference][0].size
-        if self._sink_kind == "grpc":
+        if self._sink_kind == "grpc" and time.monotonic() - self._blueprint_sent >= LIVE_LAYOUT_S:
             self.send_blueprint()
         return logged
 
@@ -647,6 +656,7 @@ class RerunSink:
         """Send :meth:`blueprint` (the layout of everything logged so far) to the sink."""
         self._require_open()
         self._rec.send_blueprint(self.blueprint())
+        self._blueprint_sent = time.monotonic()
 
     def close(self) -> None:
         """Flush and close the sink (idempotent). A file is complete after this returns."""
@@ -684,7 +694,8 @@ def build_recording(
     Parameters
     ----------
     path : str or Path
-        Output ``.rrd`` file (overwritten).
+        Output ``.rrd`` file, replaced only once the new one is complete (bad input leaves
+        it as it was).
     trials : mapping
         ``{(controller, reference): trace_df}`` or ``{controller: {reference: trace_df}}``;
         traces as in :meth:`RerunSink.log_trial` (a labelled extra's controller part is
@@ -715,16 +726,24 @@ def build_recording(
     for (c, r), df in tr.items():
         by_ref.setdefault(r, {})[c] = df
     p = Path(path)
-    with RerunSink(recording_id=recording_id).open_file(p) as sink:
-        if recording_name or properties:
-            sink.send_properties(recording_name, properties or {})
-        if parameters:
-            sink.log_parameters(parameters)
-        for name, df in identification.items():
-            sink.log_identification(str(name), df)
-        for r, traces in by_ref.items():
-            sink.log_trials(r, traces)
-        sink.send_blueprint()
+    if p.suffix != ".rrd":
+        raise ValueError(f"path: must end in .rrd, got {str(p)!r}")
+    partial = p.with_name(f".{p.stem}.partial.rrd")  # renamed into place once complete
+    try:
+        with RerunSink(recording_id=recording_id).open_file(partial) as sink:
+            if recording_name or properties:
+                sink.send_properties(recording_name, properties or {})
+            if parameters:
+                sink.log_parameters(parameters)
+            for name, df in identification.items():
+                sink.log_identification(str(name), df)
+            for r, traces in by_ref.items():
+                sink.log_trials(r, traces)
+            sink.send_blueprint()
+    except BaseException:
+        partial.unlink(missing_ok=True)
+        raise
+    partial.replace(p)
     return p
 
 
