@@ -69,12 +69,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.mpc import validate_horizon
 from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
 from workbench.controllers.saturation import saturate_nb
+from workbench.hot_kernel import hot_kernel
 from workbench.ident.rls import rls_update_kernel  # the njit RLS kernel (Eqs. 4.20-4.21)
 from workbench.reference.catalogue import table_5_1_forgetting
 from workbench.validation import as_1d_finite, check_finite_scalar, check_in_range, check_positive
@@ -98,7 +98,7 @@ ESTIMATE_NOTE = (
 )
 
 
-@njit(cache=True)
+@hot_kernel
 def ampc_step_kernel(
     y, yd, n_p, hold, fpar, hist, theta, P, bak, H, F, G, z, K, Kx, out
 ):  # pragma: no cover - numba
@@ -206,7 +206,7 @@ AMPC_DIAGNOSTICS = (
 )
 
 
-@njit(cache=True)
+@hot_kernel
 def _ampc_fused(state, y, window, k, diag):  # pragma: no cover - compiled
     """:func:`ampc_step_kernel` on the controller's own arrays, then its diagnostics."""
     n_p, hold, fpar, hist, theta, P, bak, H, F, G, z, K, Kx, out = state

@@ -40,11 +40,11 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numba import njit
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.mpc_core import N_FORMS, build_prediction, mpc_gain, mpc_increment
 from workbench.controllers.saturation import saturate, saturate_nb
+from workbench.hot_kernel import hot_kernel
 from workbench.validation import check_int, check_positive
 
 REFERENCE_MODES = ("preview", "hold")
@@ -149,7 +149,7 @@ class MPCParams:
 MPC_DIAGNOSTICS = ("du_V", "u_unsat_V", "saturated", "y_pred_um", "pred_err_um")
 
 
-@njit(cache=True)
+@hot_kernel
 def _mpc_fused(state, y, window, k, diag):  # pragma: no cover - compiled
     """Compiled twin of :meth:`MPC.step`. ``s = [started, y(k-1), u(k-1), ŷ(k|k-1)]``,
     ``par = [N_p, hold, u_min_V, u_max_V, F[0,0], F[0,1], F[0,2], H[0,0]]``; a non-finite

@@ -33,15 +33,16 @@ Only ``Δu(k)`` is applied (receding horizon), so a step needs only the first ro
 
 Because ``G = ω HᵀH + ρ I`` is symmetric, ``K = ω H z`` with ``G z = e1``; ``z`` is found by a
 Cholesky factorisation of the ``N_p × N_p`` matrix ``G`` (positive definite when ``ρ > 0`` or
-``QN ≠ 0``). Every function here is a numba ``@njit(cache=True)`` kernel that writes into
-preallocated arrays, so the adaptive controller can rebuild the gain every sample without
-allocating (§4.3.2, §4.4).
+``QN ≠ 0``). Every function here is a numba kernel (:func:`workbench.hot_kernel.hot_kernel`)
+that writes into preallocated arrays, so the adaptive controller can rebuild the gain every
+sample without allocating (§4.3.2, §4.4).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+
+from workbench.hot_kernel import hot_kernel
 
 #: Third entry of N for each reading of Eq. (4.12) (see the module docstring).
 N_FORMS = {"consistent": 1.0, "printed": 0.0}
@@ -51,7 +52,7 @@ N_FORMS = {"consistent": 1.0, "printed": 0.0}
 PIVOT_RTOL = 1e-12
 
 
-@njit(cache=True)
+@hot_kernel
 def build_prediction(a1, a2, b1, b2, n3, n_p, H, F):  # pragma: no cover - numba
     """Fill ``H`` (``n_p × n_p``) and ``F`` (``n_p × 3``) of Eq. (4.13) for the model (4.12).
 
@@ -94,7 +95,7 @@ def build_prediction(a1, a2, b1, b2, n3, n_p, H, F):  # pragma: no cover - numba
             H[j, i] = 0.0
 
 
-@njit(cache=True)
+@hot_kernel
 def mpc_gain(H, F, n_p, rho, omega, G, z, K, Kx):  # pragma: no cover - numba
     """First-row gain of Eq. (4.14): ``K = e1ᵀ (ω HᵀH + ρI)⁻¹ ω Hᵀ`` and ``K_x = Fᵀ K``.
 
@@ -195,7 +196,7 @@ def mpc_gain(H, F, n_p, rho, omega, G, z, K, Kx):  # pragma: no cover - numba
     return True
 
 
-@njit(cache=True)
+@hot_kernel
 def mpc_increment(K, Kx, yd, n_p, hold, x0, x1, x2):  # pragma: no cover - numba
     """``Δu(k) = K · Y_d - K_x · x(k)`` (first element of Eq. 4.14), in V.
 

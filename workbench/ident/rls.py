@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
 
+from workbench.hot_kernel import hot_kernel
 from workbench.ident.arx import DT_ARX_S
 from workbench.validation import as_1d_finite, check_in_range
 
@@ -44,7 +45,7 @@ THESIS_AMPC_THETA0 = (0.2, 0.2, 0.2, 0.2)
 THESIS_AMPC_P0 = 0.1
 
 
-@njit(cache=True)
+@hot_kernel
 def rls_update_kernel(theta, P, phi, y, lam, work, diag):  # pragma: no cover - compiled
     """One RLS step in place. Returns False (state untouched) if phi or y is not finite.
 

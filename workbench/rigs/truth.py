@@ -39,6 +39,7 @@ import numpy as np
 from numba import njit
 from scipy.linalg import expm
 
+from workbench.hot_kernel import hot_kernel
 from workbench.hysteresis.play import play_update
 from workbench.rigs.limits import limit_drive
 
@@ -171,15 +172,19 @@ def init_state(st, p, thr, wts, ck, ce, v_rest, centred):
     return st[S_S] - st[S_ZERO]
 
 
-@njit(cache=True)
+@hot_kernel
 def truth_sample(st, p, thr, wts, ck, ce, u, noise):
     """Advance the bench one sampling period with command ``u`` (V, relative to the offset)
     and standard-normal draw ``noise``; returns (measured displacement µm, applied absolute
     drive V, clipped). The only per-sample physics code: :func:`run_truth` loops over it and
     the fused closed loop (:mod:`workbench.fused_loop`) calls it per step."""
     n_creep = ck.shape[0]
+    n_play = thr.shape[0]
+    base = N_FIXED + n_creep
     nsub = int(p[P_NSUB])
     edrv = p[P_EDRV]
+    a0 = p[P_A0]
+    xs = p[P_XSAT]
     m00 = p[P_M00]
     m01 = p[P_M01]
     m10 = p[P_M10]
@@ -198,9 +203,27 @@ def truth_sample(st, p, thr, wts, ck, ce, u, noise):
     xd = st[S_XD]
     s = st[S_S]
     xh = st[S_XH]
+    z = 0.0
+    vp_played = math.nan  # the v_p the play operators last saw in this sample (none yet)
     for _ in range(nsub):
         vp = v + (vp - v) * edrv
-        xh = _quasi_static(vp, p, thr, wts, ck, ce, st, n_creep, False)
+        if vp != vp_played:
+            # a v_p equal to the last one would leave every play state (Eq. 1.8 is
+            # idempotent for a repeated input) and so z exactly as they are
+            z = a0 * vp
+            for i in range(n_play):
+                w = play_update(vp, thr[i], st[base + i])
+                st[base + i] = w
+                z += wts[i] * w
+            vp_played = vp
+        c = 0.0
+        for j in range(n_creep):
+            target = ck[j] * z
+            cj = target + (st[N_FIXED + j] - target) * ce[j]
+            st[N_FIXED + j] = cj
+            c += cj
+        zc = z + c
+        xh = xs * math.tanh(zc / xs) if xs > 0.0 else zc
         xn = m00 * x + m01 * xd + g0 * xh
         xd = m10 * x + m11 * xd + g1 * xh
         x = xn
@@ -244,7 +267,7 @@ def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
         c_out[k] = clipped
 
 
-@njit(cache=True)
+@hot_kernel
 def fused_step(state, u, k):
     """The rig side of the fused closed loop: ``state = (st, p, thr, wts, ck, ce, noise)``
     with ``noise[k]`` the draw of step k (:meth:`SimulatedBench.fused_kernel`)."""
