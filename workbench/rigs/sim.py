@@ -350,6 +350,7 @@ class SimulatedBench:
         self.limits = self.params.limits
         self._p, self._thr, self._wts, self._ck, self._ce = self.params.kernel_arrays()
         self._state = np.zeros(T.N_FIXED + self._ck.shape[0] + self._thr.shape[0])
+        self._work = np.zeros(self.params.n_sub)
         self._u1 = np.zeros(1)
         self._y1 = np.zeros(1)
         self._v1 = np.zeros(1)
@@ -405,6 +406,7 @@ class SimulatedBench:
             self._wts,
             self._ck,
             self._ce,
+            self._work,
             self._u1,
             self._noise.take(1),
             self._y1,
@@ -446,6 +448,7 @@ class SimulatedBench:
             self._wts,
             self._ck,
             self._ce,
+            self._work,
             u,
             self._noise.take(n),
             y,
@@ -465,7 +468,7 @@ class SimulatedBench:
 
         if self._closed:
             raise ValueError("rig: the bench is closed")
-        state = (self._state, self._p, self._thr, self._wts, self._ck, self._ce)
+        state = (self._state, self._p, self._thr, self._wts, self._ck, self._ce, self._work)
         return RigKernel(T.fused_step, state + (self._noise.take(n),))
 
     def go_safe(self) -> None:

@@ -117,26 +117,21 @@ def analytic_step(t_s: np.ndarray, resonance_Hz: float, zeta: float) -> np.ndarr
     )
 
 
-@njit(cache=True)
-def _quasi_static(vp, p, thr, wts, ck, ce, st, n_creep, first):
-    """Hysteresis (+creep) and envelope for piezo voltage vp; updates play/creep states."""
+@hot_kernel
+def _hysteresis(vp, p, thr, wts, st, base):
+    """Step 2b's z = a0·v_p + Σ μ_i F_{r_i}[v_p] (Eq. 1.8 per operator); updates the play
+    states ``st[base:]``."""
     z = p[P_A0] * vp
-    base = N_FIXED + n_creep
     for i in range(thr.shape[0]):
         w = play_update(vp, thr[i], st[base + i])
         st[base + i] = w
         z += wts[i] * w
-    c = 0.0
-    for j in range(n_creep):
-        target = ck[j] * z
-        if first:
-            cj = target
-        else:
-            cj = target + (st[N_FIXED + j] - target) * ce[j]
-        st[N_FIXED + j] = cj
-        c += cj
-    zc = z + c
-    xs = p[P_XSAT]
+    return z
+
+
+@hot_kernel
+def _envelope(zc, xs):
+    """Step 2b's saturating envelope X_sat·tanh(zc / X_sat) (``xs <= 0``: none)."""
     if xs > 0.0:
         return xs * math.tanh(zc / xs)
     return zc
@@ -149,7 +144,7 @@ def init_state(st, p, thr, wts, ck, ce, v_rest, centred):
     ``centred``: every play operator sits at the centre of its band (w_i = v_rest), the state
     a decaying sine about the offset leaves behind (the PI model's w0 = 0 of Eq. 1.7);
     otherwise the rest is reached by a quasi-static ramp from the de-energised virgin
-    state at 0 V (w_i = max(v_rest - r_i, 0)).
+    state at 0 V (w_i = max(v_rest - r_i, 0)). Each creep term starts settled at κ_j·z.
     """
     n_creep = ck.shape[0]
     for i in range(st.shape[0]):
@@ -159,7 +154,13 @@ def init_state(st, p, thr, wts, ck, ce, v_rest, centred):
             st[N_FIXED + n_creep + i] = v_rest
     st[S_VDAC] = v_rest
     st[S_VP] = v_rest
-    xh = _quasi_static(v_rest, p, thr, wts, ck, ce, st, n_creep, True)
+    z = _hysteresis(v_rest, p, thr, wts, st, N_FIXED + n_creep)
+    c = 0.0
+    for j in range(n_creep):
+        cj = ck[j] * z
+        st[N_FIXED + j] = cj
+        c += cj
+    xh = _envelope(z + c, p[P_XSAT])
     st[S_XH] = xh
     st[S_X] = xh
     st[S_XD] = 0.0
@@ -173,17 +174,50 @@ def init_state(st, p, thr, wts, ck, ce, v_rest, centred):
 
 
 @hot_kernel
-def truth_sample(st, p, thr, wts, ck, ce, u, noise):
+def _quasi_static_substeps(st, p, thr, wts, ck, ce, v, work):
+    """Steps 2a-2c over the period's sub-steps for the held DAC value ``v``: the driver lag
+    v_p, the hysteresis z and the creep; ``work[k]`` = z + c of sub-step k.
+
+    Within a period v_p only approaches ``v``, and in floating point it reaches it after
+    some sub-steps; a sub-step whose v_p equals the last one leaves every play state (Eq.
+    1.8 is idempotent for a repeated input) and so z exactly as they are, so the operators
+    are not re-evaluated then.
+    """
+    n_creep = ck.shape[0]
+    base = N_FIXED + n_creep
+    edrv = p[P_EDRV]
+    vp = st[S_VP]
+    z = 0.0
+    vp_played = math.nan  # the v_p the play operators last saw in this period (none yet)
+    for k in range(int(p[P_NSUB])):
+        vp = v + (vp - v) * edrv
+        if vp != vp_played:
+            z = _hysteresis(vp, p, thr, wts, st, base)
+            vp_played = vp
+        c = 0.0
+        for j in range(n_creep):
+            target = ck[j] * z
+            cj = target + (st[N_FIXED + j] - target) * ce[j]
+            st[N_FIXED + j] = cj
+            c += cj
+        work[k] = z + c
+    st[S_VP] = vp
+
+
+@hot_kernel
+def truth_sample(st, p, thr, wts, ck, ce, work, u, noise):
     """Advance the bench one sampling period with command ``u`` (V, relative to the offset)
     and standard-normal draw ``noise``; returns (measured displacement µm, applied absolute
     drive V, clipped). The only per-sample physics code: :func:`run_truth` loops over it and
-    the fused closed loop (:mod:`workbench.fused_loop`) calls it per step."""
-    n_creep = ck.shape[0]
-    n_play = thr.shape[0]
-    base = N_FIXED + n_creep
+    the fused closed loop (:mod:`workbench.fused_loop`) calls it per step.
+
+    ``work`` (>= n_sub entries) is scratch. The sub-steps run in three passes, each the
+    module docstring's operations in their order: the quasi-static part (2a-2c), the
+    envelope (2b), then the mechanics and the sensor (2d-2e); the envelope does not feed
+    back into 2a-2c, so this gives the values of one pass per sub-step, and it keeps the
+    libm ``tanh`` calls out of the mechanics' loop.
+    """
     nsub = int(p[P_NSUB])
-    edrv = p[P_EDRV]
-    a0 = p[P_A0]
     xs = p[P_XSAT]
     m00 = p[P_M00]
     m01 = p[P_M01]
@@ -198,37 +232,19 @@ def truth_sample(st, p, thr, wts, ck, ce, u, noise):
         u, st[S_VDAC], p[P_OFFSET], p[P_VMIN], p[P_VMAX], p[P_MAXDV], p[P_DACLSB]
     )
     st[S_VDAC] = v
-    vp = st[S_VP]
+    _quasi_static_substeps(st, p, thr, wts, ck, ce, v, work)
+    for k in range(nsub):
+        work[k] = _envelope(work[k], xs)
     x = st[S_X]
     xd = st[S_XD]
     s = st[S_S]
     xh = st[S_XH]
-    z = 0.0
-    vp_played = math.nan  # the v_p the play operators last saw in this sample (none yet)
-    for _ in range(nsub):
-        vp = v + (vp - v) * edrv
-        if vp != vp_played:
-            # a v_p equal to the last one would leave every play state (Eq. 1.8 is
-            # idempotent for a repeated input) and so z exactly as they are
-            z = a0 * vp
-            for i in range(n_play):
-                w = play_update(vp, thr[i], st[base + i])
-                st[base + i] = w
-                z += wts[i] * w
-            vp_played = vp
-        c = 0.0
-        for j in range(n_creep):
-            target = ck[j] * z
-            cj = target + (st[N_FIXED + j] - target) * ce[j]
-            st[N_FIXED + j] = cj
-            c += cj
-        zc = z + c
-        xh = xs * math.tanh(zc / xs) if xs > 0.0 else zc
+    for k in range(nsub):
+        xh = work[k]
         xn = m00 * x + m01 * xd + g0 * xh
         xd = m10 * x + m11 * xd + g1 * xh
         x = xn
         s = x + (s - x) * es
-    st[S_VP] = vp
     st[S_X] = x
     st[S_XD] = xd
     st[S_S] = s
@@ -239,8 +255,8 @@ def truth_sample(st, p, thr, wts, ck, ce, u, noise):
     return r - st[S_ZERO], v, clipped
 
 
-@njit(cache=True)
-def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
+@hot_kernel
+def run_truth(st, p, thr, wts, ck, ce, work, u, noise, y_out, v_out, c_out):
     """Advance the bench len(u) sampling periods (:func:`truth_sample` per sample).
 
     Parameters
@@ -253,6 +269,8 @@ def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
         Play thresholds (V, absolute drive) and weights (µm/V).
     ck, ce : ndarray
         Creep gains κ_j (-) and per-sub-step decay factors exp(-h/T_j).
+    work : ndarray
+        Scratch, at least n_sub entries.
     u : ndarray
         Commands relative to the driver offset, V (finite; checked by the caller).
     noise : ndarray
@@ -261,7 +279,7 @@ def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
         Outputs: measured displacement µm, applied absolute drive V, clipped flags.
     """
     for k in range(u.shape[0]):
-        y, v, clipped = truth_sample(st, p, thr, wts, ck, ce, u[k], noise[k])
+        y, v, clipped = truth_sample(st, p, thr, wts, ck, ce, work, u[k], noise[k])
         y_out[k] = y
         v_out[k] = v
         c_out[k] = clipped
@@ -269,7 +287,7 @@ def run_truth(st, p, thr, wts, ck, ce, u, noise, y_out, v_out, c_out):
 
 @hot_kernel
 def fused_step(state, u, k):
-    """The rig side of the fused closed loop: ``state = (st, p, thr, wts, ck, ce, noise)``
-    with ``noise[k]`` the draw of step k (:meth:`SimulatedBench.fused_kernel`)."""
-    st, p, thr, wts, ck, ce, noise = state
-    return truth_sample(st, p, thr, wts, ck, ce, u, noise[k])
+    """The rig side of the fused closed loop: ``state = (st, p, thr, wts, ck, ce, work,
+    noise)`` with ``noise[k]`` the draw of step k (:meth:`SimulatedBench.fused_kernel`)."""
+    st, p, thr, wts, ck, ce, work, noise = state
+    return truth_sample(st, p, thr, wts, ck, ce, work, u, noise[k])
