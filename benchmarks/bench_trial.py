@@ -13,41 +13,120 @@ Run::
 
     python benchmarks/bench_trial.py [--repeats 7]
 
-Prints medians over the repeats and the ratio measured / target (< 1 meets the target).
+Prints medians over the repeats and the ratio measured / target (< 1 meets the target),
+then where the fused trial's time goes: the rig kernel, the AMPC kernel, the fused loop's
+driver and ``run_trial``'s own work, each part alone on the trial's inputs (interleaved
+repeats, so a shared machine's load hits all parts alike), and the load average.
 The first, untimed repeat absorbs numba compilation / cache loading.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
 import numpy as np
+from numba import njit
 
 from workbench.campaign import BuildContext, build_controller
+from workbench.fused_loop import run_fused
 from workbench.reference.catalogue import variant as catalogue_variant
 from workbench.rigs.sim import SimulatedBench
 from workbench.signals import reference
-from workbench.trials import command_limits, run_trial
+from workbench.trials import DEFAULT_Y_BOUND_UM, command_limits, run_trial
 
 TRIAL_TARGET_S = 0.5
 FUSED_TARGET_S = 0.03
 MRAC_STEP_TARGET_NS = 10_000.0
 
 
-def _trial(
-    variant: str, ref: str, fused: bool = False, timing: bool = True
-) -> tuple[float, float, np.ndarray, str, object]:
+def _parts(variant: str, ref: str) -> tuple[SimulatedBench, object, object]:
+    """The default simulated rig, the variant's controller and the 10 s reference."""
     rig = SimulatedBench.from_toml()
     v = catalogue_variant(variant)
     ctrl = build_controller(BuildContext(v, ref, command_limits(rig), options=dict(v.options)))
-    sig = reference(ref, dt_s=rig.dt_s, duration_s=10.0)
+    return rig, ctrl, reference(ref, dt_s=rig.dt_s, duration_s=10.0)
+
+
+def _trial(
+    variant: str, ref: str, fused: bool = False, timing: bool = True
+) -> tuple[float, float, np.ndarray, str, object]:
+    rig, ctrl, sig = _parts(variant, ref)
     t0 = time.perf_counter()
     res = run_trial(rig, ctrl, sig, fused=fused, timing=timing)
     wall = time.perf_counter() - t0
     c = res.trace["compute_ns"].to_numpy()
     return wall, float(c.sum()) / 1e9, c, res.status, res.trace
+
+
+@njit
+def _controller_only(step, state, y, yd_pad, preview, diag, u_out):  # pragma: no cover
+    """The controller side of the fused loop alone, on recorded measurements."""
+    for k in range(y.shape[0]):
+        u_out[k] = step(state, y[k], yd_pad[k : k + preview + 1], k, diag)
+
+
+def _breakdown(repeats: int) -> None:
+    """Where the fused AMPC trial's time goes, each part alone on the trial's own inputs.
+
+    The rig kernel: the trial's commands through ``SimulatedBench.simulate`` (one compiled
+    call, the same noise draws); the AMPC kernel: its compiled step in a compiled loop over
+    the trial's measurements and reference windows; the fused loop: ``run_fused`` (both
+    kernels and the driver); ``run_trial``: all of it with the checks and the trace frame.
+    Both parts are checked bitwise against the trial; repeats interleave the four.
+    """
+    rig, ctrl, sig = _parts("ampc_np5", "yd1")
+    res = run_trial(rig, ctrl, sig, fused=True, timing=False)
+    tr = res.trace
+    u, y = tr["u_V"].to_numpy(), tr["y_um"].to_numpy()
+    n = u.shape[0]
+    yd_pad = np.concatenate([sig.values, np.full(ctrl.preview, sig.values[-1])])
+    lim = command_limits(rig)
+    times: dict[str, list[float]] = {"rig": [], "ctrl": [], "fused": [], "trial": []}
+    same = True
+    for r in range(repeats + 1):  # the first round loads the compiled code
+        rig.reset(0)
+        t0 = time.perf_counter()
+        y_sim, _ = rig.simulate(u)
+        t_rig = time.perf_counter() - t0
+        ck = ctrl.fused_kernel()
+        ctrl.reset()
+        u_ctrl = np.empty(n)
+        diag = np.zeros(len(ck.diag_names))
+        t0 = time.perf_counter()
+        _controller_only(ck.step, ck.state, y, yd_pad, ctrl.preview, diag, u_ctrl)
+        t_ctrl = time.perf_counter() - t0
+        y0 = rig.reset(0)
+        ctrl.reset()
+        t0 = time.perf_counter()
+        run_fused(rig, ctrl, yd_pad, n, ctrl.preview, y0, (lim.u_min_V, lim.u_max_V),
+                  DEFAULT_Y_BOUND_UM, 1000, rig.dt_s)  # fmt: skip
+        t_fused = time.perf_counter() - t0
+        rig2, ctrl2, _ = _parts("ampc_np5", "yd1")
+        t0 = time.perf_counter()
+        run_trial(rig2, ctrl2, sig, fused=True, timing=False)
+        t_trial = time.perf_counter() - t0
+        same = same and y_sim[:-1].tobytes() == y[1:].tobytes()
+        same = same and u_ctrl.tobytes() == u.tobytes()
+        if r:
+            for key, t in zip(times, (t_rig, t_ctrl, t_fused, t_trial), strict=True):
+                times[key].append(t)
+    med = {key: statistics.median(v) for key, v in times.items()}
+    driver = med["fused"] - med["rig"] - med["ctrl"]
+    glue = med["trial"] - med["fused"]
+    print(f"  where the fused trial's time goes (wall medians, {repeats} interleaved repeats, "
+          f"each part alone on the trial's inputs, bitwise: {same}):")  # fmt: skip
+    for label, t in (
+        ("rig kernel (SimulatedBench.simulate)", med["rig"]),
+        ("AMPC kernel (compiled loop)", med["ctrl"]),
+        ("driver (run_fused - both kernels)", driver),
+        ("run_trial glue (run_trial - run_fused)", glue),
+    ):
+        print(f"    {label:40s} {t * 1e3:6.2f} ms  {100 * t / med['trial']:4.0f} %")
+    print(f"    run_trial fused, untimed               {med['trial'] * 1e3:6.2f} ms  "
+          f"target {FUSED_TARGET_S} s -> ratio {med['trial'] / FUSED_TARGET_S:.2f}")  # fmt: skip
 
 
 def _bitwise(a, b) -> bool:
@@ -76,6 +155,7 @@ def main() -> None:
         fused_w.append(wf)
         same = same and status_f == status and _bitwise(tr_step, tr_fused)
         default_w.append(_trial("ampc_np5", "yd1", True, True)[0])
+    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())} (1, 5, 15 min)")
     med = statistics.median(walls)
     medf = statistics.median(fused_w)
     print(f"10 s trial, SimulatedBench + AMPC N_p=5 on yd1 ({args.repeats} repeats, {status}):")
@@ -86,21 +166,7 @@ def main() -> None:
     print(f"    target {FUSED_TARGET_S} s -> ratio {medf / FUSED_TARGET_S:.2f}")
     print(f"  run_trial default (fused + replay timing) {statistics.median(default_w):.3f} s")
 
-    # Where the fused trial's time goes, in CPU time of this process (less sensitive than wall
-    # time to the other jobs on a shared machine): the PI's kernel is a few operations, so its
-    # fused trial is the rig kernel's floor; AMPC minus that is the AMPC kernel.
-    cpu = {}
-    for key in ("pi", "ampc_np5"):
-        runs = []
-        for _ in range(args.repeats):
-            c0 = time.process_time()
-            _trial(key, "yd1", True, False)
-            runs.append(time.process_time() - c0)
-        cpu[key] = statistics.median(runs)
-    print("  fused trial CPU time (process_time, rig and controller built inside), median:")
-    print(f"    PI (rig kernel floor) {cpu['pi']:.4f} s, AMPC N_p=5 {cpu['ampc_np5']:.4f} s")
-    print(f"    AMPC kernel ~ {cpu['ampc_np5'] - cpu['pi']:.4f} s; rig floor / target "
-          f"{cpu['pi'] / FUSED_TARGET_S:.2f}")  # fmt: skip
+    _breakdown(args.repeats)
 
     meds, p99s, walls_m = [], [], []
     for _ in range(args.repeats):

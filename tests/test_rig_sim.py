@@ -170,6 +170,76 @@ def test_per_step_and_whole_sequence_agree_bitwise():
     assert np.concatenate([yc, yc2]).tobytes() == yd.tobytes()
 
 
+def _one_pass_reference(
+    bench: SimulatedBench, u: np.ndarray, noise: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """The truth model as the module docstring states it, in plain Python: per period the
+    DAQ output, then per sub-step a-e in one pass (every play operator evaluated every
+    sub-step), then the ADC; returns the readings and the final state vector. The compiled
+    kernel's three passes must give the same bits."""
+    p, thr, wts, ck, ce = bench.params.kernel_arrays()
+    st = bench.state
+    n_c = ck.shape[0]
+    base = T.N_FIXED + n_c
+    out = []
+    for uk, nk in zip(u, noise, strict=True):
+        v, _ = T.limit_drive.py_func(
+            float(uk), st[T.S_VDAC], p[T.P_OFFSET], p[T.P_VMIN], p[T.P_VMAX], p[T.P_MAXDV],
+            p[T.P_DACLSB],
+        )  # fmt: skip
+        st[T.S_VDAC] = v
+        vp, x, xd, s = st[T.S_VP], st[T.S_X], st[T.S_XD], st[T.S_S]
+        for _ in range(int(p[T.P_NSUB])):
+            vp = v + (vp - v) * p[T.P_EDRV]
+            z = p[T.P_A0] * vp
+            for i in range(thr.shape[0]):
+                w = max(vp - thr[i], min(vp + thr[i], st[base + i]))  # Eq. (1.8)
+                st[base + i] = w
+                z += wts[i] * w
+            c = 0.0
+            for j in range(n_c):
+                target = ck[j] * z
+                st[T.N_FIXED + j] = target + (st[T.N_FIXED + j] - target) * ce[j]
+                c += st[T.N_FIXED + j]
+            xs = p[T.P_XSAT]
+            xh = xs * math.tanh((z + c) / xs) if xs > 0.0 else z + c
+            x, xd = (
+                p[T.P_M00] * x + p[T.P_M01] * xd + p[T.P_G0] * xh,
+                p[T.P_M10] * x + p[T.P_M11] * xd + p[T.P_G1] * xh,
+            )
+            s = x + (s - x) * p[T.P_ES]
+        st[T.S_VP], st[T.S_X], st[T.S_XD], st[T.S_S], st[T.S_XH] = vp, x, xd, s, xh
+        r = s + p[T.P_NOISE] * nk
+        q = p[T.P_ADCLSB]
+        if q > 0.0:
+            r = math.floor(r / q + 0.5) * q
+        out.append(r - st[T.S_ZERO])
+    return np.array(out), st
+
+
+@pytest.mark.parametrize(
+    "changes",
+    [{}, {"driver_R_ohm": 0.0}, {"creep_gains": (), "creep_tau_s": ()}, {"envelope_xsat_um": 0.0},
+     {"rest_state": "virgin", "driver_R_ohm": 12.0}],
+)  # fmt: skip
+def test_kernel_is_bitwise_the_one_pass_truth_model(changes):
+    """The kernel's three passes and its skipping of unchanged play operators change no bit."""
+    rng = np.random.default_rng(7)
+    u = np.concatenate(
+        [rng.uniform(-40, 130, 60), np.repeat(rng.uniform(-20, 60, 8), 10), np.zeros(30),
+         25 * np.sin(np.arange(120) * 0.05)]
+    )  # fmt: skip
+    bench = SimulatedBench(BenchParams().replace(**changes))
+    bench.reset(4)
+    ref = SimulatedBench(BenchParams().replace(**changes))
+    ref.reset(4)
+    noise = np.random.default_rng(4).standard_normal(u.shape[0] + 1)[1:]  # after reset's draw
+    y, _ = bench.simulate(u)
+    y_ref, state_ref = _one_pass_reference(ref, u, noise)
+    assert y.tobytes() == y_ref.tobytes()
+    assert bench.state.tobytes() == state_ref.tobytes()  # every sub-step value, not only the ADC
+
+
 def test_determinism_same_seed_same_bytes_different_seed_different_noise():
     u = 10 * np.sin(np.arange(2000) * 0.01)
     runs = []
