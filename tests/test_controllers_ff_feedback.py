@@ -208,3 +208,66 @@ def test_feedback_gains_rule_is_checked_and_explicit_gains_win():
     assert feedback_pi_params("gain_margin", t21, lag, None, {"kp": 0.5}, lim).kp == 0.5
     thesis = feedback_pi_params("thesis", t21, lag, None, {}, lim)
     assert (thesis.kp, thesis.ki) == (PIParams().kp, PIParams().ki)
+
+
+def _max_sensitivity(kp, kis, lag, n=20000):
+    """Independent |S| on a finer grid, by the textbook formula S = 1 / (1 + C G)."""
+    zi = np.exp(-1j * np.linspace(1e-4, np.pi, n))
+    big_g = lag.b[0] * zi / (1.0 + lag.a[0] * zi) / lag.dc_gain
+    return float(np.max(np.abs(1.0 / (1.0 + (kp + kis / (1.0 - zi)) * big_g))))
+
+
+def _stable(kp, kis, pole):
+    """Closed-loop poles of the PI on (1 - p) z^-1 / (1 - p z^-1), inside the unit circle:
+    (z - 1)(z - p) + (1 - p)(K_p (z - 1) + K_i T_s z) = 0."""
+    g = 1.0 - pole
+    roots = np.roots([1.0, -1.0 - pole + g * (kp + kis), pole - g * kp])
+    return bool(np.all(np.abs(roots) < 1.0))
+
+
+@pytest.mark.parametrize("ms", [1.4, 1.7, 2.0])
+def test_max_integral_on_a_one_sample_delay_is_the_analytic_integrator(ms):
+    # G = z^-1: with C = k / (1 - z^-1), S = (z - 1) / (z - 1 + k), largest at z = -1,
+    # |S(-1)| = 2 / (2 - k), so the largest k at max |S| = ms is 2 - 2 / ms (and K_p = 0)
+    from workbench.controllers.ff_feedback import max_integral_pi
+    from workbench.ident.arx import ARXModel
+
+    delay = ARXModel(a=(0.0,), b=(1.0,))
+    kp, kis = max_integral_pi(delay, 1.0, ms)
+    assert kp == 0.0
+    assert kis == pytest.approx(2.0 - 2.0 / ms, rel=1e-9)
+
+
+@pytest.mark.parametrize("pole", [0.03, 0.5, 0.97])
+def test_max_integral_meets_its_sensitivity_bound_and_a_brute_force_grid_finds_no_better(pole):
+    from workbench.controllers.ff_feedback import max_integral_pi
+    from workbench.ident.arx import ARXModel
+
+    lag = ARXModel(a=(-pole,), b=(1.0 - pole,))
+    kp, kis = max_integral_pi(lag, 1.0, 1.7)
+    assert _stable(kp, kis, pole)
+    assert _max_sensitivity(kp, kis, lag) <= 1.7 * (1 + 1e-3)
+    # brute force: no stable pair on a (K_p, K_i T_s) grid with a larger K_i T_s meets the
+    # bound (a sensitivity bound alone admits loops that encircle -1: stability is checked)
+    for kp_try in np.linspace(0.0, 2.0 * max(kp, 1.0), 41):
+        for kis_try in kis * np.array([1.02, 1.1, 1.5]):
+            ok = _stable(kp_try, kis_try, pole) and _max_sensitivity(kp_try, kis_try, lag, 4000) <= 1.7
+            assert not ok
+
+
+def test_max_integral_rule_through_the_inverse_and_its_errors():
+    from workbench.controllers.ff_feedback import (
+        MAX_SENSITIVITY,
+        inverse_loop_pi_params,
+        max_integral_pi,
+    )
+    from workbench.ident.arx import ARXModel
+
+    lag = ARXModel(a=(-0.9,), b=(0.1,))
+    pi = inverse_loop_pi_params("max_integral", lag, {}, CommandLimits())
+    kp, kis = max_integral_pi(lag, 1.0, MAX_SENSITIVITY)
+    assert (pi.kp, pi.ki_discrete) == pytest.approx((kp, kis))
+    with pytest.raises(ValueError, match="^ms_max: must be a finite number > 1"):
+        max_integral_pi(lag, 1.0, 1.0)
+    with pytest.raises(ValueError, match="^gain"):
+        max_integral_pi(lag, -1.0)

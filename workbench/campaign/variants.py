@@ -25,7 +25,9 @@ ff_asym_pi  beyond: ff_asym + PI (gains as ff_pi)
 zpetc_ff_pi beyond (issue 13): ZPETC of the identified lag (``lag_model``) + inverse PI
             (identified ``pi_model``) feedforward with preview, + PI feedback (gains as ff_pi)
 zpetc_inv_pi   beyond: the same ZPETC, with the PI (µm/µm) correcting the displacement the
-            inverse PI model is asked for; K_i/K_p of §3.4 at a gain margin of 2
+            inverse PI model is asked for; its gains by ``feedback_gains = "max_integral"``
+            (the largest K_i at a maximum sensitivity of 1.7 with the identified lag, MIGO;
+            "gain_margin": K_i/K_p of §3.4 at a gain margin of 2)
 zpetc_ff_ampc  beyond: the same feedforward + AMPC (N_p = 3) on its deviation
 repetitive  beyond: repetitive control on the ZPETC feedforward with the PI through the
             inverse (``base``: "inverse_loop_pi", or "open_loop"), the reference's period
@@ -212,10 +214,10 @@ def _asymmetric_model(context: BuildContext) -> dict:
     return dict(context.model("asym_pi_model"))
 
 
-def _feedback_gains(options: dict) -> tuple[str, dict]:
-    """``(feedback_gains rule, the other options)``; the rule's default is "gain_margin"."""
+def _feedback_gains(options: dict, default: str = "gain_margin") -> tuple[str, dict]:
+    """``(feedback_gains rule, the other options)``; the rule's default is ``default``."""
     rest = dict(options)
-    return str(rest.pop("feedback_gains", "gain_margin")), rest
+    return str(rest.pop("feedback_gains", default)), rest
 
 
 def _lag(context: BuildContext) -> ARXModel:
@@ -317,8 +319,9 @@ def build_zpetc_ff_pi(context: BuildContext) -> ZPETCFeedforwardPI:
 
 def build_zpetc_inv_pi(context: BuildContext) -> ZPETCInverseLoopPI:
     """ZPETC feedforward with the PI through the inverse PI model (issue 13); gains by
-    :func:`workbench.controllers.ff_feedback.inverse_loop_pi_params`."""
-    rule, opts = _feedback_gains(context.options)
+    :func:`workbench.controllers.ff_feedback.inverse_loop_pi_params`, by default
+    ``feedback_gains = "max_integral"`` (MIGO at M_s = 1.7, chosen on the slow rig)."""
+    rule, opts = _feedback_gains(context.options, "max_integral")
     zp = _zpetc(context, opts)
     fb = {k: v for k, v in opts.items() if k not in _ZPETC_KEYS}
     pi = inverse_loop_pi_params(rule, zp.dynamics, fb, context.limits)

@@ -39,6 +39,20 @@ small-signal gain of the derived rig) at the *largest* incremental gain, and oth
 K_p and K_i together (so K_i/K_p, the Z-N integral time, is kept) until it has exactly that
 margin. Everything comes from the identified models, never from a tracking result.
 ``"thesis"`` keeps the §3.4 gains.
+
+``"max_integral"`` (:func:`max_integral_pi`) drops the Z-N ratio and designs the PI for the
+identified loop: the largest integral gain K_i (the low-frequency disturbance rejection, a
+load disturbance's integrated error is 1/K_i) subject to a maximum sensitivity
+``max |1/(1 + L)| <= M_s`` (MIGO: Åström, Panagopoulos & Hägglund, "Design of PI controllers
+based on non-convex optimization", *Automatica* 34 (1998) 585-601; Åström & Hägglund,
+*Advanced PID Control*, 2006, §6.8). M_s bounds both margins, GM >= M_s / (M_s - 1) and
+PM >= 2 arcsin(1 / (2 M_s)). The default :data:`MAX_SENSITIVITY` = 1.7 was chosen on the
+slow rig from the three values 1.4, 1.7 and 2.0 of the range those authors recommend
+(1.2-2): the lowest largest max steady-state error of ``zpetc_inv_pi`` over the four
+references there (1.97, 1.45 and 1.50 %; ``python benchmarks/bench_learning.py --ms-sweep
+--rigs hw/pft1110-slow.toml``); the default rig validates it unchanged. On a loop that is
+nearly a one-sample delay (the derived rig, lag pole 0.03) the design is an integrator,
+K_p = 0, K_i T_s = 2 − 2/M_s: the deadbeat u(k) = u(k-1) + e(k) would be M_s = 2.
 """
 
 from __future__ import annotations
@@ -55,9 +69,11 @@ from workbench.controllers.pi import PIController, PIParams
 from workbench.validation import check_positive
 
 #: ``feedback_gains`` of the feedforward + PI variants (module docstring).
-FEEDBACK_GAIN_RULES = ("gain_margin", "thesis")
+FEEDBACK_GAIN_RULES = ("gain_margin", "thesis", "max_integral")
 #: Gain margin the "gain_margin" rule keeps at the largest incremental gain (6 dB).
 REQUIRED_GAIN_MARGIN = 2.0
+#: Maximum sensitivity of the "max_integral" rule (module docstring: chosen on the slow rig).
+MAX_SENSITIVITY = 1.7
 
 
 def incremental_gain_range(model: Any, u_range_V: tuple[float, float]) -> tuple[float, float]:
@@ -98,12 +114,8 @@ def gain_margin(pi: PIParams, dynamics: Any, gain_um_per_V: float, n: int = 8192
     frequencies up to half the sampling rate (a crossing between two is interpolated).
     """
     g = check_positive(gain_um_per_V, "gain_um_per_V")
-    w = np.linspace(np.pi / n, np.pi, n)
-    zi = np.exp(-1j * w)
-    a = np.concatenate([[1.0], np.asarray(dynamics.a, dtype=np.float64)])
-    b = np.asarray(dynamics.b, dtype=np.float64)
-    big_g = np.polyval(b[::-1], zi) * zi ** int(dynamics.nk) / np.polyval(a[::-1], zi)
-    loop = (pi.kp + pi.ki_discrete / (1.0 - zi)) * g * big_g / float(dynamics.dc_gain)
+    zi = np.exp(-1j * np.linspace(np.pi / n, np.pi, n))
+    loop = (pi.kp + pi.ki_discrete / (1.0 - zi)) * _loop_response(dynamics, g, n)
     im, re = loop.imag, loop.real
     margins = [1.0 / abs(re[-1])] if re[-1] < 0.0 and abs(im[-1]) < 1e-9 * abs(re[-1]) else []
     for i in np.flatnonzero(np.sign(im[:-1]) * np.sign(im[1:]) < 0):
@@ -112,6 +124,66 @@ def gain_margin(pi: PIParams, dynamics: Any, gain_um_per_V: float, n: int = 8192
         if x < 0.0:
             margins.append(-1.0 / x)
     return min(margins) if margins else math.inf
+
+
+def _loop_response(dynamics: Any, gain: float, n: int) -> np.ndarray:
+    """``g · G(z) / G(1)`` on ``n`` frequencies in (0, π] rad/sample (delay included)."""
+    w = np.linspace(np.pi / n, np.pi, n)
+    zi = np.exp(-1j * w)
+    a = np.concatenate([[1.0], np.asarray(dynamics.a, dtype=np.float64)])
+    b = np.asarray(dynamics.b, dtype=np.float64)
+    big_g = np.polyval(b[::-1], zi) * zi ** int(dynamics.nk) / np.polyval(a[::-1], zi)
+    return gain * big_g / float(dynamics.dc_gain)
+
+
+def max_integral_pi(
+    dynamics: Any, gain: float = 1.0, ms_max: float = MAX_SENSITIVITY, n: int = 1024
+) -> tuple[float, float]:
+    """``(K_p, K_i T_s)`` of the PI ``C(z) = K_p + K_i T_s / (1 − z⁻¹)`` with the largest
+    ``K_i T_s`` such that ``max |1 / (1 + C · g · G/G(1))| <= ms_max`` (MIGO, module
+    docstring) on ``n`` frequencies up to half the sampling rate.
+
+    With ``c = 1 + K_p g G`` and ``h = g G / (1 − z⁻¹)`` the constraint at one frequency,
+    ``|c + k h| >= 1 / ms_max``, fails for ``k`` between the two roots of
+    ``|h|² k² + 2 Re(c h̄) k + |c|² − ms_max⁻² = 0``; so for each K_p the largest feasible
+    ``k = K_i T_s`` growing from 0 is the smallest positive lower root over frequency
+    (closed form, every frequency at once). K_p runs over 201 points from 0 to the
+    proportional-only limit; the pair with the largest ``K_i T_s`` is returned. Along that
+    path (K_p, then K_i T_s, grown from 0) ``|1 + L| >= 1/M_s`` holds throughout, so the
+    Nyquist curve never crosses −1 and the loop stays stable: a sensitivity bound alone
+    also admits loops that encircle −1 (tests/test_controllers_ff_feedback.py).
+    """
+    g = check_positive(gain, "gain")
+    ms_max = float(ms_max)
+    if not (math.isfinite(ms_max) and ms_max > 1.0):
+        raise ValueError(f"ms_max: must be a finite number > 1, got {ms_max}")
+    r2 = ms_max**-2
+    big_g = _loop_response(dynamics, g, n)
+    h = big_g / (1.0 - np.exp(-1j * np.linspace(np.pi / n, np.pi, n)))
+    # proportional-only limit: |1 + K_p G| >= 1/ms_max fails first at the lower root in K_p
+    kp_limit = float(np.min(_lower_roots(np.ones(n, dtype=complex), big_g, r2)))
+    if not math.isfinite(kp_limit):
+        kp_limit = 1e6
+    kp = np.linspace(0.0, kp_limit, 201)[:-1]
+    c = 1.0 + kp[:, None] * big_g[None, :]
+    kis = np.min(_lower_roots(c, np.broadcast_to(h, c.shape), r2), axis=1)
+    feasible = np.all(np.abs(c) ** 2 >= r2, axis=1) & np.isfinite(kis) & (kis > 0.0)
+    if not feasible.any():
+        raise ValueError(f"dynamics: no PI reaches a maximum sensitivity of {ms_max}")
+    best = int(np.argmax(np.where(feasible, kis, -np.inf)))
+    return float(kp[best]), float(kis[best])
+
+
+def _lower_roots(c: np.ndarray, h: np.ndarray, r2: float) -> np.ndarray:
+    """Per frequency, the smallest ``k > 0`` at which ``|c + k h|² = r2`` (``inf`` if none):
+    where the sensitivity constraint starts to fail as ``k`` grows from 0."""
+    qa = np.abs(h) ** 2
+    qb = 2.0 * np.real(c * np.conj(h))
+    qc = np.abs(c) ** 2 - r2
+    disc = qb**2 - 4.0 * qa * qc
+    with np.errstate(invalid="ignore", divide="ignore"):
+        root = (-qb - np.sqrt(disc)) / (2.0 * qa)
+    return np.where((disc > 0.0) & (root > 0.0), root, np.inf)
 
 
 def feedback_pi_params(
@@ -134,11 +206,19 @@ def feedback_pi_params(
         raise ValueError(f"feedback_gains: must be one of {FEEDBACK_GAIN_RULES}, got {rule!r}")
     opts = {"limits": limits} | dict(options)
     pi = PIParams(**opts)
-    if rule == "gain_margin" and "kp" not in opts and "ki" not in opts:
-        _, g_max = incremental_gain_range(hysteresis, u_range_V or (limits.u_min_V, limits.u_max_V))
-        scale = min(1.0, gain_margin(pi, dynamics, g_max) / REQUIRED_GAIN_MARGIN)
-        pi = replace(pi, kp=pi.kp * scale, ki=pi.ki * scale)
-    return pi
+    if rule == "thesis" or "kp" in opts or "ki" in opts:
+        return pi
+    _, g_max = incremental_gain_range(hysteresis, u_range_V or (limits.u_min_V, limits.u_max_V))
+    if rule == "max_integral":
+        return _with_discrete_gains(pi, *max_integral_pi(dynamics, g_max))
+    scale = min(1.0, gain_margin(pi, dynamics, g_max) / REQUIRED_GAIN_MARGIN)
+    return replace(pi, kp=pi.kp * scale, ki=pi.ki * scale)
+
+
+def _with_discrete_gains(pi: PIParams, kp: float, ki_discrete: float) -> PIParams:
+    """``pi`` with K_p and the K_i whose discrete form (:attr:`PIParams.ki_discrete`) is
+    ``ki_discrete``."""
+    return replace(pi, kp=kp, ki=ki_discrete * pi.ki / pi.ki_discrete)
 
 
 def inverse_loop_pi_params(
@@ -151,7 +231,8 @@ def inverse_loop_pi_params(
     unit DC gain, and §3.4's volts have no meaning there. ``"gain_margin"`` keeps §3.4's
     ratio K_i/K_p (the Z-N integral time) and sets the level so that :func:`gain_margin`
     with ``dynamics`` at gain 1 is :data:`REQUIRED_GAIN_MARGIN`; given ``kp`` or ``ki`` are
-    used as they are. ``"thesis"`` is refused (no §3.4 gain in µm/µm).
+    used as they are. ``"max_integral"`` is :func:`max_integral_pi` with ``dynamics`` at
+    gain 1 and :data:`MAX_SENSITIVITY`. ``"thesis"`` is refused (no §3.4 gain in µm/µm).
     """
     if rule not in FEEDBACK_GAIN_RULES:
         raise ValueError(f"feedback_gains: must be one of {FEEDBACK_GAIN_RULES}, got {rule!r}")
@@ -160,6 +241,8 @@ def inverse_loop_pi_params(
         return PIParams(**opts)
     if rule == "thesis":
         raise ValueError("feedback_gains: 'thesis' has no meaning through the inverse (um/um)")
+    if rule == "max_integral":
+        return _with_discrete_gains(PIParams(**opts), *max_integral_pi(dynamics))
     thesis = PIParams()
     unit = PIParams(**(opts | {"kp": 1.0, "ki": thesis.ki / thesis.kp}))
     level = gain_margin(unit, dynamics, 1.0) / REQUIRED_GAIN_MARGIN

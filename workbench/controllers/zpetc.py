@@ -469,9 +469,11 @@ class ZPETCInverseLoopPI:
 
     so the loop sees hysteresis ∘ inverse ≈ 1 µm/µm, whatever the amplitude, times the
     linear dynamics. ``K_p`` is in µm/µm, ``K_i`` in 1/s. The variant's gains
-    (:func:`workbench.controllers.ff_feedback.inverse_loop_pi_params`): the §3.4 ratio
-    K_i/K_p (the Z-N integral time), at the level that gives a gain margin of 2 with the
-    identified lag at unit gain.
+    (:func:`workbench.controllers.ff_feedback.inverse_loop_pi_params`, ``feedback_gains``):
+    by default ``"max_integral"``, the largest K_i at a maximum sensitivity of 1.7 with the
+    identified lag at unit gain (MIGO, :func:`~workbench.controllers.ff_feedback.max_integral_pi`;
+    an integrator with K_i T_s = 0.87 on the derived rig); ``"gain_margin"``, the §3.4 ratio
+    K_i/K_p (the Z-N integral time) at the level that gives a gain margin of 2.
 
     Anti-windup on the total command: the error is not added to the sum while the previous
     command sat at a limit and adding it would push further out (conditional integration on
