@@ -251,8 +251,8 @@ def test_max_integral_meets_its_sensitivity_bound_and_a_brute_force_grid_finds_n
     # bound (a sensitivity bound alone admits loops that encircle -1: stability is checked)
     for kp_try in np.linspace(0.0, 2.0 * max(kp, 1.0), 41):
         for kis_try in kis * np.array([1.02, 1.1, 1.5]):
-            ok = _stable(kp_try, kis_try, pole) and _max_sensitivity(kp_try, kis_try, lag, 4000) <= 1.7
-            assert not ok
+            ms = _max_sensitivity(kp_try, kis_try, lag, 4000)
+            assert not (_stable(kp_try, kis_try, pole) and ms <= 1.7)
 
 
 def test_max_integral_rule_through_the_inverse_and_its_errors():
