@@ -15,10 +15,13 @@ chosen on, "calibration"; ``hw/pft1110-sim.toml``, the default rig derived by is
    against the floor (ratio), a replay of the learned command on an unseen seed, the true
    displacement's error, and the status; the P-type law for comparison;
 4. runs the single-trial controllers as the campaign's variants build them: ``zpetc_ff_pi``,
-   with the broadband lag and with the ``least_squares`` ARX model; ``zpetc_inv_pi``;
+   with the broadband lag and with the ``least_squares`` ARX model; ``zpetc_inv_pi``
+   (default MIGO gains, and the ``gain_margin`` gains);
    ``zpetc_ff_ampc``, with the fraction of samples whose RLS estimate the AMPC guard
    rejected; ``repetitive``, on its default inverse-loop base and on the open-loop base;
-5. repeats 3-4 with sensor noise x 3 (``BenchParams.sensor_noise_um``) and checks that no
+5. ``--ms-sweep`` instead runs only ``zpetc_inv_pi`` with the MIGO PI at M_s = 1.4, 1.7, 2.0
+   (the evidence its default M_s = 1.7 was chosen from, on the slow rig);
+6. repeats 3-4 with sensor noise x 3 (``BenchParams.sensor_noise_um``) and checks that no
    command left the limits.
 
 Run::
@@ -38,6 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from workbench.campaign.variants import BuildContext, Knobs, build_controller
+from workbench.controllers.ff_feedback import max_integral_pi
 from workbench.controllers.ilc import InverseModelILC, PTypeILC
 from workbench.ident.arx import ARXModel
 from workbench.learning import (
@@ -149,7 +153,10 @@ def run_single(rig, pim, arx, lag, refs):
             "zpetc_ff_pi (arx least_squares)": variant(
                 "zpetc_ff_pi", models=models | {"lag_model": arx["least_squares"]}
             ),
-            "zpetc_inv_pi (lag)": variant("zpetc_inv_pi"),
+            "zpetc_inv_pi (lag, MIGO M_s = 1.7: default)": variant("zpetc_inv_pi"),
+            "zpetc_inv_pi (lag, gain_margin)": variant(
+                "zpetc_inv_pi", {"feedback_gains": "gain_margin"}
+            ),
             "zpetc_ff_ampc (lag)": variant("zpetc_ff_ampc"),
             "repetitive (inverse-loop base)": variant("repetitive"),
             "repetitive (open-loop base)": variant("repetitive", {"base": "open_loop"}),
@@ -176,6 +183,31 @@ def run_single(rig, pim, arx, lag, refs):
         print(f"  {label}: " + " | ".join(cells) + f" | limits kept: {kept}{note}")
 
 
+#: The maximum sensitivities ``--ms-sweep`` compares (Åström & Hägglund's range is 1.2-2).
+MS_SWEEP = (1.4, 1.7, 2.0)
+
+
+def run_ms_sweep(rig, pim, lag, refs):
+    """``zpetc_inv_pi`` with the MIGO PI (:func:`max_integral_pi`) at each of :data:`MS_SWEEP`:
+    the evidence ``MAX_SENSITIVITY`` was chosen from (on the slow rig)."""
+    lim = command_limits(rig)
+    models = {"pi_model": pim, "lag_model": lag}
+    for ms in MS_SWEEP:
+        kp, kis = max_integral_pi(lag, 1.0, ms)
+        opts = {"kp": kp, "ki": kis / rig.dt_s}
+        errs = []
+        for name in refs:
+            v = VARIANTS["zpetc_inv_pi"]
+            ctx = BuildContext(v, name, lim, models, opts, Knobs("identified"))
+            tr = run_trial(rig, build_controller(ctx), make_reference(name, rig.dt_s))
+            errs.append(steady_percent(tr.trace))
+        cells = " | ".join(f"{n} {e:.3f} %" for n, e in zip(refs, errs, strict=True))
+        print(
+            f"  M_s = {ms}: K_p = {kp:.4f} um/um, K_i T_s = {kis:.4f}: {cells} | "
+            f"largest {max(errs):.3f} %"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rigs", nargs="+", default=list(ROLE))
@@ -184,12 +216,23 @@ def main() -> None:
     ap.add_argument("--ptype-iterations", type=int, default=10)
     ap.add_argument("--out", default=None, help="directory for the learned Parquet files")
     ap.add_argument("--no-noise3", action="store_true", help="skip the sensor noise x 3 runs")
+    ap.add_argument(
+        "--ms-sweep",
+        action="store_true",
+        help="only the zpetc_inv_pi M_s sweep (the evidence for MAX_SENSITIVITY), noise x 1",
+    )
     args = ap.parse_args()
     if args.out is not None:
         Path(args.out).mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     for rig_file in args.rigs:
         base = params_from_toml(ROOT / rig_file)
+        if args.ms_sweep:
+            rig = SimulatedBench(base)
+            pim, _ = identified_models(rig)
+            print(f"\n== {rig_file} ({ROLE.get(rig_file, '')}): zpetc_inv_pi, MIGO PI by M_s")
+            run_ms_sweep(rig, pim, identify_lag(rig), args.refs)
+            continue
         for scale in (1.0,) if args.no_noise3 else (1.0, 3.0):
             rig = SimulatedBench(base.replace(sensor_noise_um=base.sensor_noise_um * scale))
             tag = f"{Path(rig_file).stem}_noise{scale:g}"

@@ -49,7 +49,7 @@ based on non-convex optimization", *Automatica* 34 (1998) 585-601; Åström & H�
 PM >= 2 arcsin(1 / (2 M_s)). The default :data:`MAX_SENSITIVITY` = 1.7 was chosen on the
 slow rig from the three values 1.4, 1.7 and 2.0 of the range those authors recommend
 (1.2-2): the lowest largest max steady-state error of ``zpetc_inv_pi`` over the four
-references there (1.97, 1.45 and 1.50 %; ``python benchmarks/bench_learning.py --ms-sweep
+references there (2.01, 1.44 and 1.50 %; ``python benchmarks/bench_learning.py --ms-sweep
 --rigs hw/pft1110-slow.toml``); the default rig validates it unchanged. On a loop that is
 nearly a one-sample delay (the derived rig, lag pole 0.03) the design is an integrator,
 K_p = 0, K_i T_s = 2 − 2/M_s: the deadbeat u(k) = u(k-1) + e(k) would be M_s = 2.
