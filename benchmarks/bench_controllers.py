@@ -70,7 +70,9 @@ def controllers():
         ("zpetc_ff_pi", lambda: ZPETCFeedforwardPI(ZPETCFeedbackParams(_zpetc_params()))),
         (
             "zpetc_inv_pi",
-            lambda: ZPETCInverseLoopPI(ZPETCFeedbackParams(_zpetc_params(), _inv_pi())),
+            lambda: ZPETCInverseLoopPI(
+                ZPETCFeedbackParams(_zpetc_params(), _inv_pi("max_integral"))
+            ),
         ),
         ("zpetc_ff_ampc", lambda: ZPETCFeedforwardAMPC(ZPETCFeedbackParams(_zpetc_params()))),
         (
@@ -85,12 +87,13 @@ def controllers():
     ]
 
 
-def _inv_pi():
-    """The PI through the inverse at a gain margin of 2 on the Table 3.1 model."""
+def _inv_pi(rule: str = "gain_margin"):
+    """The PI through the inverse on the Table 3.1 model: by default at a gain margin of 2
+    (the repetitive variant's base), ``"max_integral"`` the zpetc_inv_pi variant's MIGO PI."""
     from workbench.controllers.base import CommandLimits
     from workbench.controllers.ff_feedback import inverse_loop_pi_params
 
-    return inverse_loop_pi_params("gain_margin", _zpetc_params().dynamics, {}, CommandLimits())
+    return inverse_loop_pi_params(rule, _zpetc_params().dynamics, {}, CommandLimits())
 
 
 def _zpetc_params() -> ZPETCParams:

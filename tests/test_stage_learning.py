@@ -151,7 +151,7 @@ def test_the_zpetc_and_repetitive_variants_run_on_the_identified_models(stage_ou
         },
     )
     models = decode_artifacts(pi | lag, ["pi_model", "lag_model"])
-    for key in ("zpetc_ff_pi", "zpetc_ff_ampc", "repetitive"):
+    for key in ("zpetc_ff_pi", "zpetc_inv_pi", "zpetc_ff_ampc", "repetitive"):
         _, row = run_case(
             CampaignCase(
                 key, "yd1", duration_s=1.0, rig=spec, models=models, steady_state_start_s=0.5

@@ -57,6 +57,7 @@ K_p = 0, K_i T_s = 2 − 2/M_s: the deadbeat u(k) = u(k-1) + e(k) would be M_s =
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field, replace
 from typing import Any
@@ -136,6 +137,7 @@ def _loop_response(dynamics: Any, gain: float, n: int) -> np.ndarray:
     return gain * big_g / float(dynamics.dc_gain)
 
 
+@functools.lru_cache(maxsize=64)
 def max_integral_pi(
     dynamics: Any, gain: float = 1.0, ms_max: float = MAX_SENSITIVITY, n: int = 1024
 ) -> tuple[float, float]:
@@ -151,7 +153,8 @@ def max_integral_pi(
     proportional-only limit; the pair with the largest ``K_i T_s`` is returned. Along that
     path (K_p, then K_i T_s, grown from 0) ``|1 + L| >= 1/M_s`` holds throughout, so the
     Nyquist curve never crosses −1 and the loop stays stable: a sensitivity bound alone
-    also admits loops that encircle −1 (tests/test_controllers_ff_feedback.py).
+    also admits loops that encircle −1 (tests/test_controllers_ff_feedback.py). Cached by
+    its (hashable) arguments: the trials build one controller per reference on one lag.
     """
     g = check_positive(gain, "gain")
     ms_max = float(ms_max)
