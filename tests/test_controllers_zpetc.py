@@ -218,3 +218,41 @@ def test_inverse_loop_gains_have_a_gain_margin_of_two_at_unit_gain():
         inverse_loop_pi_params("thesis", LAG, {}, CommandLimits())
     with pytest.raises(ValueError, match="^feedforward: needs a hysteresis model"):
         ZPETCInverseLoopPI(ZPETCFeedbackParams(ZPETCParams(dynamics=LAG), pi))
+
+
+def test_the_single_trial_controller_beats_the_thesis_best_at_every_reference_on_the_default_rig():
+    """Issue 13's must-show: ``zpetc_inv_pi`` with its defaults (MIGO gains, M_s chosen on the
+    slow rig), on models identified on the default rig as the pipeline identifies them, one
+    10 s trial per reference, max steady-state error (t >= 5 s) below Table 6.1's best row
+    (MRAC) at every reference; the command stays within the limits."""
+    import tomllib
+    from pathlib import Path
+
+    from workbench.campaign.variants import BuildContext, Knobs, build_controller
+    from workbench.learning import identify_lag
+    from workbench.reference.catalogue import VARIANTS, table_6_1_thesis
+    from workbench.rigs.acquire import acquire
+    from workbench.rigs.sim import SimulatedBench, params_from_toml
+    from workbench.signals import pi_identification_excitation
+    from workbench.signals import reference as make_reference
+    from workbench.stages.identify import _pi_outputs
+    from workbench.stages.invert import pi_model_from_frame
+    from workbench.trials import command_limits
+
+    root = Path(__file__).resolve().parents[1]
+    params = tomllib.loads((root / "pipelines/thesis.toml").read_text())["stages"]["identify"]
+    rig = SimulatedBench(params_from_toml(root / "hw/pft1110-sim.toml"))
+    pi_run, _ = acquire(rig, pi_identification_excitation())
+    models = {
+        "pi_model": pi_model_from_frame(_pi_outputs(pi_run, params["params"])["pi_model"]),
+        "lag_model": identify_lag(rig),
+    }
+    lim = command_limits(rig)
+    best = table_6_1_thesis().min()
+    for name in ("yd1", "yd2", "yd3", "yd4"):
+        ctx = BuildContext(VARIANTS["zpetc_inv_pi"], name, lim, models, {}, Knobs("identified"))
+        tr = run_trial(rig, build_controller(ctx), make_reference(name, rig.dt_s)).trace
+        e = tr["e_um"].to_numpy()[tr["t_s"].to_numpy() >= 5.0]
+        assert 100.0 * np.max(np.abs(e)) / 10.0 <= best[name], name
+        u = tr["u_V"].to_numpy()
+        assert lim.u_min_V <= u.min() and u.max() <= lim.u_max_V
