@@ -118,3 +118,33 @@ def test_the_variant_builds_the_inverse_loop_base_by_default():
     assert isinstance(build({"base": "open_loop"}).base, ZPETCFeedforward)
     with pytest.raises(ValueError, match="^base: must be one of"):
         build({"base": "pid"})
+
+
+@pytest.mark.parametrize(("gain", "status"), [(1.0, "ok"), (0.001, "stalled")])
+def test_fused_kernel_is_bitwise_the_step_loop_and_keeps_the_stall_record(gain, status):
+    # Ten 0.1 s periods of y_d2 on the default rig, inverse-loop base: the compiled step
+    # (workbench.fused_loop, no replay pass) gives the step loop's trace bit for bit, and the
+    # stall record it leaves gives the same status (gamma = 0.001 barely learns: "stalled").
+    from workbench.controllers.base import CommandLimits
+    from workbench.controllers.ff_feedback import inverse_loop_pi_params
+    from workbench.hysteresis.pi_model import PIModel
+
+    lag = ARXModel(a=(-0.0275,), b=(0.631,))  # the default rig's identified lag (rounded)
+    base = ZPETCParams(dynamics=lag, hysteresis=PIModel.table_2_1())
+    pi = inverse_loop_pi_params("gain_margin", lag, {}, CommandLimits())
+    sig = reference("yd2", DT, duration_s=1.0)
+    runs = []
+    for fused in (False, True):
+        ctrl = for_reference("yd2", base, base_feedback=pi, gain=gain)
+        res = run_trial(SimulatedBench.from_toml(), ctrl, sig, fused=fused, timing=False)
+        runs.append((res, ctrl.status))
+    (step, step_status), (fast, fast_status) = runs
+    assert step_status == fast_status and step_status[0] == status
+    assert (fast.trace["compute_ns"] < 0).all()  # the fused loop ran (it times no step)
+    for col in step.trace.columns.drop("compute_ns"):
+        assert step.trace[col].to_numpy().tobytes() == fast.trace[col].to_numpy().tobytes(), col
+
+
+def test_the_open_loop_base_has_no_compiled_step():
+    ctrl = for_reference("yd1", ZPETCParams(dynamics=PLANT))
+    assert ctrl.fused_kernel is None

@@ -68,9 +68,9 @@ def _assert_bitwise(step, fused):
 
 
 def test_every_workbench_variant_has_a_kernel():
-    # The thesis's six and every beyond-the-thesis variant but the AMPC-fed ZPETC and the
-    # repetitive controller (they run in the step loop).
-    assert set(VARIANTS) - set(KERNEL_VARIANTS) == {"zpetc_ff_ampc", "repetitive"}
+    # The thesis's six and every beyond-the-thesis variant but the AMPC-fed ZPETC (it runs
+    # in the step loop).
+    assert set(VARIANTS) - set(KERNEL_VARIANTS) == {"zpetc_ff_ampc"}
     rig = SimulatedBench()
     assert callable(getattr(rig, "fused_kernel", None))
     for key in KERNEL_VARIANTS:

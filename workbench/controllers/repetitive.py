@@ -42,6 +42,12 @@ period, a period that is no whole number of samples within 100 periods, or one l
 :data:`MAX_PERIOD_SAMPLES` (the memory limit: two buffers of N floats) is refused with one
 ``ValueError`` line.
 
+**Compiled step.** With the inverse-loop base the controller has a fused kernel
+(:mod:`workbench.fused_loop`; bitwise the step loop's trace, tests/test_fused_loop.py and
+tests/test_controllers_repetitive.py); the stall record is kept in O(1) memory
+(:func:`track_period_kernel`) by both, so a fused run without the replay pass reports the
+same status. The open-loop base runs in the step loop.
+
 Defaults (``γ = 1``, q above), one set for both rigs: chosen on the slow rig
 ``hw/pft1110-slow.toml`` (calibration), validated unchanged on ``hw/pft1110-fast.toml``.
 """
@@ -57,10 +63,12 @@ import numpy as np
 
 from workbench.controllers.pi import PIParams
 from workbench.controllers.zpetc import (
+    INVERSE_LOOP_DIAGNOSTICS,
     ZPETCFeedbackParams,
     ZPETCFeedforward,
     ZPETCInverseLoopPI,
     ZPETCParams,
+    _zpetc_inverse_loop_fused,
 )
 from workbench.validation import as_1d_finite, check_int, check_positive
 
@@ -115,6 +123,49 @@ def rc_step_kernel(e_now, k, n, p, gain, q, e_buf, r_buf, out):  # pragma: no co
     r_buf[t % size] = prev + gain * acc
     for j in range(p + 1):
         out[j] = r_buf[(k + j) % size]
+
+
+@numba.njit(cache=True)
+def track_period_kernel(e_now, k, k_learn, n, track, ring):  # pragma: no cover - numba
+    """The stall record in O(1) memory: ``track = [running max |e| of the current period,
+    periods completed, min of the periods' maxima before the last len(ring)]`` and ``ring``
+    the last ``len(ring)`` periods' maxima (period j at ``ring[j % len(ring)]``)."""
+    if k < k_learn:
+        return
+    a = abs(e_now)
+    if a > track[0]:
+        track[0] = a
+    if (k - k_learn + 1) % n == 0:
+        size = ring.shape[0]
+        count = int(track[1])
+        slot = count % size
+        if count >= size and ring[slot] < track[2]:
+            track[2] = ring[slot]
+        ring[slot] = track[0]
+        track[1] = count + 1
+        track[0] = 0.0
+
+
+@numba.njit(cache=True)
+def _repetitive_inverse_loop_fused(state, y, window, k, diag):  # pragma: no cover - numba
+    """:meth:`RepetitiveController.step` on the inverse-loop base, compiled (same operations,
+    same order): the correction, the stall record, then the base's kernel on y_d + r."""
+    base, e_buf, r_buf, win, q, rp, track, ring, wbuf, dbase = state
+    e = window[0] - y
+    k_learn = int(rp[0])
+    learned = e if k >= k_learn else 0.0
+    rc_step_kernel(learned, k, int(rp[1]), int(rp[2]), rp[3], q, e_buf, r_buf, win)
+    track_period_kernel(e, k, k_learn, int(rp[1]), track, ring)
+    for j in range(wbuf.shape[0]):
+        wbuf[j] = window[j] + win[j]
+    u = _zpetc_inverse_loop_fused(base, y, wbuf, k, dbase)
+    diag[0] = win[0]
+    diag[1] = dbase[2]  # the base's e_um (of y_d + r) overrides the controller's own
+    diag[2] = dbase[0]
+    diag[3] = dbase[1]
+    for i in range(3, 7):
+        diag[i + 1] = dbase[i]
+    return u
 
 
 @dataclass(frozen=True)
@@ -207,6 +258,8 @@ class RepetitiveController:
         self._e = np.zeros(size)
         self._r = np.zeros(size)
         self._win = np.zeros(self.preview + 1)
+        self._track = np.zeros(3)
+        self._ring = np.zeros(p.stall_patience)
         self.reset()
 
     def reset(self) -> None:
@@ -215,8 +268,8 @@ class RepetitiveController:
         self._r[:] = 0.0
         self.base.reset()
         self._err = 0.0
-        self._period_max: list[float] = []
-        self._running_max = 0.0
+        self._track[:] = (0.0, 0.0, math.inf)
+        self._ring[:] = 0.0
 
     def step(self, y_um: float, yd_preview_um: np.ndarray, k: int) -> float:
         """Return the base's u(k) for the corrected reference y_d + r, V."""
@@ -230,12 +283,34 @@ class RepetitiveController:
             learned, int(k), self.n, self.preview, self.gain, self.q, self._e, self._r, self._win
         )
         self._err = e
-        if k >= self._k_learn:
-            self._running_max = max(self._running_max, abs(e))
-            if (k - self._k_learn + 1) % self.n == 0:
-                self._period_max.append(self._running_max)
-                self._running_max = 0.0
+        track_period_kernel(e, int(k), self._k_learn, self.n, self._track, self._ring)
         return self.base.step(y, yd[: self.preview + 1] + self._win, k)
+
+    @property
+    def fused_kernel(self):
+        """:meth:`kernel` with the inverse-loop base (the variant's default); ``None`` with
+        the open-loop base, which has no compiled step (the trial runs the step loop)."""
+        return self.kernel if isinstance(self.base, ZPETCInverseLoopPI) else None
+
+    def kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (from the current state; the
+        stall record is the controller's own arrays, so :attr:`status` reads the fused run)."""
+        from workbench.fused_loop import ControllerKernel
+
+        rp = np.array([float(self._k_learn), float(self.n), float(self.preview), self.gain])
+        state = (
+            self.base.fused_kernel().state,
+            self._e.copy(),
+            self._r.copy(),
+            self._win.copy(),
+            self.q,
+            rp,
+            self._track,
+            self._ring,
+            np.zeros(self.preview + 1),
+            np.zeros(len(INVERSE_LOOP_DIAGNOSTICS)),
+        )
+        return ControllerKernel(_repetitive_inverse_loop_fused, state, tuple(self.diagnostics))
 
     @property
     def status(self) -> tuple[str, str]:
@@ -243,17 +318,15 @@ class RepetitiveController:
         max errors improved by ``stall_improvement`` on the best period before them while
         above ``stall_error_um``; ``("ok", "")`` otherwise (also with too few periods)."""
         p = self.params
-        m = np.asarray(self._period_max)
-        if m.size < p.stall_patience + 1:
+        count = int(self._track[1])
+        if count < p.stall_patience + 1:
             return "ok", ""
-        recent, best_before = (
-            float(m[-p.stall_patience :].min()),
-            float(m[: -p.stall_patience].min()),
-        )
-        if m[-1] <= p.stall_error_um or recent < (1.0 - p.stall_improvement) * best_before:
+        recent, best_before = float(self._ring.min()), float(self._track[2])
+        last = float(self._ring[(count - 1) % p.stall_patience])
+        if last <= p.stall_error_um or recent < (1.0 - p.stall_improvement) * best_before:
             return "ok", ""
         return "stalled", (
-            f"repetitive control stopped improving: max |e| {m[-1]:.3g} um in period {m.size}, "
+            f"repetitive control stopped improving: max |e| {last:.3g} um in period {count}, "
             f"best of the last {p.stall_patience} {recent:.3g} um vs {best_before:.3g} um before"
         )
 
@@ -289,4 +362,5 @@ __all__ = [
     "for_reference",
     "period_samples",
     "rc_step_kernel",
+    "track_period_kernel",
 ]
