@@ -271,3 +271,19 @@ def test_max_integral_rule_through_the_inverse_and_its_errors():
         max_integral_pi(lag, 1.0, 1.0)
     with pytest.raises(ValueError, match="^gain"):
         max_integral_pi(lag, -1.0)
+
+
+def test_max_integral_rule_in_volts_designs_at_the_largest_incremental_gain():
+    from workbench.controllers.ff_feedback import (
+        feedback_pi_params,
+        incremental_gain_range,
+        max_integral_pi,
+    )
+    from workbench.hysteresis.pi_model import PIModel
+    from workbench.ident.arx import ARXModel
+
+    lag, model, lim = ARXModel(a=(-0.9,), b=(0.1,)), PIModel.table_2_1(), CommandLimits()
+    pi = feedback_pi_params("max_integral", model, lag, None, {}, lim)
+    _, g_max = incremental_gain_range(model, (lim.u_min_V, lim.u_max_V))
+    assert (pi.kp, pi.ki_discrete) == pytest.approx(max_integral_pi(lag, g_max))
+    assert feedback_pi_params("max_integral", model, lag, None, {"kp": 0.3}, lim).kp == 0.3

@@ -203,7 +203,8 @@ def feedback_pi_params(
     they are. Otherwise ``"gain_margin"`` scales the §3.4 gains by
     ``min(1, gain_margin / REQUIRED_GAIN_MARGIN)``, the margin taken with ``dynamics`` at the
     largest incremental gain of ``hysteresis`` (the PI model the feedforward inverts, on
-    ``u_range_V``, default ``limits``); ``"thesis"`` keeps them.
+    ``u_range_V``, default ``limits``); ``"max_integral"`` designs them by
+    :func:`max_integral_pi` at that largest incremental gain; ``"thesis"`` keeps them.
     """
     if rule not in FEEDBACK_GAIN_RULES:
         raise ValueError(f"feedback_gains: must be one of {FEEDBACK_GAIN_RULES}, got {rule!r}")
