@@ -24,6 +24,7 @@ from workbench.report.index import RECORDING_NAME, flatten_parameters, write_ind
 from workbench.report.inputs import ReportInputs, trials_from_artifacts
 from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
+from workbench.report.seed_medians import table_6_1_by_median
 from workbench.report.seed_spread import seed_spread_section
 from workbench.report.table_files import TableOutput
 from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
@@ -102,7 +103,7 @@ def write_tables(inputs: ReportInputs, out_dir: Path) -> list[TableOutput]:
         table_2_2(inputs.inverse_table_2_2, out_dir, identified_inverse=inputs.inverse_pi),
         table_3_1(inputs.arx_models, out_dir),
         table_5_1(inputs.mrac_settings, out_dir),
-        table_6_1(inputs.table_6_1, out_dir),
+        table_6_1(table_6_1_by_median(inputs.table_6_1, inputs.table_6_1_seeds), out_dir),
         compute_time_table(inputs.compute_time, out_dir),
     ]
 
@@ -198,7 +199,8 @@ def write_report(
             )[0]
         )
     if options.seed_spread is not None:
-        sections.append(seed_spread_section(read_result(options.seed_spread), rd)[0])
+        ends = read_result(options.seed_spread)
+        sections.append(seed_spread_section(inputs.table_6_1_seeds, ends, rd)[0])
     facts = caption_facts(inputs)
     captions = {w.spec.number: figure_caption(w.spec, facts) for w in figures.written}
     name = options.run_name or rd.name
