@@ -360,7 +360,7 @@ SWEEP_ROWS_SHOWN = 200
     type=click.Path(dir_okay=False),
     default=None,
     metavar="FILE",
-    help="A sweep declaration (TOML: [sweep], [grid] or [sample], [rig]), e.g."
+    help="A sweep declaration (TOML: [sweep], [grid], [sample] or [monte_carlo], [rig]), e.g."
     " pipelines/sweeps/mrac_sensitivity.toml. Its pipeline replaces --config.",
 )
 @click.option(
@@ -417,12 +417,16 @@ def sweep(
     its values set, run up to --until in its own store (data/<pipeline>/sweeps/<id>/);
     stages no variant touches are built once and shared. The collected artifacts get one
     leading column per swept key and are written to
-    data/<pipeline>/sweeps/sweep-<id>/<artifact>.parquet.
+    data/<pipeline>/sweeps/sweep-<id>/<artifact>.parquet. A [monte_carlo] declaration
+    runs the campaign on N drawn rigs with the nominal models instead (chunks per worker,
+    finished cases cached: an interrupted sweep resumes) and writes one row per case,
+    controller and reference to data/<pipeline>/sweeps/<name>/monte_carlo.parquet.
 
     \b
     Examples:
       wb sweep --grid trials.mrac_gain_scale=0.5,1,2
       wb sweep --from pipelines/sweeps/mrac_sensitivity.toml --csv mrac.csv
+      wb sweep --from pipelines/sweeps/monte_carlo.toml --executor dask
     """
     import pandas as pd
 
@@ -439,6 +443,15 @@ def sweep(
     else:
         decl = grid_declaration(find_config(config), grid, overrides, collect or None, until)
     reporter = Reporter(quiet=quiet)
+    if decl.monte_carlo is not None:
+        from workbench.cli.monte_carlo import run_and_print
+
+        if until or collect:
+            raise ConfigError("sweep: --until and --collect do not apply to a [monte_carlo] sweep")
+
+        with _make_executor(executor, jobs, scheduler) as ex:
+            run_and_print(decl, ex, reporter, lock_timeout, csv_path)
+        return
     with _make_executor(executor, jobs, scheduler) as ex:
         res = run_declaration(decl, ex, reporter, lock_timeout)
     with pd.option_context("display.width", 160, "display.max_columns", 30):

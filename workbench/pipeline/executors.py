@@ -2,9 +2,15 @@
 
 All three have one method that matters, ``map(fn, items) -> list``: results in the order of
 ``items``, exceptions re-raised in the caller (the first failing item's, in item order).
+A long fan-out that keeps what it has, such as a Monte-Carlo sweep that stores each finished
+chunk, uses ``map_unordered(fn, items, shared)``: ``(index, result)`` pairs as they finish,
+each call ``fn(shared, item)``; ``shared`` (models, a rig spec) is sent to each worker once
+(Dask: scattered, broadcast), not once per item.
 ``fn`` must be a module-level function (picklable by reference) and items must be picklable.
 Results are identical across executors because each item is computed by the same pure
-function; only where it runs differs.
+function; only where it runs differs. On Dask the items themselves are scattered before the
+map, so no large item is embedded in the task graph (distributed warns about graphs over
+10 MB: "Sending large graph").
 
 A stage uses ``ctx.executor.map(run_one_case, cases)``; the pool or cluster is started on
 the first ``map`` call, so stages that do not fan out cost nothing.
@@ -19,8 +25,8 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
-from collections.abc import Callable, Iterable
-from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+from collections.abc import Callable, Iterable, Iterator
+from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, as_completed, wait
 from typing import Any
 
 from .shutdown import watch_parent
@@ -45,6 +51,13 @@ class Executor:
     def map(
         self, fn: Callable[[Any], Any], items: Iterable[Any], progress: ProgressFn | None = None
     ) -> list:
+        raise NotImplementedError
+
+    def map_unordered(
+        self, fn: Callable[[Any, Any], Any], items: Iterable[Any], shared: Any = None
+    ) -> Iterator[tuple[int, Any]]:
+        """``(index, fn(shared, item))`` for each item, in the order they finish; the first
+        error is raised when it arrives (the items not started are cancelled)."""
         raise NotImplementedError
 
     def close(self) -> None:
@@ -80,6 +93,10 @@ class SerialExecutor(Executor):
             if progress is not None:
                 progress(i + 1, len(items))
         return out
+
+    def map_unordered(self, fn, items, shared=None):
+        for i, item in enumerate(items):
+            yield i, fn(shared, item)
 
 
 class LocalPoolExecutor(Executor):
@@ -120,6 +137,19 @@ class LocalPoolExecutor(Executor):
         pool = self._ensure()
         futures = [pool.submit(fn, item) for item in items]
         return _collect(futures, progress, lambda f: f.result())
+
+    def map_unordered(self, fn, items, shared=None):
+        items = list(items)
+        if not items:
+            return
+        pool = self._ensure()
+        futures = {pool.submit(fn, shared, item): i for i, item in enumerate(items)}
+        try:
+            for f in as_completed(futures):
+                yield futures[f], f.result()
+        finally:
+            for f in futures:
+                f.cancel()
 
     def close(self):
         if self._pool is not None:
@@ -216,7 +246,8 @@ class DaskExecutor(Executor):
         if not items:
             return []
         client = self._ensure()
-        futures = client.map(fn, items, pure=False)
+        data = client.scatter(items, hash=False)  # to the workers, not into the graph
+        futures = client.map(fn, data, pure=False)
         total = len(futures)
         try:
             from distributed import as_completed
@@ -226,7 +257,24 @@ class DaskExecutor(Executor):
                     progress(n, total)
             return client.gather(futures, errors="raise")
         finally:
-            client.cancel(futures)
+            client.cancel([*futures, *data])
+
+    def map_unordered(self, fn, items, shared=None):
+        items = list(items)
+        if not items:
+            return
+        from distributed import as_completed
+
+        client = self._ensure()
+        common = client.scatter(shared, broadcast=True, hash=False)
+        data = client.scatter(items, hash=False)
+        futures = [client.submit(fn, common, d, pure=False) for d in data]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for f in as_completed(futures):
+                yield index[f.key], f.result()
+        finally:
+            client.cancel([*futures, *data, common])
 
     def close(self):
         if self._client is not None:

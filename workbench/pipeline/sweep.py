@@ -26,6 +26,12 @@ One sweep format, a declaration file (TOML; ``wb sweep --from FILE``)::
     low = 1e-4                         # bounds (normal: optional, resampled until inside)
     high = 1e-2                        # normal: mean = ..., std = ...
 
+    [monte_carlo]                      # or a Monte-Carlo study: rigs drawn per case, the
+    cases = 42                         # campaign on each, nominal models, small metric rows
+    seed = 15                          # (workbench.campaign.monte_carlo describes the table;
+    [monte_carlo.params]               # workbench.pipeline.monte_carlo runs it)
+    driver_tau_ms = { dist = "lognormal", median = 0.013, sigma = 0.5, low = 0.002, high = 0.1 }
+
 Keys are ``--set`` keys (``stage.param[.sub]``: the value replaces the parameter, a table
 for a table) or ``rig.<BenchParams field>``, which goes into ``rig_overrides`` of every stage
 that has one (acquire and trials: :func:`workbench.rigs.load_rig`); the key ``rig`` takes a
@@ -66,6 +72,8 @@ from .store import read_artifact, write_frame
 
 #: Distributions of a ``[sample]`` parameter.
 DISTRIBUTIONS = ("uniform", "log_uniform", "normal")
+#: The kinds of sweep (one table each): a grid, sampled pipeline variants, Monte-Carlo.
+_KINDS = ("grid", "sample", "monte_carlo")
 #: Key prefix of a rig override.
 RIG_PREFIX = "rig."
 #: A ``[sweep] name``: one directory name.
@@ -101,6 +109,9 @@ class SweepDeclaration:
     until: str | None = None
     describe: dict[str, Any] = field(default_factory=dict)
     name: str | None = None
+    #: A Monte-Carlo study (``[monte_carlo]``; :mod:`workbench.campaign.monte_carlo`), run
+    #: by :func:`workbench.pipeline.monte_carlo.run_monte_carlo` instead of the points.
+    monte_carlo: Any = None
 
 
 def parse_grid(raw: dict, grid: Iterable[str]) -> dict[str, list]:
@@ -249,14 +260,26 @@ def parse_sweep(path: str | Path, overrides: Iterable[str] = ()) -> SweepDeclara
     path = Path(path)
     raw = read_toml(path)
     head = raw.get("sweep", {})
-    unknown = set(raw) - {"sweep", "rig", "grid", "sample"}
+    unknown = set(raw) - {"sweep", "rig", *_KINDS}
     if unknown:
         raise ConfigError(f"{path}: unknown table(s) {sorted(unknown)}")
     if "pipeline" not in head:
         raise ConfigError(f"{path}: [sweep] needs pipeline = 'path/to/pipeline.toml'")
-    if ("grid" in raw) == ("sample" in raw):
-        raise ConfigError(f"{path}: give either [grid] or [sample]")
-    points = _grid_points(raw["grid"]) if "grid" in raw else _sample_points(raw["sample"])
+    if sum(k in raw for k in _KINDS) != 1:
+        raise ConfigError(f"{path}: give exactly one of [grid], [sample] or [monte_carlo]")
+    monte_carlo = None
+    if "monte_carlo" in raw:
+        from workbench.campaign.monte_carlo import parse_monte_carlo
+
+        try:
+            monte_carlo = parse_monte_carlo(raw["monte_carlo"])
+        except ValueError as exc:
+            raise ConfigError(f"{path}: {exc}") from None
+        points = []
+    elif "grid" in raw:
+        points = _grid_points(raw["grid"])
+    else:
+        points = _sample_points(raw["sample"])
     name = head.get("name")
     if name is not None and not (isinstance(name, str) and _NAME.match(name)):
         raise ConfigError(f"{path}: [sweep] name must be a plain directory name, got {name!r}")
@@ -267,8 +290,9 @@ def parse_sweep(path: str | Path, overrides: Iterable[str] = ()) -> SweepDeclara
         rig=dict(raw.get("rig", {})),
         collect=tuple(head.get("collect", ())),
         until=head.get("until"),
-        describe={k: raw[k] for k in ("grid", "sample", "rig") if k in raw},
+        describe={k: raw[k] for k in (*_KINDS, "rig") if k in raw},
         name=name,
+        monte_carlo=monte_carlo,
     )
 
 
