@@ -94,9 +94,9 @@ RESULT_UNITS = {
 
 
 def _float_fields() -> set[str]:
-    return {
-        f.name for f in dataclasses.fields(BenchParams) if f.type in ("float", float)
-    } - {"dt_s"}
+    return {f.name for f in dataclasses.fields(BenchParams) if f.type in ("float", float)} - {
+        "dt_s"
+    }
 
 
 @dataclass(frozen=True)

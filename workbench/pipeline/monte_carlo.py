@@ -162,8 +162,8 @@ def run_monte_carlo(
         an artifact no stage produces, or a drawn rig is not a valid bench.
     """
     from workbench.campaign.monte_carlo import (
-        RESULT_UNITS,
         DERIVED,
+        RESULT_UNITS,
         MonteCarloShared,
         bound_percent,
         run_chunk,
@@ -231,9 +231,7 @@ def run_monte_carlo(
         shared = MonteCarloShared(tuple(templates), rig)
         fresh: dict[str, pd.DataFrame] = {}
         payload = [[c for _, c in chunk] for chunk in chunks]
-        for n, (i, rows) in enumerate(
-            executor.map_unordered(run_chunk, payload, shared), start=1
-        ):
+        for n, (i, rows) in enumerate(executor.map_unordered(run_chunk, payload, shared), start=1):
             rows = rows.assign(case_key=np.repeat([k for k, _ in chunks[i]], len(templates)))
             write_frame(
                 cases_dir / f"{hash_bytes(''.join(k for k, _ in chunks[i]).encode())[:16]}.parquet",
@@ -247,9 +245,8 @@ def run_monte_carlo(
         table = pd.concat([by_key[k] for k in keys], ignore_index=True)
         cpu = float(sum(g["cpu_s"].sum() for g in fresh.values()))
         table = table.drop(columns="case_key")
-        table["bound_percent"] = [
-            bound_percent(spec, c, r) for c, r in zip(table.controller, table.reference, strict=True)
-        ]
+        cells = zip(table["controller"], table["reference"], strict=True)
+        table["bound_percent"] = [bound_percent(spec, c, r) for c, r in cells]
         units = RESULT_UNITS | {d.key: DERIVED[d.key] for d in spec.params if d.key in DERIVED}
         table.attrs = {"units": units}
         path = out_dir / RESULT_NAME
@@ -268,6 +265,4 @@ def run_monte_carlo(
         f"monte carlo: {len(todo)} cases ran in {wall:.1f} s wall, {cpu:.1f} s worker CPU "
         f"({cpu / max(1, n_trials) * 1e3:.1f} ms per trial) -> {path}"
     )
-    return MonteCarloResult(
-        table, path, len(todo), len(mc_cases) - len(todo), n_trials, wall, cpu
-    )
+    return MonteCarloResult(table, path, len(todo), len(mc_cases) - len(todo), n_trials, wall, cpu)
