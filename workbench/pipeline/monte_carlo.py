@@ -228,6 +228,8 @@ def run_monte_carlo(
             f"({n_trials} trials) on {executor.describe()}"
         )
         chunks = _chunks(todo, executor.jobs)
+        reporter.stage_start("monte_carlo", f"{len(todo)} of {len(mc_cases)} cases to run")
+        t_run = time.perf_counter()
         shared = MonteCarloShared(tuple(templates), rig)
         fresh: dict[str, pd.DataFrame] = {}
         payload = [[c for _, c in chunk] for chunk in chunks]
@@ -240,6 +242,7 @@ def run_monte_carlo(
             )
             fresh.update({k: g for k, g in rows.groupby("case_key", sort=False)})
             reporter.progress(n, len(chunks), "chunks")
+        reporter.stage_end("monte_carlo", f"ran ({n_trials} trials)", time.perf_counter() - t_run)
         wall = time.perf_counter() - t0
         by_key = cached | fresh
         table = pd.concat([by_key[k] for k in keys], ignore_index=True)
