@@ -385,3 +385,22 @@ def test_dask_local_cluster_gives_the_serial_rows_without_a_large_graph(project)
             client.submit(run_chunk, shared, [], pure=False).result()
     cols = ["case", "controller", "reference", "status", "max_ss_error_percent"]
     pd.testing.assert_frame_equal(res.table[cols], serial[cols])
+
+
+# ------------------------------------------------------------------ the report section
+def test_the_report_section_draws_the_sweep_or_names_the_command(project, tmp_path):
+    from workbench.report.document import Image, Paragraph, Table
+    from workbench.report.monte_carlo import COMMAND, monte_carlo_section, read_monte_carlo
+
+    sec, tables = monte_carlo_section(read_monte_carlo(tmp_path / "none.parquet"), tmp_path)
+    assert tables == [] and COMMAND in sec.blocks[0].text
+    f = _declaration(project, "report", 3, '["pi", "mpc"]')
+    res = run_monte_carlo(parse_sweep(f), SerialExecutor(), Reporter(quiet=True))
+    sec, (table,) = monte_carlo_section(read_monte_carlo(res.path), tmp_path)
+    assert (tmp_path / "figures" / "monte_carlo.png").stat().st_size > 10_000
+    bound = pd.read_csv(table.csv_path)
+    assert len(bound) == 2 and set(bound["n_cases"]) == {3}
+    expected = meet_probability(res.table)
+    assert bound["p_meet_bound"].tolist() == expected["p_meet_bound"].tolist()
+    assert [type(b) for b in sec.blocks] == [Paragraph, Image, Table]
+    assert "hysteresis_scale uniform on [0.78, 1.22]" in str(sec.blocks[0].text)

@@ -92,6 +92,15 @@ RESULT_UNITS = {
     "cpu_s": "s",
 }
 
+#: Units of the :func:`meet_probability` columns.
+SUMMARY_UNITS = {
+    "n_cases": "-",
+    "n_ok": "-",
+    "median_error_percent": "% of amplitude",
+    "p95_error_percent": "% of amplitude",
+    "p_meet_bound": "-",
+}
+
 
 def _float_fields() -> set[str]:
     return {f.name for f in dataclasses.fields(BenchParams) if f.type in ("float", float)} - {

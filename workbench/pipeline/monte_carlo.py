@@ -17,7 +17,10 @@ The study itself (distributions, the sampled rigs, the per-chunk worker, the bou
 4. each finished chunk is written at once to ``<out>/cases/<chunk>.parquet`` with every
    case's key, so a killed sweep keeps its finished cases and a re-run runs only the rest;
 5. the rows of every case, with the error bound of their cell, go to
-   ``<out>/monte_carlo.parquet`` (``<out>`` = ``data/<pipeline>/sweeps/<[sweep] name>/``).
+   ``<out>/monte_carlo.parquet`` (``<out>`` = ``data/<pipeline>/sweeps/<[sweep] name>/``),
+   and the probability of meeting the bound per controller and reference
+   (:func:`~workbench.campaign.monte_carlo.meet_probability`) to
+   ``<out>/monte_carlo_bound.parquet``, the table the report shows.
 
 A case's key hashes the template's trial key (:func:`workbench.campaign.case_cache.case_key`:
 the variant, its options and settings, the models, the code closure, the reference,
@@ -50,6 +53,8 @@ __all__ = ["CHUNKS_PER_WORKER", "RESULT_NAME", "MonteCarloResult", "run_monte_ca
 CHUNKS_PER_WORKER = 4
 #: The result file in the sweep's directory.
 RESULT_NAME = "monte_carlo.parquet"
+#: The probability of meeting the bound per controller and reference, beside the rows.
+SUMMARY_NAME = "monte_carlo_bound.parquet"
 #: The cached chunks' directory in the sweep's directory.
 CASES_DIR = "cases"
 TRIALS_FN = "workbench.stages.trials:trials"
@@ -164,8 +169,10 @@ def run_monte_carlo(
     from workbench.campaign.monte_carlo import (
         DERIVED,
         RESULT_UNITS,
+        SUMMARY_UNITS,
         MonteCarloShared,
         bound_percent,
+        meet_probability,
         run_chunk,
         sample_cases,
     )
@@ -252,6 +259,8 @@ def run_monte_carlo(
         table["bound_percent"] = [bound_percent(spec, c, r) for c, r in cells]
         units = RESULT_UNITS | {d.key: DERIVED[d.key] for d in spec.params if d.key in DERIVED}
         table.attrs = {"units": units}
+        summary = meet_probability(table)
+        summary.attrs = {"units": {k: units[k] for k in ("bound_percent",)} | SUMMARY_UNITS}
         path = out_dir / RESULT_NAME
         write_frame(
             path,
@@ -263,6 +272,11 @@ def run_monte_carlo(
                 "deterministic": False,  # cpu_s is measured
                 "nominal_rig": rig.source,
             },
+        )
+        write_frame(
+            out_dir / SUMMARY_NAME,
+            summary,
+            {"pipeline": p.name, "sweep": {"monte_carlo": spec.describe()}, "artifact": "bound"},
         )
     reporter.message(
         f"monte carlo: {len(todo)} cases ran in {wall:.1f} s wall, {cpu:.1f} s worker CPU "

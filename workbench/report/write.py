@@ -20,6 +20,7 @@ from workbench.report.claims import Claim, report_claims
 from workbench.report.conclusion_map import conclusion_map_section, read_result
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
 from workbench.report.inputs import ReportInputs
+from workbench.report.monte_carlo import monte_carlo_section, read_monte_carlo
 from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
 from workbench.report.seed_spread import seed_spread_section
@@ -54,6 +55,9 @@ class ReportOptions:
         such section. A path to a missing file: the section names the sweep command.
     seed_spread : Path, optional
         The seed sweep's result (:mod:`workbench.report.seed_spread`), as ``conclusion_map``.
+    monte_carlo : Path, optional
+        The Monte-Carlo sweep's rows (:mod:`workbench.report.monte_carlo`), as
+        ``conclusion_map``.
     """
 
     formats: tuple[str, ...] = ("png",)
@@ -64,6 +68,7 @@ class ReportOptions:
     provenance: RunRecord | None = None
     conclusion_map: Path | None = None
     seed_spread: Path | None = None
+    monte_carlo: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -170,6 +175,9 @@ def write_report(
         )
     if options.seed_spread is not None:
         sections.append(seed_spread_section(read_result(options.seed_spread), rd)[0])
+    if options.monte_carlo is not None:
+        mc = read_monte_carlo(options.monte_carlo)
+        sections.append(monte_carlo_section(mc, rd, options.formats)[0])
     facts = caption_facts(inputs)
     captions = {w.spec.number: figure_caption(w.spec, facts) for w in figures.written}
     name = options.run_name or rd.name

@@ -71,6 +71,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             if params.get("conclusion_map")
             else None,
             seed_spread=ctx.root / params["seed_spread"] if params.get("seed_spread") else None,
+            monte_carlo=ctx.root / params["monte_carlo"] if params.get("monte_carlo") else None,
         ),
         map_fn=lambda fn, items: ctx.map(fn, items, what="figure families"),
     )
