@@ -13,12 +13,19 @@ Issue 15, items 1 and 6. Prints, as medians and ratios:
    the workers used (1 for the serial loops). The parallel runs are timed after one warm-up
    map over the same executor, so numba's per-process compilation of the fused driver
    (about 1 s per controller kind and process, not cacheable on disk) is reported apart.
-3. **A Monte-Carlo sweep estimate**: ``--mc N`` cases (default 1000) on the pool with
-   2 workers, wall time from start to the last result, compilation included; target ≤ 60 s.
-   With ``--mc-measure M < N`` only M cases run and the time is extrapolated linearly
-   (printed as such).
+3. **A real Monte-Carlo sweep** through the code path of ``wb sweep --from
+   pipelines/sweeps/monte_carlo.toml`` (:func:`workbench.pipeline.monte_carlo.
+   run_monte_carlo`): its cases raised to at least ``--mc`` trials (default 1000: 42 cases ×
+   6 controllers × 4 references = 1008), on a fresh pool with 2 workers (or ``--mc-executor
+   dask``: a LocalCluster with 2 workers), into a fresh directory (no case from a cache), the
+   nominal models' stages brought up to date first in the main store (``data/thesis``) and
+   timed apart. Wall time from the call to the written Parquet (pool start-up, imports and
+   numba's cache loads in the workers included); target ≤ 60 s. Also the trials' CPU time
+   per trial (the sum over the workers), a figure that does not depend on the machine's load,
+   and the load average before and after (``os.getloadavg``). ``--mc-measure M`` runs only
+   M trials and extrapolates linearly (printed as such).
 
-The Monte-Carlo mix: every workbench variant with a compiled kernel
+The Monte-Carlo mix of part 2: every workbench variant with a compiled kernel
 (:func:`workbench.campaign.variants.kernel_variants`) on every reference, in turn; each case's rig
 is the default bench with the driver resistance (τ = R·C), hysteresis scale ``a0``, creep
 gains and sensor noise drawn uniformly within ±20 % (noise 0.5-2 nm) from ``--seed``;
@@ -29,7 +36,7 @@ no per-case re-identification).
 Run::
 
     python benchmarks/bench_sweep.py [--repeats 5] [--rate-cases 72] [--mc 1000]
-        [--mc-measure 1000] [--duration 10]
+        [--mc-measure M] [--mc-executor local|dask] [--duration 10] [--skip-rates]
 """
 
 from __future__ import annotations
@@ -142,17 +149,9 @@ def _rate(fn, cases, executor=None) -> float:
     return len(cases) / wall
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--duration", type=float, default=10.0, help="trial length, s")
-    ap.add_argument("--rate-cases", type=int, default=72, help="cases per throughput run")
-    ap.add_argument("--mc", type=int, default=1000, help="Monte-Carlo cases to estimate")
-    ap.add_argument("--mc-measure", type=int, default=None, help="cases to run (default --mc)")
-    ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args()
+def trial_and_rates(args) -> None:
+    """Parts 1 and 2 (module docstring)."""
     d = args.duration
-
     # 1. One trial, step loop against fused loop.
     _one_trial(True, d)
     _one_trial(False, d)
@@ -194,21 +193,87 @@ def main() -> None:
     for name, s in compile_s.items():
         print(f"  {name}: first map (start-up + compilation) {s:.1f} s")
 
-    # 3. Monte-Carlo sweep on the pool, compilation included.
-    n_run = args.mc if args.mc_measure is None else min(args.mc_measure, args.mc)
-    mc = mc_cases(n_run, args.seed + 1, d)
-    with LocalPoolExecutor(WORKERS) as ex:
-        t0 = time.perf_counter()
-        out = ex.map(_untimed, mc)
-        wall = time.perf_counter() - t0
-    ok = sum(1 for s, _ in out if s == "ok")
-    est = wall * args.mc / n_run
-    how = "measured" if n_run == args.mc else f"extrapolated from {n_run} cases"
-    print(f"Monte-Carlo sweep, {args.mc} cases of {d:g} s on the pool ({WORKERS} workers):")
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--duration", type=float, default=10.0, help="trial length, s")
+    ap.add_argument("--rate-cases", type=int, default=72, help="cases per throughput run")
+    ap.add_argument("--mc", type=int, default=1000, help="Monte-Carlo trials (at least)")
+    ap.add_argument("--mc-measure", type=int, default=None, help="trials to run (default --mc)")
+    ap.add_argument("--mc-executor", choices=("local", "dask"), default="local")
+    ap.add_argument("--skip-rates", action="store_true", help="only part 3")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    if not args.skip_rates:
+        trial_and_rates(args)
+
+    # 3. A real Monte-Carlo sweep through wb sweep's code path.
+    mc_sweep(args.mc, args.mc_measure, args.mc_executor)
+
+
+def mc_sweep(n_trials: int, n_measure: int | None, executor: str) -> None:
+    """Part 3 (module docstring)."""
+    import dataclasses
+    import math
+    import os
+    import shutil
+    import tempfile
+
+    from workbench.pipeline import Reporter, Runner
+    from workbench.pipeline.monte_carlo import pipeline_of, run_monte_carlo
+    from workbench.pipeline.sweep import parse_sweep
+
+    decl = parse_sweep(ROOT / "pipelines" / "sweeps" / "monte_carlo.toml")
+    mc = decl.monte_carlo
+    per_case = len(mc.controllers) * len(mc.references)
+    want = n_trials if n_measure is None else min(n_measure, n_trials)
+    decl.monte_carlo = dataclasses.replace(mc, cases=math.ceil(want / per_case))
+    p = pipeline_of(decl)
+    t0 = time.perf_counter()
+    Runner(p, reporter=Reporter(quiet=True)).run(["identify"])
+    models_s = time.perf_counter() - t0
+    out = Path(tempfile.mkdtemp(prefix="bench_mc_"))
+    ex = LocalPoolExecutor(WORKERS) if executor == "local" else DaskExecutor(None, WORKERS)
+    load0 = os.getloadavg()
+    try:
+        with ex:
+            t0 = time.perf_counter()
+            res = run_monte_carlo(decl, ex, Reporter(quiet=True), out_dir=out)
+            wall = time.perf_counter() - t0
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+    load1 = os.getloadavg()
+    ok = int((res.table["status"] == "ok").sum())
+    measured = res.trials_run >= n_trials
+    est = wall if measured else wall * n_trials / res.trials_run
+    how = "measured" if measured else f"extrapolated to {n_trials} from {res.trials_run}"
     print(
-        f"  {est:.1f} s ({how}; {ok}/{n_run} ok)  target {MC_TARGET_S:.0f} s -> ratio "
-        f"{est / MC_TARGET_S:.2f}"
+        f"Monte-Carlo sweep (wb sweep --from pipelines/sweeps/monte_carlo.toml), "
+        f"{decl.monte_carlo.cases} cases x {per_case} = {res.trials_run} trials of "
+        f"{_duration(p):g} s on {ex.describe()}:"
     )
+    print(f"  nominal models' stages (main store, before the clock): {models_s:.1f} s")
+    print(
+        f"  wall {est:.1f} s ({how}; {ok}/{len(res.table)} trials ok)  "
+        f"target {MC_TARGET_S:.0f} s -> ratio {est / MC_TARGET_S:.2f}"
+    )
+    print(
+        f"  trials' CPU time {res.cpu_s:.1f} s = {res.cpu_s / res.trials_run * 1e3:.1f} ms per "
+        f"trial (sum over the workers; CPU-bound ideal on {WORKERS} idle cores: "
+        f"{res.cpu_s / WORKERS:.1f} s + start-up)"
+    )
+    print(f"  load average (1, 5, 15 min) before {_load(load0)}, after {_load(load1)}")
+
+
+def _duration(p) -> float:
+    return float(
+        next(s for s in p.stages.values() if s.fn_ref.endswith(":trials")).params["duration_s"]
+    )
+
+
+def _load(avg: tuple[float, float, float]) -> str:
+    return ", ".join(f"{x:.2f}" for x in avg)
 
 
 if __name__ == "__main__":

@@ -47,10 +47,17 @@ from .progress import Reporter
 from .runner import Runner
 from .store import read_artifact, write_frame
 
-__all__ = ["CHUNKS_PER_WORKER", "RESULT_NAME", "MonteCarloResult", "run_monte_carlo"]
+__all__ = [
+    "CHUNKS_PER_WORKER",
+    "RESULT_NAME",
+    "SUMMARY_NAME",
+    "MonteCarloResult",
+    "pipeline_of",
+    "run_monte_carlo",
+]
 
 #: Chunks per worker (load balance and how much a kill loses, against per-task overhead).
-CHUNKS_PER_WORKER = 4
+CHUNKS_PER_WORKER = 8
 #: The result file in the sweep's directory.
 RESULT_NAME = "monte_carlo.parquet"
 #: The probability of meeting the bound per controller and reference, beside the rows.
@@ -81,7 +88,9 @@ def _stage(p, fn: str) -> str | None:
     return next((n for n, s in p.stages.items() if s.fn_ref == fn), None)
 
 
-def _pipeline(decl):
+def pipeline_of(decl):
+    """The pipeline of the sweep ``decl``: its file with the declaration's ``[rig]`` and
+    ``set`` overrides, checks run."""
     from .sweep import RIG_PREFIX, assign
 
     raw = read_toml(decl.pipeline)
@@ -181,7 +190,7 @@ def run_monte_carlo(
     spec = decl.monte_carlo
     executor = executor or SerialExecutor()
     reporter = reporter or Reporter()
-    p = _pipeline(decl)
+    p = pipeline_of(decl)
     trials = _stage(p, TRIALS_FN)
     if trials is None:
         raise ConfigError(f"monte_carlo: the pipeline {p.path} has no stage {TRIALS_FN}")
