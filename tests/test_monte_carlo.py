@@ -404,3 +404,44 @@ def test_the_report_section_draws_the_sweep_or_names_the_command(project, tmp_pa
     assert bound["p_meet_bound"].tolist() == expected["p_meet_bound"].tolist()
     assert [type(b) for b in sec.blocks] == [Paragraph, Image, Table]
     assert "hysteresis_scale uniform on [0.78, 1.22]" in str(sec.blocks[0].text)
+
+
+def test_per_case_models_are_identified_on_each_drawn_rig(project):
+    from workbench.pipeline.monte_carlo import _reidentify_plan, identified_models, pipeline_of
+    from workbench.rigs.sim import BenchParams as BP
+
+    # feedforward inverts the identified PI model (trials.feedforward_inverse = "identified")
+    f = _declaration(project, "per_case", 2, '["feedforward"]', 'models = "per_case"\n')
+    decl = parse_sweep(f)
+    res = run_monte_carlo(decl, SerialExecutor(), Reporter(quiet=True))
+    nominal = run_monte_carlo(
+        parse_sweep(_declaration(project, "nominal_models", 2, '["feedforward"]')),
+        SerialExecutor(),
+        Reporter(quiet=True),
+    )
+    # the same drawn rigs and noise, other models: other errors
+    assert res.table["case"].tolist() == nominal.table["case"].tolist()
+    assert res.table["driver_tau_ms"].tolist() == nominal.table["driver_tau_ms"].tolist()
+    assert (res.table["max_ss_error_percent"] != nominal.table["max_ss_error_percent"]).all()
+    # the models are the identify stage's: on the nominal rig exactly the main store's, and
+    # on a bench with 10 % more gain a steeper one, by at most 10 % (the rig's saturating
+    # envelope X tanh(z/X) only compresses)
+    from workbench.artifact_models import decode_artifacts
+    from workbench.pipeline.runner import Runner
+    from workbench.pipeline.store import read_artifact
+
+    p = pipeline_of(decl)
+    plan = _reidentify_plan(p, ["identify"], ["pi_model"])
+    a = identified_models(plan, {})["pi_model"]
+    stored = Runner(p, SerialExecutor(), Reporter(quiet=True)).run(["identify"]).artifacts
+    main_store = decode_artifacts({"pi_model": read_artifact(stored["pi_model"])}, ["pi_model"])
+    assert a.weights.tolist() == main_store["pi_model"].weights.tolist()
+    assert a.A == main_store["pi_model"].A
+    base = BP()
+    scaled = {
+        "a0_um_per_V": base.a0_um_per_V * 1.1,
+        "weights_um_per_V": tuple(w * 1.1 for w in base.weights_um_per_V),
+    }
+    b = identified_models(plan, scaled)["pi_model"]
+    slope = lambda m: m.A + float(np.sum(m.weights))  # noqa: E731  (Eq. 1.10's slope)
+    assert 1.0 < slope(b) / slope(a) <= 1.1 + 1e-9

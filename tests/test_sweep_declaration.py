@@ -92,7 +92,9 @@ def test_bad_declarations_are_one_line_errors(proj, tmp_path):
     assert r.exit_code == 2 and "dist must be one of" in r.output
     f = tmp_path / "neither.toml"
     f.write_text('[sweep]\npipeline = "x.toml"\n', encoding="utf-8")
-    with pytest.raises(ConfigError, match=r"exactly one of \[grid\], \[sample\] or \[monte_carlo\]"):
+    with pytest.raises(
+        ConfigError, match=r"exactly one of \[grid\], \[sample\] or \[monte_carlo\]"
+    ):
         parse_sweep(f)
     r = CliRunner().invoke(main, ["sweep", "--config", str(proj.config)])
     assert r.exit_code == 2 and "--from FILE or at least one --grid" in r.output

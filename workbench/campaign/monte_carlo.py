@@ -20,7 +20,10 @@ differs from it. The declaration (``[monte_carlo]`` in a sweep file, parsed by
     deviation of the logarithm);
 
 - ``bound_factor`` (default :data:`DEFAULT_BOUND_FACTOR`) or ``bound_percent``: the error
-  bound whose probability is reported (:func:`bound_percent`).
+  bound whose probability is reported (:func:`bound_percent`);
+- ``models``: ``"nominal"`` (the default: every case's controllers take the pipeline's
+  models) or ``"per_case"`` (the stages that identify them run again on each case's rig, in
+  the worker; a case then costs an identification, seconds, beside its trials).
 
 The sampled parameters (:data:`DERIVED`, or any float field of
 :class:`~workbench.rigs.sim.BenchParams`, drawn as its absolute value):
@@ -80,7 +83,18 @@ DERIVED = {"driver_tau_ms": "ms", "hysteresis_scale": "-", "creep_scale": "-", "
 DEFAULT_BOUND_FACTOR = 2.0
 #: Draws a truncated distribution may take per value before the declaration is refused.
 _MAX_TRIES = 1000
-_KEYS = {"cases", "seed", "controllers", "references", "params", "bound_factor", "bound_percent"}
+_KEYS = {
+    "cases",
+    "seed",
+    "controllers",
+    "references",
+    "params",
+    "bound_factor",
+    "bound_percent",
+    "models",
+}
+#: Where a case's controllers get their models (module docstring).
+MODEL_SOURCES = ("nominal", "per_case")
 #: Columns of a result row and their units.
 RESULT_UNITS = {
     "case": "-",
@@ -180,6 +194,7 @@ class MonteCarloSpec:
     references: tuple[str, ...] | None = None
     bound_factor: float | None = DEFAULT_BOUND_FACTOR
     bound_percent: float | None = None
+    models: str = "nominal"
 
     def describe(self) -> dict:
         """JSON-ready description (hashed into the sweep's cache keys, stored in metadata)."""
@@ -191,6 +206,7 @@ class MonteCarloSpec:
             "references": list(self.references) if self.references else None,
             "bound_factor": self.bound_factor,
             "bound_percent": self.bound_percent,
+            "models": self.models,
         }
 
 
@@ -243,7 +259,11 @@ def parse_monte_carlo(table: Any) -> MonteCarloSpec:
         factor = _number("monte_carlo", table, "bound_factor")
         if factor <= 0:
             raise ValueError(f"monte_carlo.bound_factor: must be > 0, got {factor:g}")
+    models = table.get("models", "nominal")
+    if models not in MODEL_SOURCES:
+        raise ValueError(f"monte_carlo.models: must be one of {MODEL_SOURCES}, got {models!r}")
     return MonteCarloSpec(
+        models=models,
         cases=cases,
         seed=seed,
         params=tuple(parse_distribution(k, v) for k, v in params.items()),

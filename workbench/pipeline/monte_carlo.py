@@ -5,7 +5,9 @@ The study itself (distributions, the sampled rigs, the per-chunk worker, the bou
 
 1. the stages that produce the models the controllers need (``identify``, ``learning`` for
    the ``ilc`` variant) are brought up to date in the main store, as every sweep shares its
-   untouched stages: the controllers use these **nominal** models in every case;
+   untouched stages: the controllers use these **nominal** models in every case (with
+   ``models = "per_case"`` the same stage functions run again in the worker on each case's
+   rig, :func:`identified_models`, and the case's controllers take those);
 2. the campaign's cases are built as the trials stage builds them
    (:func:`workbench.stages.trials.build_cases`, with the declaration's ``controllers`` and
    ``references``, without the ``extra`` cases) and the metrics stage's
@@ -102,7 +104,79 @@ def pipeline_of(decl):
     return p
 
 
-def _case_keys(templates, cases, nominal: dict) -> list[str]:
+@dataclass(frozen=True)
+class Reidentify:
+    """The stages that make the controllers' models (``(name, fn, inputs, params, seed)`` in
+    order), run again on each case's rig when the declaration says ``models = "per_case"``."""
+
+    stages: tuple[tuple[str, str, tuple[str, ...], dict, int], ...]
+    needs: tuple[str, ...]
+    pipeline: str
+    root: str
+
+
+def _reidentify_plan(p, producers: list[str], needs: list[str]) -> Reidentify:
+    stages = tuple(
+        (n, p.stages[n].fn_ref, tuple(p.stages[n].inputs), p.stages[n].params, p.stages[n].seed)
+        for n in p.closure(producers)
+    )
+    return Reidentify(stages, tuple(needs), p.name, str(p.root))
+
+
+def identified_models(plan: Reidentify, params: dict) -> dict:
+    """The models of ``plan.needs`` identified on the bench whose fields differ from the
+    pipeline's rig by ``params`` (``rig_overrides`` of every stage that has them), by the
+    pipeline's own stage functions, in this process."""
+    import importlib
+    import tempfile
+
+    from workbench.artifact_models import decode_artifacts
+
+    from .context import StageContext
+
+    artifacts: dict[str, pd.DataFrame] = {}
+    for name, fn_ref, inputs, stage_params, seed in plan.stages:
+        module, _, attr = fn_ref.partition(":")
+        fn = getattr(importlib.import_module(module), attr)
+        stage_params = copy.deepcopy(stage_params)
+        if "rig_overrides" in stage_params:
+            stage_params["rig_overrides"] = dict(stage_params["rig_overrides"]) | params
+        with tempfile.TemporaryDirectory(prefix="wb-mc-") as tmp:
+            ctx = StageContext(
+                name, seed, SerialExecutor(), Path(tmp), plan.pipeline, Path(plan.root)
+            )
+            artifacts |= fn({a: artifacts[a] for a in inputs}, stage_params, ctx)
+    return decode_artifacts(artifacts, plan.needs)
+
+
+def run_chunk_reidentified(shared: tuple, chunk: list) -> pd.DataFrame:
+    """Worker: :func:`~workbench.campaign.monte_carlo.run_chunk`, each case's controllers
+    with the models identified on its own rig (:func:`identified_models`); a trial's
+    ``cpu_s`` includes its share of the case's identification."""
+    from workbench.campaign.monte_carlo import MonteCarloShared, run_chunk
+
+    base, plan = shared
+    nominal = base.rig.params
+    frames = []
+    for mc in chunk:
+        changed = {
+            f.name: getattr(mc.params, f.name)
+            for f in dataclasses.fields(nominal)
+            if getattr(mc.params, f.name) != getattr(nominal, f.name)
+        }
+        t0 = time.process_time()
+        models = identified_models(plan, changed)
+        ident_s = time.process_time() - t0
+        templates = tuple(
+            dataclasses.replace(t, models={n: models[n] for n in t.variant.needs})
+            for t in base.templates
+        )
+        rows = run_chunk(MonteCarloShared(templates, base.rig), [mc])
+        frames.append(rows.assign(cpu_s=rows["cpu_s"] + ident_s / len(templates)))
+    return pd.concat(frames, ignore_index=True)
+
+
+def _case_keys(templates, cases, nominal: dict, plan: Reidentify | None) -> list[str]:
     from workbench.campaign.case_cache import case_key
     from workbench.code_closure import closure_hash
 
@@ -112,6 +186,11 @@ def _case_keys(templates, cases, nominal: dict) -> list[str]:
         "code": closure_hash(_WORKER_MODULES),
         "rig": nominal,
     }
+    if plan is not None:  # the identification's stages, parameters and code
+        context["reidentify"] = [list(st) for st in plan.stages]
+        context["reidentify_code"] = closure_hash(
+            tuple(fn.partition(":")[0] for _, fn, *_ in plan.stages)
+        )
     head = canonical_json(context)
     return [
         hash_bytes(
@@ -233,7 +312,8 @@ def run_monte_carlo(
         if metrics is not None and "steady_state_start_s" in p.stages[metrics].params:
             start = float(p.stages[metrics].params["steady_state_start_s"])
             templates = [dataclasses.replace(t, steady_state_start_s=start) for t in templates]
-        keys = _case_keys(templates, mc_cases, rig.params.to_dict())
+        plan = _reidentify_plan(p, producers, needs) if spec.models == "per_case" else None
+        keys = _case_keys(templates, mc_cases, rig.params.to_dict(), plan)
         cases_dir = out_dir / CASES_DIR
         cached = _load_cached(cases_dir, set(keys), len(templates))
         todo = [(k, c) for k, c in zip(keys, mc_cases, strict=True) if k not in cached]
@@ -247,9 +327,11 @@ def run_monte_carlo(
         reporter.stage_start("monte_carlo", f"{len(todo)} of {len(mc_cases)} cases to run")
         t_run = time.perf_counter()
         shared = MonteCarloShared(tuple(templates), rig)
+        worker = run_chunk if plan is None else run_chunk_reidentified
+        shared = shared if plan is None else (shared, plan)
         fresh: dict[str, pd.DataFrame] = {}
         payload = [[c for _, c in chunk] for chunk in chunks]
-        for n, (i, rows) in enumerate(executor.map_unordered(run_chunk, payload, shared), start=1):
+        for n, (i, rows) in enumerate(executor.map_unordered(worker, payload, shared), start=1):
             rows = rows.assign(case_key=np.repeat([k for k, _ in chunks[i]], len(templates)))
             write_frame(
                 cases_dir / f"{hash_bytes(''.join(k for k, _ in chunks[i]).encode())[:16]}.parquet",
