@@ -445,3 +445,21 @@ def test_per_case_models_are_identified_on_each_drawn_rig(project):
     b = identified_models(plan, scaled)["pi_model"]
     slope = lambda m: m.A + float(np.sum(m.weights))  # noqa: E731  (Eq. 1.10's slope)
     assert 1.0 < slope(b) / slope(a) <= 1.1 + 1e-9
+
+
+def test_wb_clean_all_removes_the_sweep_and_its_cached_cases(tmp_path_factory):
+    root = tmp_path_factory.mktemp("mc_clean")
+    (root / "pipelines" / "sweeps").mkdir(parents=True)
+    (root / "hw").mkdir()
+    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
+    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "pft1110-sim.toml")
+    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
+    f = _declaration(root, "to_clean", 2, '["pi"]')
+    run_monte_carlo(parse_sweep(f), SerialExecutor(), Reporter(quiet=True))
+    out = _out(root, "to_clean")
+    assert any((out / CASES_DIR).glob("*.parquet")) and (out / RESULT_NAME).is_file()
+    r = CliRunner().invoke(
+        main, ["clean", "--all", "--config", str(root / "pipelines" / "thesis.toml")]
+    )
+    assert r.exit_code == 0, r.output
+    assert not out.exists()

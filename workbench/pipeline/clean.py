@@ -25,6 +25,7 @@ from pathlib import Path
 
 from .cache_store import ENTRIES
 from .manifest import Manifest, inside
+from .monte_carlo import CASES_DIR
 from .progress import Reporter
 from .runner import RUN_CACHE_DIR, Runner
 from .spec import Pipeline
@@ -120,7 +121,7 @@ def _clean_sweeps(pipeline: Pipeline, sweeps: Path, removed: list[Path]) -> None
             _clean_entries(variant, manifest, list(manifest.stages), removed)
             _clean_declared_artifacts(variant, pipeline.stages, removed)
             _remove_own_files(variant, removed)
-        for table in sorted(vdir.glob("*.parquet")):
+        for table in sorted([*vdir.glob("*.parquet"), *vdir.glob(f"{CASES_DIR}/*.parquet")]):
             try:
                 marked = SWEEP_MARK in read_metadata(table)
             except Exception:  # not a Parquet file the sweep wrote

@@ -336,7 +336,7 @@ def run_monte_carlo(
             write_frame(
                 cases_dir / f"{hash_bytes(''.join(k for k, _ in chunks[i]).encode())[:16]}.parquet",
                 rows,
-                {"monte_carlo_chunk": True},
+                {"sweep": {"monte_carlo_chunk": True}},  # the mark wb clean --all removes
             )
             fresh.update({k: g for k, g in rows.groupby("case_key", sort=False)})
             reporter.progress(n, len(chunks), "chunks")
