@@ -228,7 +228,9 @@ def _chunks(items: list, jobs: int) -> list[list]:
     if not items:
         return []
     n = min(len(items), max(1, jobs) * CHUNKS_PER_WORKER)
-    return [list(a) for a in np.array_split(np.array(items, dtype=object), n) if len(a)]
+    size, extra = divmod(len(items), n)  # the first ``extra`` chunks take one more
+    bounds = np.cumsum([0] + [size + (i < extra) for i in range(n)])
+    return [items[a:b] for a, b in zip(bounds[:-1], bounds[1:], strict=True)]
 
 
 def run_monte_carlo(
