@@ -6,13 +6,14 @@ import os
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from .executors import Executor
 from .progress import Reporter
 from .spec import project_relative
+
+if TYPE_CHECKING:
+    import numpy as np
 
 
 @dataclass
@@ -66,6 +67,8 @@ class StageContext:
 
     def rng(self, *extra: int) -> np.random.Generator:
         """``numpy.random.default_rng([seed, *extra])``: independent streams per ``extra``."""
+        import numpy as np
+
         return np.random.default_rng([self.seed, *extra])
 
     def relative(self, path: str | os.PathLike) -> str:

@@ -37,8 +37,6 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
 
-import pyarrow.parquet as pq
-
 from .cache import Decision
 from .errors import ConfigError
 from .manifest import ManifestEntry
@@ -201,6 +199,8 @@ def record_measurement(entry: ManifestEntry, artifact_paths: Iterable[Path]) -> 
     id and time), if they carry one. The outputs keep their declared determinism (a cache
     store checks it against the declaration); the measurement itself says it is not
     deterministic, in the artifacts' metadata and by its record in the manifest."""
+    import pyarrow.parquet as pq
+
     record = None
     for path in artifact_paths:
         raw = (pq.read_schema(path).metadata or {}).get(META_KEY)

@@ -16,15 +16,16 @@ they were measured.
 
 from __future__ import annotations
 
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from .cache import ENGINE_VERSION, StageKey
 from .environment import machine_label
 from .errors import StageError
 from .spec import Pipeline, StageSpec
 from .store import frame_to_table, table_bytes
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 NONDETERMINISTIC = "nondeterministic"
 
@@ -90,6 +91,8 @@ def serialise_outputs(
         a: (h if pipeline.output_spec(a).deterministic else NONDETERMINISTIC)
         for a, h in key.inputs.items()
     }
+    import pandas as pd
+
     blobs = {}
     for o in spec.outputs:
         df = result[o.name]

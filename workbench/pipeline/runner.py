@@ -25,8 +25,7 @@ import shutil
 import time
 from collections.abc import Iterable
 from pathlib import Path
-
-import pandas as pd
+from typing import TYPE_CHECKING
 
 from .cache import Decision, KeyBuilder, StageKey, decide
 from .cache_entries import entry_key, fetch_stage, push_stage
@@ -42,6 +41,9 @@ from .outputs import measured_on, package_version, serialise_outputs
 from .progress import Reporter
 from .spec import Pipeline, StageSpec
 from .store import ArtifactStore, atomic_move, atomic_write_bytes, read_artifact, writing
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: The local run cache's directory inside a pipeline's data directory.
 RUN_CACHE_DIR = ".store"

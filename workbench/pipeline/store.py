@@ -32,14 +32,14 @@ import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
-
-import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
+from typing import TYPE_CHECKING, Any
 
 from .errors import StoreError
 from .hashing import canonical_json
+
+if TYPE_CHECKING:  # pandas and pyarrow load on first use: a cached run needs neither
+    import pandas as pd
+    import pyarrow as pa
 
 META_KEY = b"workbench"
 
@@ -158,6 +158,8 @@ def remove_temp_files(directory: str | os.PathLike) -> int:
 
 
 def _has_default_index(df: pd.DataFrame) -> bool:
+    import pandas as pd
+
     idx = df.index
     return (
         isinstance(idx, pd.RangeIndex)
@@ -174,6 +176,9 @@ def frame_to_table(df: pd.DataFrame, metadata: dict[str, Any]) -> pa.Table:
     ``df.attrs["units"]`` (column -> unit) and ``df.attrs["meta"]`` (free dict) are merged into
     ``metadata`` under ``"units"`` and ``"meta"``; other attrs are ignored.
     """
+    import pandas as pd
+    import pyarrow as pa
+
     if not isinstance(df, pd.DataFrame):
         raise TypeError(f"artifact must be a pandas DataFrame, got {type(df).__name__}")
     attrs = dict(df.attrs)
@@ -200,6 +205,9 @@ def frame_to_table(df: pd.DataFrame, metadata: dict[str, Any]) -> pa.Table:
 
 def table_bytes(table: pa.Table) -> bytes:
     """The Parquet file for ``table`` as bytes, with the fixed writer options."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, **WRITE_OPTIONS)
     return sink.getvalue().to_pybytes()
@@ -214,6 +222,8 @@ def write_frame(path: str | os.PathLike, df: pd.DataFrame, metadata: dict[str, A
 
 def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
     """The ``workbench`` metadata dict of a Parquet artifact (``{}`` if it has none)."""
+    import pyarrow.parquet as pq
+
     schema = pq.read_schema(path)
     raw = (schema.metadata or {}).get(META_KEY)
     return json.loads(raw) if raw else {}
@@ -233,6 +243,8 @@ def read_artifact(path: str | os.PathLike) -> pd.DataFrame:
         ``attrs["units"]`` (column -> unit), ``attrs["meta"]`` (what the stage attached) and
         ``attrs["workbench"]`` (the full provenance metadata).
     """
+    import pyarrow.parquet as pq
+
     table = pq.read_table(path)
     raw = (table.schema.metadata or {}).get(META_KEY)
     meta = json.loads(raw) if raw else {}
