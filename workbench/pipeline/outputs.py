@@ -56,7 +56,7 @@ def serialise_outputs(
     key: StageKey,
     result: Any,
     machine: dict[str, Any] | None = None,
-) -> dict[str, tuple[bytes, int, list[str]]]:
+) -> dict[str, tuple[bytes, int, list[str], Any]]:
     """Validate a stage's return value and turn each output into Parquet bytes, in memory.
 
     ``machine`` (:func:`measured_on`) goes into the metadata of each non-deterministic output.
@@ -64,7 +64,8 @@ def serialise_outputs(
     Returns
     -------
     dict
-        Artifact name -> (Parquet bytes, row count, column names).
+        Artifact name -> (Parquet bytes, row count, column names, the Arrow table the bytes
+        encode: the runner hands it to the stages that read the artifact in the same run).
 
     Raises
     ------
@@ -124,5 +125,5 @@ def serialise_outputs(
             raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
         except Exception as exc:  # pyarrow conversion errors
             raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
-        blobs[o.name] = (data, int(len(df)), [str(c) for c in df.columns])
+        blobs[o.name] = (data, int(len(df)), [str(c) for c in df.columns], table)
     return blobs

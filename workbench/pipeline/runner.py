@@ -40,7 +40,15 @@ from .measurement import MeasurementPolicy, bench_stage, record_measurement, sta
 from .outputs import measured_on, package_version, serialise_outputs
 from .progress import Reporter
 from .spec import Pipeline, StageSpec
-from .store import ArtifactStore, atomic_move, atomic_write_bytes, read_artifact, writing
+from .store import (
+    ArtifactStore,
+    atomic_move,
+    atomic_write_bytes,
+    frame_from_table,
+    read_artifact,
+    shared_frame,
+    writing,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -125,6 +133,10 @@ class Runner:
         self.measurements = measurements or MeasurementPolicy()
         self.hashes = FileHashCache()
         self._keys = KeyBuilder(pipeline.root, self.hashes, self.store.scan_memo_path)
+        #: sha256 -> the Arrow table of an artifact this runner wrote (then, once a stage has
+        #: read it, its frame): a later stage of the same run gets a copy-on-write copy of the
+        #: frame :func:`read_artifact` would give, without decoding the Parquet file again.
+        self._written: dict[str, object] = {}
 
     # ------------------------------------------------------------------ helpers
     def lock(self) -> RunLock:
@@ -536,6 +548,16 @@ class Runner:
                 " cached artifacts"
             )
 
+    def _read_input(self, path: Path, sha: str) -> pd.DataFrame:
+        """The input artifact at ``path`` (content ``sha``): from memory when this runner
+        wrote it (converted once, then shared copy-on-write), else read from its file."""
+        held = self._written.get(sha)
+        if held is None:
+            return read_artifact(path)
+        if not isinstance(held, _Frame):
+            held = self._written[sha] = _Frame(frame_from_table(held))
+        return shared_frame(held.df)
+
     def _execute(
         self,
         spec: StageSpec,
@@ -550,7 +572,7 @@ class Runner:
             p = paths[a]
             if self.hashes.get(p) != key.inputs[a]:
                 raise MissingInputError(f"input '{a}' ({self._rel(p)}) changed during the run")
-            inputs[a] = read_artifact(p)
+            inputs[a] = self._read_input(p, key.inputs[a])
         with writing(self.store.staging_dir, self.pipeline.root):
             staging = self.store.new_staging(spec.name)
         try:
@@ -588,13 +610,15 @@ class Runner:
             # ---- commit: artifacts, then files, then (by the caller) the manifest
             outputs: dict[str, OutputRecord] = {}
             for o in spec.outputs:
-                data, rows, cols = blobs[o.name]
+                data, rows, cols, table = blobs[o.name]
                 path = self.store.artifact_path(spec.name, o.name)
                 with writing(path, self.pipeline.root):
                     atomic_write_bytes(path, data)
+                sha = hash_bytes(data)
                 outputs[o.name] = OutputRecord(
-                    self._rel(path), hash_bytes(data), rows, tuple(cols), o.deterministic
+                    self._rel(path), sha, rows, tuple(cols), o.deterministic
                 )
+                self._written[sha] = table
             tracked: dict[str, str] = {}
             for f in files:
                 dst = fdir / f.relative_to(staging)
@@ -620,6 +644,15 @@ class Runner:
             package_version=package_version(),
             executor=self.executor.describe(),
         )
+
+
+class _Frame:
+    """A frame converted from an Arrow table the runner holds (see ``Runner._written``)."""
+
+    __slots__ = ("df",)
+
+    def __init__(self, df: pd.DataFrame) -> None:
+        self.df = df
 
 
 def run_pipeline(

@@ -25,6 +25,7 @@ only when it is not the default ``RangeIndex``.
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import shutil
@@ -245,7 +246,20 @@ def read_artifact(path: str | os.PathLike) -> pd.DataFrame:
     """
     import pyarrow.parquet as pq
 
-    table = pq.read_table(path)
+    return frame_from_table(pq.read_table(path))
+
+
+def shared_frame(df: pd.DataFrame) -> pd.DataFrame:
+    """A copy of ``df`` that shares its data (pandas' copy-on-write: a write to either copies
+    the written column first) and owns its ``attrs``."""
+    out = df.copy(deep=False)
+    out.attrs = copy.deepcopy(df.attrs)
+    return out
+
+
+def frame_from_table(table: pa.Table) -> pd.DataFrame:
+    """The frame :func:`read_artifact` returns for ``table`` (a table :func:`frame_to_table`
+    built, or one read from its Parquet file: the same frame either way)."""
     raw = (table.schema.metadata or {}).get(META_KEY)
     meta = json.loads(raw) if raw else {}
     df = table.to_pandas()

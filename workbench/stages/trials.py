@@ -122,6 +122,15 @@ def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
     return run_case(case)
 
 
+def _run_and_store(job: tuple[CampaignCase, str, str]) -> tuple[pd.DataFrame, dict]:
+    """Worker: one case, then its entry in the case cache (``job`` = case, key, cache
+    directory), written by the worker so that the stage's process does not encode them."""
+    case, key, directory = job
+    result = run_case(case)
+    CaseCache(directory).store(key, *result)
+    return result
+
+
 def _log_trial(sink, case: CampaignCase, trace: pd.DataFrame) -> None:
     if not trace.empty:
         label = case.controller + (f"_{case.label}" if case.label else "")
@@ -163,14 +172,18 @@ def _cached_run(ctx, cases: list[CampaignCase]) -> list:
     todo = [i for i, r in enumerate(results) if r is None]
     run = [cases[i] for i in todo]
     address = getattr(ctx, "rerun_connect", None)
+    stored = False
     if address:
         hits = [(c, r[0]) for c, r in zip(cases, results, strict=True) if r is not None]
         fresh = _run_streaming(ctx, run, address, hits)
+    elif cache is not None:
+        jobs = [(cases[i], keys[i], str(cache.dir)) for i in todo]
+        fresh, stored = ctx.map(_run_and_store, jobs, "trials"), True
     else:
         fresh = ctx.map(_run, run, "trials")
     for i, res in zip(todo, fresh, strict=True):
         results[i] = res
-        if cache is not None:
+        if cache is not None and not stored:
             cache.store(keys[i], *res)
     if cache is not None and hasattr(ctx, "log"):
         ctx.log(f"{len(todo)} of {len(cases)} cases run, {len(cases) - len(todo)} from the cache")
@@ -229,7 +242,7 @@ def _external(cases: list[CampaignCase]) -> dict[str, dict]:
 
 
 def _tidy(trace: pd.DataFrame, case: CampaignCase) -> pd.DataFrame:
-    df = trace.copy()
+    df = trace.copy(deep=False)  # copy-on-write: the columns below replace, never write into
     for col in df.columns:
         if col.startswith("est_") and df[col].dtype == bool:
             df[col] = df[col].astype(np.float64)
