@@ -13,12 +13,13 @@ from __future__ import annotations
 
 import io
 from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import pandas as pd
 
+from workbench.report.figure_cache import FigureCache, figure_key, frame_digest
 from workbench.report.figure_specs import FAMILIES, REPORT_FIGURES, FigureSpec
 from workbench.report.plots import draw
 
@@ -110,12 +111,22 @@ class FigureReport:
 
 @dataclass(frozen=True)
 class FigureTask:
-    """One family's figures with only the data that family draws (picklable)."""
+    """One family's figures with only the data they draw (picklable); ``numbers``, when
+    given, the figures of the family to draw (the others come from the figure cache)."""
 
     family: str
     data: FigureData
     formats: tuple[str, ...]
     skip_missing: bool = True
+    numbers: tuple[str, ...] | None = None
+
+    def specs(self) -> list[FigureSpec]:
+        """The registry entries this task draws, in registry order."""
+        return [
+            s
+            for s in REPORT_FIGURES
+            if s.family == self.family and (self.numbers is None or s.number in self.numbers)
+        ]
 
 
 @dataclass(frozen=True)
@@ -180,7 +191,7 @@ def render_figure_task(task: FigureTask) -> RenderedFigures:
     executor can run it in another process)."""
     files: dict[str, bytes] = {}
     written, missing = [], []
-    for spec in (s for s in REPORT_FIGURES if s.family == task.family):
+    for spec in task.specs():
         df, why = task.data.lookup(spec)
         if df is None:
             if not task.skip_missing:
@@ -210,6 +221,47 @@ def write_rendered(out_dir: str | Path, rendered: Iterable[RenderedFigures]) -> 
     return FigureReport(written, missing)
 
 
+def _from_cache(
+    tasks: list[FigureTask], cache: FigureCache
+) -> tuple[list[FigureTask], list[RenderedFigures], dict[str, str]]:
+    """Split ``tasks``: the figures ``cache`` holds become :class:`RenderedFigures` (their
+    stored bytes), the rest stay tasks (``numbers`` = what is left to draw). Also returns
+    each figure's cache key (figure number -> key) for storing what gets drawn."""
+    digests: dict[int, str] = {}
+    keys: dict[str, str] = {}
+    left: list[FigureTask] = []
+    hits: list[RenderedFigures] = []
+    for task in tasks:
+        files: dict[str, bytes] = {}
+        written, todo = [], []
+        for spec in task.specs():
+            df, _why = task.data.lookup(spec)
+            if df is None:  # drawn by the task, which records why it is missing
+                todo.append(spec.number)
+                continue
+            if id(df) not in digests:
+                digests[id(df)] = frame_digest(df)
+            key = keys[spec.number] = figure_key(spec, digests[id(df)], task.formats)
+            stored = cache.load(key, task.formats)
+            if stored is None:
+                todo.append(spec.number)
+                continue
+            names = tuple(f"{spec.filename_stem}.{f}" for f in task.formats)
+            files |= {n: stored[f] for n, f in zip(names, task.formats, strict=True)}
+            written.append((spec, names))
+        if written:
+            hits.append(RenderedFigures(task.family, files, tuple(written), ()))
+        if todo:
+            specs = [s for s in task.specs() if s.number in todo]
+            left.append(replace(task, data=task.data.subset(specs), numbers=tuple(todo)))
+    return left, hits, keys
+
+
+def _store(cache: FigureCache, keys: dict[str, str], rendered: RenderedFigures) -> None:
+    for spec, names in rendered.written:
+        cache.store(keys[spec.number], {n.rpartition(".")[2]: rendered.files[n] for n in names})
+
+
 def write_figures(
     out_dir: str | Path,
     data: FigureData,
@@ -218,12 +270,24 @@ def write_figures(
     families: Iterable[str] | None = None,
     skip_missing: bool = True,
     map_fn: MapFn = serial_map,
+    cache: FigureCache | None = None,
 ) -> FigureReport:
     """Write every registry figure whose data ``data`` holds, as ``fig_<ch>_<nn>.<format>``
     in ``out_dir``, through ``map_fn`` (default: serially here). With ``skip_missing=False``
-    the first figure without data raises ``ValueError``."""
+    the first figure without data raises ``ValueError``.
+
+    With a ``cache`` (:class:`~workbench.report.figure_cache.FigureCache`), a figure whose
+    key (its data, its registry entry, the drawing code, the formats) is stored is taken
+    from it, and only the others are drawn (and then stored): the same files either way.
+    """
     tasks = figure_tasks(data, formats=formats, families=families, skip_missing=skip_missing)
-    return write_rendered(out_dir, map_fn(render_figure_task, tasks))
+    if cache is None:
+        return write_rendered(out_dir, map_fn(render_figure_task, tasks))
+    tasks, hits, keys = _from_cache(tasks, cache)
+    drawn = map_fn(render_figure_task, tasks) if tasks else []
+    for r in drawn:
+        _store(cache, keys, r)
+    return write_rendered(out_dir, [*hits, *drawn])
 
 
 __all__ = [

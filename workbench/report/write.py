@@ -18,6 +18,7 @@ from workbench.report.campaign_tables import compute_time_table, table_6_1
 from workbench.report.captions import caption_facts, figure_caption
 from workbench.report.claims import Claim, report_claims
 from workbench.report.conclusion_map import conclusion_map_section, read_result
+from workbench.report.figure_cache import FigureCache
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
 from workbench.report.inputs import ReportInputs
 from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
@@ -54,6 +55,10 @@ class ReportOptions:
         such section. A path to a missing file: the section names the sweep command.
     seed_spread : Path, optional
         The seed sweep's result (:mod:`workbench.report.seed_spread`), as ``conclusion_map``.
+    figure_cache : Path, optional
+        A directory of drawn figures (:mod:`workbench.report.figure_cache`): figures whose
+        data, registry entry and drawing code are stored there are not drawn again. None:
+        every figure is drawn.
     """
 
     formats: tuple[str, ...] = ("png",)
@@ -64,6 +69,7 @@ class ReportOptions:
     provenance: RunRecord | None = None
     conclusion_map: Path | None = None
     seed_spread: Path | None = None
+    figure_cache: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -157,7 +163,10 @@ def write_report(
         raise ValueError(f"options: must be a ReportOptions, got {type(options).__name__}")
     rd = Path(run_dir)
     data = inputs.figure_data()
-    figures = write_figures(rd / "figures", data, formats=options.formats, map_fn=map_fn)
+    cache = FigureCache(options.figure_cache) if options.figure_cache is not None else None
+    figures = write_figures(
+        rd / "figures", data, formats=options.formats, map_fn=map_fn, cache=cache
+    )
     tables = write_tables(inputs, rd / "tables")
     claims = report_claims(inputs)
     parameters = run_parameters(inputs, options.settings)

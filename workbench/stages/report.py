@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pandas as pd
 
 from workbench.reference.catalogue import REFERENCES
@@ -43,8 +45,11 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     executor, seeds) is gathered here, when the stage runs, and goes to the index, ``run.json``
     and the recording: never into the ``report_index`` artifact, which stays the same across
     clones and dates. A cached report keeps the record of the run that built it
-    (:mod:`workbench.report.provenance` says why that run's commit is the right one). Returns
-    the list of written files.
+    (:mod:`workbench.report.provenance` says why that run's commit is the right one). Each
+    figure is drawn only when its data or drawing code changed: the others come from the
+    figure cache in ``ctx.cache_dir/figures`` (:mod:`workbench.report.figure_cache`), so a
+    sweep or a ``--set`` that changes some trials re-draws only their figures. Returns the
+    list of written files.
     """
     from workbench.report.inputs import ReportInputs
     from workbench.report.provenance import gather_run_record
@@ -71,6 +76,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             if params.get("conclusion_map")
             else None,
             seed_spread=ctx.root / params["seed_spread"] if params.get("seed_spread") else None,
+            figure_cache=Path(ctx.cache_dir) / "figures" if ctx.cache_dir is not None else None,
         ),
         map_fn=lambda fn, items: ctx.map(fn, items, what="figure families"),
     )
