@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 import json
+import os
 import re
+import subprocess
+import sys
 
 import pandas as pd
 import pytest
@@ -215,3 +218,31 @@ def test_status_check_imports_and_checks_stage_functions(proj):
         f"error: {proj.config}: stages.summarize.fn: module 'pipeline_toy.toy' has no"
         " attribute 'no_such_function'"
     ]
+
+
+def test_a_cached_run_imports_neither_pandas_nor_pyarrow_nor_numpy(tmp_path):
+    """The cached path of ``wb pipeline`` is the engine only: start-up stays small (issue 15:
+    a cached re-run within 3 % of cold). The real ``wb`` entry point, in a subprocess."""
+    proj = ToyProject(tmp_path / "p")
+    cfg = ["--config", str(proj.config), "--jobs", "1"]
+    assert proj.wb("pipeline", *cfg).returncode == 0  # the toy's stage modules import pandas
+    probe = (
+        "import atexit, sys\n"
+        "heavy = ('pandas', 'pyarrow', 'numpy', 'matplotlib', 'numba')\n"
+        "atexit.register(lambda: print('heavy:', [m for m in heavy if m in sys.modules]))\n"
+        "from workbench.cli import main\n"
+        "main()\n"
+    )
+    r = proj.wb("pipeline", *cfg)
+    assert r.returncode == 0 and "0 ran, 4 cached" in r.stdout
+    (proj.root / "probe.py").write_text(probe)
+    r = subprocess.run(
+        [sys.executable, "probe.py", "pipeline", *cfg],
+        cwd=proj.root,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 0, r.stderr
+    assert "0 ran, 4 cached" in r.stdout and "heavy: []" in r.stdout, r.stdout

@@ -206,3 +206,56 @@ def test_a_full_disk_during_an_artifact_write_is_one_line_and_keeps_the_old_stat
     assert not list(proj.data.rglob(".*.tmp-*")) and not (proj.data / ".staging").exists()
     r = proj.wb("pipeline", "--config", "toy.toml", "--executor", "serial", "--set", "make.n=40000")
     assert r.returncode == 0 and "make       ran (params changed: n)" in r.stdout
+
+
+def test_an_artifact_read_from_memory_is_the_frame_read_from_its_file(tmp_path):
+    """The runner hands a later stage the frame it wrote (``frame_from_table`` of the table it
+    encoded, shared copy-on-write), not a re-read of the file: the same frame, dtypes, index
+    and attrs, and a stage writing into its copy changes neither the held frame nor a file."""
+    from workbench.pipeline.store import frame_from_table, shared_frame, table_bytes
+
+    df = pd.DataFrame(
+        {
+            "case_id": ["a/b", "a/b", "c/d"],
+            "k": np.array([0, 1, 2], dtype=np.int64),
+            "y_um": [1.5, np.nan, -0.0],
+            "flag": [True, False, True],
+            "n": np.array([1, 2, 3], dtype=np.int32),
+        },
+        index=pd.Index([10, 20, 30], name="row"),
+    )
+    df.attrs = {"units": {"y_um": "um"}, "meta": {"A": 1.2}}
+    table = frame_to_table(df, {"stage": "s"})
+    path = tmp_path / "x.parquet"
+    path.write_bytes(table_bytes(table))
+    from_file, held = read_artifact(path), frame_from_table(table)
+    pd.testing.assert_frame_equal(held, from_file, check_exact=True)
+    assert held.attrs == from_file.attrs and list(held.dtypes) == list(from_file.dtypes)
+    mine = shared_frame(held)
+    mine.loc[10, "y_um"] = 99.0
+    mine.attrs["meta"]["A"] = 0.0
+    assert held.loc[10, "y_um"] == 1.5 and held.attrs["meta"]["A"] == 1.2
+
+
+def test_a_later_stage_gets_the_written_frame_without_reading_the_file(tmp_path, monkeypatch):
+    """On the toy pipeline: stages after ``make`` read nothing from Parquet in a cold run, and
+    the artifacts are the bytes of a run that reads every input from its file."""
+    import workbench.pipeline.runner as runner_mod
+
+    reads: list[str] = []
+    real = runner_mod.read_artifact
+
+    def counting(path):
+        reads.append(Path(path).name)
+        return real(path)
+
+    monkeypatch.setattr(runner_mod, "read_artifact", counting)
+    a = ToyProject(tmp_path / "a")
+    a.run(executor=None)
+    assert reads == []
+    monkeypatch.setattr(runner_mod.Runner, "_read_input", lambda self, p, sha: real(p))
+    b = ToyProject(tmp_path / "b")
+    b.run(executor=None)
+    deterministic = {k: v for k, v in a.parquet_bytes().items() if "timing" not in k}
+    assert deterministic == {k: v for k, v in b.parquet_bytes().items() if "timing" not in k}
+    assert len(deterministic) == 3  # raw, squared, summary (timing is not deterministic)
