@@ -1,146 +1,197 @@
-"""Cold ``wb pipeline all`` versus a fully cached re-run, on any pipeline declaration.
+"""The issue-15 time budget: cold ``wb pipeline all`` and a cached re-run, as real ``wb`` processes.
 
 Usage::
 
-    python benchmarks/bench_pipeline.py [--config pipelines/thesis.toml] [--repeats 3]
-        [--executor local|serial|dask] [--jobs N] [--set KEY=VALUE ...] [--cli]
+    python benchmarks/bench_pipeline.py [--repeats 3] [--jobs N] [--set KEY=VALUE ...]
+        [--keep DIR] [--check-determinism]
 
-Each repeat builds the whole pipeline into a fresh temporary store (so the project's own
-``data/`` and ``reports/`` are never touched), then re-runs it with nothing changed. It
-prints the median cold time, the median cached time and their ratio. With ``--cli`` the
-times are of real ``wb pipeline all`` subprocesses (interpreter start-up and imports
-included); the store then goes to a temporary copy of the declaration with ``data_dir`` set.
+What it measures, in one run (issue 15, "the time budget"):
+
+1. **A fresh copy of the checkout** (the files git tracks or would track: no ``data/``
+   artifacts, no ``reports/``, no ``__pycache__``) in a temporary directory.
+2. **One warm-up run** of ``wb pipeline all`` there, printed as the one-time cost: numba
+   compiles its kernels and writes its on-disk cache (``__pycache__`` beside the sources).
+3. **``--repeats`` cold runs**, each in a new copy of the warmed checkout with its
+   ``data/`` and ``reports/`` emptied (numba's cache kept, as "one earlier run leaves it";
+   file times are kept, so numba's cache stays valid): the median of their wall times, and
+   the median of each stage's time (the ``[x s]`` of its line).
+4. **A cached re-run** after each cold run, in the same copy: nothing to do, every stage
+   ``cached``; its median and the ratio cached / cold.
+
+It prints both against the targets (cold <= 20 s, cached <= 3 % of cold) and the machine
+load (``os.getloadavg``) before and after: on a shared machine the times grow with the load,
+the ratio less so. Every time is of a real ``wb`` process (interpreter start-up and imports
+included), run as ``python -c "from workbench.cli import main; main()"`` with the copy first
+on ``PYTHONPATH``, so the copy's code runs whatever is pip-installed.
+
+``--check-determinism`` also builds the pipeline twice from cold in-process (serially, then
+with the local pool) and compares the bytes of every deterministic artifact.
 """
 
 from __future__ import annotations
 
 import argparse
-import io
 import os
+import re
+import shutil
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
-import tomllib
 from pathlib import Path
 
-from workbench.pipeline import (
-    Reporter,
-    Runner,
-    check_determinism,
-    load_pipeline,
-    make_executor,
-)
+ROOT = Path(__file__).resolve().parents[1]
+COLD_TARGET_S = 20.0
+CACHED_TARGET_RATIO = 0.03
+#: A stage's line in ``wb pipeline`` output: name, what happened, its time.
+STAGE_LINE = re.compile(r"^\s+(\S+)\s+(ran|cached|fetched)\b.*\[([0-9.]+) s\]$")
 
 
-def run_api(args, tmp: Path) -> tuple[float, float, int]:
-    p = load_pipeline(args.config, args.overrides)
-    data, files = tmp / "data", tmp / "files"
-    with make_executor(args.executor, args.jobs, args.scheduler) as ex:
-        out = io.StringIO()
-        kw = dict(reporter=Reporter(stream=out, live=False), data_dir=data, files_root=files)
-        t0 = time.perf_counter()
-        cold = Runner(p, ex, **kw).run(["all"])
-        t1 = time.perf_counter()
-        warm = Runner(p, ex, **kw).run(["all"])
-        t2 = time.perf_counter()
-    if warm.ran:
-        why = {s.name: s.reasons for s in warm.stages if s.status == "ran"}
-        print(f"warning: cached re-run still ran {why} (code edited meanwhile?)", file=sys.stderr)
-    return t1 - t0, t2 - t1, len(cold.ran)
+def checkout_files(root: Path) -> list[str]:
+    """The checkout's files as git sees them: tracked, plus untracked ones not ignored."""
+    out = subprocess.run(
+        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
+        cwd=root,
+        check=True,
+        capture_output=True,
+    ).stdout
+    return sorted({f for f in out.decode().split("\0") if f and (root / f).is_file()})
 
 
-def run_cli(args, tmp: Path) -> tuple[float, float, int]:
-    cfg = Path(args.config).resolve()
-    raw = cfg.read_text()
-    data = tomllib.loads(raw)
-    if "data_dir" in data.get("pipeline", {}):
-        raise SystemExit("--cli: the declaration already sets data_dir; use the API mode")
-    # same directory as the original so the project root (and relative deps) stay the same
-    copy = cfg.with_name(f".bench-{os.getpid()}-{cfg.name}")
-    rel = os.path.relpath(tmp / "data", start=_root(cfg))
-    copy.write_text(raw.replace("[pipeline]", f'[pipeline]\ndata_dir = "{rel}"', 1))
-    cmd = [
-        sys.executable,
-        "-c",
-        "from workbench.cli import main; main()",
-        "pipeline",
-        "all",
-        "--config",
-        str(copy),
-        "-q",
-        "--executor",
-        args.executor,
-    ]
+def fresh_copy(root: Path, dest: Path) -> Path:
+    """Copy the checkout's files (:func:`checkout_files`) to ``dest``, keeping file times."""
+    for rel in checkout_files(root):
+        target = dest / rel
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(root / rel, target)
+    return dest
+
+
+def copy_warmed(warm: Path, dest: Path) -> Path:
+    """``warm`` (a checkout after one run) without its artifacts: ``data/`` and ``reports/``
+    keep only what git tracks there; ``__pycache__`` (numba's cache) is kept."""
+    tracked = set(checkout_files(warm))
+
+    def ignore(directory: str, names: list[str]) -> set[str]:
+        rel = Path(directory).relative_to(warm)
+        if rel.parts[:1] not in (("data",), ("reports",)):
+            return set()
+        return {
+            n
+            for n in names
+            if (rel / n).as_posix() not in tracked
+            and not any(t.startswith(f"{(rel / n).as_posix()}/") for t in tracked)
+        }
+
+    shutil.copytree(warm, dest, symlinks=True, ignore=ignore)
+    return dest
+
+
+def run_wb(checkout: Path, args: list[str]) -> tuple[float, str]:
+    """Wall time and output of a real ``wb`` process running ``checkout``'s code there."""
+    env = {**os.environ, "PYTHONPATH": str(checkout)}
+    env.pop("WB_DEBUG", None)
+    cmd = [sys.executable, "-c", "from workbench.cli import main; main()", *args]
+    t0 = time.perf_counter()
+    r = subprocess.run(cmd, cwd=checkout, env=env, capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    if r.returncode != 0:
+        raise SystemExit(f"wb {' '.join(args)} failed in {checkout}:\n{r.stdout}\n{r.stderr}")
+    return wall, r.stdout
+
+
+def stage_times(output: str) -> dict[str, tuple[str, float]]:
+    """Stage -> (what happened, seconds) from ``wb pipeline`` output."""
+    out = {}
+    for line in output.splitlines():
+        m = STAGE_LINE.match(line)
+        if m:
+            out[m.group(1)] = (m.group(2), float(m.group(3)))
+    return out
+
+
+def _load() -> str:
+    return "load average " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+
+
+def measure(args) -> None:
+    wb_args = ["pipeline", "all"]
     if args.jobs:
-        cmd += ["--jobs", str(args.jobs)]
+        wb_args += ["--jobs", str(args.jobs)]
     for o in args.overrides:
-        cmd += ["--set", o]
+        wb_args += ["--set", o]
+    scratch = Path(args.keep or tempfile.mkdtemp(prefix="wb-bench-pipeline-"))
+    scratch.mkdir(parents=True, exist_ok=True)
     try:
-        times, outs = [], []
-        for _ in range(2):
-            t0 = time.perf_counter()
-            r = subprocess.run(cmd, check=True, capture_output=True, text=True)
-            times.append(time.perf_counter() - t0)
-            outs.append(r.stdout.strip().splitlines()[-1])
+        print(f"checkout {ROOT} -> copies in {scratch}; {_load()} (2 cores shared?)")
+        warm = fresh_copy(ROOT, scratch / "warm")
+        t_warm, _ = run_wb(warm, wb_args)
+        print(f"warm-up (numba compiles and caches; one-time): {t_warm:.2f} s")
+        cold, cached, stages = [], [], []
+        for i in range(args.repeats):
+            copy = copy_warmed(warm, scratch / f"cold-{i + 1}")
+            t_cold, out = run_wb(copy, wb_args)
+            st = stage_times(out)
+            if any(what != "ran" for what, _ in st.values()):
+                raise SystemExit(f"cold run {i + 1} did not run every stage:\n{out}")
+            t_cached, out2 = run_wb(copy, wb_args)
+            st2 = stage_times(out2)
+            if any(what != "cached" for what, _ in st2.values()):
+                print(f"warning: re-run {i + 1} was not all cached:\n{out2}", file=sys.stderr)
+            cold.append(t_cold)
+            cached.append(t_cached)
+            stages.append(st)
+            print(f"repeat {i + 1}: cold {t_cold:.2f} s, cached re-run {t_cached:.3f} s; {_load()}")
+            if not args.keep:
+                shutil.rmtree(copy, ignore_errors=True)
+        print("median stage times of the cold runs (s):")
+        for name in stages[0]:
+            times = [s[name][1] for s in stages if name in s]
+            print(f"  {name:10s} {statistics.median(times):7.2f}")
+        mc, mw = statistics.median(cold), statistics.median(cached)
+        ok_c = "meets" if mc <= COLD_TARGET_S else "misses"
+        ok_w = "meets" if mw / mc <= CACHED_TARGET_RATIO else "misses"
+        print(f"median cold `wb pipeline all`: {mc:.2f} s ({ok_c} the {COLD_TARGET_S:g} s target)")
+        print(
+            f"median cached re-run: {mw:.3f} s = {100 * mw / mc:.1f} % of cold "
+            f"({ok_w} the {100 * CACHED_TARGET_RATIO:g} % target)"
+        )
+        print(f"after: {_load()}")
     finally:
-        copy.unlink(missing_ok=True)
-    if not outs[1].startswith("0 ran"):
-        print(f"warning: cached re-run said {outs[1]!r} (code edited meanwhile?)", file=sys.stderr)
-    return times[0], times[1], int(outs[0].split()[0])
+        if not args.keep:
+            shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _root(cfg: Path) -> Path:
-    for d in cfg.parents:
-        if (d / "pyproject.toml").is_file():
-            return d
-    return cfg.parent
+def check_determinism_twice(args) -> None:
+    from workbench.pipeline import check_determinism, load_pipeline, make_executor
+
+    p = load_pipeline(ROOT / "pipelines" / "thesis.toml", args.overrides)
+    execs = iter([lambda: make_executor("serial"), lambda: make_executor("local", args.jobs)])
+    rep = check_determinism(p, lambda: next(execs)())
+    print(
+        f"determinism: {len(rep.identical)} identical, {len(rep.differing)} differing"
+        f" {rep.details}, {len(rep.skipped)} skipped (deterministic = false) {rep.skipped}"
+    )
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--config", default="pipelines/thesis.toml")
     ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--executor", default="local", choices=["local", "serial", "dask"])
     ap.add_argument("--jobs", type=int, default=None)
-    ap.add_argument("--scheduler", default=None)
     ap.add_argument("--set", dest="overrides", action="append", default=[])
-    ap.add_argument("--cli", action="store_true", help="time real `wb` subprocesses")
+    ap.add_argument("--keep", default=None, help="build the copies here and keep them")
     ap.add_argument(
         "--check-determinism",
         action="store_true",
-        help="also build twice from cold (serial, then the chosen executor) and compare bytes",
+        help="also build twice from cold (serial, then the local pool) and compare bytes",
     )
     args = ap.parse_args()
-    if not Path(args.config).is_file():
-        raise SystemExit(f"config not found: {args.config}")
-    cold, warm = [], []
-    for i in range(args.repeats):
-        with tempfile.TemporaryDirectory(prefix="wb-bench-") as tmp:
-            c, w, n = (run_cli if args.cli else run_api)(args, Path(tmp))
-        cold.append(c)
-        warm.append(w)
-        print(f"repeat {i + 1}: cold {c:.3f} s, cached {w:.4f} s" + f" ({n} stages ran)")
-    mc, mw = statistics.median(cold), statistics.median(warm)
-    mode = "wb subprocess" if args.cli else "in-process Runner"
-    print(f"config {args.config}, executor {args.executor}, jobs {args.jobs or 'all'}, {mode}")
-    print(f"median cold   {mc:.3f} s")
-    print(f"median cached {mw:.4f} s")
-    print(f"cold / cached ratio {mc / mw:.1f}x")
+    if args.repeats < 1:
+        raise SystemExit("--repeats: must be >= 1")
+    measure(args)
     if args.check_determinism:
-        p = load_pipeline(args.config, args.overrides)
-        execs = iter(
-            [
-                lambda: make_executor("serial"),
-                lambda: make_executor(args.executor, args.jobs, args.scheduler),
-            ]
-        )
-        rep = check_determinism(p, lambda: next(execs)())
-        print(
-            f"determinism: {len(rep.identical)} identical, {len(rep.differing)} differing"
-            f" {rep.details}, {len(rep.skipped)} skipped (deterministic = false) {rep.skipped}"
-        )
+        check_determinism_twice(args)
 
 
 if __name__ == "__main__":
