@@ -69,7 +69,9 @@ def test_the_second_clone_fetches_every_stage_byte_identical_and_runs_none(two_c
     assert " ran (" not in r.stdout
     data_a = tree_bytes(a, "data/thesis")
     data_b = tree_bytes(b, "data/thesis")
-    parquet = [k for k in data_a if k.endswith(".parquet") and not k.startswith("trials/cases/")]
+    # the artifacts (<stage>/<name>.parquet); a stage's own cache (trials/cases/, seeds/rows/,
+    # report/figures/) is local to the machine and not fetched
+    parquet = [k for k in data_a if k.endswith(".parquet") and k.count("/") == 1]
     assert len(parquet) >= 20
     for k in parquet:
         assert data_b[k] == data_a[k], k
