@@ -120,6 +120,8 @@ def test_the_mrac_sensitivity_declaration_parses():
     root = Path(__file__).resolve().parents[1]
     decl = parse_sweep(root / "pipelines" / "sweeps" / "mrac_sensitivity.toml")
     labels = [p.columns["trials.options"] for p in decl.points]
-    assert labels[0] == "default" and "a_m=0.9" in labels and len(labels) == 11
-    assert decl.points[0].assign == {"trials.options": {}}
+    taus = sorted({p.columns["rig.driver_R_ohm"] for p in decl.points})
+    assert labels[0] == "default" and "a_m=0.9" in labels
+    assert len(taus) == 4 and len(labels) == 11 * len(taus)  # every setting at every driver tau
+    assert decl.points[0].assign == {"rig.driver_R_ohm": 1.205, "trials.options": {}}
     assert decl.pipeline == (root / "pipelines" / "thesis.toml").resolve()

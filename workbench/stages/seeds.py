@@ -2,9 +2,9 @@
 
 Near the sensor floor one seed can decide a verdict. This stage re-runs the Table 6.1 cells
 (the thesis's six variants, :func:`workbench.reference.catalogue.thesis_variants`, on the
-references the trials stage ran) with the extra trial seeds ``seeds`` (default 1-4), beside
-the trials stage's own seed (``trials.seed``, default 0, read from ``case_metrics``), and
-writes each cell's median and min–max over all of them.
+references the trials stage ran) with the extra trial seeds ``trials.seed + o`` for ``o`` in
+``seed_offsets`` (default 1-4, so seeds 1-4 beside the default ``trials.seed = 0``; read from
+``case_metrics``), and writes each cell's median and min–max over all of them.
 
 The cases are the trials stage's: its recorded parameters (the ``trial_status`` artifact's
 metadata, after ``--set``) go through its own case builder
@@ -137,7 +137,8 @@ def _seed0_rows(case_metrics: pd.DataFrame, seed: int) -> pd.DataFrame:
 
 
 def seeds(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
-    """Run the Table 6.1 cases with the trial seeds ``seeds`` (module docstring).
+    """Run the Table 6.1 cases with the trial seeds ``trials.seed + seed_offsets`` (module
+    docstring).
 
     Inputs: ``trial_status`` (its metadata: the trials stage's parameters), ``case_metrics``
     (the trials seed's figures and the metrics stage's ``steady_state_start_s``) and the
@@ -151,11 +152,10 @@ def seeds(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     metrics_params = _stage_params(inputs["case_metrics"], "case_metrics")
     ss_s = float(metrics_params["steady_state_start_s"])
     base_seed = int(trials_params["seed"])
-    extra = [check_int(s, "seeds.seeds", minimum=0) for s in params["seeds"]]
-    if base_seed in extra or len(set(extra)) != len(extra):
-        raise ValueError(
-            f"seeds.seeds: {extra} must be distinct and leave out trials.seed = {base_seed}"
-        )
+    offsets = [check_int(s, "seeds.seed_offsets", minimum=1) for s in params["seed_offsets"]]
+    if len(set(offsets)) != len(offsets):
+        raise ValueError(f"seeds.seed_offsets: {offsets} must be distinct")
+    extra = [base_seed + o for o in offsets]
     cases, rig = seed_cases(inputs, trials_params, extra, Path(ctx.root), ss_s)
     if rig.is_hardware:
         cases = []
