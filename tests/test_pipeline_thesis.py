@@ -117,6 +117,34 @@ def test_report_figures_exist_and_table_6_1_matches_the_metrics(built: Path):
     assert (run_dir / "recording.rrd").stat().st_size > 0
 
 
+def test_the_recording_holds_every_trial_at_float32_precision(built: Path):
+    # every case of the trials stage, the labelled extras included, read back with rerun's
+    # own reader (read_recording_trials streams the file with rerun.chunk.RrdReader)
+    import numpy as np
+
+    from workbench.trace.columns import trial_controller_part
+    from workbench.trace.rerun_sink import read_recording_trials
+
+    data = built / "data" / "thesis" / "trials"
+    status = read_artifact(data / "trial_status.parquet")
+    traces = read_artifact(data / "traces.parquet")
+    back = read_recording_trials(built / "reports" / "thesis" / "recording.rrd")
+    logged = status[status["case_id"].isin(set(traces["case_id"]))]
+    assert (logged["label"] != "").any()  # the extras are part of what is checked
+    want = {
+        (trial_controller_part(r.controller, r.label), r.reference): r.case_id
+        for r in logged.itertuples()
+    }
+    assert set(back) == set(want)
+    for key, case_id in want.items():
+        trace = traces[traces["case_id"] == case_id].sort_values("k")
+        got = back[key]
+        assert len(got) == len(trace), key
+        for col in ("yd_um", "y_um", "e_um", "u_V"):
+            x = trace[col].to_numpy(dtype=np.float64)
+            np.testing.assert_array_equal(got[col], x.astype(np.float32), err_msg=str(key))
+
+
 def test_the_seeds_stage_runs_the_trials_cases_with_four_more_seeds(built: Path):
     """Issue 10, item 9: the thesis cells the trials ran (pi, mpc, mrac on yd1 and yd3 in this
     short run) with trial seeds 1-4 beside seed 0, whose rows are the metrics stage's."""
@@ -245,8 +273,8 @@ def test_rerun_connect_streams_every_trial_live(built: Path, tmp_path):
     steps = int(2.0 / 0.0005)
     for c in ("pi", "mpc", "mrac"):
         for ref in ("yd1", "yd3"):
-            assert summary[f"trials/{c}/{ref}/y_um"] == steps, (c, ref)
-    assert 0 < summary["trials/pi_unstable/yd1/y_um"] < steps
+            assert summary[f"trials/{ref}/{c}/y_um"] == steps, (c, ref)
+    assert 0 < summary["trials/yd1/pi_unstable/y_um"] < steps
 
 
 def test_a_rig_file_chosen_with_set_is_a_tracked_dependency(tmp_path_factory):

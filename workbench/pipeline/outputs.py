@@ -16,15 +16,16 @@ they were measured.
 
 from __future__ import annotations
 
-from typing import Any
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from .cache import ENGINE_VERSION, StageKey
 from .environment import machine_label
 from .errors import StageError
 from .spec import Pipeline, StageSpec
 from .store import frame_to_table, table_bytes
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 NONDETERMINISTIC = "nondeterministic"
 
@@ -55,7 +56,7 @@ def serialise_outputs(
     key: StageKey,
     result: Any,
     machine: dict[str, Any] | None = None,
-) -> dict[str, tuple[bytes, int, list[str]]]:
+) -> dict[str, tuple[bytes, int, list[str], Any]]:
     """Validate a stage's return value and turn each output into Parquet bytes, in memory.
 
     ``machine`` (:func:`measured_on`) goes into the metadata of each non-deterministic output.
@@ -63,7 +64,8 @@ def serialise_outputs(
     Returns
     -------
     dict
-        Artifact name -> (Parquet bytes, row count, column names).
+        Artifact name -> (Parquet bytes, row count, column names, the Arrow table the bytes
+        encode: the runner hands it to the stages that read the artifact in the same run).
 
     Raises
     ------
@@ -90,6 +92,8 @@ def serialise_outputs(
         a: (h if pipeline.output_spec(a).deterministic else NONDETERMINISTIC)
         for a, h in key.inputs.items()
     }
+    import pandas as pd
+
     blobs = {}
     for o in spec.outputs:
         df = result[o.name]
@@ -121,5 +125,5 @@ def serialise_outputs(
             raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
         except Exception as exc:  # pyarrow conversion errors
             raise StageError(spec.name, TypeError(f"output {o.name!r}: {exc}")) from exc
-        blobs[o.name] = (data, int(len(df)), [str(c) for c in df.columns])
+        blobs[o.name] = (data, int(len(df)), [str(c) for c in df.columns], table)
     return blobs
