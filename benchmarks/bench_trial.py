@@ -68,6 +68,13 @@ def _controller_only(step, state, y, yd_pad, preview, diag, u_out):  # pragma: n
         u_out[k] = step(state, y[k], yd_pad[k : k + preview + 1], k, diag)
 
 
+def _timed(fn, *args) -> tuple[float, float, object]:
+    """(wall s, CPU s of this process, result) of one call."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn(*args)
+    return time.perf_counter() - t0, time.process_time() - c0, out
+
+
 def _breakdown(repeats: int) -> None:
     """Where the fused AMPC trial's time goes, each part alone on the trial's own inputs.
 
@@ -75,58 +82,60 @@ def _breakdown(repeats: int) -> None:
     call, the same noise draws); the AMPC kernel: its compiled step in a compiled loop over
     the trial's measurements and reference windows; the fused loop: ``run_fused`` (both
     kernels and the driver); ``run_trial``: all of it with the checks and the trace frame.
-    Both parts are checked bitwise against the trial; repeats interleave the four.
+    Both parts are checked bitwise against the trial; repeats interleave the four. Wall and
+    CPU medians: on a shared machine the wall time also counts the other jobs' turns.
     """
     rig, ctrl, sig = _parts("ampc_np5", "yd1")
-    res = run_trial(rig, ctrl, sig, fused=True, timing=False)
-    tr = res.trace
+    tr = run_trial(rig, ctrl, sig, fused=True, timing=False).trace
     u, y = tr["u_V"].to_numpy(), tr["y_um"].to_numpy()
     n = u.shape[0]
     yd_pad = np.concatenate([sig.values, np.full(ctrl.preview, sig.values[-1])])
-    lim = command_limits(rig)
-    times: dict[str, list[float]] = {"rig": [], "ctrl": [], "fused": [], "trial": []}
+    lim = (command_limits(rig).u_min_V, command_limits(rig).u_max_V)
+    parts = ("rig", "ctrl", "fused", "trial")
+    wall: dict[str, list[float]] = {key: [] for key in parts}
+    cpu: dict[str, list[float]] = {key: [] for key in parts}
     same = True
     for r in range(repeats + 1):  # the first round loads the compiled code
         rig.reset(0)
-        t0 = time.perf_counter()
-        y_sim, _ = rig.simulate(u)
-        t_rig = time.perf_counter() - t0
+        t_rig = _timed(rig.simulate, u)
+        same = same and t_rig[2][0][:-1].tobytes() == y[1:].tobytes()
         ck = ctrl.fused_kernel()
         ctrl.reset()
         u_ctrl = np.empty(n)
         diag = np.zeros(len(ck.diag_names))
-        t0 = time.perf_counter()
-        _controller_only(ck.step, ck.state, y, yd_pad, ctrl.preview, diag, u_ctrl)
-        t_ctrl = time.perf_counter() - t0
+        args = (ck.step, ck.state, y, yd_pad, ctrl.preview, diag, u_ctrl)
+        t_ctrl = _timed(_controller_only, *args)
+        same = same and u_ctrl.tobytes() == u.tobytes()
         y0 = rig.reset(0)
         ctrl.reset()
-        t0 = time.perf_counter()
-        run_fused(rig, ctrl, yd_pad, n, ctrl.preview, y0, (lim.u_min_V, lim.u_max_V),
-                  DEFAULT_Y_BOUND_UM, 1000, rig.dt_s)  # fmt: skip
-        t_fused = time.perf_counter() - t0
+        args = (rig, ctrl, yd_pad, n, ctrl.preview, y0, lim, DEFAULT_Y_BOUND_UM, 1000, rig.dt_s)
+        t_fused = _timed(run_fused, *args)
         rig2, ctrl2, _ = _parts("ampc_np5", "yd1")
-        t0 = time.perf_counter()
-        run_trial(rig2, ctrl2, sig, fused=True, timing=False)
-        t_trial = time.perf_counter() - t0
-        same = same and y_sim[:-1].tobytes() == y[1:].tobytes()
-        same = same and u_ctrl.tobytes() == u.tobytes()
+        t_trial = _timed(lambda: run_trial(rig2, ctrl2, sig, fused=True, timing=False))  # noqa: B023
         if r:
-            for key, t in zip(times, (t_rig, t_ctrl, t_fused, t_trial), strict=True):
-                times[key].append(t)
-    med = {key: statistics.median(v) for key, v in times.items()}
-    driver = med["fused"] - med["rig"] - med["ctrl"]
-    glue = med["trial"] - med["fused"]
-    print(f"  where the fused trial's time goes (wall medians, {repeats} interleaved repeats, "
-          f"each part alone on the trial's inputs, bitwise: {same}):")  # fmt: skip
-    for label, t in (
-        ("rig kernel (SimulatedBench.simulate)", med["rig"]),
-        ("AMPC kernel (compiled loop)", med["ctrl"]),
-        ("driver (run_fused - both kernels)", driver),
-        ("run_trial glue (run_trial - run_fused)", glue),
-    ):
-        print(f"    {label:40s} {t * 1e3:6.2f} ms  {100 * t / med['trial']:4.0f} %")
-    print(f"    run_trial fused, untimed               {med['trial'] * 1e3:6.2f} ms  "
-          f"target {FUSED_TARGET_S} s -> ratio {med['trial'] / FUSED_TARGET_S:.2f}")  # fmt: skip
+            for key, t in zip(parts, (t_rig, t_ctrl, t_fused, t_trial), strict=True):
+                wall[key].append(t[0])
+                cpu[key].append(t[1])
+    print(f"  where the fused trial's time goes ({repeats} interleaved repeats, each part alone "
+          f"on the trial's inputs, bitwise: {same}), medians:")  # fmt: skip
+    print(f"    {'':40s}   wall ms    CPU ms  CPU share")
+    med_w = {key: statistics.median(v) for key, v in wall.items()}
+    med_c = {key: statistics.median(v) for key, v in cpu.items()}
+    rows = (
+        ("rig kernel (SimulatedBench.simulate)", "rig", None),
+        ("AMPC kernel (compiled loop)", "ctrl", None),
+        ("driver (run_fused - both kernels)", "fused", ("rig", "ctrl")),
+        ("run_trial glue (run_trial - run_fused)", "trial", ("fused",)),
+    )
+    for label, key, minus in rows:
+        w = med_w[key] - sum(med_w[m] for m in minus or ())
+        c = med_c[key] - sum(med_c[m] for m in minus or ())
+        share = 100 * c / med_c["trial"]
+        print(f"    {label:40s} {w * 1e3:8.2f}  {c * 1e3:8.2f}  {share:7.0f} %")
+    print(f"    {'run_trial fused, untimed':40s} {med_w['trial'] * 1e3:8.2f}  "
+          f"{med_c['trial'] * 1e3:8.2f}    target {FUSED_TARGET_S} s -> ratio "
+          f"{med_w['trial'] / FUSED_TARGET_S:.2f} (wall), {med_c['trial'] / FUSED_TARGET_S:.2f} "
+          "(CPU)")  # fmt: skip
 
 
 def _bitwise(a, b) -> bool:

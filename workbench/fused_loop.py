@@ -145,7 +145,7 @@ def loop(cstate, rstate, yd_pad, n, preview, y0, u_lo, u_hi, y_bound, n_sat_max,
         v_arr[k] = v_abs
         clip_arr[k] = rig_clipped
         for j in range(diag.shape[0]):
-            diag_mat[k, j] = diag[j]
+            diag_mat[j, k] = diag[j]
         done = k + 1
         y = y_next
         if at_limit or rig_clipped:
@@ -235,7 +235,7 @@ def run_fused(
     u_arr = np.empty(n)
     v_arr = np.empty(n)
     clip_arr = np.zeros(n, dtype=np.bool_)
-    diag_mat = np.full((n, diag.shape[0]), math.nan)
+    diag_mat = np.full((diag.shape[0], n), math.nan)  # one contiguous row per diagnostic
     u_lo, u_hi = float(limits[0]), float(limits[1])
     done, code, y, sat_run = _loop_for(ck.step, rk.step)(
         ck.state,
@@ -274,5 +274,5 @@ def run_fused(
         u_V=u_arr,
         v_abs_V=v_arr,
         clipped=clip_arr,
-        diagnostics={name: diag_mat[:, j] for j, name in enumerate(ck.diag_names)},
+        diagnostics={name: diag_mat[j] for j, name in enumerate(ck.diag_names)},
     )
