@@ -46,7 +46,6 @@ from __future__ import annotations
 
 import functools
 import importlib.util
-import math
 import os
 import sys
 import tempfile
@@ -196,7 +195,9 @@ def _loop_for(cstep: Any, rstep: Any) -> Any:
 
 @dataclass(frozen=True)
 class FusedRun:
-    """Raw outcome of :func:`run_fused`: arrays of the completed steps and the stop."""
+    """Raw outcome of :func:`run_fused`: arrays of the completed steps and the stop (the
+    trace arrays hold ``n`` entries, of which the first ``done`` are set; the diagnostics
+    hold ``done``)."""
 
     done: int
     limits: tuple[float, float]
@@ -235,7 +236,7 @@ def run_fused(
     u_arr = np.empty(n)
     v_arr = np.empty(n)
     clip_arr = np.zeros(n, dtype=np.bool_)
-    diag_mat = np.full((diag.shape[0], n), math.nan)  # one contiguous row per diagnostic
+    diag_mat = np.empty((diag.shape[0], n))  # one contiguous row per diagnostic
     u_lo, u_hi = float(limits[0]), float(limits[1])
     done, code, y, sat_run = _loop_for(ck.step, rk.step)(
         ck.state,
@@ -274,5 +275,5 @@ def run_fused(
         u_V=u_arr,
         v_abs_V=v_arr,
         clipped=clip_arr,
-        diagnostics={name: diag_mat[j] for j, name in enumerate(ck.diag_names)},
+        diagnostics={name: diag_mat[j, :done] for j, name in enumerate(ck.diag_names)},
     )
