@@ -57,7 +57,7 @@ def two_clones(tmp_path_factory):
     r = wb(a, "pipeline", "all", "--jobs", "2", *SETS)
     assert r.returncode == 0, r.stdout + r.stderr
     r = wb(a, "cache", "push", "--to", str(store), *SETS)
-    assert r.returncode == 0 and "8 pushed" in r.stdout, r.stdout + r.stderr
+    assert r.returncode == 0 and "9 pushed" in r.stdout, r.stdout + r.stderr
     return a, b, store
 
 
@@ -65,11 +65,13 @@ def test_the_second_clone_fetches_every_stage_byte_identical_and_runs_none(two_c
     a, b, store = two_clones
     r = wb(b, "pipeline", "all", "--jobs", "2", "--cache-from", str(store), *SETS)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "0 ran, 0 cached, 8 fetched" in r.stdout, r.stdout
+    assert "0 ran, 0 cached, 9 fetched" in r.stdout, r.stdout
     assert " ran (" not in r.stdout
     data_a = tree_bytes(a, "data/thesis")
     data_b = tree_bytes(b, "data/thesis")
-    parquet = [k for k in data_a if k.endswith(".parquet") and not k.startswith("trials/cases/")]
+    # the artifacts (<stage>/<name>.parquet); a stage's own cache (trials/cases/, seeds/rows/,
+    # report/figures/) is local to the machine and not fetched
+    parquet = [k for k in data_a if k.endswith(".parquet") and k.count("/") == 1]
     assert len(parquet) >= 20
     for k in parquet:
         assert data_b[k] == data_a[k], k

@@ -14,18 +14,23 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import pandas as pd
+
 from workbench.report.campaign_tables import compute_time_table, table_6_1
 from workbench.report.captions import caption_facts, figure_caption
 from workbench.report.claims import Claim, report_claims
 from workbench.report.conclusion_map import conclusion_map_section, read_result
+from workbench.report.figure_cache import FigureCache
 from workbench.report.index import RECORDING_NAME, flatten_parameters, write_index
-from workbench.report.inputs import ReportInputs
+from workbench.report.inputs import ReportInputs, trials_from_artifacts
+from workbench.report.monte_carlo import monte_carlo_section, read_monte_carlo
 from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
 from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
+from workbench.report.seed_medians import table_6_1_by_median
 from workbench.report.seed_spread import seed_spread_section
 from workbench.report.table_files import TableOutput
 from workbench.report.tables import table_2_1, table_2_2, table_3_1, table_5_1
-from workbench.trace.columns import model_columns
+from workbench.trace.columns import model_columns, trial_controller_part
 
 
 @dataclass(frozen=True)
@@ -54,6 +59,13 @@ class ReportOptions:
         such section. A path to a missing file: the section names the sweep command.
     seed_spread : Path, optional
         The seed sweep's result (:mod:`workbench.report.seed_spread`), as ``conclusion_map``.
+    monte_carlo : Path, optional
+        The Monte-Carlo sweep's rows (:mod:`workbench.report.monte_carlo`), as
+        ``conclusion_map``.
+    figure_cache : Path, optional
+        A directory of drawn figures (:mod:`workbench.report.figure_cache`): figures whose
+        data, registry entry and drawing code are stored there are not drawn again. None:
+        every figure is drawn.
     """
 
     formats: tuple[str, ...] = ("png",)
@@ -64,6 +76,8 @@ class ReportOptions:
     provenance: RunRecord | None = None
     conclusion_map: Path | None = None
     seed_spread: Path | None = None
+    monte_carlo: Path | None = None
+    figure_cache: Path | None = None
 
 
 @dataclass(frozen=True)
@@ -100,9 +114,32 @@ def write_tables(inputs: ReportInputs, out_dir: Path) -> list[TableOutput]:
         table_2_2(inputs.inverse_table_2_2, out_dir, identified_inverse=inputs.inverse_pi),
         table_3_1(inputs.arx_models, out_dir),
         table_5_1(inputs.mrac_settings, out_dir),
-        table_6_1(inputs.table_6_1, out_dir),
+        table_6_1(table_6_1_by_median(inputs.table_6_1, inputs.table_6_1_seeds), out_dir),
         compute_time_table(inputs.compute_time, out_dir),
     ]
+
+
+def labelled_trials(
+    traces: pd.DataFrame, compute_times: pd.DataFrame, trial_status: pd.DataFrame
+) -> dict[tuple[str, str], pd.DataFrame]:
+    """The labelled extra trials (the unstable PI, MPC "hold", "printed_n", ...) of the
+    trials stage's artifacts, keyed ``(<controller>_<label>, reference)`` as the recording
+    files them (:func:`workbench.trace.columns.trial_controller_part`); the figures draw
+    none of them."""
+    if trial_status.empty or "label" not in trial_status.columns:
+        return {}
+    extras = trial_status[trial_status["label"].fillna("") != ""]
+    ids = set(extras["case_id"])
+    traces = traces[traces["case_id"].isin(ids)]
+    times = compute_times[compute_times["case_id"].isin(ids)]
+    out: dict[tuple[str, str], pd.DataFrame] = {}
+    for label in dict.fromkeys(extras["label"]):
+        split = trials_from_artifacts(
+            traces, compute_times=times, trial_status=extras, label=str(label)
+        )
+        for (c, r), df in split.items():
+            out[(trial_controller_part(c, str(label)), r)] = df
+    return out
 
 
 def _write_recording(
@@ -115,6 +152,10 @@ def _write_recording(
 ) -> Path:
     from workbench.trace.rerun_sink import build_recording  # rerun is loaded only here
 
+    trials = {
+        **trials,
+        **labelled_trials(inputs.traces, inputs.compute_times, inputs.trial_status),
+    }
     identification = {
         k: v
         for k, v in {"pi": inputs.pi_fit_trace, "arx": inputs.arx_fit_trace}.items()
@@ -157,7 +198,10 @@ def write_report(
         raise ValueError(f"options: must be a ReportOptions, got {type(options).__name__}")
     rd = Path(run_dir)
     data = inputs.figure_data()
-    figures = write_figures(rd / "figures", data, formats=options.formats, map_fn=map_fn)
+    cache = FigureCache(options.figure_cache) if options.figure_cache is not None else None
+    figures = write_figures(
+        rd / "figures", data, formats=options.formats, map_fn=map_fn, cache=cache
+    )
     tables = write_tables(inputs, rd / "tables")
     claims = report_claims(inputs)
     parameters = run_parameters(inputs, options.settings)
@@ -169,7 +213,11 @@ def write_report(
             )[0]
         )
     if options.seed_spread is not None:
-        sections.append(seed_spread_section(read_result(options.seed_spread), rd)[0])
+        ends = read_result(options.seed_spread)
+        sections.append(seed_spread_section(inputs.table_6_1_seeds, ends, rd)[0])
+    if options.monte_carlo is not None:
+        mc = read_monte_carlo(options.monte_carlo)
+        sections.append(monte_carlo_section(mc, rd, options.formats)[0])
     facts = caption_facts(inputs)
     captions = {w.spec.number: figure_caption(w.spec, facts) for w in figures.written}
     name = options.run_name or rd.name
@@ -196,4 +244,11 @@ def write_report(
     return ReportOutput(md, ht, figures, tuple(tables), recording, tuple(claims), record)
 
 
-__all__ = ["ReportOptions", "ReportOutput", "run_parameters", "write_report", "write_tables"]
+__all__ = [
+    "ReportOptions",
+    "ReportOutput",
+    "labelled_trials",
+    "run_parameters",
+    "write_report",
+    "write_tables",
+]
