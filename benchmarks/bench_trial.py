@@ -69,10 +69,11 @@ def _controller_only(step, state, y, yd_pad, preview, diag, u_out):  # pragma: n
 
 
 def _timed(fn, *args) -> tuple[float, float, object]:
-    """(wall s, CPU s of this process, result) of one call."""
-    t0, c0 = time.perf_counter(), time.process_time()
+    """(wall s, CPU s of this thread, result) of one call (thread time: a BLAS pool
+    spinning in another thread of the process is not the trial's)."""
+    t0, c0 = time.perf_counter(), time.thread_time()
     out = fn(*args)
-    return time.perf_counter() - t0, time.process_time() - c0, out
+    return time.perf_counter() - t0, time.thread_time() - c0, out
 
 
 def _breakdown(repeats: int) -> None:
