@@ -17,12 +17,15 @@ Prints medians over the repeats and the ratio measured / target (< 1 meets the t
 then where the fused trial's time goes: the rig kernel, the AMPC kernel, the fused loop's
 driver and ``run_trial``'s own work, each part alone on the trial's inputs (interleaved
 repeats, so a shared machine's load hits all parts alike), and the load average.
-The first, untimed repeat absorbs numba compilation / cache loading.
+The first, untimed repeat absorbs numba compilation / cache loading. Each timed trial starts
+after ``gc.collect()``: a collection of the previous trial's garbage (a step-loop trial leaves
+20 000 steps of it) is not charged to the next trial, as ``timeit`` disables the collector.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import statistics
 import time
@@ -54,6 +57,7 @@ def _trial(
     variant: str, ref: str, fused: bool = False, timing: bool = True
 ) -> tuple[float, float, np.ndarray, str, object]:
     rig, ctrl, sig = _parts(variant, ref)
+    gc.collect()  # the previous trial's garbage is not charged to this one (as timeit does)
     t0 = time.perf_counter()
     res = run_trial(rig, ctrl, sig, fused=fused, timing=timing)
     wall = time.perf_counter() - t0
@@ -70,7 +74,8 @@ def _controller_only(step, state, y, yd_pad, preview, diag, u_out):  # pragma: n
 
 def _timed(fn, *args) -> tuple[float, float, object]:
     """(wall s, CPU s of this thread, result) of one call (thread time: a BLAS pool
-    spinning in another thread of the process is not the trial's)."""
+    spinning in another thread of the process is not the trial's), after ``gc.collect()``."""
+    gc.collect()
     t0, c0 = time.perf_counter(), time.thread_time()
     out = fn(*args)
     return time.perf_counter() - t0, time.thread_time() - c0, out
