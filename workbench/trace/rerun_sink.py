@@ -24,8 +24,8 @@ Storage, chosen for size (the default run's recording is smaller than its traces
       whose ``yd_um`` differs keeps its own field). An ``est_*`` column equal sample for
       sample to a channel already stored (``est_e_um`` = ``e_um`` of the PI family,
       ``est_u_unsat_V`` = ``u_V`` when nothing saturates, two flags that are zero
-      throughout) is not stored again: the static ``trial_same_as:<controller>`` lists ``"est_e_um=e_um"``,
-      and the views draw the twin under the column's name.
+      throughout) is not stored again: the static ``trial_same_as:<controller>`` lists
+      ``"est_e_um=e_um"``, and the views draw the twin under the column's name.
     * Full rate: nothing is decimated. (The live stream sends each trial as it finishes, in
       its own call, so there the trials of a reference do not share rows.)
 
