@@ -59,19 +59,19 @@ def checkout_files(root: Path) -> list[str]:
     return sorted({f for f in out.decode().split("\0") if f and (root / f).is_file()})
 
 
-def fresh_copy(root: Path, dest: Path) -> Path:
-    """Copy the checkout's files (:func:`checkout_files`) to ``dest``, keeping file times."""
-    for rel in checkout_files(root):
+def fresh_copy(root: Path, dest: Path, files: list[str]) -> Path:
+    """Copy the checkout's ``files`` (:func:`checkout_files`) to ``dest``, keeping file times."""
+    for rel in files:
         target = dest / rel
         target.parent.mkdir(parents=True, exist_ok=True)
         shutil.copy2(root / rel, target)
     return dest
 
 
-def copy_warmed(warm: Path, dest: Path) -> Path:
-    """``warm`` (a checkout after one run) without its artifacts: ``data/`` and ``reports/``
-    keep only what git tracks there; ``__pycache__`` (numba's cache) is kept."""
-    tracked = set(checkout_files(warm))
+def copy_warmed(warm: Path, dest: Path, files: list[str]) -> Path:
+    """``warm`` (a copy after one run) without its artifacts: ``data/`` and ``reports/`` keep
+    only the checkout's ``files`` there; ``__pycache__`` (numba's cache) is kept."""
+    tracked = set(files)
 
     def ignore(directory: str, names: list[str]) -> set[str]:
         rel = Path(directory).relative_to(warm)
@@ -125,12 +125,13 @@ def measure(args) -> None:
     scratch.mkdir(parents=True, exist_ok=True)
     try:
         print(f"checkout {ROOT} -> copies in {scratch}; {_load()} (2 cores shared?)")
-        warm = fresh_copy(ROOT, scratch / "warm")
+        files = checkout_files(ROOT)
+        warm = fresh_copy(ROOT, scratch / "warm", files)
         t_warm, _ = run_wb(warm, wb_args)
         print(f"warm-up (numba compiles and caches; one-time): {t_warm:.2f} s")
         cold, cached, stages = [], [], []
         for i in range(args.repeats):
-            copy = copy_warmed(warm, scratch / f"cold-{i + 1}")
+            copy = copy_warmed(warm, scratch / f"cold-{i + 1}", files)
             t_cold, out = run_wb(copy, wb_args)
             st = stage_times(out)
             if any(what != "ran" for what, _ in st.values()):

@@ -142,6 +142,28 @@ def test_corrupted_and_deleted_artifacts_are_rebuilt(proj):
     assert statuses(res)["make"] == ("ran", ["output missing: raw"])
 
 
+def test_the_stored_file_hashes_see_an_edit_that_keeps_size_and_mtime(proj):
+    """A cached run takes each unchanged file's hash from ``.file-hashes.json`` (keyed by its
+    stat); an edit of the same size with the modification time set back is still seen (the
+    ctime moves), and the stage is rebuilt."""
+    import os
+
+    proj.run()
+    assert (proj.data / ".file-hashes.json").is_file()
+    assert proj.run()[0].ran == []
+    path = proj.artifact("summarize", "summary")
+    good = path.read_bytes()
+    st = path.stat()
+    bad = bytearray(good)
+    bad[len(bad) // 2] ^= 0xFF  # same size
+    path.write_bytes(bytes(bad))
+    os.utime(path, ns=(st.st_atime_ns, st.st_mtime_ns))
+    assert path.stat().st_mtime_ns == st.st_mtime_ns and path.stat().st_size == st.st_size
+    res = proj.run()[0]
+    assert statuses(res)["summarize"] == ("ran", ["output modified or corrupted: summary"])
+    assert path.read_bytes() == good
+
+
 def test_tracked_files_missing_or_edited_make_stage_stale(proj):
     proj.run()
     md = proj.root / "reports" / "toy" / "summary.md"

@@ -87,8 +87,9 @@ def _clean_declared_artifacts(runner: Runner, names: Iterable[str], removed: lis
 
 
 def _remove_own_files(runner: Runner, removed: list[Path]) -> None:
-    """The store's manifest and scan memo, and what interrupted runs left."""
-    for own in (runner.store.manifest_path, runner.store.scan_memo_path):
+    """The store's manifest, scan memo and file-hash memo, and what interrupted runs left."""
+    store = runner.store
+    for own in (store.manifest_path, store.scan_memo_path, store.hash_memo_path):
         if own.is_file():
             own.unlink()
             removed.append(own)

@@ -68,28 +68,64 @@ def hash_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
-class FileHashCache:
-    """Memoise file hashes within one run, keyed by (path, size, mtime_ns, inode).
+def _stat_key(path: str | os.PathLike) -> tuple | None:
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return None
+    return (os.fspath(path), st.st_size, st.st_mtime_ns, st.st_ctime_ns, st.st_ino, st.st_dev)
 
-    The key changes whenever the file is rewritten or replaced, so a stale entry is never used;
-    the cache only avoids hashing the same unchanged artifact twice in one command.
+
+class FileHashCache:
+    """Memoise file hashes, keyed by (path, size, mtime_ns, ctime_ns, inode, device).
+
+    The key changes whenever the file is written, replaced or touched (any write sets its
+    ctime, which no user call can set back), so a stale entry is never used. Without
+    ``memo_path`` the memo lives for one command; with it, :meth:`save` keeps the entries of
+    files that still exist in that JSON file and the next command starts from them (as DVC's
+    state database does), so a cached run re-hashes only files that changed since.
     """
 
-    def __init__(self) -> None:
+    def __init__(self, memo_path: str | os.PathLike | None = None) -> None:
         self._memo: dict[tuple, str] = {}
+        self._path = Path(memo_path) if memo_path is not None else None
+        if self._path is not None:
+            try:
+                rows = json.loads(self._path.read_text())
+                self._memo = {tuple(r[:-1]): str(r[-1]) for r in rows if len(r) == 7}
+            except (OSError, ValueError, TypeError):
+                self._memo = {}  # absent or damaged: hash everything again
 
     def get(self, path: str | os.PathLike) -> str | None:
         """Hash of ``path``, or None when the file does not exist."""
-        try:
-            st = os.stat(path)
-        except FileNotFoundError:
+        key = _stat_key(path)
+        if key is None:
             return None
-        key = (os.fspath(path), st.st_size, st.st_mtime_ns, st.st_ino)
         h = self._memo.get(key)
         if h is None:
             h = hash_file(path)
-            self._memo[key] = h
+            if _stat_key(path) == key:  # not changed while it was read
+                self._memo[key] = h
         return h
+
+    def record(self, path: str | os.PathLike, sha256: str) -> None:
+        """Remember ``sha256`` for ``path`` as it is now (a file the caller just wrote)."""
+        key = _stat_key(path)
+        if key is not None:
+            self._memo[key] = sha256
+
+    def save(self) -> None:
+        """Write the entries of files that are still as they were to ``memo_path`` (atomic;
+        a failure only means hashing again next time)."""
+        if self._path is None:
+            return
+        rows = [[*k, h] for k, h in self._memo.items() if _stat_key(k[0]) == k]
+        tmp = self._path.with_name(f".{self._path.name}.tmp-{os.getpid()}")
+        try:
+            tmp.write_text(json.dumps(rows, separators=(",", ":")))
+            os.replace(tmp, self._path)
+        except OSError:
+            tmp.unlink(missing_ok=True)
 
 
 #: Data files of a package named in ``code = [...]`` (e.g. the thesis tables in

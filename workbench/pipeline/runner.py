@@ -131,7 +131,7 @@ class Runner:
         self.remotes = [open_store(loc) for loc in cache_from]
         self.fetch_only = fetch_only
         self.measurements = measurements or MeasurementPolicy()
-        self.hashes = FileHashCache()
+        self.hashes = FileHashCache(self.store.hash_memo_path)
         self._keys = KeyBuilder(pipeline.root, self.hashes, self.store.scan_memo_path)
         #: sha256 -> the Arrow table of an artifact this runner wrote (then, once a stage has
         #: read it, its frame): a later stage of the same run gets a copy-on-write copy of the
@@ -178,8 +178,8 @@ class Runner:
         return self._keys.key(spec, input_hashes)
 
     def _fresh_keys(self) -> None:
-        """Forget file contents read earlier: code may have been edited since the last call."""
-        self.hashes = FileHashCache()
+        """Start from the stored file hashes: a file edited since has a new stat key."""
+        self.hashes = FileHashCache(self.store.hash_memo_path)
         self._keys = KeyBuilder(self.pipeline.root, self.hashes, self.store.scan_memo_path)
 
     def _decide(self, manifest: Manifest, spec: StageSpec, key: StageKey, force: bool) -> Decision:
@@ -412,6 +412,8 @@ class Runner:
             self._stages(order, forced, manifest, bases, hashes, paths, results, t_run)
         finally:
             self._keys.save()
+            if self.store.data_dir.is_dir():
+                self.hashes.save()
         total = time.perf_counter() - t_run
         self.reporter.summary(
             sum(r.status == "ran" for r in results),
@@ -615,6 +617,7 @@ class Runner:
                 with writing(path, self.pipeline.root):
                     atomic_write_bytes(path, data)
                 sha = hash_bytes(data)
+                self.hashes.record(path, sha)
                 outputs[o.name] = OutputRecord(
                     self._rel(path), sha, rows, tuple(cols), o.deterministic
                 )
@@ -625,6 +628,7 @@ class Runner:
                 sha = hash_file(f)
                 with writing(dst, self.pipeline.root):
                     atomic_move(f, dst)
+                self.hashes.record(dst, sha)
                 tracked[self._rel(dst)] = sha
             for rel in old_entry.files if old_entry else {}:
                 if rel not in tracked:  # validated on load: inside this stage's files_dir

@@ -5,6 +5,7 @@ Layout under the pipeline's data directory (``data/<pipeline>/`` by default)::
     <stage>/<artifact>.parquet     one file per declared output
     wb.lock.json                   the manifest: what was built from what (see manifest.py)
     .code-scan.json                what each source file imports, by content (see closure.py)
+    .file-hashes.json              sha256 of each hashed file by its stat (hashing.FileHashCache)
     .run.lock                      the run lock (see lock.py)
     .staging/                      per-run scratch space for non-Parquet files
 
@@ -284,6 +285,10 @@ class ArtifactStore:
     @property
     def scan_memo_path(self) -> Path:
         return self.data_dir / ".code-scan.json"
+
+    @property
+    def hash_memo_path(self) -> Path:
+        return self.data_dir / ".file-hashes.json"
 
     @property
     def lock_path(self) -> Path:
