@@ -149,7 +149,7 @@ def rejected_fractions(traces: pd.DataFrame, steady_state_start_s: float) -> dic
     estimate the controller rejected (``est_degenerate == 1``), for the cases that record it."""
     if "est_degenerate" not in traces.columns or not math.isfinite(steady_state_start_s):
         return {}
-    ss = traces[traces["t_s"] >= steady_state_start_s]
+    ss = traces.loc[traces["t_s"] >= steady_state_start_s, ["case_id", "est_degenerate"]]
     ss = ss[np.isfinite(ss["est_degenerate"].to_numpy(dtype=float))]
     return {str(c): float(g.mean()) for c, g in ss.groupby("case_id")["est_degenerate"]}
 

@@ -150,11 +150,18 @@ def trials_from_artifacts(
         for c in ("case_id", "k", "compute_ns"):
             if c not in compute_times.columns:
                 raise ValueError(f"compute_times: missing column {c!r}")
+    times = (
+        dict(tuple(compute_times[["case_id", "k", "compute_ns"]].groupby("case_id", sort=False)))
+        if compute_times is not None
+        else {}
+    )
     out: dict[tuple[str, str], pd.DataFrame] = {}
     for case_id, tr in traces.groupby("case_id", sort=False):
         if keep is not None and case_id not in keep:
             continue
-        df = tr.sort_values("k") if "k" in tr.columns else tr
+        # a trace written in k order (every trials stage trace) needs no sort: the same rows
+        in_order = "k" not in tr.columns or tr["k"].is_monotonic_increasing
+        df = tr if in_order else tr.sort_values("k")
         c, r = str(df["controller"].iloc[0]), str(df["reference"].iloc[0])
         if (c, r) in out:
             raise ValueError(
@@ -162,7 +169,7 @@ def trials_from_artifacts(
             )
         df = df.drop(columns=["case_id", "controller", "reference"]).reset_index(drop=True)
         if compute_times is not None and "compute_ns" not in df.columns:
-            ct = compute_times[compute_times["case_id"] == case_id][["k", "compute_ns"]]
+            ct = times.get(case_id, compute_times.iloc[:0])[["k", "compute_ns"]]
             df = df.merge(ct, on="k", how="left", validate="one_to_one")
         dead = [
             col
