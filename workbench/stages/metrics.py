@@ -19,6 +19,9 @@ def _per_case(
     rows = []
     dt_s = float(traces.attrs.get("meta", {}).get("dt_s", 0.0005))
     by_case = dict(tuple(traces.groupby("case_id", sort=False)))
+    # one pass over the 1.2 M rows, not one comparison of every case_id per case
+    ns_by_case = {c: g.to_numpy() for c, g in times.groupby("case_id", sort=False)["compute_ns"]}
+    no_ns = times["compute_ns"].to_numpy()[:0]
     for st in status.itertuples(index=False):
         row = {
             "case_id": st.case_id,
@@ -34,8 +37,8 @@ def _per_case(
         if tr is None:  # a case that failed before its first sample: a row with no numbers
             rows.append(row)
             continue
-        trace = tr.reset_index(drop=True).copy()
-        trace["compute_ns"] = times.loc[times["case_id"] == st.case_id, "compute_ns"].to_numpy()
+        trace = tr.reset_index(drop=True)  # a new frame (copy-on-write): tr stays as it is
+        trace["compute_ns"] = ns_by_case.get(st.case_id, no_ns)
         trace.attrs["dt_s"] = dt_s
         m = trial_metrics(trace, row["amplitude_um"], float(params["steady_state_start_s"]))
         rows.append(row | m)
