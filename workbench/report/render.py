@@ -221,6 +221,11 @@ def write_rendered(out_dir: str | Path, rendered: Iterable[RenderedFigures]) -> 
     return FigureReport(written, missing)
 
 
+#: Figures drawn per pool task when the figure cache is in use (a re-render of one
+#: controller's figures is then still spread over the workers).
+FIGURES_PER_TASK = 6
+
+
 def _from_cache(
     tasks: list[FigureTask], cache: FigureCache
 ) -> tuple[list[FigureTask], list[RenderedFigures], dict[str, str]]:
@@ -251,9 +256,11 @@ def _from_cache(
             written.append((spec, names))
         if written:
             hits.append(RenderedFigures(task.family, files, tuple(written), ()))
-        if todo:
-            specs = [s for s in task.specs() if s.number in todo]
-            left.append(replace(task, data=task.data.subset(specs), numbers=tuple(todo)))
+        for i in range(0, len(todo), FIGURES_PER_TASK):  # small tasks: both workers stay busy
+            chunk = todo[i : i + FIGURES_PER_TASK]
+            specs = [s for s in task.specs() if s.number in chunk]
+            left.append(replace(task, data=task.data.subset(specs), numbers=tuple(chunk)))
+    left.sort(key=lambda t: -len(t.numbers or ()))  # largest first (stable)
     return left, hits, keys
 
 

@@ -38,7 +38,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """Write ``reports/<pipeline>/``: every figure of the thesis that the run can rebuild
     (Figs. 2.1-5.20), Tables 2.1, 2.2, 3.1, 5.1 and 6.1 beside the thesis's, the rerun
     recording of every trial and identification run, and index.md/index.html with the
-    "Does it reproduce?" section. The figures (most of the stage's time) are drawn one family
+    "Does it reproduce?" section. The figures (most of the stage's time) are drawn a few
     per task through ``ctx.map``. The index lists the run's ``--set`` overrides
     (``ctx.overrides``; the stage declares ``uses_overrides = true``, so they are part of its
     cache key). The provenance (package version, git commit, date, rig files, overrides,
@@ -78,7 +78,7 @@ def report(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             seed_spread=ctx.root / params["seed_spread"] if params.get("seed_spread") else None,
             figure_cache=Path(ctx.cache_dir) / "figures" if ctx.cache_dir is not None else None,
         ),
-        map_fn=lambda fn, items: ctx.map(fn, items, what="figure families"),
+        map_fn=lambda fn, items: ctx.map(fn, items, what="figure tasks"),
     )
     files = sorted(
         p.relative_to(ctx.output_dir).as_posix() for p in run_dir.rglob("*") if p.is_file()
