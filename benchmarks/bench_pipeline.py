@@ -124,7 +124,7 @@ def measure(args) -> None:
     scratch = Path(args.keep or tempfile.mkdtemp(prefix="wb-bench-pipeline-"))
     scratch.mkdir(parents=True, exist_ok=True)
     try:
-        print(f"checkout {ROOT} -> copies in {scratch}; {_load()} (2 cores shared?)")
+        print(f"checkout {ROOT} -> copies in {scratch}; {os.cpu_count()} cores, {_load()}")
         files = checkout_files(ROOT)
         warm = fresh_copy(ROOT, scratch / "warm", files)
         t_warm, _ = run_wb(warm, wb_args)
