@@ -29,6 +29,7 @@ Run::
     python benchmarks/bench_learning.py                    # both rigs, 20 iterations
     python benchmarks/bench_learning.py --rigs hw/pft1110-fast.toml --refs yd3 --iterations 10
     python benchmarks/bench_learning.py --out /tmp/ilc     # also write the learned Parquet
+    python benchmarks/bench_learning.py --q-cutoff-hz none --no-noise3   # ILC without Q
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ import numpy as np
 
 from workbench.campaign.variants import BuildContext, Knobs, build_controller
 from workbench.controllers.ff_feedback import max_integral_pi
-from workbench.controllers.ilc import InverseModelILC, PTypeILC
+from workbench.controllers.ilc import InverseModelILC, PTypeILC, QFilter
 from workbench.ident.arx import ARXModel
 from workbench.learning import (
     identify_lag,
@@ -94,13 +95,13 @@ def within_limits(u: np.ndarray, lim) -> bool:
     return bool(np.all(u >= lim.u_min_V - 1e-12) and np.all(u <= lim.u_max_V + 1e-12))
 
 
-def run_ilc(rig, lag, refs, iterations, floor, out_dir, tag):
+def run_ilc(rig, lag, refs, iterations, floor, out_dir, tag, q=None):
     lim = command_limits(rig)
     limits = (lim.u_min_V, lim.u_max_V)
     summary = []
     for name in refs:
         ref = make_reference(name, rig.dt_s)
-        law = InverseModelILC(lag, limits=limits)
+        law = InverseModelILC(lag, limits=limits, **({} if q is None else {"q": q}))
         res = learn(rig, ref, law, iterations=iterations, floor_um=floor)
         h = res.history
         pct = h["max_error_percent"].to_numpy()
@@ -217,6 +218,11 @@ def main() -> None:
     ap.add_argument("--out", default=None, help="directory for the learned Parquet files")
     ap.add_argument("--no-noise3", action="store_true", help="skip the sensor noise x 3 runs")
     ap.add_argument(
+        "--q-cutoff-hz",
+        default=None,
+        help="diagnostic: the ILC's Q cut-off instead of its default ('none': no Q filter)",
+    )
+    ap.add_argument(
         "--ms-sweep",
         action="store_true",
         help="only the zpetc_inv_pi M_s sweep (the evidence for MAX_SENSITIVITY), noise x 1",
@@ -224,6 +230,9 @@ def main() -> None:
     args = ap.parse_args()
     if args.out is not None:
         Path(args.out).mkdir(parents=True, exist_ok=True)
+    q = None
+    if args.q_cutoff_hz is not None:
+        q = QFilter(None if args.q_cutoff_hz == "none" else float(args.q_cutoff_hz))
     t0 = time.perf_counter()
     for rig_file in args.rigs:
         base = params_from_toml(ROOT / rig_file)
@@ -251,7 +260,7 @@ def main() -> None:
                 f"gain {lag.dc_gain:.3f} um/V, tau {tau_ms:.2f} ms"
             )
             print(f"  inverse-model ILC (defaults), {args.iterations} iterations")
-            summ = run_ilc(rig, lag, args.refs, args.iterations, floor, args.out, tag)
+            summ = run_ilc(rig, lag, args.refs, args.iterations, floor, args.out, tag, q)
             met10 = all(s[1] is not None and s[1] <= 10 for s in summ)
             met_floor = all(s[3] <= FLOOR_FACTOR for s in summ)
             print(
