@@ -22,7 +22,12 @@ chosen on, "calibration"; ``hw/pft1110-sim.toml``, the default rig derived by is
 5. ``--ms-sweep`` instead runs only ``zpetc_inv_pi`` with the MIGO PI at M_s = 1.4, 1.7, 2.0
    (the evidence its default M_s = 1.7 was chosen from, on the slow rig);
 6. repeats 3-4 with sensor noise x 3 (``BenchParams.sensor_noise_um``) and checks that no
-   command left the limits.
+   command left the limits;
+7. ``--schedule-sweep`` instead runs only the ILC candidates of :data:`SCHEDULE_SWEEP` (Q
+   cut-off x a harmonic gain schedule, :class:`HarmonicSchedule`) on the slow rig, picks one by
+   the criterion written down before the default rig was run (:func:`pick_candidate`), and
+   validates it unchanged on the default rig beside the current defaults (issue 13, third
+   session: the pick failed validation, so the defaults stayed; ``workbench.controllers.ilc``).
 
 Run::
 
@@ -30,6 +35,7 @@ Run::
     python benchmarks/bench_learning.py --rigs hw/pft1110-fast.toml --refs yd3 --iterations 10
     python benchmarks/bench_learning.py --out /tmp/ilc     # also write the learned Parquet
     python benchmarks/bench_learning.py --q-cutoff-hz none --no-noise3   # ILC without Q
+    python benchmarks/bench_learning.py --schedule-sweep   # slow-rig pick, default-rig check
 """
 
 from __future__ import annotations
@@ -37,13 +43,14 @@ from __future__ import annotations
 import argparse
 import time
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from workbench.campaign.variants import BuildContext, Knobs, build_controller
 from workbench.controllers.ff_feedback import max_integral_pi
-from workbench.controllers.ilc import InverseModelILC, PTypeILC, QFilter
+from workbench.controllers.ilc import DEFAULT_Q_CUTOFF_HZ, InverseModelILC, PTypeILC, QFilter
 from workbench.ident.arx import ARXModel
 from workbench.learning import (
     identify_lag,
@@ -126,6 +133,91 @@ def run_ilc(rig, lag, refs, iterations, floor, out_dir, tag, q=None):
             print(f"    wrote {path}; replay from Parquet {again['max_error_percent']:.3f} %")
         summary.append((name, first, pct[-1], ratio, res.status))
     return summary
+
+
+@dataclass
+class HarmonicSchedule:
+    """A law whose update from iteration j's error is scaled by 1 for j < J (``decay_after``)
+    and by ``1/(1 + j - J)`` after (γ, γ/2, γ/3, ...: the learned command becomes a running
+    average of the corrections, so the fresh noise it keeps falls like 1/(j - J); an exact
+    model with a constant γ keeps γ/(2-γ) of the noise variance). Run with ``learn(...,
+    gain_decay=1)`` so the schedule replaces the stall decay."""
+
+    law: InverseModelILC
+    decay_after: int
+    updates: int = 0
+
+    def initial(self, yd_um: np.ndarray) -> np.ndarray:
+        self.updates = 0
+        return self.law.initial(yd_um)
+
+    def update(self, u_V: np.ndarray, e_um: np.ndarray, scale: float = 1.0) -> np.ndarray:
+        self.updates += 1
+        j, big_j = self.updates, self.decay_after
+        return self.law.update(u_V, e_um, scale * (1.0 if j < big_j else 1.0 / (1 + j - big_j)))
+
+    def describe(self) -> dict:
+        return self.law.describe() | {"decay_after": self.decay_after}
+
+
+#: ``--schedule-sweep``'s candidates: (Q cut-off in Hz, None = no Q; J of the harmonic
+#: schedule, None = the defaults' stall decay of :func:`workbench.learning.learn`).
+SCHEDULE_SWEEP = tuple((q, j) for q in (950.0, None) for j in (None, 6, 8, 10))
+SWEEP_TIE = 0.02
+
+
+def learn_candidate(rig, lag, ref, iterations, floor, q_hz, decay_after):
+    lim = command_limits(rig)
+    law = InverseModelILC(lag, limits=(lim.u_min_V, lim.u_max_V), q=QFilter(q_hz))
+    if decay_after is None:
+        return learn(rig, ref, law, iterations=iterations, floor_um=floor)
+    sched = HarmonicSchedule(law, decay_after)
+    return learn(rig, ref, sched, iterations=iterations, floor_um=floor, gain_decay=1.0)
+
+
+def sweep_rig(rig_file, refs, iterations, candidates):
+    """Each candidate on every reference: (candidate, worst final/floor ratio, feasible)."""
+    rig = SimulatedBench(params_from_toml(ROOT / rig_file))
+    floor, lag = sensor_floor(rig), identify_lag(rig)
+    print(f"\n== {rig_file} ({ROLE.get(rig_file, '')}): floor {floor * 1e3:.2f} nm")
+    out = []
+    for q_hz, big_j in candidates:
+        cells = []
+        for name in refs:
+            ref = make_reference(name, rig.dt_s)
+            res = learn_candidate(rig, lag, ref, iterations, floor, q_hz, big_j)
+            pct = res.history["max_error_percent"].to_numpy()
+            hit = np.flatnonzero(pct <= TARGET_PERCENT)
+            first = int(hit[0]) + 1 if hit.size else None
+            cells.append((name, first, float(res.history["max_error_um"].iloc[-1]) / floor, res))
+        worst = max(c[2] for c in cells)
+        feasible = all(c[1] is not None and c[1] <= 10 and c[3].status != "stopped" for c in cells)
+        label = f"Q {q_hz if q_hz else 'none'} Hz, " + (f"J = {big_j}" if big_j else "stall decay")
+        print(
+            f"  {label}: "
+            + " | ".join(f"{n} first {f} final {r:.2f} x {res.status}" for n, f, r, res in cells)
+            + f" || worst {worst:.2f} x, <= {TARGET_PERCENT} % by 10 and none stopped: {feasible}"
+        )
+        out.append(((q_hz, big_j), worst, feasible))
+    return out
+
+
+def pick_candidate(results):
+    """The criterion (written before the default rig was run): the lowest worst-reference
+    final/floor ratio on the slow rig among the feasible candidates; ties within
+    :data:`SWEEP_TIE` go to Q = 950 Hz (the current Q), then to the larger J."""
+    feasible = [r for r in results if r[2]]
+    best = min(r[1] for r in feasible)
+    ties = [r[0] for r in feasible if r[1] <= best + SWEEP_TIE]
+    return min(ties, key=lambda c: (c[0] != DEFAULT_Q_CUTOFF_HZ, -(c[1] or 0)))
+
+
+def run_schedule_sweep(refs, iterations):
+    calibration, validation = "hw/pft1110-slow.toml", "hw/pft1110-sim.toml"
+    pick = pick_candidate(sweep_rig(calibration, refs, iterations, SCHEDULE_SWEEP))
+    print(f"  => picked on {calibration}: Q {pick[0]} Hz, J = {pick[1]}")
+    current = (DEFAULT_Q_CUTOFF_HZ, None)
+    sweep_rig(validation, refs, iterations, [pick] + ([current] if pick != current else []))
 
 
 def run_ptype(rig, refs, iterations):
@@ -227,7 +319,17 @@ def main() -> None:
         action="store_true",
         help="only the zpetc_inv_pi M_s sweep (the evidence for MAX_SENSITIVITY), noise x 1",
     )
+    ap.add_argument(
+        "--schedule-sweep",
+        action="store_true",
+        help="only the Q x gain-schedule sweep on the slow rig and its default-rig validation",
+    )
     args = ap.parse_args()
+    if args.schedule_sweep:
+        t0 = time.perf_counter()
+        run_schedule_sweep(args.refs, args.iterations)
+        print(f"\ntotal wall time {time.perf_counter() - t0:.0f} s")
+        return
     if args.out is not None:
         Path(args.out).mkdir(parents=True, exist_ok=True)
     q = None

@@ -3,6 +3,10 @@ zero-phase Q-filter against scipy's own response, robustness to a 30 % wrong lag
 
 from __future__ import annotations
 
+import importlib.util
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from lag_plant import LagStepper
@@ -102,3 +106,30 @@ def test_gains_outside_the_convergent_range_are_refused():
         InverseModelILC(PLANT, gain=2.0)
     with pytest.raises(ValueError, match="model: must be an ARXModel"):
         InverseModelILC("lag")
+
+
+def _bench_learning():
+    """``benchmarks/bench_learning.py`` as a module (its ``--schedule-sweep`` experiment)."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "bench_learning.py"
+    spec = importlib.util.spec_from_file_location("bench_learning", path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules.setdefault(spec.name, module)  # dataclasses look their module up there
+    spec.loader.exec_module(sys.modules[spec.name])
+    return sys.modules[spec.name]
+
+
+@pytest.mark.parametrize("gain_error", [0.7, 1.3])
+def test_harmonic_schedule_scales_the_gain_and_never_diverges_on_a_model_plant(gain_error):
+    """The swept (and rejected) schedule of the benchmark: with J = 2 the update from
+    iteration j's error is scaled by s_j = 1, 1, 1/2, 1/3, 1/4, so with the model gain off by
+    a factor (Q = 1, γ = 0.5) the error contracts by exactly |1 - γ s_j / gain_error| < 1."""
+    model = ARXModel(a=PLANT.a, b=(PLANT.b[0] * gain_error,))
+    law = InverseModelILC(model, gain=0.5, q=QFilter(cutoff_hz=None))
+    sched = _bench_learning().HarmonicSchedule(law, decay_after=2)
+    rig = ModelRig(LagStepper.of(PLANT), DT)
+    res = learn(rig, _ref(), sched, iterations=6, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
+    ratios = _rms_ratios(res.history)
+    assert sched.updates == 5
+    scales = np.array([1, 1, 1 / 2, 1 / 3, 1 / 4])
+    np.testing.assert_allclose(ratios, np.abs(1 - 0.5 * scales / gain_error), rtol=1e-6)
+    assert np.all(ratios < 1.0) and res.status in ("running", "converged")

@@ -49,6 +49,20 @@ criterion: the worst reference's first iteration at ≤ 0.1 %, ties to the small
 noise). It gave 8 / 7 / 7 / 11 iterations, so γ = 0.6. Validated unchanged on the default
 rig ``hw/pft1110-sim.toml``: first iteration at ≤ 0.1 % is 9 / 8 / 10 / 8 for y_d1..y_d4
 (γ = 0.5 gave 10 / 10 / 15 / 10). ``benchmarks/bench_learning.py`` re-measures both.
+
+A harmonic gain schedule was tried and rejected (issue 13, third session; ``python
+benchmarks/bench_learning.py --schedule-sweep``): after iteration J the gain falls as
+γ/(1 + j - J) (noise averaging), candidates Q ∈ {950 Hz, none} × {the stall decay of
+:func:`workbench.learning.learn`, J = 6, 8, 10}. Criterion, written before the default rig was
+run: the lowest worst-reference final (iteration 20) max error / sensor floor on the slow rig,
+subject to ≤ 0.1 % by iteration 10 at every reference; ties within 0.02 to Q = 950 Hz, then
+the larger J. On the slow rig every candidate lay between 1.25 × and 1.30 × (within the
+max-statistic's seed-to-seed spread), and the pick, Q = 950 Hz with J = 6 (1.25 ×), failed
+validation on the default rig: ≤ 0.1 % only by iterations 11 / 10 / 14 / 11 and final
+1.87 / 1.93 / 2.57 / 1.49 × the floor, against 9 / 8 / 10 / 9 and 1.36 / 1.51 / 2.08 / 1.41 ×
+for the defaults in the same run. The default rig converges more slowly (its ≤ 0.1 % comes
+at 8-10 iterations, the slow rig's at 5-6), so a J fixed on the slow rig cuts the gain there
+before the deterministic error is learned. The defaults above stay.
 """
 
 from __future__ import annotations
