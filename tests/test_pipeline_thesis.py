@@ -57,14 +57,14 @@ def _wb(project: Path, *args: str):
 def built(project: Path) -> Path:
     r = _wb(project, "pipeline", "all", "--jobs", "2")
     assert r.exit_code == 0, r.output
-    assert "8 ran, 0 cached" in r.output
+    assert "9 ran, 0 cached" in r.output
     return project
 
 
 def test_second_run_does_no_work(built: Path):
     r = _wb(built, "pipeline", "all", "--jobs", "2")
     assert r.exit_code == 0, r.output
-    assert "0 ran, 8 cached" in r.output
+    assert "0 ran, 9 cached" in r.output
 
 
 def test_artifacts_carry_units_and_provenance(built: Path):
@@ -104,13 +104,70 @@ def test_report_figures_exist_and_table_6_1_matches_the_metrics(built: Path):
         assert width > 100 and height > 100, rel
     ours = pd.read_csv(run_dir / "tables" / "table_6_1.csv")
     metrics = read_artifact(built / "data" / "thesis" / "metrics" / "case_metrics.parquet")
+    seeds = read_artifact(built / "data" / "thesis" / "seeds" / "table_6_1_seeds.parquet")
+    median = {(r.controller, r.reference): r.measured_percent for r in seeds.itertuples()}
     main_cases = metrics[metrics["label"] == ""]
     value_col = next(c for c in ours.columns if c.startswith("ours"))
     for rec in main_cases.itertuples():
         sel = ours[(ours["controller"] == rec.controller) & (ours["reference"] == rec.reference)]
         assert len(sel) == 1
-        assert sel[value_col].iloc[0] == pytest.approx(rec.max_ss_error_percent, rel=1e-12)
+        # A thesis cell is the seeds stage's median over the seeds, the others this seed's.
+        want = median.get((rec.controller, rec.reference), rec.max_ss_error_percent)
+        assert sel[value_col].iloc[0] == pytest.approx(want, rel=1e-12)
     assert (run_dir / "recording.rrd").stat().st_size > 0
+
+
+def test_the_recording_holds_every_trial_at_float32_precision(built: Path):
+    # every case of the trials stage, the labelled extras included, read back with rerun's
+    # own reader (read_recording_trials streams the file with rerun.chunk.RrdReader)
+    import numpy as np
+
+    from workbench.trace.columns import trial_controller_part
+    from workbench.trace.rerun_sink import read_recording_trials
+
+    data = built / "data" / "thesis" / "trials"
+    status = read_artifact(data / "trial_status.parquet")
+    traces = read_artifact(data / "traces.parquet")
+    back = read_recording_trials(built / "reports" / "thesis" / "recording.rrd")
+    logged = status[status["case_id"].isin(set(traces["case_id"]))]
+    assert (logged["label"] != "").any()  # the extras are part of what is checked
+    want = {
+        (trial_controller_part(r.controller, r.label), r.reference): r.case_id
+        for r in logged.itertuples()
+    }
+    assert set(back) == set(want)
+    for key, case_id in want.items():
+        trace = traces[traces["case_id"] == case_id].sort_values("k")
+        got = back[key]
+        assert len(got) == len(trace), key
+        for col in ("yd_um", "y_um", "e_um", "u_V"):
+            x = trace[col].to_numpy(dtype=np.float64)
+            np.testing.assert_array_equal(got[col], x.astype(np.float32), err_msg=str(key))
+
+
+def test_the_seeds_stage_runs_the_trials_cases_with_four_more_seeds(built: Path):
+    """Issue 10, item 9: the thesis cells the trials ran (pi, mpc, mrac on yd1 and yd3 in this
+    short run) with trial seeds 1-4 beside seed 0, whose rows are the metrics stage's."""
+    data = built / "data" / "thesis"
+    per_seed = read_artifact(data / "seeds" / "seed_metrics.parquet")
+    table = read_artifact(data / "seeds" / "table_6_1_seeds.parquet")
+    metrics = read_artifact(data / "metrics" / "case_metrics.parquet").set_index("case_id")
+    cells = {(c, r) for c in ("pi", "mpc", "mrac") for r in ("yd1", "yd3")}
+    assert set(zip(table["controller"], table["reference"], strict=True)) == cells
+    assert sorted(set(per_seed["seed"])) == [0, 1, 2, 3, 4] and len(per_seed) == 5 * len(cells)
+    zero = per_seed[per_seed["seed"] == 0].set_index("case_id")
+    assert zero["max_ss_error_percent"].to_dict() == pytest.approx(
+        metrics.loc[zero.index, "max_ss_error_percent"].to_dict(), rel=1e-12
+    )
+    # Another seed is another noise realisation, through the same cases and steady state.
+    other = per_seed[per_seed["seed"] == 1].set_index("case_id")["max_ss_error_percent"]
+    assert (other != zero["max_ss_error_percent"].loc[other.index]).any()
+    for rec in table.itertuples():
+        got = per_seed[
+            (per_seed.controller == rec.controller) & (per_seed.reference == rec.reference)
+        ]
+        assert rec.measured_percent == pytest.approx(got["max_ss_error_percent"].median())
+        assert rec.n_seeds == 5 and table.attrs["meta"]["steady_state_start_s"] == 1.0
 
 
 def test_two_cold_builds_are_byte_identical(project: Path):
@@ -216,8 +273,8 @@ def test_rerun_connect_streams_every_trial_live(built: Path, tmp_path):
     steps = int(2.0 / 0.0005)
     for c in ("pi", "mpc", "mrac"):
         for ref in ("yd1", "yd3"):
-            assert summary[f"trials/{c}/{ref}/y_um"] == steps, (c, ref)
-    assert 0 < summary["trials/pi_unstable/yd1/y_um"] < steps
+            assert summary[f"trials/{ref}/{c}/y_um"] == steps, (c, ref)
+    assert 0 < summary["trials/yd1/pi_unstable/y_um"] < steps
 
 
 def test_a_rig_file_chosen_with_set_is_a_tracked_dependency(tmp_path_factory):
