@@ -68,10 +68,9 @@ oscillation a loop sampled at 0.5 ms can have.
 therefore alternates: the hysteresis at the current R, then R for the target, until R moves
 by less than the bisection tolerance.
 
-**I/O delay.** Not a rig parameter: the sampled loop has the one period of Eq. (3.2) (u(k)
-acts on y(k+1)), and the AIO board converts at up to 500 kHz (§1.6), so any further
-command-to-measurement delay is below 2 µs; adding one would need a new bench field and
-kernel state, outside this module.
+**I/O delay.** Not derived: the rig's ``io_delay_samples`` (whole periods beyond the one
+of Eq. (3.2), u(k) acts on y(k+1)) keeps its cited value 0, since the AIO board converts at
+up to 500 kHz (§1.6), so any further command-to-measurement delay is below 2 µs.
 """
 
 from __future__ import annotations

@@ -32,6 +32,10 @@ from workbench.rigs.protocol import (
 )
 from workbench.validation import as_1d_finite, check_increasing, check_int, check_positive
 
+#: Largest I/O delay a rig file may give, in sampling periods (50 ms at the 0.5 ms of §2.4):
+#: far beyond the < 2 µs of the §1.6 board; it bounds the kernel's shift register.
+MAX_IO_DELAY_SAMPLES = 100
+
 #: The default rig file shipped in the repository.
 DEFAULT_RIG_FILE = Path(__file__).resolve().parents[2] / "hw" / "pft1110-sim.toml"
 
@@ -67,6 +71,12 @@ class BenchParams:
         Sampling period, s (default 0.5 ms, §2.4).
     seed : int
         Default seed of the noise generator (used when ``reset(seed=None)``).
+    io_delay_samples : int
+        Extra transport delay between command and measurement, in whole sampling periods,
+        beyond the one period of Eq. (3.2) (u(k) acts on y(k+1)): the reading returned after
+        period k is the one of period k − n (the rest reading before the first n). 0 to
+        :data:`MAX_IO_DELAY_SAMPLES`; default 0 (§1.6: the board converts at up to 500 kHz,
+        so any further delay is below 2 µs, far under one 0.5 ms period).
     limits : VoltageLimits
         Absolute [0, 150] V (Table 1.1), offset 30 V (§2.4), optional slew, safe mode.
     dac_bits : int
@@ -107,6 +117,7 @@ class BenchParams:
     name: str = "pft1110-sim"
     dt_s: float = 0.0005
     seed: int = 0
+    io_delay_samples: int = 0
     limits: VoltageLimits = field(default_factory=VoltageLimits)
     dac_bits: int = 16
     max_substep_s: float = 20e-6
@@ -128,6 +139,12 @@ class BenchParams:
     def __post_init__(self) -> None:
         check_positive(self.dt_s, "dt_s")
         check_int(self.seed, "seed", minimum=0)
+        n_delay = check_int(self.io_delay_samples, "io_delay_samples", minimum=0)
+        if n_delay > MAX_IO_DELAY_SAMPLES:
+            raise ValueError(
+                f"io_delay_samples: must be <= {MAX_IO_DELAY_SAMPLES} sampling periods, "
+                f"got {n_delay}"
+            )
         if not isinstance(self.limits, VoltageLimits):
             raise ValueError("limits: must be a VoltageLimits")
         if self.limits.v_min_V < V_MIN_ABS_V or self.limits.v_max_V > V_MAX_ABS_V:
@@ -226,6 +243,7 @@ class BenchParams:
         p[T.P_ES] = math.exp(-h * 2.0 * math.pi * fs) if math.isfinite(fs) else 0.0
         p[T.P_ADCLSB] = self.adc_lsb_um
         p[T.P_NOISE] = self.sensor_noise_um
+        p[T.P_DELAY] = self.io_delay_samples
         thr = np.asarray(self.thresholds_V, dtype=float)
         wts = np.asarray(self.weights_um_per_V, dtype=float)
         ck = np.asarray(self.creep_gains, dtype=float)
@@ -337,7 +355,8 @@ class SimulatedBench:
     Notes
     -----
     ``reset(seed)`` puts the stack at the offset voltage (reached quasi-statically from a
-    de-energised virgin state), zeroes the sensor and returns the first reading. ``seed=None``
+    de-energised virgin state), zeroes the sensor, fills the I/O delay register
+    (``params.io_delay_samples``) with the rest reading and returns it. ``seed=None``
     uses ``params.seed`` so runs are reproducible by default. A non-finite command raises
     ``ValueError`` after the DAC is set to the safe voltage (``limits.safe``; default the
     offset, u = 0), with no time advanced.
@@ -349,7 +368,9 @@ class SimulatedBench:
         self.dt_s = self.params.dt_s
         self.limits = self.params.limits
         self._p, self._thr, self._wts, self._ck, self._ce = self.params.kernel_arrays()
-        self._state = np.zeros(T.N_FIXED + self._ck.shape[0] + self._thr.shape[0])
+        self._state = np.zeros(
+            T.state_size(self._ck.shape[0], self._thr.shape[0], self.params.io_delay_samples)
+        )
         self._work = np.zeros(self.params.n_sub)
         self._u1 = np.zeros(1)
         self._y1 = np.zeros(1)
@@ -387,7 +408,9 @@ class SimulatedBench:
         q = self.params.adc_lsb_um
         if q > 0:
             y0 = math.floor(y0 / q + 0.5) * q
-        return float(y0 - self._state[T.S_ZERO])
+        y0 -= self._state[T.S_ZERO]
+        self._state[T.delay_base(self._ck, self._thr) :] = y0  # the I/O delay register
+        return float(y0)
 
     def step(self, u_V: float) -> float:
         """Apply command ``u_V`` (V, relative to the offset) for one period; return y, µm."""
@@ -501,7 +524,8 @@ class SimulatedBench:
             "truth_model": (
                 "DAC(16 bit, clip, slew) -> RC driver lag -> generalised PI on absolute drive "
                 "(play operators, smooth weights) + creep -> tanh envelope -> 2nd-order stage "
-                "(sub-steps, exact ZOH) -> 1st-order sensor -> noise -> ADC"
+                "(sub-steps, exact ZOH) -> 1st-order sensor -> noise -> ADC -> I/O delay "
+                f"({self.params.io_delay_samples} periods)"
             ),
         }
 

@@ -26,6 +26,11 @@ Table 3.1's ARX model). Per sampling period the kernel does, in this order:
 3. **ADC** (§1.6, 16-bit): sensor reading + Gaussian noise (seeded, supplied by the caller),
    quantised to the ADC step, minus the zero taken at reset (the sensor is zeroed at the
    offset voltage, docs/CONTRACTS.md).
+4. **I/O delay** (optional, ``io_delay_samples`` = n of hw/pft1110-sim.toml): the reading
+   returned is the one of n periods earlier, beyond the one period of Eq. (3.2) (u(k) acts
+   on y(k+1)). The last n readings wait in a shift register at the end of the state vector;
+   the bench's ``reset`` fills it with the rest reading. n = 0 (the default, §1.6: the
+   board converts at up to 500 kHz) skips the step, so the readings are those without it.
 
 The per-step and the whole-sequence forms of :class:`workbench.rigs.sim.SimulatedBench` call
 :func:`run_truth` with n = 1 and n = len(u): the same code, bitwise identical results.
@@ -51,7 +56,7 @@ S_XD = 3  # stage velocity, um/s
 S_S = 4  # sensor filter state, um
 S_ZERO = 5  # quantised sensor reading taken at reset, um
 S_XH = 6  # last quasi-static (hysteresis+creep+envelope) displacement, um
-N_FIXED = 7  # creep states c_j follow, then play states w_i
+N_FIXED = 7  # creep states c_j follow, then play states w_i, then the I/O delay register
 
 # ----------------------------------------------------------------- parameter-vector layout
 P_OFFSET = 0
@@ -72,7 +77,20 @@ P_G1 = 14
 P_ES = 15  # exp(-h 2 pi f_s); 0 = sensor filter bypassed
 P_ADCLSB = 16  # um (<= 0: off)
 P_NOISE = 17  # um RMS
-N_PARAMS = 18
+P_DELAY = 18  # I/O delay n, whole sampling periods (0: none)
+N_PARAMS = 19
+
+
+def state_size(n_creep: int, n_play: int, n_delay: int) -> int:
+    """Length of the state vector: the ``S_*`` slots, the creep and play states, then the
+    ``n_delay`` readings of the I/O delay register (oldest first)."""
+    return N_FIXED + n_creep + n_play + n_delay
+
+
+@hot_kernel
+def delay_base(ck, thr):
+    """Index of the I/O delay register (the oldest waiting reading) in the state vector."""
+    return N_FIXED + ck.shape[0] + thr.shape[0]
 
 
 def mech_zoh(resonance_Hz: float, zeta: float, h_s: float) -> tuple[np.ndarray, np.ndarray]:
@@ -207,9 +225,10 @@ def _quasi_static_substeps(st, p, thr, wts, ck, ce, v, work):
 @hot_kernel
 def truth_sample(st, p, thr, wts, ck, ce, work, u, noise):
     """Advance the bench one sampling period with command ``u`` (V, relative to the offset)
-    and standard-normal draw ``noise``; returns (measured displacement µm, applied absolute
-    drive V, clipped). The only per-sample physics code: :func:`run_truth` loops over it and
-    the fused closed loop (:mod:`workbench.fused_loop`) calls it per step.
+    and standard-normal draw ``noise``; returns (measured displacement µm, after the I/O
+    delay of step 4; applied absolute drive V; clipped). The only per-sample physics code:
+    :func:`run_truth` loops over it and the fused closed loop (:mod:`workbench.fused_loop`)
+    calls it per step.
 
     ``work`` (>= n_sub entries) is scratch. The sub-steps run in three passes, each the
     module docstring's operations in their order: the quasi-static part (2a-2c), the
@@ -252,7 +271,22 @@ def truth_sample(st, p, thr, wts, ck, ce, work, u, noise):
     r = s + sigma * noise
     if q > 0.0:
         r = math.floor(r / q + 0.5) * q
-    return r - st[S_ZERO], v, clipped
+    r = r - st[S_ZERO]
+    n_delay = int(p[P_DELAY])
+    if n_delay > 0:
+        r = _delayed(st, delay_base(ck, thr), n_delay, r)
+    return r, v, clipped
+
+
+@hot_kernel
+def _delayed(st, base, n_delay, r):
+    """Step 4: push reading ``r`` into the register ``st[base : base + n_delay]`` and
+    return the oldest one, taken ``n_delay`` periods earlier."""
+    oldest = st[base]
+    for i in range(n_delay - 1):
+        st[base + i] = st[base + i + 1]
+    st[base + n_delay - 1] = r
+    return oldest
 
 
 @hot_kernel
@@ -262,7 +296,8 @@ def run_truth(st, p, thr, wts, ck, ce, work, u, noise, y_out, v_out, c_out):
     Parameters
     ----------
     st : ndarray
-        State vector (layout ``S_*`` then creep then play states), updated in place.
+        State vector (layout ``S_*``, creep, play states, I/O delay register:
+        :func:`state_size`), updated in place.
     p : ndarray
         Parameter vector (layout ``P_*``).
     thr, wts : ndarray
