@@ -42,6 +42,7 @@ Run::
 from __future__ import annotations
 
 import argparse
+import gc
 import statistics
 import time
 from pathlib import Path
@@ -79,6 +80,7 @@ def _one_trial(fused: bool, duration_s: float):
     v = VARIANTS["ampc_np5"]
     ctrl = build_controller(BuildContext(v, "yd1", command_limits(rig), options=dict(v.options)))
     sig = reference("yd1", dt_s=rig.dt_s, duration_s=duration_s)
+    gc.collect()  # the previous trial's garbage is not charged to this one (as timeit does)
     t0 = time.perf_counter()
     res = run_trial(rig, ctrl, sig, fused=fused, timing=not fused)
     return time.perf_counter() - t0, res
