@@ -277,3 +277,23 @@ def test_a_controller_is_in_the_code_of_the_stages_that_run_it_only():
     for ctrl in ("mrac", "mpc", "ampc", "pi", "feedforward", "zpetc", "repetitive"):
         assert f"workbench.controllers.{ctrl}" in code["trials"], ctrl
     assert "workbench.rigs.model_rig" in code["trials"]  # import_module("...") in the loader
+
+
+def test_the_file_hash_memo_keeps_no_racy_entry(tmp_path, monkeypatch):
+    """A file changed less than RACY_NS before the memo is saved is hashed again by the next
+    command (a same-size rewrite within the timestamp tick would keep its stat key)."""
+    import json
+
+    from workbench.pipeline import hashing
+
+    memo = tmp_path / "memo.json"
+    f = tmp_path / "a.txt"
+    f.write_text("one")
+    cache = FileHashCache(memo)
+    assert cache.get(f) == hashing.hash_file(f)
+    cache.save()
+    assert json.loads(memo.read_text()) == []  # just written: racy, not kept
+    monkeypatch.setattr(hashing, "RACY_NS", -(10**12))  # as if saved long after the write
+    cache.save()
+    kept = json.loads(memo.read_text())
+    assert len(kept) == 1 and kept[0][-1] == hashing.hash_file(f)

@@ -12,6 +12,7 @@ import importlib
 import json
 import math
 import os
+import time
 from pathlib import Path
 from typing import Any
 
@@ -68,6 +69,10 @@ def hash_file(path: str | os.PathLike) -> str:
     return h.hexdigest()
 
 
+#: Entries of files changed less than this before :meth:`FileHashCache.save` are not kept.
+RACY_NS = 2_000_000_000
+
+
 def _stat_key(path: str | os.PathLike) -> tuple | None:
     try:
         st = os.stat(path)
@@ -119,7 +124,15 @@ class FileHashCache:
         a failure only means hashing again next time)."""
         if self._path is None:
             return
-        rows = [[*k, h] for k, h in self._memo.items() if _stat_key(k[0]) == k]
+        # "racy" entries (written less than RACY_NS before now) are not kept: a same-size
+        # rewrite within the file system's timestamp tick would leave their key unchanged
+        # (git's racy-index rule); the next command hashes them again
+        recent = time.time_ns() - RACY_NS
+        rows = [
+            [*k, h]
+            for k, h in self._memo.items()
+            if _stat_key(k[0]) == k and max(k[2], k[3]) < recent
+        ]
         tmp = self._path.with_name(f".{self._path.name}.tmp-{os.getpid()}")
         try:
             tmp.write_text(json.dumps(rows, separators=(",", ":")))

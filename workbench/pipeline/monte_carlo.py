@@ -355,6 +355,13 @@ def run_monte_carlo(
         summary = meet_probability(table)
         summary.attrs = {"units": {k: units[k] for k in ("bound_percent",)} | SUMMARY_UNITS}
         path = out_dir / RESULT_NAME
+        # the summary first: the rows (which the report's key hashes) land last, so a
+        # failure in between leaves the old rows, and the report re-runs on the new ones
+        write_frame(
+            out_dir / SUMMARY_NAME,
+            summary,
+            {"pipeline": p.name, "sweep": {"monte_carlo": spec.describe()}, "artifact": "bound"},
+        )
         write_frame(
             path,
             table,
@@ -365,11 +372,6 @@ def run_monte_carlo(
                 "deterministic": False,  # cpu_s is measured
                 "nominal_rig": rig.source,
             },
-        )
-        write_frame(
-            out_dir / SUMMARY_NAME,
-            summary,
-            {"pipeline": p.name, "sweep": {"monte_carlo": spec.describe()}, "artifact": "bound"},
         )
     reporter.message(
         f"monte carlo: {len(todo)} cases ran in {wall:.1f} s wall, {cpu:.1f} s worker CPU "

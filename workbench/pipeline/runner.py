@@ -374,6 +374,7 @@ class Runner:
         try:
             return self._run(order, forced, only)
         finally:
+            self._written.clear()  # the in-memory hand-off serves one run (a sweep keeps runners)
             if lock is not None:
                 lock.release()
 

@@ -145,7 +145,8 @@ def monte_carlo_section(
         [
             Paragraph(
                 (
-                    f"{rows['case'].nunique()} rigs drawn around this run's rig (`{COMMAND}`), "
+                    f"{rows['case'].nunique()} rigs drawn around "
+                    f"`{meta.get('nominal_rig', 'the nominal rig')}` (`{COMMAND}`), "
                     "every controller on each with the models identified on the nominal rig. "
                     f"{_describe(meta)} Table: ",
                     Link(table.csv_path.name, rel(table.csv_path)),

@@ -152,6 +152,10 @@ def seeds(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     metrics_params = _stage_params(inputs["case_metrics"], "case_metrics")
     ss_s = float(metrics_params["steady_state_start_s"])
     base_seed = int(trials_params["seed"])
+    if not isinstance(params["seed_offsets"], list):
+        raise ValueError(
+            f"seeds.seed_offsets: must be a list of integers, got {params['seed_offsets']!r}"
+        )
     offsets = [check_int(s, "seeds.seed_offsets", minimum=1) for s in params["seed_offsets"]]
     if len(set(offsets)) != len(offsets):
         raise ValueError(f"seeds.seed_offsets: {offsets} must be distinct")
