@@ -39,8 +39,10 @@ def table_6_1_by_median(table_6_1: pd.DataFrame, seeds: pd.DataFrame) -> pd.Data
 
 def case_metrics_by_median(case_metrics: pd.DataFrame, seeds: pd.DataFrame) -> pd.DataFrame:
     """``case_metrics`` with the main-campaign rows of the cells in ``seeds`` given their
-    median ``max_ss_error_percent`` and ``transient_s`` and the cell's ``status`` (the
-    worst seed's), so that every verdict read from case metrics judges the median."""
+    median ``max_ss_error_percent`` and ``transient_s`` and the cell's ``status`` (not ok
+    when any seed was not), so that every verdict read from case metrics judges the median.
+    The row's other figures (``max_ss_error_um``, the RMS and settling columns) stay the
+    trials seed's: no verdict reads them."""
     if seeds is None or seeds.empty:
         return case_metrics
     out = case_metrics.copy()

@@ -100,8 +100,9 @@ def median_table(per_seed: pd.DataFrame) -> pd.DataFrame:
     :func:`workbench.comparison.table_6_1` with ``measured_percent`` the **median** of the
     ok seeds' ``max_ss_error_percent`` (and ``ratio`` its ratio to the thesis), then
     ``min_percent``, ``max_percent``, ``transient_s`` (median), ``n_seeds`` and ``n_ok``.
-    A cell where any seed did not run ok takes that seed's status (the worst seed decides a
-    divergence); with no ok seed its figures are NaN ("not measured").
+    A cell where any seed did not run ok takes that seed's status (one seed that is not ok
+    marks the cell; with several such statuses, the first in alphabetical order); with no ok
+    seed its figures are NaN ("not measured").
     """
     rows = []
     for (c, r), g in per_seed.groupby(["controller", "reference"], sort=False):
