@@ -100,8 +100,9 @@ def median_table(per_seed: pd.DataFrame) -> pd.DataFrame:
     :func:`workbench.comparison.table_6_1` with ``measured_percent`` the **median** of the
     ok seeds' ``max_ss_error_percent`` (and ``ratio`` its ratio to the thesis), then
     ``min_percent``, ``max_percent``, ``transient_s`` (median), ``n_seeds`` and ``n_ok``.
-    A cell where any seed did not run ok takes that seed's status (the worst seed decides a
-    divergence); with no ok seed its figures are NaN ("not measured").
+    A cell where any seed did not run ok takes that seed's status (one seed that is not ok
+    marks the cell; with several such statuses, the first in alphabetical order); with no ok
+    seed its figures are NaN ("not measured").
     """
     rows = []
     for (c, r), g in per_seed.groupby(["controller", "reference"], sort=False):
@@ -152,6 +153,10 @@ def seeds(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     metrics_params = _stage_params(inputs["case_metrics"], "case_metrics")
     ss_s = float(metrics_params["steady_state_start_s"])
     base_seed = int(trials_params["seed"])
+    if not isinstance(params["seed_offsets"], list):
+        raise ValueError(
+            f"seeds.seed_offsets: must be a list of integers, got {params['seed_offsets']!r}"
+        )
     offsets = [check_int(s, "seeds.seed_offsets", minimum=1) for s in params["seed_offsets"]]
     if len(set(offsets)) != len(offsets):
         raise ValueError(f"seeds.seed_offsets: {offsets} must be distinct")
