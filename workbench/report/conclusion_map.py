@@ -286,19 +286,10 @@ def conclusion_map_section(
     points = plant_columns(sweep, cap)
     summary = point_summary(points)
     ranges = tau_ranges(conclusion_verdicts(points))
-    fig_dir = Path(run_dir) / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    fig = plot_conclusion_map(points, summary, tau)
-    paths = []
-    try:
-        for f in formats:
-            p = fig_dir / f"{FIGURE_STEM}.{f}"
-            fig.savefig(p, format=f, dpi=120 if f == "png" else None)
-            paths.append(p)
-    finally:
-        from workbench.report.plots import plt
+    from workbench.report.plots import save_figure_files
 
-        plt.close(fig)
+    fig = plot_conclusion_map(points, summary, tau)
+    paths = save_figure_files(fig, Path(run_dir) / "figures", FIGURE_STEM, formats, 120)
     tables_dir = Path(run_dir) / "tables"
     t_ranges = write_table(
         ranges,

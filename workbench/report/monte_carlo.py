@@ -110,19 +110,10 @@ def monte_carlo_section(
         )
         return sec, []
     rows, summary, meta = result
-    fig_dir = Path(run_dir) / "figures"
-    fig_dir.mkdir(parents=True, exist_ok=True)
-    fig = plot_monte_carlo(rows)
-    paths = []
-    try:
-        for f in formats:
-            p = fig_dir / f"{FIGURE_STEM}.{f}"
-            fig.savefig(p, format=f, dpi=110 if f == "png" else None)
-            paths.append(p)
-    finally:
-        from workbench.report.plots import plt
+    from workbench.report.plots import save_figure_files
 
-        plt.close(fig)
+    fig = plot_monte_carlo(rows)
+    paths = save_figure_files(fig, Path(run_dir) / "figures", FIGURE_STEM, formats, 110)
     table = write_table(
         summary,
         Path(run_dir) / "tables",

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import matplotlib
 
@@ -486,3 +487,27 @@ def draw(spec: FigureSpec, df: pd.DataFrame) -> Figure:
 
 
 __all__ = ["ESTIMATED_PARAMETERS", "PLOTS", "Plot", "draw"]
+
+
+def save_figure_files(
+    fig: Figure, fig_dir: Path, stem: str, formats: tuple[str, ...], png_dpi: int
+) -> list[Path]:
+    """Write ``fig`` as ``fig_dir/stem.<format>`` for every format (PNG at ``png_dpi``), each
+    written aside and renamed into place (a failure leaves no partial file), then close it.
+    For the report's section figures drawn outside the figure registry (the conclusion map,
+    the Monte-Carlo distributions)."""
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    try:
+        for f in formats:
+            path = fig_dir / f"{stem}.{f}"
+            tmp = fig_dir / f".{stem}.{f}.tmp"
+            try:
+                fig.savefig(tmp, format=f, dpi=png_dpi if f == "png" else None)
+                tmp.replace(path)
+            finally:
+                tmp.unlink(missing_ok=True)
+            paths.append(path)
+    finally:
+        plt.close(fig)
+    return paths
