@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import math
 import re
-import shutil
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 from pipeline_toy.project import ToyProject
+from scratch_project import scratch_project
 
 from workbench.cli import main
 from workbench.pipeline.errors import ConfigError
@@ -162,11 +162,7 @@ SHORT = [
 @pytest.fixture(scope="module")
 def small_map(tmp_path_factory) -> tuple[Path, pd.DataFrame]:
     root = tmp_path_factory.mktemp("cmap")
-    (root / "pipelines" / "sweeps").mkdir(parents=True)
-    (root / "hw").mkdir()
-    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
-    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "pft1110-sim.toml")
-    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
+    scratch_project(root, sweeps=True)
     text = SWEEP.read_text(encoding="utf-8")
     text = re.sub(r'"rig.driver_R_ohm" = \[.*\]', '"rig.driver_R_ohm" = [1.205, 1100.0]', text)
     text = re.sub(r'"1[28]" = .*\n', "", text)  # the 15 % width only

@@ -10,7 +10,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -22,6 +21,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from scratch_project import scratch_project
 
 from workbench.campaign.monte_carlo import (
     MonteCarloShared,
@@ -61,13 +61,7 @@ gain_scale = { dist = "normal", mean = 1.0, std = 0.05, low = 0.9, high = 1.1 }
 
 @pytest.fixture(scope="module")
 def project(tmp_path_factory) -> Path:
-    root = tmp_path_factory.mktemp("mc")
-    (root / "pipelines" / "sweeps").mkdir(parents=True)
-    (root / "hw").mkdir()
-    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
-    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "pft1110-sim.toml")
-    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
-    return root
+    return scratch_project(tmp_path_factory.mktemp("mc"), sweeps=True)
 
 
 def _declaration(project: Path, name: str, cases: int, controllers: str, body: str = "") -> Path:
@@ -449,11 +443,7 @@ def test_per_case_models_are_identified_on_each_drawn_rig(project):
 
 def test_wb_clean_all_removes_the_sweep_and_its_cached_cases(tmp_path_factory):
     root = tmp_path_factory.mktemp("mc_clean")
-    (root / "pipelines" / "sweeps").mkdir(parents=True)
-    (root / "hw").mkdir()
-    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
-    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "pft1110-sim.toml")
-    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
+    scratch_project(root, sweeps=True)
     f = _declaration(root, "to_clean", 2, '["pi"]')
     run_monte_carlo(parse_sweep(f), SerialExecutor(), Reporter(quiet=True))
     out = _out(root, "to_clean")

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import pytest
 from click.testing import CliRunner
+from scratch_project import scratch_project
 from test_report_run_settings import SHORT  # the short campaign, given as --set
 
 from workbench.cli import main
@@ -96,11 +97,7 @@ def _dump_dom(url: str) -> str:
 @pytest.fixture(scope="module")
 def built(tmp_path_factory) -> Path:
     root = tmp_path_factory.mktemp("browser")
-    (root / "pipelines").mkdir()
-    (root / "hw").mkdir()
-    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
-    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "pft1110-sim.toml")
-    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
+    scratch_project(root)
     sets = [x for k, v in SHORT.items() for x in ("--set", f"{k}={v}")]
     cfg = ["--config", str(root / "pipelines" / "thesis.toml")]
     r = CliRunner().invoke(main, ["pipeline", *cfg, "all", "--jobs", "2", *sets])

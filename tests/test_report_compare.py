@@ -15,6 +15,7 @@ import matplotlib.image as mpimg
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from scratch_project import scratch_project
 
 from workbench.cli import main
 from workbench.pipeline import read_artifact
@@ -173,12 +174,7 @@ CHANGED = "trials.mrac_gain_scale=2.0"
 
 
 def _clone(root: Path) -> Path:
-    (root / "pipelines").mkdir(parents=True)
-    (root / "hw").mkdir()
-    shutil.copy(ROOT / "pipelines" / "thesis.toml", root / "pipelines" / "thesis.toml")
-    shutil.copy(ROOT / "hw" / "pft1110-sim.toml", root / "hw" / "pft1110-sim.toml")
-    (root / "pyproject.toml").write_text("[project]\nname = 'scratch'\n")
-    return root
+    return scratch_project(root)
 
 
 def _run(root: Path, *extra: str) -> None:
