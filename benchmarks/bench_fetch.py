@@ -17,54 +17,21 @@ every stage and run none. Prints each time, the medians and their ratio.
 from __future__ import annotations
 
 import argparse
-import os
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
 
+from wb_process import checkout_files, fresh_copy, run_wb
+
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def snapshot(dest: Path) -> Path:
-    """The working tree's tracked and untracked-not-ignored files, copied to ``dest`` once,
-    so that every clone of one benchmark has the same sources however the tree is edited."""
-    files = subprocess.run(
-        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-        cwd=ROOT,
-        check=True,
-        capture_output=True,
-    ).stdout.split(b"\0")
-    for f in files:
-        if not f:
-            continue
-        src = ROOT / os.fsdecode(f)
-        if src.is_file():
-            (dest / os.fsdecode(f)).parent.mkdir(parents=True, exist_ok=True)
-            shutil.copy2(src, dest / os.fsdecode(f))
-    return dest
 
 
 def fresh_clone(source: Path, dest: Path) -> Path:
     """A copy of the snapshot at ``dest`` (a clone at its own path)."""
     shutil.copytree(source, dest, symlinks=True)
     return dest
-
-
-def wb(clone: Path, *args: str) -> tuple[float, str]:
-    """Run ``wb`` in ``clone`` on its own sources; (wall seconds, stdout)."""
-    env = {**os.environ, "PYTHONPATH": str(clone), "MPLBACKEND": "Agg"}
-    env.pop("WB_CACHE_STORE", None)
-    cmd = [sys.executable, "-c", "from workbench.cli import main; main()", *args]
-    t0 = time.perf_counter()
-    r = subprocess.run(cmd, cwd=clone, env=env, capture_output=True, text=True)
-    dt = time.perf_counter() - t0
-    if r.returncode != 0:
-        sys.exit(f"wb {' '.join(args)} failed in {clone}:\n{r.stdout}\n{r.stderr}")
-    return dt, r.stdout
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -78,21 +45,21 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="wb-bench-fetch-") as tmp:
         scratch = Path(tmp)
         store = scratch / "store"
-        source = snapshot(scratch / "snapshot")
+        source = fresh_copy(ROOT, scratch / "snapshot", checkout_files(ROOT))
         cold, fetched = [], []
         for i in range(args.repeats):
             clone = fresh_clone(source, scratch / f"cold-{i}" / "piezo-workbench")
-            dt, out = wb(clone, *run)
+            dt, out = run_wb(clone, [*run])
             if " ran (" not in out:
                 sys.exit(f"the cold run in {clone} ran nothing:\n{out}")
             cold.append(dt)
             print(f"cold     {i + 1}/{args.repeats}: {dt:7.2f} s", flush=True)
             if i == 0:
-                wb(clone, "cache", "push", "--to", str(store), *sets)
+                run_wb(clone, ["cache", "push", "--to", str(store), *sets])
             shutil.rmtree(clone.parent)
         for i in range(args.repeats):
             clone = fresh_clone(source, scratch / "fetch" / f"path-{i}" / "piezo-workbench")
-            dt, out = wb(clone, *run, "--cache-from", str(store))
+            dt, out = run_wb(clone, [*run, "--cache-from", str(store)])
             if " ran (" in out or " 0 fetched" in out or "fetched" not in out.splitlines()[-1]:
                 sys.exit(f"the fetched run in {clone} ran a stage:\n{out}")
             fetched.append(dt)

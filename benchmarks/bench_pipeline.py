@@ -35,37 +35,17 @@ import os
 import re
 import shutil
 import statistics
-import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from wb_process import checkout_files, fresh_copy, run_wb
 
 ROOT = Path(__file__).resolve().parents[1]
 COLD_TARGET_S = 20.0
 CACHED_TARGET_RATIO = 0.03
 #: A stage's line in ``wb pipeline`` output: name, what happened, its time.
 STAGE_LINE = re.compile(r"^\s+(\S+)\s+(ran|cached|fetched)\b.*\[([0-9.]+) s\]$")
-
-
-def checkout_files(root: Path) -> list[str]:
-    """The checkout's files as git sees them: tracked, plus untracked ones not ignored."""
-    out = subprocess.run(
-        ["git", "ls-files", "-z", "--cached", "--others", "--exclude-standard"],
-        cwd=root,
-        check=True,
-        capture_output=True,
-    ).stdout
-    return sorted({f for f in out.decode().split("\0") if f and (root / f).is_file()})
-
-
-def fresh_copy(root: Path, dest: Path, files: list[str]) -> Path:
-    """Copy the checkout's ``files`` (:func:`checkout_files`) to ``dest``, keeping file times."""
-    for rel in files:
-        target = dest / rel
-        target.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(root / rel, target)
-    return dest
 
 
 def copy_warmed(warm: Path, dest: Path, files: list[str]) -> Path:
@@ -86,19 +66,6 @@ def copy_warmed(warm: Path, dest: Path, files: list[str]) -> Path:
 
     shutil.copytree(warm, dest, symlinks=True, ignore=ignore)
     return dest
-
-
-def run_wb(checkout: Path, args: list[str]) -> tuple[float, str]:
-    """Wall time and output of a real ``wb`` process running ``checkout``'s code there."""
-    env = {**os.environ, "PYTHONPATH": str(checkout)}
-    env.pop("WB_DEBUG", None)
-    cmd = [sys.executable, "-c", "from workbench.cli import main; main()", *args]
-    t0 = time.perf_counter()
-    r = subprocess.run(cmd, cwd=checkout, env=env, capture_output=True, text=True)
-    wall = time.perf_counter() - t0
-    if r.returncode != 0:
-        raise SystemExit(f"wb {' '.join(args)} failed in {checkout}:\n{r.stdout}\n{r.stderr}")
-    return wall, r.stdout
 
 
 def stage_times(output: str) -> dict[str, tuple[str, float]]:
