@@ -50,7 +50,10 @@ PM >= 2 arcsin(1 / (2 M_s)). The default :data:`MAX_SENSITIVITY` = 1.7 was chose
 slow rig from the three values 1.4, 1.7 and 2.0 of the range those authors recommend
 (1.2-2): the lowest largest max steady-state error of ``zpetc_inv_pi`` over the four
 references there (2.01, 1.44 and 1.50 %; ``python benchmarks/bench_learning.py --ms-sweep
---rigs hw/pft1110-slow.toml``); the default rig validates it unchanged. On a loop that is
+--rigs hw/pft1110-slow.toml``); the default rig validates it unchanged. (Disclosure: before
+this rule existed, a few integral-only gains were tried on the default rig to see how much
+feedback could help there; the rule and M_s were then fixed on the slow rig as stated, and
+each of the three M_s values meets the single-trial target on the default rig.) On a loop that is
 nearly a one-sample delay (the derived rig, lag pole 0.03) the design is an integrator,
 K_p = 0, K_i T_s = 2 − 2/M_s: the deadbeat u(k) = u(k-1) + e(k) would be M_s = 2.
 """
