@@ -45,16 +45,28 @@ if TYPE_CHECKING:  # pandas and pyarrow load on first use: a cached run needs ne
 
 META_KEY = b"workbench"
 
-#: pyarrow.parquet.write_table options (fixed for byte-identical output).
+#: pyarrow.parquet.write_table options (fixed for byte-identical output). The per-column
+#: encodings come from :func:`column_encodings`.
 WRITE_OPTIONS: dict[str, Any] = {
     "compression": "zstd",
     "compression_level": 3,
-    "use_dictionary": True,
     "write_statistics": True,
     "version": "2.6",
     "data_page_version": "1.0",
     "store_schema": True,
 }
+
+
+def column_encodings(table: pa.Table) -> dict[str, Any]:
+    """The per-column encodings of ``table``: floating-point columns byte-stream-split
+    (measured samples have nearly every value distinct, so a dictionary only costs time: for
+    the 1.2 M-row trial traces, 2.2 s to write and 1.5 s to read with dictionaries against
+    0.5 s and 0.13 s split, and a smaller file), every other column dictionary-encoded."""
+    import pyarrow as pa
+
+    floats = [f.name for f in table.schema if pa.types.is_floating(f.type)]
+    others = [f.name for f in table.schema if not pa.types.is_floating(f.type)]
+    return {"use_dictionary": others, "use_byte_stream_split": floats or False}
 
 
 def fsync_dir(path: str | os.PathLike) -> None:
@@ -211,7 +223,7 @@ def table_bytes(table: pa.Table) -> bytes:
     import pyarrow.parquet as pq
 
     sink = pa.BufferOutputStream()
-    pq.write_table(table, sink, **WRITE_OPTIONS)
+    pq.write_table(table, sink, **WRITE_OPTIONS, **column_encodings(table))
     return sink.getvalue().to_pybytes()
 
 
