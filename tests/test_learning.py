@@ -146,3 +146,38 @@ def test_the_learned_command_never_leaves_the_rig_limits():
     res = learn(rig, ref, law, iterations=4, floor_um=0.004, steady_start_s=0.0)
     assert np.all(np.abs(res.u_V) <= 5.0) and np.isclose(np.max(np.abs(res.u_V)), 5.0)
     assert res.status in ("stalled", "running")  # 10 um is out of reach: stated, not hidden
+
+
+class _SteppedOnly:
+    """The simulator seen through the bare Rig protocol (no ``simulate``, no ``fused_kernel``):
+    :func:`run_open_loop` then steps it one Python call per sample."""
+
+    def __init__(self, bench: SimulatedBench) -> None:
+        self._bench = bench
+        self.dt_s, self.limits = bench.dt_s, bench.limits
+
+    def reset(self, seed=None):
+        return self._bench.reset(seed)
+
+    def step(self, u_V):
+        return self._bench.step(u_V)
+
+    @property
+    def position_um(self):
+        return self._bench.position_um
+
+
+@pytest.mark.parametrize(("mode", "settle_s"), [("reset", 0.0), ("reset", 0.2), ("wipe", 0.1)])
+def test_compiled_open_loop_is_bitwise_the_step_loop(rig, mode, settle_s):
+    """The simulator's compiled paths (the settle and the wipe by ``simulate``, the scored
+    iteration's truth by the truth kernel) give exactly the readings, true displacements and
+    final state that stepping the same bench through the Rig protocol gives."""
+    u = 5.0 * np.random.default_rng(3).standard_normal(3000)
+    y, x = run_open_loop(rig, u, 17, settle_s, mode)
+    state = rig.state
+    stepped = _SteppedOnly(SimulatedBench(rig.params))
+    y_s, x_s = run_open_loop(stepped, u, 17, settle_s, mode)
+    np.testing.assert_array_equal(y, y_s)
+    np.testing.assert_array_equal(x, x_s)
+    assert np.isfinite(x).all()
+    np.testing.assert_array_equal(state, stepped._bench.state)

@@ -60,9 +60,11 @@ from numba import njit
 
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.saturation import saturate, saturate_nb
+from workbench.hot_kernel import hot_kernel
 from workbench.ident.arx import ARXModel
 from workbench.ident.lag import fit_lag, lag_excitation
 from workbench.rigs.protocol import json_ready
+from workbench.rigs.truth import S_X, S_ZERO, fused_step, truth_sample
 from workbench.trials import command_limits
 from workbench.validation import check_int, check_positive
 
@@ -108,12 +110,30 @@ def prepare(rig: Any, seed: int, settle_s: float, mode: str = "reset") -> float:
         raise ValueError(f"prepare: must be one of {PREPARE_MODES}, got {mode!r}")
     y = float(rig.reset(seed))
     safe = _safe_u(rig)
-    if mode == "wipe":
-        for u in wiping_excitation(rig.dt_s):
-            y = float(rig.step(safe + u))
-    for _ in range(int(round(settle_s / rig.dt_s))):
-        y = float(rig.step(safe))
+    hold = np.full(int(round(settle_s / rig.dt_s)), safe)
+    u = np.concatenate([safe + wiping_excitation(rig.dt_s), hold]) if mode == "wipe" else hold
+    if u.size == 0:
+        return y
+    simulate = getattr(rig, "simulate", None)
+    if callable(simulate):  # the same kernel as step: bitwise the same readings, one call
+        return float(simulate(u)[0][-1])
+    for uk in u:
+        y = float(rig.step(float(uk)))
     return y
+
+
+@hot_kernel
+def _run_with_truth(st, p, thr, wts, ck, ce, work, u, noise, y0, y_out, x_out):
+    """:func:`run_open_loop`'s step loop for the simulator, compiled: ``x_out[k]`` is
+    :attr:`SimulatedBench.position_um` (``st[S_X] - st[S_ZERO]``) and ``y_out[k]`` the
+    reading before command ``u[k]``; the rig's state vector advances as ``rig.step`` would
+    advance it (:func:`workbench.rigs.truth.truth_sample`, the noise draws of
+    :meth:`SimulatedBench.fused_kernel`)."""
+    y = y0
+    for k in range(u.shape[0]):
+        y_out[k] = y
+        x_out[k] = st[S_X] - st[S_ZERO]
+        y, _, _ = truth_sample(st, p, thr, wts, ck, ce, work, u[k], noise[k])
 
 
 def run_open_loop(
@@ -131,7 +151,9 @@ def run_open_loop(
     :mod:`workbench.trials`); ``true[k]`` the rig's true displacement at the same instant
     (NaN when the rig does not expose ``position_um``, or with ``truth=False``). With
     ``truth=False`` a rig with a whole-sequence ``simulate`` (the simulator: the same kernel,
-    bitwise the same readings as ``step``) runs the sequence in one call.
+    bitwise the same readings as ``step``) runs the sequence in one call; with ``truth=True``
+    the simulator's truth kernel runs in one compiled loop (:func:`_run_with_truth`) that
+    records ``position_um`` before each command, bitwise what stepping gives.
     """
     lo, hi = _limits(rig)
     u = np.clip(np.asarray(u_V, dtype=np.float64), lo, hi)
@@ -144,6 +166,13 @@ def run_open_loop(
         return np.concatenate([[y_k], yy[:-1]]), x
     y = np.empty(n)
     has_truth = truth and hasattr(rig, "position_um")
+    kernel = getattr(rig, "fused_kernel", None)
+    if has_truth and callable(kernel):
+        rk = kernel(n)
+        if rk.step is fused_step:  # the simulator: its truth kernel, in one compiled loop
+            st, p, thr, wts, ck, ce, work, noise = rk.state
+            _run_with_truth(st, p, thr, wts, ck, ce, work, u, noise, y_k, y, x)
+            return y, x
     for k in range(n):
         y[k] = y_k
         if has_truth:

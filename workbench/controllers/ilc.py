@@ -34,35 +34,46 @@ ILC form of anti-windup on the total command: what the rig cannot apply is never
 
 Defaults (ONE set, both rigs): ``γ = 0.6`` (noise: an exact-model law with gain γ leaves
 ``√(2/(2-γ))`` × the noise RMS in the measured error, 1.20 × at 0.6, while contracting the
-rest by 0.4 per iteration) and ``Q`` at 950 Hz (4th-order Butterworth, forwards and
-backwards; the cut-off of the issue's feasibility check). Calibration rig: the slow rig
-``hw/pft1110-slow.toml`` (τ = 11.9 ms); validation rig, defaults unchanged:
-``hw/pft1110-fast.toml`` (τ = 1.0 ms). (Honest note: the two structural fixes above and the
-gain decay of :func:`workbench.learning.learn` were made while looking at y_d3 runs on both
-rigs.) The model is a first-order lag with static gain identified on each rig by least
-squares (Eqs. 3.2-3.5, :func:`workbench.learning.identify_lag`); the ``arx_models`` of the
-identify stage come from the §3.2 1 Hz record, which does not see the driver lag (issue 10).
+rest by 0.4 per iteration) and, for :class:`InverseModelILC`, **no Q-filter** (Q = 1; the
+update is still the zero-phase, non-causal ZPETC filtering of the whole previous error).
+The model is a first-order lag with static gain identified on each rig by least squares
+(Eqs. 3.2-3.5, :func:`workbench.learning.identify_lag`); the ``arx_models`` of the identify
+stage come from the §3.2 1 Hz record, which does not see the driver lag (issue 10). The
+P-type law keeps its 950 Hz Q (it has no model to trust at high frequency).
 
-How γ was chosen (issue 13, second session): a sweep γ ∈ {0.5, 0.6, 0.7, 0.8} on the
-calibration rig, the slow rig, all four references, 20 iterations, settle 0 s, seeds from 1;
-criterion: the worst reference's first iteration at ≤ 0.1 %, ties to the smaller γ (less
-noise). It gave 8 / 7 / 7 / 11 iterations, so γ = 0.6. Validated unchanged on the default
-rig ``hw/pft1110-sim.toml``: first iteration at ≤ 0.1 % is 9 / 8 / 10 / 8 for y_d1..y_d4
-(γ = 0.5 gave 10 / 10 / 15 / 10). ``benchmarks/bench_learning.py`` re-measures both.
+History of the defaults (which rig calibrated what):
 
-A harmonic gain schedule was tried and rejected (issue 13, third session; ``python
-benchmarks/bench_learning.py --schedule-sweep``): after iteration J the gain falls as
-γ/(1 + j - J) (noise averaging), candidates Q ∈ {950 Hz, none} × {the stall decay of
-:func:`workbench.learning.learn`, J = 6, 8, 10}. Criterion, written before the default rig was
-run: the lowest worst-reference final (iteration 20) max error / sensor floor on the slow rig,
-subject to ≤ 0.1 % by iteration 10 at every reference; ties within 0.02 to Q = 950 Hz, then
-the larger J. On the slow rig every candidate lay between 1.25 × and 1.30 × (within the
-max-statistic's seed-to-seed spread), and the pick, Q = 950 Hz with J = 6 (1.25 ×), failed
-validation on the default rig: ≤ 0.1 % only by iterations 11 / 10 / 14 / 11 and final
-1.87 / 1.93 / 2.57 / 1.49 × the floor, against 9 / 8 / 10 / 9 and 1.36 / 1.51 / 2.08 / 1.41 ×
-for the defaults in the same run. The default rig converges more slowly (its ≤ 0.1 % comes
-at 8-10 iterations, the slow rig's at 5-6), so a J fixed on the slow rig cuts the gain there
-before the deterministic error is learned. The defaults above stay.
+1. γ (issue 13, second session), calibration rig the slow rig ``hw/pft1110-slow.toml``
+   (τ = 11.9 ms): a sweep γ ∈ {0.5, 0.6, 0.7, 0.8}, all four references, 20 iterations,
+   settle 0 s, seeds from 1; criterion: the worst reference's first iteration at ≤ 0.1 %,
+   ties to the smaller γ (less noise). It gave 8 / 7 / 7 / 11 iterations, so γ = 0.6, then
+   with a 950 Hz Q (the cut-off of the issue's feasibility check, not swept). (Honest note:
+   the two structural fixes above and the gain decay of :func:`workbench.learning.learn`
+   were made while looking at y_d3 runs on both rigs.)
+2. A harmonic gain schedule picked on the slow rig (issue 13, third session; ``python
+   benchmarks/bench_learning.py --schedule-sweep``) failed validation on the default rig
+   ``hw/pft1110-sim.toml`` and was rejected. With the 950 Hz Q the defaults themselves
+   also FAILED the default rig's 1.5 × sensor-floor must-show: final (iteration 20) max
+   error / floor 1.36 / 1.51 / 2.08 / 1.41 × for y_d1..y_d4, against 1.08-1.30 × on the slow
+   rig.
+3. The Q-filter removed (issue 13, fourth session). **Calibration rig for this choice: the
+   default rig** (the mechanism was found there); **held-out rig: the slow rig**, run only
+   after the choice. The mechanism, from noise-free runs on the default rig (no sensor noise,
+   no ADC or DAC quantisation, constant γ): with the 950 Hz Q the y_d3 error stalls at
+   5-6 nm, 73 % of its power at 990-1000 Hz and its maximum in the last 10 ms of the trial;
+   without Q it falls geometrically to 0.01 nm. A digital Butterworth (bilinear) has a zero
+   at Nyquist, so Q blocks learning in 950-1000 Hz, where the inverse hysteresis's reversal
+   kinks and the ringing of the initial command's last sample (the held reference) put
+   error, and ρ = 1 there keeps it for ever. Removing the 5 kHz resonance changes nothing
+   (the residue was not the aliased resonance). Robustness without Q follows from the
+   contraction ρ(ω) = |1 - γ r G/Ĝ|: the linear dynamics of each rig (driver, stage,
+   sensor) against the identified lag keep |arg G/Ĝ| ≤ 1.6° (default), 21° (slow) and 15°
+   (``hw/pft1110-fast.toml``) up to Nyquist, with |G/Ĝ| normalised at DC in 0.99-1.04,
+   0.68-1.50 and 0.74-1.28; the hysteresis's incremental gain is r ≤ 2.4 (default) and
+   1.5 (slow) × Ĝ's DC gain (a0 + Σ weights of the rig file), so γ r |G/Ĝ| ≤ 1.5 and 1.3,
+   below 2 cos(arg G/Ĝ) = 2.0 and 1.87: ρ < 1 at every frequency. Nothing else changed (γ, the gain
+   decay of :func:`workbench.learning.learn`). ``benchmarks/bench_learning.py`` re-measures
+   both rigs; ``--mechanism`` re-runs the noise-free evidence.
 """
 
 from __future__ import annotations
@@ -78,11 +89,15 @@ from workbench.controllers.zpetc import zpetc_filter, zpetc_sequence
 from workbench.ident.arx import ARXModel
 from workbench.validation import as_1d_finite, check_int, check_positive
 
-#: Defaults of the learning laws (module docstring: tuned on the slow rig).
+#: Defaults of the learning laws (module docstring: γ tuned on the slow rig; the inverse-model
+#: law's Q removed on the default rig and validated on the slow rig).
 DEFAULT_GAIN = 0.6
 #: The P-type law's γ (its default k_p = γ / 1.2 µm/V; not re-tuned: the comparison law).
 DEFAULT_P_GAIN = 0.5
+#: The P-type law's Q cut-off (and :class:`QFilter`'s default).
 DEFAULT_Q_CUTOFF_HZ = 950.0
+#: The inverse-model law's Q cut-off: none (module docstring, item 3).
+DEFAULT_INVERSE_Q_CUTOFF_HZ = None
 DEFAULT_Q_ORDER = 4
 
 
@@ -179,11 +194,15 @@ class PTypeILC:
 
 @dataclass(frozen=True)
 class InverseModelILC:
-    """Inverse-model law ``u_{j+1} = Q[u_j + γ Ĝ⁻¹ e_j]`` with ZPETC as the stable inverse."""
+    """Inverse-model law ``u_{j+1} = u_j + Q[γ Ĝ⁻¹ e_j]`` with ZPETC as the stable inverse.
+
+    ``q`` defaults to no filter (Q = 1, :data:`DEFAULT_INVERSE_Q_CUTOFF_HZ`; module
+    docstring, item 3); pass ``QFilter(950.0)`` for the earlier default.
+    """
 
     model: ARXModel
     gain: float = DEFAULT_GAIN
-    q: QFilter = field(default_factory=QFilter)
+    q: QFilter = field(default_factory=lambda: QFilter(DEFAULT_INVERSE_Q_CUTOFF_HZ))
     limits: tuple[float, float] = (-30.0, 120.0)
     name: str = "ilc_inverse"
 
@@ -242,6 +261,7 @@ def contraction(law: InverseModelILC, plant: ARXModel, omega_rad: ArrayLike) -> 
 
 __all__ = [
     "DEFAULT_GAIN",
+    "DEFAULT_INVERSE_Q_CUTOFF_HZ",
     "DEFAULT_Q_CUTOFF_HZ",
     "InverseModelILC",
     "PTypeILC",

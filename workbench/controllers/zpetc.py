@@ -139,7 +139,8 @@ def zpetc_filter(
 def zpetc_sequence(filt: ZPETCFilter, x: ArrayLike, *, future: str = "hold") -> np.ndarray:
     """Apply ``filt`` to a whole sequence ``x``.
 
-    Runs :class:`ZPETCStepper` over ``x`` (so the two agree sample by sample): the past of
+    Runs :class:`ZPETCStepper`'s kernel over ``x`` in one compiled loop (so the two agree
+    sample by sample, bitwise): the past of
     ``x`` and of the output is at rest at the steady state of ``x(0)`` (held before the
     start). Beyond the end,
     ``future="hold"`` holds the last value (a reference that stops); ``"zero"`` reads zeros (an
@@ -151,8 +152,18 @@ def zpetc_sequence(filt: ZPETCFilter, x: ArrayLike, *, future: str = "hold") -> 
         raise ValueError(f"future: must be 'hold' or 'zero', got {future!r}")
     p = filt.preview
     xp = np.concatenate([x, np.full(p, x[-1] if future == "hold" else 0.0)])
-    st = ZPETCStepper(filt)
-    return np.array([st.step(xp[k : k + p + 1]) for k in range(x.size)])
+    c, a, bs, v_hist, u_hist, zs = ZPETCStepper(filt).kernel_state()
+    out = np.empty(x.size)
+    _zpetc_run(xp, p, c, a, bs, v_hist, u_hist, zs, out)
+    return out
+
+
+@numba.njit(cache=True)
+def _zpetc_run(xp, p, c, a, bs, v_hist, u_hist, zs, out):  # pragma: no cover - numba
+    """:func:`zpetc_sequence`'s loop compiled: ``out[k]`` = the stepper's output on the window
+    ``xp[k : k + p + 1]`` (the same kernel as :class:`ZPETCStepper`, bitwise the same)."""
+    for k in range(out.shape[0]):
+        out[k] = zpetc_started_step(xp[k : k + p + 1], c, a, bs, v_hist, u_hist, zs)
 
 
 @numba.njit(cache=True)
