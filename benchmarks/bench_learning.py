@@ -1,8 +1,13 @@
 """Learning control at the sensor floor: ILC across trials, repetitive and ZPETC within one.
 
-For each rig (``hw/pft1110-slow.toml``, the slow rig, τ = 11.9 ms: the rig the defaults were
-chosen on, "calibration"; ``hw/pft1110-sim.toml``, the default rig derived by issue 10:
-"validation", defaults unchanged; ``--rigs hw/pft1110-fast.toml`` too) this script
+Which rig calibrated what (``workbench.controllers.ilc``, "History of the defaults"): γ = 0.6
+was chosen on the slow rig ``hw/pft1110-slow.toml`` (τ = 11.9 ms) and validated unchanged on
+the default rig ``hw/pft1110-sim.toml`` (derived by issue 10); with the 950 Hz Q the defaults
+then failed the default rig's 1.5 x sensor-floor must-show. The Q-filter was then removed
+with the default rig as the calibration rig for that choice (the mechanism was found there:
+``--mechanism``) and the slow rig held out. ``--rigs hw/pft1110-fast.toml`` runs a third rig.
+
+For each rig this script
 
 1. measures the sensor floor (:func:`workbench.learning.sensor_floor`: max |y - mean y| over
    5 s at the safe command after RESET and a 5 s settle);
@@ -27,7 +32,14 @@ chosen on, "calibration"; ``hw/pft1110-sim.toml``, the default rig derived by is
    cut-off x a harmonic gain schedule, :class:`HarmonicSchedule`) on the slow rig, picks one by
    the criterion written down before the default rig was run (:func:`pick_candidate`), and
    validates it unchanged on the default rig beside the current defaults (issue 13, third
-   session: the pick failed validation, so the defaults stayed; ``workbench.controllers.ilc``).
+   session: the pick failed validation; ``workbench.controllers.ilc``);
+8. ``--mechanism`` instead runs only the evidence for what limits the final error
+   (:func:`run_mechanism`): the law with and without the 950 Hz Q on a noise-free copy of the
+   rig (no sensor noise, no ADC or DAC quantisation, constant γ), where the error stalls and
+   at which frequencies; then the defaults and a constant gain on the rig with and without
+   DAC quantisation (final max error / floor and RMS error / noise RMS: the noise
+   accumulation and the DAC's share), and a command learned without noise replayed with
+   noise on unseen seeds (no learned noise).
 
 Run::
 
@@ -36,6 +48,7 @@ Run::
     python benchmarks/bench_learning.py --out /tmp/ilc     # also write the learned Parquet
     python benchmarks/bench_learning.py --q-cutoff-hz none --no-noise3   # ILC without Q
     python benchmarks/bench_learning.py --schedule-sweep   # slow-rig pick, default-rig check
+    python benchmarks/bench_learning.py --mechanism --rigs hw/pft1110-sim.toml
 """
 
 from __future__ import annotations
@@ -50,13 +63,21 @@ import numpy as np
 
 from workbench.campaign.variants import BuildContext, Knobs, build_controller
 from workbench.controllers.ff_feedback import max_integral_pi
-from workbench.controllers.ilc import DEFAULT_Q_CUTOFF_HZ, InverseModelILC, PTypeILC, QFilter
+from workbench.controllers.ilc import (
+    DEFAULT_GAIN,
+    DEFAULT_INVERSE_Q_CUTOFF_HZ,
+    DEFAULT_Q_CUTOFF_HZ,
+    InverseModelILC,
+    PTypeILC,
+    QFilter,
+)
 from workbench.ident.arx import ARXModel
 from workbench.learning import (
     identify_lag,
     learn,
     read_feedforward,
     replay,
+    run_open_loop,
     sensor_floor,
     write_feedforward,
 )
@@ -72,8 +93,8 @@ from workbench.trials import command_limits, run_trial
 
 ROOT = Path(__file__).resolve().parents[1]
 ROLE = {
-    "hw/pft1110-sim.toml": "the default rig (derived), validation",
-    "hw/pft1110-slow.toml": "the slow rig, tau = 11.9 ms, calibration",
+    "hw/pft1110-sim.toml": "the default rig (derived): validation of gamma, calibration of no Q",
+    "hw/pft1110-slow.toml": "the slow rig, tau = 11.9 ms: calibration of gamma, held out for no Q",
 }
 #: Also accepted by --rigs: hw/pft1110-fast.toml (tau = 1.0 ms, an earlier validation rig).
 TARGET_PERCENT = 0.1
@@ -216,8 +237,80 @@ def run_schedule_sweep(refs, iterations):
     calibration, validation = "hw/pft1110-slow.toml", "hw/pft1110-sim.toml"
     pick = pick_candidate(sweep_rig(calibration, refs, iterations, SCHEDULE_SWEEP))
     print(f"  => picked on {calibration}: Q {pick[0]} Hz, J = {pick[1]}")
-    current = (DEFAULT_Q_CUTOFF_HZ, None)
+    current = (DEFAULT_INVERSE_Q_CUTOFF_HZ, None)
     sweep_rig(validation, refs, iterations, [pick] + ([current] if pick != current else []))
+
+
+#: ``--mechanism``'s Q cut-offs: the earlier default and the current one (none).
+MECHANISM_Q = (DEFAULT_Q_CUTOFF_HZ, DEFAULT_INVERSE_Q_CUTOFF_HZ)
+#: ``--mechanism``: unseen seeds for replaying the command learned without noise.
+MECHANISM_REPLAY_SEEDS = tuple(range(500, 510))
+
+
+def error_location(rig, u, ref, seed=5):
+    """Max steady-state error (µm), its time (s) and the fraction of the steady-state error
+    power at >= 950 Hz, of ``u`` replayed on ``rig`` (no settle)."""
+    y, _ = run_open_loop(rig, u, seed, 0.0, truth=False)
+    t = np.asarray(ref.t_s)
+    e = (np.asarray(ref.values) - y)[t >= 5.0]
+    power = np.abs(np.fft.rfft(e * np.hanning(e.size))) ** 2
+    f = np.fft.rfftfreq(e.size, rig.dt_s)
+    k = int(np.argmax(np.abs(e)))
+    return float(np.abs(e[k])), float(t[t >= 5.0][k]), float(power[f >= 950].sum() / power.sum())
+
+
+def run_mechanism(rig_file, refs, iterations):
+    """What limits the final error (module docstring, item 8)."""
+    base = params_from_toml(ROOT / rig_file)
+    rig = SimulatedBench(base)
+    floor, lag = sensor_floor(rig), identify_lag(rig)
+    rest, _ = run_open_loop(rig, np.zeros(10_000), 0, 5.0, truth=False)  # the floor's record
+    noise_rms = float(np.std(rest))
+    lim = command_limits(rig)
+    r_max = (base.a0_um_per_V + sum(base.weights_um_per_V)) / lag.dc_gain
+    clean = SimulatedBench(base.replace(sensor_noise_um=0.0, adc_lsb_um=0.0, dac_bits=0))
+    no_noise = SimulatedBench(base.replace(sensor_noise_um=0.0))
+    no_dac = SimulatedBench(base.replace(dac_bits=0))
+    print(
+        f"\n== {rig_file} ({ROLE.get(rig_file, '')}): floor {floor * 1e3:.2f} nm, noise RMS "
+        f"{noise_rms * 1e3:.3f} nm (the floor's record); largest incremental hysteresis gain / "
+        f"model gain r = {r_max:.2f}: a constant gain leaves sqrt(2/(2 - gamma r)) = "
+        f"{np.sqrt(2 / (2 - DEFAULT_GAIN)):.2f} (r = 1) .. "
+        f"{np.sqrt(2 / (2 - DEFAULT_GAIN * r_max)):.2f} x the noise RMS"
+    )
+    for name in refs:
+        ref = make_reference(name, rig.dt_s)
+        print(f"  {name}:")
+        for q_hz in MECHANISM_Q:
+            law = InverseModelILC(lag, limits=(lim.u_min_V, lim.u_max_V), q=QFilter(q_hz))
+            res = learn(clean, ref, law, iterations=iterations, floor_um=floor, gain_decay=1.0)
+            emax, t_max, hf = error_location(clean, res.u_V, ref)
+            print(
+                f"    noise-free, no quantisation, constant gain, Q {q_hz or 'none'}: final "
+                f"{emax * 1e3:.2f} nm at t = {t_max:.4f} s, {100 * hf:.0f} % of its power "
+                ">= 950 Hz"
+            )
+        law = InverseModelILC(lag, limits=(lim.u_min_V, lim.u_max_V))
+        for label, r in (("the rig", rig), ("the rig without DAC quantisation", no_dac)):
+            cells = []
+            for decay, what in ((0.5, "defaults (stall decay)"), (1.0, "constant gain")):
+                res = learn(r, ref, law, iterations=iterations, floor_um=floor, gain_decay=decay)
+                last = res.history.iloc[-1]
+                cells.append(
+                    f"{what} {last['max_error_um'] / floor:.2f} x floor, RMS "
+                    f"{last['rms_error_um'] / noise_rms:.2f} x noise"
+                )
+            print(f"    {label}, final: " + "; ".join(cells))
+        res = learn(no_noise, ref, law, iterations=iterations, floor_um=floor, gain_decay=1.0)
+        ratios = [
+            replay(rig, res.u_V, ref, seed=s, settle_s=0.0)["max_error_um"] / floor
+            for s in MECHANISM_REPLAY_SEEDS
+        ]
+        print(
+            f"    learned without sensor noise ({res.history['max_error_um'].iloc[-1] * 1e3:.2f}"
+            f" nm left), replayed with noise on {len(ratios)} unseen seeds: median "
+            f"{np.median(ratios):.2f} x floor ({min(ratios):.2f}-{max(ratios):.2f})"
+        )
 
 
 def run_ptype(rig, refs, iterations):
@@ -320,11 +413,22 @@ def main() -> None:
         help="only the zpetc_inv_pi M_s sweep (the evidence for MAX_SENSITIVITY), noise x 1",
     )
     ap.add_argument(
+        "--mechanism",
+        action="store_true",
+        help="only the evidence for what limits the final error (Q, DAC, noise), per rig",
+    )
+    ap.add_argument(
         "--schedule-sweep",
         action="store_true",
         help="only the Q x gain-schedule sweep on the slow rig and its default-rig validation",
     )
     args = ap.parse_args()
+    if args.mechanism:
+        t0 = time.perf_counter()
+        for rig_file in args.rigs:
+            run_mechanism(rig_file, args.refs, args.iterations)
+        print(f"\ntotal wall time {time.perf_counter() - t0:.0f} s")
+        return
     if args.schedule_sweep:
         t0 = time.perf_counter()
         run_schedule_sweep(args.refs, args.iterations)

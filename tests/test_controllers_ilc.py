@@ -84,11 +84,12 @@ def test_q_filter_is_zero_phase_with_the_squared_butterworth_gain():
     np.testing.assert_allclose(y, g * x[2000:6000], atol=1e-6)  # no phase shift
 
 
+@pytest.mark.parametrize("rig_file", ["hw/pft1110-sim.toml", "hw/pft1110-slow.toml"])
 @pytest.mark.parametrize("tau_factor", [0.7, 1.3])
-def test_thirty_percent_wrong_lag_on_the_simulated_rig_never_diverges(tau_factor):
-    """The default law with a lag model 30 % off on the slow simulated rig: converges or stops
-    with a stated status; no iteration's error exceeds the first one's."""
-    rig = SimulatedBench.from_toml("hw/pft1110-sim.toml")
+def test_thirty_percent_wrong_lag_on_the_simulated_rig_never_diverges(rig_file, tau_factor):
+    """The default law (no Q) with a lag model 30 % off on the default and the slow simulated
+    rigs: converges or stops with a stated status; no iteration's error exceeds the first."""
+    rig = SimulatedBench.from_toml(rig_file)
     tau = rig.params.driver_tau_s * tau_factor
     a_hat = np.exp(-DT / tau)
     model = ARXModel(a=(-a_hat,), b=(1.2 * (1 - a_hat),))
@@ -133,3 +134,21 @@ def test_harmonic_schedule_scales_the_gain_and_never_diverges_on_a_model_plant(g
     scales = np.array([1, 1, 1 / 2, 1 / 3, 1 / 4])
     np.testing.assert_allclose(ratios, np.abs(1 - 0.5 * scales / gain_error), rtol=1e-6)
     assert np.all(ratios < 1.0) and res.status in ("running", "converged")
+
+
+@pytest.mark.parametrize("gain_error", [1.0, 0.5])
+def test_constant_gain_learns_a_filtered_copy_of_past_noise(gain_error):
+    """A new noise seed every iteration and a constant gain: with λ = γ G/Ĝ (flat here), the
+    learned command carries λ Σ (1-λ)^i n_{j-1-i}, so the measured error's variance settles at
+    σ² (1 + λ²/(1 - (1-λ)²)) = σ² · 2/(2 - λ): 1.43 σ² at λ = 0.6 and 2.5 σ² at λ = 1.2 (the
+    default rig's incremental hysteresis gain makes λ reach 1.4; docs/learning.md)."""
+    sigma = 0.01
+    model = ARXModel(a=PLANT.a, b=(PLANT.b[0] * gain_error,))
+    law = InverseModelILC(model, gain=0.6, q=QFilter(cutoff_hz=None))
+    lam = 0.6 / gain_error
+    rig = ModelRig(LagStepper.of(PLANT), DT, noise_rms_um=sigma)
+    t = np.arange(1000) * DT
+    ref = Signal("yd", t, np.sin(2 * np.pi * 10 * t), "um")  # starts at 0: e(0) is noise only
+    res = learn(rig, ref, law, iterations=60, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
+    var = np.mean(res.history["rms_error_um"].to_numpy()[15:] ** 2)
+    assert var / sigma**2 == pytest.approx(2.0 / (2.0 - lam), rel=0.08)

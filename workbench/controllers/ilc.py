@@ -59,21 +59,29 @@ History of the defaults (which rig calibrated what):
 3. The Q-filter removed (issue 13, fourth session). **Calibration rig for this choice: the
    default rig** (the mechanism was found there); **held-out rig: the slow rig**, run only
    after the choice. The mechanism, from noise-free runs on the default rig (no sensor noise,
-   no ADC or DAC quantisation, constant γ): with the 950 Hz Q the y_d3 error stalls at
-   5-6 nm, 73 % of its power at 990-1000 Hz and its maximum in the last 10 ms of the trial;
-   without Q it falls geometrically to 0.01 nm. A digital Butterworth (bilinear) has a zero
-   at Nyquist, so Q blocks learning in 950-1000 Hz, where the inverse hysteresis's reversal
-   kinks and the ringing of the initial command's last sample (the held reference) put
-   error, and ρ = 1 there keeps it for ever. Removing the 5 kHz resonance changes nothing
-   (the residue was not the aliased resonance). Robustness without Q follows from the
-   contraction ρ(ω) = |1 - γ r G/Ĝ|: the linear dynamics of each rig (driver, stage,
-   sensor) against the identified lag keep |arg G/Ĝ| ≤ 1.6° (default), 21° (slow) and 15°
+   no ADC or DAC quantisation, constant γ; ``benchmarks/bench_learning.py --mechanism``):
+   with the 950 Hz Q the y_d3 error stalls at 6.1 nm, all of its power at ≥ 950 Hz and its
+   maximum in the last 10 ms of the trial; without Q it falls geometrically to 0.01 nm. A
+   digital Butterworth (bilinear) has a zero at Nyquist, so Q blocks learning in 950-1000 Hz,
+   where the inverse hysteresis's reversal kinks and the ringing of the initial command's
+   last sample (the held reference) put error, and ρ = 1 there keeps it for ever. Removing
+   the 5 kHz resonance changes nothing (the residue was not the aliased resonance that an
+   earlier note suspected). Robustness without Q follows from the contraction
+   ρ(ω) = |1 - γ r G/Ĝ|: the linear dynamics of each rig (driver, stage, sensor) against the
+   identified lag keep |arg G/Ĝ| ≤ 1.6° (default), 21° (slow) and 15°
    (``hw/pft1110-fast.toml``) up to Nyquist, with |G/Ĝ| normalised at DC in 0.99-1.04,
-   0.68-1.50 and 0.74-1.28; the hysteresis's incremental gain is r ≤ 2.4 (default) and
-   1.5 (slow) × Ĝ's DC gain (a0 + Σ weights of the rig file), so γ r |G/Ĝ| ≤ 1.5 and 1.3,
-   below 2 cos(arg G/Ĝ) = 2.0 and 1.87: ρ < 1 at every frequency. Nothing else changed (γ, the gain
-   decay of :func:`workbench.learning.learn`). ``benchmarks/bench_learning.py`` re-measures
-   both rigs; ``--mechanism`` re-runs the noise-free evidence.
+   0.68-1.50 and 0.74-1.28; the hysteresis's incremental gain is r ≤ 2.4 (default) and 1.5
+   (slow) × Ĝ's DC gain (a0 + Σ weights of the rig file), so γ r |G/Ĝ| ≤ 1.5 and 1.3, below
+   2 cos(arg G/Ĝ) = 2.0 and 1.87: ρ < 1 at every frequency. Nothing else changed (γ, the
+   gain decay of :func:`workbench.learning.learn`).
+
+   Outcome (docs/learning.md): the slow rig (held out) passes, 1.05-1.26 × the floor at
+   iteration 20. The default rig reaches 1.28 / 1.51 / 1.36 / 1.33 × (seeds 1-20): y_d3 is
+   fixed, and the rest is the 16-bit DAC (2.29 mV, about 0.9 nm RMS of quantisation error at
+   the hysteresis's gain; the floor, measured at rest, has the DAC code fixed): without DAC
+   quantisation the same law gives 1.10-1.19 ×. Noise accumulation is not the limit: a
+   constant γ would leave σ² · 2/(2 - γ r G/Ĝ), 1.43-1.52 × the noise RMS on the default rig
+   (r up to 2.4), and the gain decay brings it to 1.06-1.08 ×.
 """
 
 from __future__ import annotations
