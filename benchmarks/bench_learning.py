@@ -97,6 +97,12 @@ ROLE = {
     "hw/pft1110-slow.toml": "the slow rig, tau = 11.9 ms: calibration of gamma, held out for no Q",
 }
 #: Also accepted by --rigs: hw/pft1110-fast.toml (tau = 1.0 ms, an earlier validation rig).
+HISTORY = (
+    "defaults of the inverse-model ILC: gamma = 0.6 tuned on the slow rig, validated unchanged "
+    "on the default rig; with the 950 Hz Q they then failed the default rig's 1.5 x floor; the "
+    "Q was removed with the default rig as the calibration rig for that choice and the slow rig "
+    "held out (docs/learning.md)"
+)
 TARGET_PERCENT = 0.1
 FLOOR_FACTOR = 1.5
 
@@ -423,6 +429,7 @@ def main() -> None:
         help="only the Q x gain-schedule sweep on the slow rig and its default-rig validation",
     )
     args = ap.parse_args()
+    print(HISTORY)
     if args.mechanism:
         t0 = time.perf_counter()
         for rig_file in args.rigs:
