@@ -73,7 +73,13 @@ History of the defaults (which rig calibrated what):
    0.68-1.50 and 0.74-1.28; the hysteresis's incremental gain is r ≤ 2.4 (default) and 1.5
    (slow) × Ĝ's DC gain (a0 + Σ weights of the rig file), so γ r |G/Ĝ| ≤ 1.5 and 1.3, below
    2 cos(arg G/Ĝ) = 2.0 and 1.87: ρ < 1 at every frequency. Nothing else changed (γ, the
-   gain decay of :func:`workbench.learning.learn`).
+   gain decay of :func:`workbench.learning.learn`). Also tried on the default rig (seeds
+   from 1) and rejected there: a noise-aware gain s_j = P̂/(P̂ + σ²), P̂ = mean(e_j²) - σ²
+   (σ² the variance of the floor's record), the averaging gain of a Kalman view; error that
+   no law can learn (the first sample, the DAC steps) inflates P̂, and y_d4 ended at 2.13 ×
+   the floor. Honest note on the hold-out: the third session's schedule sweep had already
+   run Q = none on the slow rig (1.25-1.30 × there), so for "no Q" the slow rig is held out
+   from this choice but not unseen.
 
    Outcome (docs/learning.md): the slow rig (held out) passes, 1.05-1.26 × the floor at
    iteration 20. The default rig reaches 1.28 / 1.51 / 1.36 / 1.33 × (seeds 1-20): y_d3 is
