@@ -152,3 +152,20 @@ def test_constant_gain_learns_a_filtered_copy_of_past_noise(gain_error):
     res = learn(rig, ref, law, iterations=60, floor_um=1e-12, steady_start_s=0.0, gain_decay=1)
     var = np.mean(res.history["rms_error_um"].to_numpy()[15:] ** 2)
     assert var / sigma**2 == pytest.approx(2.0 / (2.0 - lam), rel=0.08)
+
+
+@pytest.mark.parametrize("future", ["hold", "zero"])
+def test_the_inverse_is_bitwise_the_zpetc_stepper(future):
+    """``InverseModelILC.inverse`` (``zpetc_sequence``, one compiled loop) gives exactly what
+    stepping :class:`ZPETCStepper` over the padded sequence gives, for a lag and for a model
+    with a non-minimum-phase zero (two samples of preview)."""
+    from workbench.controllers.zpetc import ZPETCStepper, zpetc_filter
+
+    x = np.random.default_rng(5).standard_normal(3000)
+    for model in (PLANT, ARXModel(a=(-1.5, 0.56), b=(-0.2, 0.26))):
+        f = zpetc_filter(model)
+        xp = np.concatenate([x, np.full(f.preview, x[-1] if future == "hold" else 0.0)])
+        st = ZPETCStepper(f)
+        stepped = np.array([st.step(xp[k : k + f.preview + 1]) for k in range(x.size)])
+        law = InverseModelILC(model)
+        np.testing.assert_array_equal(law.inverse(x, future=future), stepped)
