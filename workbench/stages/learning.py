@@ -4,7 +4,7 @@ For every reference, :func:`workbench.learning.learn` runs the inverse-model law
 :class:`workbench.controllers.ilc.InverseModelILC` (its defaults: γ = 0.6 chosen on the slow
 rig; no Q-filter, chosen on the default rig and validated on the slow one: docs/learning.md)
 on the identified driver lag (``lag_model``), one worker per reference (``ctx.map``, the
-process pool; a reference costs about 0.25 s of CPU: 13 whole-trial simulations). Every
+process pool; a reference costs about 0.23 s of CPU: 13 whole-trial simulations). Every
 iteration starts from RESET with a new noise seed (``seed + j``); the score is the final
 iteration; the learned command is then replayed once on an unseen seed (``replay_seed``).
 
