@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ast
 import uuid
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from workbench.pipeline.closure import (
     ImportClosure,
     ModuleFinder,
     ScanMemo,
+    _Refs,
     module_ref_target,
     referenced_modules,
 )
@@ -165,6 +167,53 @@ def g():
         assert want in refs, want
     for data in ("typing_only_mod", "late.mod", "late.pkg"):  # string constants are data
         assert data not in refs, data
+
+
+def _visited(src: bytes, package: str) -> list[str]:
+    """What the full AST visitor collects (the scan for sources with import calls)."""
+    refs = _Refs(package)
+    refs.visit(ast.parse(src))
+    return [*refs.names, *(m for b, n in refs.from_imports for m in (b, *(f"{b}.{x}" for x in n)))]
+
+
+def test_the_statement_scan_finds_what_the_full_visit_finds():
+    src = b"""
+import a
+try:
+    import b
+except ImportError:
+    from . import c
+else:
+    import d
+finally:
+    import e
+with open(x) as f:
+    import g
+for i in range(3):
+    import h
+while False:
+    import k
+match x:
+    case 1:
+        import m
+@decorator(lambda: 0)
+class C:
+    if TYPE_CHECKING:
+        import hidden
+    elif OTHER:
+        import n
+    async def f(self):
+        async with y:
+            from ..p import q, r
+"""
+    assert b"import_module" not in src and b"__import__" not in src
+    assert referenced_modules(src, "top.pkg") == _visited(src, "top.pkg")
+    assert "hidden" not in _visited(src, "top.pkg")
+    sources = sorted((ROOT / "workbench").rglob("*.py"))
+    assert len(sources) > 100
+    for path in sources:  # every real module, with or without import calls
+        data = path.read_bytes()
+        assert referenced_modules(data, "workbench.x") == _visited(data, "workbench.x"), path
 
 
 def test_module_ref_strings():

@@ -29,10 +29,11 @@ pandas, ...) are not followed: their versions, not their sources, are what matte
 itself (``workbench.pipeline``) is not followed either: it decides what runs, not what a stage
 computes, and a change in how it writes artifacts bumps ``ENGINE_VERSION``.
 
-Parsing is the slow part (about 5 ms a file), so the modules each source file references are
+Parsing is the slow part (about 2 ms a file), so the modules each source file references are
 memoised on disk by the file's sha256 (:class:`ScanMemo`, ``<data_dir>/.code-scan.json``): a
 cached run reads and hashes the files but parses none. The memo is keyed by content, so it
-can never be stale; a damaged one is ignored and rewritten.
+can never be stale; a damaged one is ignored and rewritten. Within one process every scan
+shares one memo as well, so a file is parsed at most once per process.
 
 Dynamic imports the scan cannot see (``importlib.import_module(name)`` with a computed
 ``name``) and data files read at run time are what the ``code = [...]`` and ``deps`` keys of
@@ -243,12 +244,36 @@ class _Refs(ast.NodeVisitor):
 _IMPORT_CALLS = ("import_module", "__import__")
 
 
+#: Lists of these hold statements; only statements can be ``import`` statements.
+_STATEMENT_LISTS = (ast.stmt, ast.excepthandler, ast.match_case)
+
+
+def _visit_statements(refs: _Refs, nodes: list) -> None:
+    """What ``refs.visit`` collects from ``nodes`` when the source has no import call: the
+    same names in the same order, visiting statements only (expressions, the bulk of a
+    module, cannot hold an ``import`` statement)."""
+    for node in nodes:
+        if isinstance(node, ast.Import):
+            refs.visit_Import(node)
+        elif isinstance(node, ast.ImportFrom):
+            refs.visit_ImportFrom(node)
+        elif isinstance(node, ast.If) and _is_type_checking(node.test):
+            _visit_statements(refs, node.orelse)
+        else:
+            for field in node._fields:
+                value = getattr(node, field, None)
+                if isinstance(value, list) and value and isinstance(value[0], _STATEMENT_LISTS):
+                    _visit_statements(refs, value)
+
+
 def referenced_modules(source: bytes, package: str, filename: str = "<source>") -> list[str]:
     """Module names a module's source may run: imports, ``from`` imports, literal
     ``import_module`` calls (module docstring).
 
     ``from a import b`` yields both ``a`` and ``a.b`` (``b`` may be a submodule; a name that
     is not a module is dropped when the closure resolves it). Parents are not added here.
+    A source that names neither import call is scanned over its statements alone (the
+    same result, several times faster than visiting every expression).
 
     Raises
     ------
@@ -257,7 +282,10 @@ def referenced_modules(source: bytes, package: str, filename: str = "<source>") 
     """
     tree = ast.parse(source, filename=filename)
     refs = _Refs(package)
-    refs.visit(tree)
+    if any(name.encode() in source for name in _IMPORT_CALLS):
+        refs.visit(tree)
+    else:
+        _visit_statements(refs, tree.body)
     out = list(refs.names)
     for base, names in refs.from_imports:
         out.append(base)
@@ -267,6 +295,12 @@ def referenced_modules(source: bytes, package: str, filename: str = "<source>") 
 
 #: Bump when :func:`referenced_modules` changes what it returns: the memo is then rebuilt.
 SCAN_VERSION = 2  # 2: string constants are data, only import_module(literal) counts
+
+
+#: Every scan this process made, by the same key as :class:`ScanMemo`'s: the stage keys, the
+#: trials' per-case keys and the figure cache each scan overlapping closures, and a file is
+#: parsed once per process whichever asks first (content-keyed, so never stale).
+_PARSED: dict[str, list[str]] = {}
 
 
 class ScanMemo:
@@ -291,6 +325,7 @@ class ScanMemo:
                         for k, v in data["refs"].items()
                         if isinstance(v, list) and all(isinstance(x, str) for x in v)
                     }
+                    _PARSED.update(self._refs)
             except (OSError, ValueError, AttributeError):
                 pass  # missing or damaged: start afresh
 
@@ -300,13 +335,15 @@ class ScanMemo:
         resolve against it."""
         key = hashlib.sha256(f"{src.package}\0{sha256}".encode()).hexdigest()
         if key not in self._refs:
-            data = src.path.read_bytes()
-            try:
-                self._refs[key] = referenced_modules(data, src.package, str(src.path))
-            except SyntaxError as exc:
-                raise ValueError(
-                    f"{src.name}: cannot parse {src.path.name} line {exc.lineno} ({exc.msg})"
-                ) from None
+            if key not in _PARSED:
+                data = src.path.read_bytes()
+                try:
+                    _PARSED[key] = referenced_modules(data, src.package, str(src.path))
+                except SyntaxError as exc:
+                    raise ValueError(
+                        f"{src.name}: cannot parse {src.path.name} line {exc.lineno} ({exc.msg})"
+                    ) from None
+            self._refs[key] = _PARSED[key]
             self._dirty = True
         return self._refs[key]
 
