@@ -13,7 +13,12 @@ map, so no large item is embedded in the task graph (distributed warns about gra
 10 MB: "Sending large graph").
 
 A stage uses ``ctx.executor.map(run_one_case, cases)``; the pool or cluster is started on
-the first ``map`` call, so stages that do not fan out cost nothing.
+the first ``map`` call, so stages that do not fan out cost nothing. The runner may ask for it
+earlier, with :meth:`Executor.prestart` when a stage is about to run and others follow: the
+local pool then starts in the background while the main process runs the early stages, its
+forkserver importing the libraries and the pipeline's stage modules once for every worker
+(forked workers inherit them instead of each importing them). A fully cached run starts
+nothing.
 
 No pool worker outlives the ``wb`` process (:mod:`.shutdown`): each worker watches it, and
 the forkserver dies with it. Leaving the executor's ``with`` block on an exception (a stage
@@ -25,6 +30,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import signal
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, as_completed, wait
 from typing import Any
@@ -59,6 +65,10 @@ class Executor:
         """``(index, fn(shared, item))`` for each item, in the order they finish; the first
         error is raised when it arrives (the items not started are cancelled)."""
         raise NotImplementedError
+
+    def prestart(self, modules: Iterable[str] = ()) -> None:
+        """Start the workers now, in the background, with ``modules`` imported in them where
+        the executor can (a hint: the default does nothing)."""
 
     def close(self) -> None:
         """Release workers (idempotent)."""
@@ -102,9 +112,11 @@ class SerialExecutor(Executor):
 class LocalPoolExecutor(Executor):
     """A ``concurrent.futures.ProcessPoolExecutor`` with ``jobs`` workers.
 
-    Workers start with the ``forkserver`` method (``spawn`` where unavailable): they import
-    ``fn``'s module afresh and inherit no threads or locks from the parent. Each exits within
-    a second of the parent's death (:func:`.shutdown.watch_parent`).
+    Workers start with the ``forkserver`` method (``spawn`` where unavailable): they inherit
+    no threads or locks from the parent, and import ``fn``'s module unless the forkserver
+    already has (:meth:`prestart`: :data:`PRELOAD` and the modules it is given, imported
+    once in the forkserver, before it forks the workers). Each exits within a second of the
+    parent's death (:func:`.shutdown.watch_parent`).
     """
 
     name = "local"
@@ -116,12 +128,17 @@ class LocalPoolExecutor(Executor):
         methods = multiprocessing.get_all_start_methods()
         self.start_method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
         self._pool: ProcessPoolExecutor | None = None
+        self._starting: threading.Thread | None = None
+        self._release = threading.Event()
 
-    def _ensure(self) -> ProcessPoolExecutor:
+    def _ensure(self, preload: Iterable[str] = ()) -> ProcessPoolExecutor:
         if self._pool is None:
             ctx = multiprocessing.get_context(self.start_method)
             if self.start_method == "forkserver":
-                ctx.set_forkserver_preload(["__main__", _FORKSERVER_GUARD])  # + the default
+                # the guard first: the forkserver dies with this process even while the rest
+                # imports; an ImportError there is skipped (the worker imports what it needs)
+                modules = ["__main__", _FORKSERVER_GUARD, *preload]
+                ctx.set_forkserver_preload(list(dict.fromkeys(modules)))
             self._pool = ProcessPoolExecutor(
                 max_workers=self.jobs,
                 mp_context=ctx,
@@ -129,6 +146,26 @@ class LocalPoolExecutor(Executor):
                 initargs=(os.getpid(),),
             )
         return self._pool
+
+    def prestart(self, modules: Iterable[str] = ()) -> None:
+        """Start the pool's first worker in a background thread, the forkserver importing
+        :data:`PRELOAD` and ``modules`` first (no effect once the pool exists, or when this
+        process's forkserver is already running: it keeps its preload)."""
+        if self._pool is not None:
+            return
+        pool = self._ensure([*PRELOAD, *modules] if self.start_method == "forkserver" else ())
+        self._release = threading.Event()
+        self._starting = threading.Thread(
+            target=_spawn_one, args=(pool, self._release), name="wb-pool-start", daemon=True
+        )
+        self._starting.start()
+
+    def _started(self) -> None:
+        """End :meth:`prestart`'s thread (it waits for the first worker, then for this)."""
+        if self._starting is not None:
+            self._release.set()
+            self._starting.join()
+            self._starting = None
 
     def map(self, fn, items, progress=None):
         items = list(items)
@@ -152,12 +189,14 @@ class LocalPoolExecutor(Executor):
                 f.cancel()
 
     def close(self):
+        self._started()
         if self._pool is not None:
             self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
     def abort(self):
         """Kill the workers and shut the pool down without waiting for running items."""
+        self._started()
         if self._pool is None:
             return
         # ProcessPoolExecutor has no public way to stop running work before Python 3.14
@@ -172,6 +211,26 @@ class LocalPoolExecutor(Executor):
 
 
 _FORKSERVER_GUARD = "workbench.pipeline._forkserver_guard"
+#: Imported in the forkserver by :meth:`LocalPoolExecutor.prestart`, besides the stage
+#: modules: the libraries every fan-out of the workbench's stages needs.
+PRELOAD = ("numpy", "pandas", "pyarrow", "scipy.optimize", "numba")
+
+
+def _ready() -> int:
+    """A no-op task: submitting it makes the pool start a worker."""
+    return os.getpid()
+
+
+def _spawn_one(pool: ProcessPoolExecutor, release: threading.Event) -> None:
+    """Start a worker (and with it the forkserver) by running one no-op task, then wait for
+    ``release``: the forkserver dies with the thread that started it (``PR_SET_PDEATHSIG``
+    follows the creating thread, :func:`.shutdown.guard_forkserver`), so this thread lives as
+    long as the pool. A failure is left to the first ``map``, which then reports it."""
+    try:
+        pool.submit(_ready).result()
+    except Exception:  # noqa: BLE001 - the map that needs the pool raises it
+        pass
+    release.wait()
 
 
 def _init_worker(parent_pid: int) -> None:

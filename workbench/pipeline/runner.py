@@ -430,7 +430,8 @@ class Runner:
                 paths: dict[str, Path], results: list[StageResult],
                 t_run: float) -> None:  # fmt: skip
         """Bring each stage of ``order`` up to date, appending to ``results``."""
-        for name in order:
+        prestarted = False
+        for i, name in enumerate(order):
             spec = self.pipeline.stages[name]
             t0 = time.perf_counter()
             lacking = [a for a in spec.inputs if a not in hashes]
@@ -485,6 +486,11 @@ class Runner:
                 results.append(self._cached(name, decision.reasons, t0, old, paths, hashes))
                 continue
             reason = "; ".join(decision.reasons)
+            if not prestarted and i + 1 < len(order):
+                # stages follow one that runs: let the executor start its workers (in the
+                # background) while this one runs, with the later stages' modules imported
+                self.executor.prestart(self.pipeline.stages[s].module for s in order[i + 1 :])
+                prestarted = True
             self.reporter.stage_start(name, reason)
             try:
                 entry = self._execute(spec, key, manifest.get(name), paths)

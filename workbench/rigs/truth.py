@@ -38,6 +38,7 @@ The per-step and the whole-sequence forms of :class:`workbench.rigs.sim.Simulate
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -96,6 +97,9 @@ def delay_base(ck, thr):
 def mech_zoh(resonance_Hz: float, zeta: float, h_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of x'' + 2ζω x' + ω² x = ω² x_h over one sub-step.
 
+    Memoised by its arguments (every rig a campaign builds has the same mechanics); each
+    call returns fresh arrays.
+
     Parameters
     ----------
     resonance_Hz : float
@@ -113,6 +117,12 @@ def mech_zoh(resonance_Hz: float, zeta: float, h_s: float) -> tuple[np.ndarray, 
     Gamma : ndarray (2,)
         Input vector for x_h held over the sub-step.
     """
+    phi, gamma = _mech_zoh(float(resonance_Hz), float(zeta), float(h_s))
+    return phi.copy(), gamma.copy()
+
+
+@functools.lru_cache(maxsize=64)
+def _mech_zoh(resonance_Hz: float, zeta: float, h_s: float) -> tuple[np.ndarray, np.ndarray]:
     if not math.isfinite(resonance_Hz):
         return np.zeros((2, 2)), np.array([1.0, 0.0])
     w = 2.0 * math.pi * resonance_Hz
