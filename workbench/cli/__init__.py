@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import errno
 import importlib
+import os
 import sys
 from pathlib import Path
 
@@ -48,6 +49,21 @@ def show_error(exc: click.ClickException) -> None:
     click.echo(f"{ERROR_PREFIX}{' '.join(exc.format_message().split())}", err=True)
 
 
+#: The thread-count settings of the BLAS libraries numpy and scipy may be built with.
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def one_blas_thread() -> None:
+    """Give ``wb`` and the worker processes it starts one BLAS thread each, where the user set
+    no count: the workbench's parallelism is its process pool (one worker per core), and
+    BLAS threads on top of it oversubscribe the cores. On this project's 2-core machine a
+    15000 x 20 least-squares solve took 0.2 s with OpenBLAS's 2 threads while another
+    process was busy, 0.003-0.008 s with one. Applies to numpy imported after it (``wb``
+    imports it only in the commands that need it) and to every process started after it."""
+    for name in BLAS_THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
+
+
 class _LazyGroup(click.Group):
     """A click group whose subcommands are imported only when they are used, that suggests a
     close command name for a mistyped one, and prints every error with :data:`ERROR_PREFIX`."""
@@ -78,7 +94,10 @@ class _LazyGroup(click.Group):
             ) from None
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
-        """As click's, with errors shown by :func:`show_error` (one prefix for every path)."""
+        """As click's, with errors shown by :func:`show_error` (one prefix for every path),
+        and one BLAS thread per process unless the environment says otherwise
+        (:func:`one_blas_thread`)."""
+        one_blas_thread()
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, False, **extra)
         try:

@@ -25,6 +25,14 @@ solvers:
   LM starts from ``x0`` if given, else from equal weights ``A = mu_i = c`` with c the
   least-squares scale of ``X @ 1`` to y (a data-driven start, not the answer).
 
+  LM iterates on the problem reduced by the thin QR factorisation X = Q R
+  (:func:`_reduced_lm_problem`): residuals ``R x - Q^T y`` and one constant entry
+  ``||y - Q Q^T y||``, N + 2 rows instead of one per sample. Their sum of squares, the
+  Jacobian's normal matrix ``J^T J``, its gradient ``J^T f`` and its column norms are those
+  of the full problem, so MINPACK takes the same steps and applies the same stopping tests;
+  only rounding differs (the fitted weights agree to solver tolerance), at a small fraction
+  of the cost (each iteration factorised the n x (N+1) Jacobian before).
+
 - ``method="ls"``: plain (unconstrained) least squares, weights of any sign; the fit may
   not be invertible, and then says so (below).
 
@@ -232,6 +240,15 @@ def _solve_nnls(X: np.ndarray, y: np.ndarray) -> np.ndarray:
     return x
 
 
+def _reduced_lm_problem(X: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """``(R, Q^T y, ||y - Q Q^T y||)`` of the thin QR X = Q R: for any x,
+    ``||X x - y||^2 = ||R x - Q^T y||^2 + ||y - Q Q^T y||^2`` and ``X^T X = R^T R`` (the
+    reduced LM problem of the module docstring)."""
+    Q, R = np.linalg.qr(X)
+    c = Q.T @ y
+    return R, c, float(np.linalg.norm(y - Q @ c))
+
+
 def is_invertible(model: PIModel) -> bool:
     """A > 0 and every loading-curve slope S_j > 0 (Eqs. 2.2-2.4 then give the inverse)."""
     return bool(model.A > 0 and np.all(model.cumulative_slopes() > 0))
@@ -357,6 +374,7 @@ def fit_pi(
             if xs.size != p:
                 raise ValueError(f"x0: needs N + 1 = {p} entries (A, mu_1..mu_N), got {xs.size}")
         kw = {} if max_nfev is None else {"max_nfev": max_nfev}
+        Rx, c_fit, rest = _reduced_lm_problem(X, yy_fit)
         if lm_nonnegative == "square":
             if np.any(xs <= 0):
                 # x = p**2 has a zero Jacobian column at p = 0: a zero start never moves
@@ -365,9 +383,9 @@ def fit_pi(
                     "Jacobian column in x = p**2 and would stay 0)"
                 )
             sol = scipy.optimize.least_squares(
-                lambda q: X @ (q * q) - yy_fit,
+                lambda q: np.append(Rx @ (q * q) - c_fit, rest),
                 np.sqrt(xs),
-                jac=lambda q: X * (2.0 * q),
+                jac=lambda q: np.vstack([Rx * (2.0 * q), np.zeros(q.size)]),
                 method="lm",
                 ftol=tol,
                 xtol=tol,
@@ -376,10 +394,11 @@ def fit_pi(
             )
             x = sol.x * sol.x
         else:
+            J = np.vstack([Rx, np.zeros(p)])
             sol = scipy.optimize.least_squares(
-                lambda q: X @ q - yy_fit,
+                lambda q: np.append(Rx @ q - c_fit, rest),
                 xs,
-                jac=lambda q: X,
+                jac=lambda q: J,
                 method="lm",
                 ftol=tol,
                 xtol=tol,
