@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import time
+
 import numpy as np
 import pytest
 from pipeline_toy.project import ToyProject
@@ -117,3 +120,58 @@ def test_cli_with_dask_scheduler_address(tmp_path):
         proj.parquet_bytes()["square/squared.parquet"]
         == ref.parquet_bytes()["square/squared.parquet"]
     )
+
+
+class _PrestartLog(SerialExecutor):
+    """The serial executor, noting what the runner asks it to prestart."""
+
+    def __init__(self):
+        self.prestarts = []
+
+    def prestart(self, modules=()):
+        self.prestarts.append(list(modules))
+
+
+def test_the_runner_prestarts_the_executor_once_when_a_stage_runs_and_not_when_cached(tmp_path):
+    proj = ToyProject(tmp_path / "p")
+    cold = _PrestartLog()
+    proj.run(executor=cold)
+    later = [s.module for s in list(proj.pipeline().stages.values())[1:]]
+    assert cold.prestarts == [later]  # at the first stage, with the later stages' modules
+    cached = _PrestartLog()
+    proj.run(executor=cached)
+    assert cached.prestarts == []  # a fully cached run starts nothing
+
+
+def _worker_pid(_item) -> int:
+    time.sleep(0.05)  # long enough for both workers to take items
+    return os.getpid()
+
+
+def _gone(pids, timeout_s=5.0):
+    from workbench.pipeline.shutdown import process_alive
+
+    t_end = time.monotonic() + timeout_s
+    while any(process_alive(p) for p in pids) and time.monotonic() < t_end:
+        time.sleep(0.05)
+    return not any(process_alive(p) for p in pids)
+
+
+def test_a_prestarted_pool_maps_like_serial_and_its_workers_end_with_it():
+    serial = SerialExecutor().map(square_chunk, ITEMS)
+    pool = LocalPoolExecutor(2)
+    pool.prestart(["pipeline_toy.toy"])
+    pool.prestart(["ignored"])  # once started, a second call changes nothing
+    with pool:
+        pooled = pool.map(square_chunk, ITEMS)
+        pids = set(pool.map(_worker_pid, range(8)))
+    assert _values(pooled) == _values(serial)
+    assert pids and os.getpid() not in pids
+    assert _gone(pids)
+
+
+def test_aborting_a_pool_that_is_still_starting_stops_it():
+    pool = LocalPoolExecutor(2)
+    pool.prestart()
+    pool.abort()  # Ctrl-C while the first worker starts
+    assert pool._pool is None and pool._starting is None
