@@ -236,3 +236,32 @@ def test_auto_thresholds_rule():
     assert auto_thresholds(u + 40.0).tolist() == r.tolist()  # the range, not the level
     with pytest.raises(ValueError, match="^u: the input is constant"):
         auto_thresholds(np.ones(10))
+
+
+def test_the_reduced_lm_problem_has_the_full_problems_squares_normal_matrix_and_gradient():
+    """LM iterates on (R x - Q^T y, ||y_perp||) (module docstring): for any x its sum of
+    squares, J^T J and J^T f are the full problem's, to rounding."""
+    from workbench.ident.pi_fit import _reduced_lm_problem
+
+    rng = np.random.default_rng(3)
+    X = rng.standard_normal((4000, 9))
+    y = X @ rng.uniform(0.1, 1.0, 9) + 0.3 * rng.standard_normal(4000)
+    R, c, rest = _reduced_lm_problem(X, y)
+    assert R.shape == (9, 9) and c.shape == (9,)
+    for x in (np.zeros(9), rng.uniform(0.0, 2.0, 9)):
+        full = X @ x - y
+        reduced = np.append(R @ x - c, rest)
+        np.testing.assert_allclose(reduced @ reduced, full @ full, rtol=1e-12)
+        J, Jr = X, np.vstack([R, np.zeros(9)])
+        np.testing.assert_allclose(Jr.T @ Jr, J.T @ J, rtol=1e-12, atol=1e-9)
+        np.testing.assert_allclose(Jr.T @ reduced, J.T @ full, rtol=1e-10, atol=1e-8)
+
+
+def test_unconstrained_lm_reaches_the_least_squares_solution(table_2_1_data):
+    """A linear model: LM on the reduced problem converges to lstsq's x of the full X."""
+    model, u, y = table_2_1_data
+    rng = np.random.default_rng(0)
+    yn = y + SIGMA_UM * rng.standard_normal(y.size)
+    free = fit_pi(u, yn, model.thresholds, "lm", lm_nonnegative="none")
+    ls = fit_pi(u, yn, model.thresholds, "ls")
+    np.testing.assert_allclose(_x(free.model), _x(ls.model), rtol=1e-9, atol=1e-12)
