@@ -259,3 +259,31 @@ def test_a_later_stage_gets_the_written_frame_without_reading_the_file(tmp_path,
     deterministic = {k: v for k, v in a.parquet_bytes().items() if "timing" not in k}
     assert deterministic == {k: v for k, v in b.parquet_bytes().items() if "timing" not in k}
     assert len(deterministic) == 3  # raw, squared, summary (timing is not deterministic)
+
+
+def test_synced_once_syncs_each_directory_once_after_the_block(tmp_path, monkeypatch):
+    """Inside ``synced_once`` a directory's rename sync is deferred to the block's end and
+    made once; each file's own data is still synced before its rename."""
+    import os
+
+    from workbench.pipeline.store import atomic_write_bytes, synced_once
+
+    real_fsync = os.fsync
+    synced: list[str] = []
+
+    def recording_fsync(fd):
+        synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", recording_fsync)
+    out = tmp_path / "figs"
+    with synced_once():
+        for i in range(5):
+            atomic_write_bytes(out / f"f{i}.png", b"x" * i)
+        assert str(out) not in synced  # deferred
+    assert synced.count(str(out)) == 1
+    assert sum(".f" in s and ".tmp-" in s for s in synced) == 5  # every file's data
+    assert sorted(p.name for p in out.iterdir()) == [f"f{i}.png" for i in range(5)]
+    synced.clear()
+    atomic_write_bytes(out / "later.png", b"y")  # outside the block: at once, as before
+    assert synced.count(str(out)) == 1

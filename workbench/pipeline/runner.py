@@ -47,6 +47,7 @@ from .store import (
     frame_from_table,
     read_artifact,
     shared_frame,
+    synced_once,
     writing,
 )
 
@@ -617,29 +618,30 @@ class Runner:
                     ),
                 )
             # ---- commit: artifacts, then files, then (by the caller) the manifest
-            outputs: dict[str, OutputRecord] = {}
-            for o in spec.outputs:
-                data, rows, cols, table = blobs[o.name]
-                path = self.store.artifact_path(spec.name, o.name)
-                with writing(path, self.pipeline.root):
-                    atomic_write_bytes(path, data)
-                sha = hash_bytes(data)
-                self.hashes.record(path, sha)
-                outputs[o.name] = OutputRecord(
-                    self._rel(path), sha, rows, tuple(cols), o.deterministic
-                )
-                self._written[sha] = table
-            tracked: dict[str, str] = {}
-            for f in files:
-                dst = fdir / f.relative_to(staging)
-                sha = hash_file(f)
-                with writing(dst, self.pipeline.root):
-                    atomic_move(f, dst)
-                self.hashes.record(dst, sha)
-                tracked[self._rel(dst)] = sha
-            for rel in old_entry.files if old_entry else {}:
-                if rel not in tracked:  # validated on load: inside this stage's files_dir
-                    (self.pipeline.root / rel).unlink(missing_ok=True)
+            with synced_once():  # each directory synced once, before the manifest
+                outputs: dict[str, OutputRecord] = {}
+                for o in spec.outputs:
+                    data, rows, cols, table = blobs[o.name]
+                    path = self.store.artifact_path(spec.name, o.name)
+                    with writing(path, self.pipeline.root):
+                        atomic_write_bytes(path, data)
+                    sha = hash_bytes(data)
+                    self.hashes.record(path, sha)
+                    outputs[o.name] = OutputRecord(
+                        self._rel(path), sha, rows, tuple(cols), o.deterministic
+                    )
+                    self._written[sha] = table
+                tracked: dict[str, str] = {}
+                for f in files:
+                    dst = fdir / f.relative_to(staging)
+                    sha = hash_file(f)
+                    with writing(dst, self.pipeline.root):
+                        atomic_move(f, dst)
+                    self.hashes.record(dst, sha)
+                    tracked[self._rel(dst)] = sha
+                for rel in old_entry.files if old_entry else {}:
+                    if rel not in tracked:  # validated on load: inside this stage's files_dir
+                        (self.pipeline.root / rel).unlink(missing_ok=True)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
             try:

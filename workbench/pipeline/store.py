@@ -26,6 +26,7 @@ only when it is not the default ``RangeIndex``.
 
 from __future__ import annotations
 
+import contextvars
 import copy
 import json
 import os
@@ -69,8 +70,35 @@ def column_encodings(table: pa.Table) -> dict[str, Any]:
     return {"use_dictionary": others, "use_byte_stream_split": floats or False}
 
 
+#: Directories whose ``fsync`` :func:`synced_once` defers (None: none deferred, sync now).
+_DEFERRED_DIRS: contextvars.ContextVar[set[str] | None] = contextvars.ContextVar(
+    "wb_deferred_dir_syncs", default=None
+)
+
+
+@contextmanager
+def synced_once() -> Iterator[None]:
+    """Within the block, :func:`fsync_dir` notes each directory instead of syncing it, and
+    syncs each once when the block ends normally: a stage that commits a hundred figures into
+    one directory syncs it once, before the manifest that records them is written (an error
+    leaves the renames unsynced, and the manifest, not updated, does not trust them)."""
+    dirs: set[str] = set()
+    token = _DEFERRED_DIRS.set(dirs)
+    try:
+        yield
+    finally:
+        _DEFERRED_DIRS.reset(token)
+    for d in sorted(dirs):
+        fsync_dir(d)
+
+
 def fsync_dir(path: str | os.PathLike) -> None:
-    """``fsync`` a directory so a rename in it is durable (no-op where unsupported)."""
+    """``fsync`` a directory so a rename in it is durable (no-op where unsupported; inside
+    :func:`synced_once`, once at the end of the block)."""
+    deferred = _DEFERRED_DIRS.get()
+    if deferred is not None:
+        deferred.add(os.fspath(path))
+        return
     try:
         fd = os.open(path, os.O_RDONLY)
     except OSError:
