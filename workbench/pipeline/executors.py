@@ -115,7 +115,8 @@ class LocalPoolExecutor(Executor):
     Workers start with the ``forkserver`` method (``spawn`` where unavailable): they inherit
     no threads or locks from the parent, and import ``fn``'s module unless the forkserver
     already has (:meth:`prestart`: :data:`PRELOAD` and the modules it is given, imported
-    once in the forkserver, before it forks the workers). Each exits within a second of the
+    once in the forkserver, before it forks the workers, and the numba kernels they define
+    loaded from numba's on-disk cache, :mod:`.warm`). Each exits within a second of the
     parent's death (:func:`.shutdown.watch_parent`).
     """
 
@@ -138,6 +139,8 @@ class LocalPoolExecutor(Executor):
                 # the guard first: the forkserver dies with this process even while the rest
                 # imports; an ImportError there is skipped (the worker imports what it needs)
                 modules = ["__main__", _FORKSERVER_GUARD, *preload]
+                if preload:
+                    modules.append(_FORKSERVER_WARM)  # after the modules whose kernels it loads
                 ctx.set_forkserver_preload(list(dict.fromkeys(modules)))
             self._pool = ProcessPoolExecutor(
                 max_workers=self.jobs,
@@ -211,6 +214,7 @@ class LocalPoolExecutor(Executor):
 
 
 _FORKSERVER_GUARD = "workbench.pipeline._forkserver_guard"
+_FORKSERVER_WARM = "workbench.pipeline._forkserver_warm"
 #: Imported in the forkserver by :meth:`LocalPoolExecutor.prestart`, besides the stage
 #: modules: the libraries every fan-out of the workbench's stages needs.
 PRELOAD = ("numpy", "pandas", "pyarrow", "scipy.optimize", "numba")
