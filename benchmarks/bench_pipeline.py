@@ -17,6 +17,9 @@ What it measures, in one run (issue 15, "the time budget"):
    the median of each stage's time (the ``[x s]`` of its line).
 4. **A cached re-run** after each cold run, in the same copy: nothing to do, every stage
    ``cached``; its median and the ratio cached / cold.
+5. **CPU time** of each run, over ``wb`` and the forkserver and workers it starts
+   (:func:`wb_process.run_wb_cpu`): on a shared machine it grows far less with the load
+   than the wall time.
 
 It prints both against the targets (cold <= 20 s, cached <= 3 % of cold) and the machine
 load (``os.getloadavg``) before and after: on a shared machine the times grow with the load,
@@ -39,7 +42,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from wb_process import checkout_files, fresh_copy, run_wb
+from wb_process import checkout_files, fresh_copy, run_wb, run_wb_cpu
 
 ROOT = Path(__file__).resolve().parents[1]
 COLD_TARGET_S = 20.0
@@ -96,21 +99,26 @@ def measure(args) -> None:
         warm = fresh_copy(ROOT, scratch / "warm", files)
         t_warm, _ = run_wb(warm, wb_args)
         print(f"warm-up (numba compiles and caches; one-time): {t_warm:.2f} s")
-        cold, cached, stages = [], [], []
+        cold, cached, stages, cpu_cold, cpu_cached = [], [], [], [], []
         for i in range(args.repeats):
             copy = copy_warmed(warm, scratch / f"cold-{i + 1}", files)
-            t_cold, out = run_wb(copy, wb_args)
+            t_cold, c_cold, out = run_wb_cpu(copy, wb_args)
             st = stage_times(out)
             if any(what != "ran" for what, _ in st.values()):
                 raise SystemExit(f"cold run {i + 1} did not run every stage:\n{out}")
-            t_cached, out2 = run_wb(copy, wb_args)
+            t_cached, c_cached, out2 = run_wb_cpu(copy, wb_args)
             st2 = stage_times(out2)
             if any(what != "cached" for what, _ in st2.values()):
                 print(f"warning: re-run {i + 1} was not all cached:\n{out2}", file=sys.stderr)
             cold.append(t_cold)
             cached.append(t_cached)
+            cpu_cold.append(c_cold)
+            cpu_cached.append(c_cached)
             stages.append(st)
-            print(f"repeat {i + 1}: cold {t_cold:.2f} s, cached re-run {t_cached:.3f} s; {_load()}")
+            print(
+                f"repeat {i + 1}: cold {t_cold:.2f} s ({c_cold:.1f} CPU-s, all processes),"
+                f" cached re-run {t_cached:.3f} s ({c_cached:.2f} CPU-s); {_load()}"
+            )
             if not args.keep:
                 shutil.rmtree(copy, ignore_errors=True)
         print("median stage times of the cold runs (s):")
@@ -124,6 +132,11 @@ def measure(args) -> None:
         print(
             f"median cached re-run: {mw:.3f} s = {100 * mw / mc:.1f} % of cold "
             f"({ok_w} the {100 * CACHED_TARGET_RATIO:g} % target)"
+        )
+        print(
+            "median CPU (user + system, wb and its workers): cold"
+            f" {statistics.median(cpu_cold):.1f} s, cached re-run"
+            f" {statistics.median(cpu_cached):.2f} s"
         )
         print(f"after: {_load()}")
     finally:
