@@ -168,6 +168,8 @@ def test_a_prestarted_pool_maps_like_serial_and_its_workers_end_with_it():
     assert _values(pooled) == _values(serial)
     assert pids and os.getpid() not in pids
     assert _gone(pids)
+    with LocalPoolExecutor(2) as later:  # a later pool of this process (a sweep, a test)
+        assert _values(later.map(square_chunk, ITEMS)) == _values(serial)
 
 
 def test_aborting_a_pool_that_is_still_starting_stops_it():

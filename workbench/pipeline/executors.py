@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import queue
 import signal
 import threading
 from collections.abc import Callable, Iterable, Iterator
@@ -129,8 +130,7 @@ class LocalPoolExecutor(Executor):
         methods = multiprocessing.get_all_start_methods()
         self.start_method = start_method or ("forkserver" if "forkserver" in methods else "spawn")
         self._pool: ProcessPoolExecutor | None = None
-        self._starting: threading.Thread | None = None
-        self._release = threading.Event()
+        self._starting: threading.Event | None = None
 
     def _ensure(self, preload: Iterable[str] = ()) -> ProcessPoolExecutor:
         if self._pool is None:
@@ -157,17 +157,12 @@ class LocalPoolExecutor(Executor):
         if self._pool is not None:
             return
         pool = self._ensure([*PRELOAD, *modules] if self.start_method == "forkserver" else ())
-        self._release = threading.Event()
-        self._starting = threading.Thread(
-            target=_spawn_one, args=(pool, self._release), name="wb-pool-start", daemon=True
-        )
-        self._starting.start()
+        self._starting = _start_in_background(pool)
 
     def _started(self) -> None:
-        """End :meth:`prestart`'s thread (it waits for the first worker, then for this)."""
+        """Wait until :meth:`prestart`'s first worker is up (or failed to start)."""
         if self._starting is not None:
-            self._release.set()
-            self._starting.join()
+            self._starting.wait()
             self._starting = None
 
     def map(self, fn, items, progress=None):
@@ -225,16 +220,39 @@ def _ready() -> int:
     return os.getpid()
 
 
-def _spawn_one(pool: ProcessPoolExecutor, release: threading.Event) -> None:
-    """Start a worker (and with it the forkserver) by running one no-op task, then wait for
-    ``release``: the forkserver dies with the thread that started it (``PR_SET_PDEATHSIG``
-    follows the creating thread, :func:`.shutdown.guard_forkserver`), so this thread lives as
-    long as the pool. A failure is left to the first ``map``, which then reports it."""
-    try:
-        pool.submit(_ready).result()
-    except Exception:  # noqa: BLE001 - the map that needs the pool raises it
-        pass
-    release.wait()
+#: Pools to start, for the one starter thread: ``(pool, event set once its worker is up)``.
+_TO_START: queue.SimpleQueue = queue.SimpleQueue()
+_STARTER: list[threading.Thread] = []
+_STARTER_LOCK = threading.Lock()
+
+
+def _start_in_background(pool: ProcessPoolExecutor) -> threading.Event:
+    """Have the starter thread start ``pool``'s first worker; the event is set when it is up.
+
+    One thread per process, living as long as the process: the forkserver it starts dies
+    with the thread that started it (``PR_SET_PDEATHSIG`` follows the creating thread,
+    :func:`.shutdown.guard_forkserver`), and it must last as long as a forkserver started
+    from the main thread does, since later pools of this process reuse it.
+    """
+    done = threading.Event()
+    _TO_START.put((pool, done))
+    with _STARTER_LOCK:
+        if not _STARTER:
+            t = threading.Thread(target=_starter_loop, name="wb-pool-starter", daemon=True)
+            t.start()
+            _STARTER.append(t)
+    return done
+
+
+def _starter_loop() -> None:
+    while True:
+        pool, done = _TO_START.get()
+        try:
+            pool.submit(_ready).result()
+        except Exception:  # noqa: BLE001 - the map that needs the pool raises it
+            pass
+        finally:
+            done.set()
 
 
 def _init_worker(parent_pid: int) -> None:
