@@ -10,29 +10,41 @@ Parameter convention shared by ARX and RLS: ``theta = [-a_1..-a_na, b_1..b_nb]``
 ``phi(k) = [y(k-1)..y(k-na), u(k-nk)..u(k-nk-nb+1)]`` (see :mod:`.arx`).
 """
 
-from workbench.ident.arx import ARXModel
-from workbench.ident.arx_fit import ARXFit, ARXValidation, arx_regressors, fit_arx_ls, validate_arx
-from workbench.ident.arx_output_error import refine_output_error
-from workbench.ident.fit_metrics import error_percent_of_range, fit_percent, output_range, rmse
-from workbench.ident.pi_fit import PIFit, fit_pi, pi_regressors
-from workbench.ident.rls import RLS, RLSRun, rls_run
+import importlib
 
-__all__ = [
-    "ARXFit",
-    "ARXModel",
-    "ARXValidation",
-    "PIFit",
-    "RLS",
-    "RLSRun",
-    "arx_regressors",
-    "error_percent_of_range",
-    "fit_arx_ls",
-    "fit_percent",
-    "fit_pi",
-    "output_range",
-    "pi_regressors",
-    "refine_output_error",
-    "rls_run",
-    "rmse",
-    "validate_arx",
-]
+#: Public name -> the submodule defining it, imported on first use (PEP 562): a user of one
+#: submodule (the acquire stage's ``workbench.ident.lag``) does not pay for the others'
+#: imports (``arx_output_error`` needs scipy.signal, about 0.5 s).
+_WHERE = {
+    "ARXModel": "arx",
+    "ARXFit": "arx_fit",
+    "ARXValidation": "arx_fit",
+    "arx_regressors": "arx_fit",
+    "fit_arx_ls": "arx_fit",
+    "validate_arx": "arx_fit",
+    "refine_output_error": "arx_output_error",
+    "error_percent_of_range": "fit_metrics",
+    "fit_percent": "fit_metrics",
+    "output_range": "fit_metrics",
+    "rmse": "fit_metrics",
+    "PIFit": "pi_fit",
+    "fit_pi": "pi_fit",
+    "pi_regressors": "pi_fit",
+    "RLS": "rls",
+    "RLSRun": "rls",
+    "rls_run": "rls",
+}
+
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str):
+    if name not in _WHERE:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_WHERE))
