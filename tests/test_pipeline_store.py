@@ -287,3 +287,32 @@ def test_synced_once_syncs_each_directory_once_after_the_block(tmp_path, monkeyp
     synced.clear()
     atomic_write_bytes(out / "later.png", b"y")  # outside the block: at once, as before
     assert synced.count(str(out)) == 1
+
+
+def test_an_artifacts_provenance_is_read_only_and_shared_by_the_frames_derived_from_it(tmp_path):
+    """``attrs["workbench"]`` copies as itself (pandas deep-copies attrs into every Series),
+    refuses changes at any depth, and pickles and compares as the plain record."""
+    import copy
+    import pickle
+
+    from workbench.pipeline.store import FrozenRecord, write_frame
+
+    path = tmp_path / "a.parquet"
+    meta = {"params": {"gains": [1.0, 2.0], "name": "x"}, "code": {"m": "0" * 64}}
+    write_frame(path, pd.DataFrame({"y_um": [1.0, 2.0]}), meta)
+    df = read_artifact(path)
+    wb = df.attrs["workbench"]
+    assert isinstance(wb, FrozenRecord) and wb["params"] == meta["params"]
+    assert df["y_um"].attrs["workbench"] is wb  # a column shares it, no copy
+    assert copy.deepcopy(df.attrs)["workbench"] is wb
+    for change in (
+        lambda: wb.__setitem__("x", 1),
+        lambda: wb["params"].update(name="y"),
+        lambda: wb["params"]["gains"].append(3.0),
+    ):
+        with pytest.raises(TypeError, match="read-only"):
+            change()
+    again = pickle.loads(pickle.dumps(df))
+    assert again.attrs["workbench"] == wb and json.dumps(again.attrs["workbench"]) == json.dumps(
+        dict(wb)
+    )

@@ -298,16 +298,88 @@ def shared_frame(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
+class FrozenRecord(dict):
+    """A read-only dict (nested dicts and lists read-only too) that copies as itself.
+
+    ``attrs["workbench"]``, an artifact's provenance, is one: pandas deep-copies a frame's
+    ``attrs`` into every Series and frame derived from it, and for the trial traces (9 kB of
+    provenance: the code hash of every module) that was 0.6 ms per column access. Equal to
+    the plain dict it holds; JSON, pickle and ``==`` treat it as one.
+    """
+
+    __slots__ = ()
+
+    def __init__(self, data: dict = ()) -> None:
+        super().__init__((k, _frozen(v)) for k, v in dict(data).items())
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("attrs['workbench'] (an artifact's provenance) is read-only")
+
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _refuse
+    __ior__ = _refuse
+
+    def __copy__(self) -> FrozenRecord:
+        return self
+
+    def __deepcopy__(self, memo: dict) -> FrozenRecord:
+        return self
+
+    def __reduce__(self):
+        return (FrozenRecord, (_thawed(self),))
+
+
+class FrozenList(list):
+    """The read-only list inside a :class:`FrozenRecord`."""
+
+    __slots__ = ()
+
+    def __init__(self, data=()) -> None:
+        super().__init__(_frozen(v) for v in data)
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("attrs['workbench'] (an artifact's provenance) is read-only")
+
+    __setitem__ = __delitem__ = append = extend = insert = pop = remove = clear = _refuse
+    sort = reverse = __iadd__ = __imul__ = _refuse
+
+    def __copy__(self) -> FrozenList:
+        return self
+
+    def __deepcopy__(self, memo: dict) -> FrozenList:
+        return self
+
+    def __reduce__(self):
+        return (FrozenList, (_thawed(self),))
+
+
+def _frozen(value: Any) -> Any:
+    if isinstance(value, dict) and not isinstance(value, FrozenRecord):
+        return FrozenRecord(value)
+    if isinstance(value, list) and not isinstance(value, FrozenList):
+        return FrozenList(value)
+    return value
+
+
+def _thawed(value: Any) -> Any:
+    """Plain dicts and lists again (what pickling stores)."""
+    if isinstance(value, dict):
+        return {k: _thawed(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_thawed(v) for v in value]
+    return value
+
+
 def frame_from_table(table: pa.Table) -> pd.DataFrame:
     """The frame :func:`read_artifact` returns for ``table`` (a table :func:`frame_to_table`
-    built, or one read from its Parquet file: the same frame either way)."""
+    built, or one read from its Parquet file: the same frame either way). Its
+    ``attrs["workbench"]`` is a :class:`FrozenRecord`."""
     raw = (table.schema.metadata or {}).get(META_KEY)
     meta = json.loads(raw) if raw else {}
     df = table.to_pandas()
     df.attrs = {
         "units": dict(meta.get("units", {})),
         "meta": dict(meta.get("meta", {})),
-        "workbench": meta,
+        "workbench": FrozenRecord(meta),
     }
     return df
 
