@@ -152,11 +152,15 @@ class LocalPoolExecutor(Executor):
 
     def prestart(self, modules: Iterable[str] = ()) -> None:
         """Start the pool's first worker in a background thread, the forkserver importing
-        :data:`PRELOAD` and ``modules`` first (no effect once the pool exists, or when this
-        process's forkserver is already running: it keeps its preload)."""
+        :data:`PRELOAD` and those of ``modules`` that are the workbench's first (no effect
+        once the pool exists, or when this process's forkserver is already running: it keeps
+        its preload)."""
         if self._pool is not None:
             return
-        pool = self._ensure([*PRELOAD, *modules] if self.start_method == "forkserver" else ())
+        # only the workbench's own modules: another package's module failing at import in
+        # the forkserver (with anything but ImportError) would take the pool down with it
+        own = [m for m in modules if m.partition(".")[0] == _PACKAGE]
+        pool = self._ensure([*PRELOAD, *own] if self.start_method == "forkserver" else ())
         self._starting = _start_in_background(pool)
 
     def _started(self) -> None:
@@ -210,6 +214,7 @@ class LocalPoolExecutor(Executor):
 
 _FORKSERVER_GUARD = "workbench.pipeline._forkserver_guard"
 _FORKSERVER_WARM = "workbench.pipeline._forkserver_warm"
+_PACKAGE = __name__.partition(".")[0]
 #: Imported in the forkserver by :meth:`LocalPoolExecutor.prestart`, besides the stage
 #: modules: the libraries every fan-out of the workbench's stages needs.
 PRELOAD = ("numpy", "pandas", "pyarrow", "scipy.optimize", "numba")
