@@ -259,3 +259,60 @@ def test_a_later_stage_gets_the_written_frame_without_reading_the_file(tmp_path,
     deterministic = {k: v for k, v in a.parquet_bytes().items() if "timing" not in k}
     assert deterministic == {k: v for k, v in b.parquet_bytes().items() if "timing" not in k}
     assert len(deterministic) == 3  # raw, squared, summary (timing is not deterministic)
+
+
+def test_synced_once_syncs_each_directory_once_after_the_block(tmp_path, monkeypatch):
+    """Inside ``synced_once`` a directory's rename sync is deferred to the block's end and
+    made once; each file's own data is still synced before its rename."""
+    import os
+
+    from workbench.pipeline.store import atomic_write_bytes, synced_once
+
+    real_fsync = os.fsync
+    synced: list[str] = []
+
+    def recording_fsync(fd):
+        synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real_fsync(fd)
+
+    monkeypatch.setattr(os, "fsync", recording_fsync)
+    out = tmp_path / "figs"
+    with synced_once():
+        for i in range(5):
+            atomic_write_bytes(out / f"f{i}.png", b"x" * i)
+        assert str(out) not in synced  # deferred
+    assert synced.count(str(out)) == 1
+    assert sum(".f" in s and ".tmp-" in s for s in synced) == 5  # every file's data
+    assert sorted(p.name for p in out.iterdir()) == [f"f{i}.png" for i in range(5)]
+    synced.clear()
+    atomic_write_bytes(out / "later.png", b"y")  # outside the block: at once, as before
+    assert synced.count(str(out)) == 1
+
+
+def test_an_artifacts_provenance_is_read_only_and_shared_by_the_frames_derived_from_it(tmp_path):
+    """``attrs["workbench"]`` copies as itself (pandas deep-copies attrs into every Series),
+    refuses changes at any depth, and pickles and compares as the plain record."""
+    import copy
+    import pickle
+
+    from workbench.pipeline.store import FrozenRecord, write_frame
+
+    path = tmp_path / "a.parquet"
+    meta = {"params": {"gains": [1.0, 2.0], "name": "x"}, "code": {"m": "0" * 64}}
+    write_frame(path, pd.DataFrame({"y_um": [1.0, 2.0]}), meta)
+    df = read_artifact(path)
+    wb = df.attrs["workbench"]
+    assert isinstance(wb, FrozenRecord) and wb["params"] == meta["params"]
+    assert df["y_um"].attrs["workbench"] is wb  # a column shares it, no copy
+    assert copy.deepcopy(df.attrs)["workbench"] is wb
+    for change in (
+        lambda: wb.__setitem__("x", 1),
+        lambda: wb["params"].update(name="y"),
+        lambda: wb["params"]["gains"].append(3.0),
+    ):
+        with pytest.raises(TypeError, match="read-only"):
+            change()
+    again = pickle.loads(pickle.dumps(df))
+    assert again.attrs["workbench"] == wb and json.dumps(again.attrs["workbench"]) == json.dumps(
+        dict(wb)
+    )

@@ -47,6 +47,7 @@ from .store import (
     frame_from_table,
     read_artifact,
     shared_frame,
+    synced_once,
     writing,
 )
 
@@ -430,7 +431,8 @@ class Runner:
                 paths: dict[str, Path], results: list[StageResult],
                 t_run: float) -> None:  # fmt: skip
         """Bring each stage of ``order`` up to date, appending to ``results``."""
-        for name in order:
+        prestarted = False
+        for i, name in enumerate(order):
             spec = self.pipeline.stages[name]
             t0 = time.perf_counter()
             lacking = [a for a in spec.inputs if a not in hashes]
@@ -485,6 +487,11 @@ class Runner:
                 results.append(self._cached(name, decision.reasons, t0, old, paths, hashes))
                 continue
             reason = "; ".join(decision.reasons)
+            if not prestarted and i + 1 < len(order):
+                # stages follow one that runs: let the executor start its workers (in the
+                # background) while this one runs, with the later stages' modules imported
+                self.executor.prestart(self.pipeline.stages[s].module for s in order[i + 1 :])
+                prestarted = True
             self.reporter.stage_start(name, reason)
             try:
                 entry = self._execute(spec, key, manifest.get(name), paths)
@@ -611,29 +618,30 @@ class Runner:
                     ),
                 )
             # ---- commit: artifacts, then files, then (by the caller) the manifest
-            outputs: dict[str, OutputRecord] = {}
-            for o in spec.outputs:
-                data, rows, cols, table = blobs[o.name]
-                path = self.store.artifact_path(spec.name, o.name)
-                with writing(path, self.pipeline.root):
-                    atomic_write_bytes(path, data)
-                sha = hash_bytes(data)
-                self.hashes.record(path, sha)
-                outputs[o.name] = OutputRecord(
-                    self._rel(path), sha, rows, tuple(cols), o.deterministic
-                )
-                self._written[sha] = table
-            tracked: dict[str, str] = {}
-            for f in files:
-                dst = fdir / f.relative_to(staging)
-                sha = hash_file(f)
-                with writing(dst, self.pipeline.root):
-                    atomic_move(f, dst)
-                self.hashes.record(dst, sha)
-                tracked[self._rel(dst)] = sha
-            for rel in old_entry.files if old_entry else {}:
-                if rel not in tracked:  # validated on load: inside this stage's files_dir
-                    (self.pipeline.root / rel).unlink(missing_ok=True)
+            with synced_once():  # each directory synced once, before the manifest
+                outputs: dict[str, OutputRecord] = {}
+                for o in spec.outputs:
+                    data, rows, cols, table = blobs[o.name]
+                    path = self.store.artifact_path(spec.name, o.name)
+                    with writing(path, self.pipeline.root):
+                        atomic_write_bytes(path, data)
+                    sha = hash_bytes(data)
+                    self.hashes.record(path, sha)
+                    outputs[o.name] = OutputRecord(
+                        self._rel(path), sha, rows, tuple(cols), o.deterministic
+                    )
+                    self._written[sha] = table
+                tracked: dict[str, str] = {}
+                for f in files:
+                    dst = fdir / f.relative_to(staging)
+                    sha = hash_file(f)
+                    with writing(dst, self.pipeline.root):
+                        atomic_move(f, dst)
+                    self.hashes.record(dst, sha)
+                    tracked[self._rel(dst)] = sha
+                for rel in old_entry.files if old_entry else {}:
+                    if rel not in tracked:  # validated on load: inside this stage's files_dir
+                        (self.pipeline.root / rel).unlink(missing_ok=True)
         finally:
             shutil.rmtree(staging, ignore_errors=True)
             try:
