@@ -88,18 +88,21 @@ class ReportInputs:
 
     def figure_data(self) -> FigureData:
         """What the figures draw: the main campaign's trials, both identification runs and
-        both simulations."""
+        both simulations (their columns; the figures read no ``attrs``)."""
         return FigureData(
             trials=trials_from_artifacts(
                 self.traces, compute_times=self.compute_times, trial_status=self.trial_status
             ),
-            identification={"pi": self.pi_fit_trace, "arx": self.arx_fit_trace},
+            identification={
+                "pi": _without_attrs(self.pi_fit_trace),
+                "arx": _without_attrs(self.arx_fit_trace),
+            },
             simulations={
-                "bouc_wen_loop": self.bouc_wen_loop,
-                "mrac_simulation": self.mrac_simulation,
+                "bouc_wen_loop": _without_attrs(self.bouc_wen_loop),
+                "mrac_simulation": _without_attrs(self.mrac_simulation),
             },
             learning=(
-                {"convergence": self.learning_convergence}
+                {"convergence": _without_attrs(self.learning_convergence)}
                 if not self.learning_convergence.empty
                 else {}
             ),
@@ -132,8 +135,10 @@ def trials_from_artifacts(
     Returns
     -------
     dict
-        ``{(controller, reference): trace}``, each sorted by ``k``, without the case columns
-        and without ``est_*`` columns that are NaN throughout.
+        ``{(controller, reference): trace}``, each sorted by ``k``, without the case columns,
+        without ``est_*`` columns that are NaN throughout and without ``attrs`` (pandas
+        deep-copies a frame's ``attrs`` in every operation on it, and the figures and the
+        recording need only the columns).
     """
     if not isinstance(traces, pd.DataFrame):
         raise ValueError("traces: must be a pandas DataFrame")
@@ -156,8 +161,15 @@ def trials_from_artifacts(
         for c in ("case_id", "k", "compute_ns"):
             if c not in compute_times.columns:
                 raise ValueError(f"compute_times: missing column {c!r}")
+    traces = _without_attrs(traces)
     times = (
-        dict(tuple(compute_times[["case_id", "k", "compute_ns"]].groupby("case_id", sort=False)))
+        dict(
+            tuple(
+                _without_attrs(compute_times[["case_id", "k", "compute_ns"]]).groupby(
+                    "case_id", sort=False
+                )
+            )
+        )
         if compute_times is not None
         else {}
     )
@@ -184,6 +196,13 @@ def trials_from_artifacts(
             and not np.isfinite(np.asarray(df[col], dtype=np.float64)).any()
         ]
         out[(c, r)] = df.drop(columns=dead)
+    return out
+
+
+def _without_attrs(df: pd.DataFrame) -> pd.DataFrame:
+    """``df``'s columns (shared, not copied) without its ``attrs``."""
+    out = df.copy(deep=False)
+    out.attrs = {}
     return out
 
 

@@ -20,6 +20,7 @@ plots; axes carry units.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,10 +32,12 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.text import Text  # noqa: E402
 
 from workbench.controllers.ampc import ESTIMATE_UNITS as AMPC_ESTIMATE_UNITS  # noqa: E402
 from workbench.controllers.mrac import ESTIMATE_UNITS as MRAC_ESTIMATE_UNITS  # noqa: E402
 from workbench.reference.catalogue import REFERENCES  # noqa: E402
+from workbench.report.figure_layout import place_column  # noqa: E402
 from workbench.report.figure_specs import FigureSpec  # noqa: E402
 from workbench.report.vocabulary import reference_label, variant_label  # noqa: E402
 from workbench.trace.columns import model_columns  # noqa: E402
@@ -95,17 +98,31 @@ def _where(spec: FigureSpec) -> str:
     return f"{spec.source} (Fig. {spec.number})"
 
 
+#: Resolution of the registry figures, dots per inch (10 in wide: 1200 px). The figures are
+#: made at it (so the layout measures the text that is drawn) and saved at it.
+FIGURE_DPI = 120
+
+#: The figure title of every figure :func:`_new_figure` made, for its layout.
+_TITLES: weakref.WeakKeyDictionary[Figure, Text] = weakref.WeakKeyDictionary()
+
+
 def _new_figure(spec: FigureSpec, subtitle: str, nrows: int = 1, height: float = 4.2):
     fig, axes = plt.subplots(
         nrows,
         1,
         figsize=(10.0, height if nrows == 1 else 2.6 * nrows + 1.0),
+        dpi=FIGURE_DPI,
         squeeze=False,
-        layout="constrained",
     )
-    fig.suptitle(spec.title, fontsize=11.5, fontweight="bold")
-    axes[0, 0].set_title(subtitle, fontsize=9, color="0.25")
+    _TITLES[fig] = fig.suptitle(spec.title, fontsize=11.5, fontweight="bold")
+    _axes_title(axes[0, 0], subtitle)
     return fig, [a[0] for a in axes]
+
+
+def _axes_title(ax, text: str) -> None:
+    """The grey title above ``ax``, at its top (``y`` given: matplotlib does not move it
+    up at every draw for ticks on top, which these axes have not)."""
+    ax.set_title(text, fontsize=9, color="0.25", y=1.0)
 
 
 def _finish(axes) -> None:
@@ -302,7 +319,7 @@ def _trial_axes(spec: FigureSpec, t: np.ndarray):
     zoom = zooms_input_and_error(spec.reference) and (hi - lo) < 0.5 * (float(t[-1]) - float(t[0]))
     fig, axes = _new_figure(spec, _trial_subtitle(spec), 2 if zoom else 1)
     if zoom:
-        axes[1].set_title(f"zoom: last {hi - lo:.3g} s", fontsize=9, color="0.25")
+        _axes_title(axes[1], f"zoom: last {hi - lo:.3g} s")
     return fig, axes, (lo, hi)
 
 
@@ -357,7 +374,7 @@ def plot_tracking(spec: FigureSpec, df: pd.DataFrame):
     m = (t >= lo) & (t <= hi)
     a2.plot(t[m], yd[m], color="0.35", lw=1.4, label="reference y_d")
     a2.plot(t[m], y[m], color="tab:blue", lw=1.0, ls="--", label="measured y")
-    a2.set_title(f"zoom: last {hi - lo:.3g} s", fontsize=9, color="0.25")
+    _axes_title(a2, f"zoom: last {hi - lo:.3g} s")
     a2.set_ylabel("displacement (µm)")
     a2.set_xlabel("time t (s)")
     return fig, [a1, a2]
@@ -400,11 +417,7 @@ def plot_compute(spec: FigureSpec, df: pd.DataFrame):
     top = max(p99 * 3.0, med * 2.0)
     if float(us.max()) > top:
         ax.set_ylim(0.0, top)
-        ax.set_title(
-            ax.get_title() + f"\n(axis cut at {top:.3g} µs; max {us.max():.3g} µs)",
-            fontsize=9,
-            color="0.25",
-        )
+        _axes_title(ax, ax.get_title() + f"\n(axis cut at {top:.3g} µs; max {us.max():.3g} µs)")
     else:
         ax.set_ylim(bottom=0.0)
     ax.set_xlabel("time t (s)")
@@ -483,10 +496,31 @@ def draw(spec: FigureSpec, df: pd.DataFrame) -> Figure:
     _require(df, plot.columns, _where(spec))
     fig, axes = plot.draw(spec, df)
     _finish(axes)
+    place_column(fig, fig.axes, _TITLES.get(fig))
     return fig
 
 
-__all__ = ["ESTIMATED_PARAMETERS", "PLOTS", "Plot", "draw"]
+__all__ = [
+    "ESTIMATED_PARAMETERS",
+    "FIGURE_DPI",
+    "PLOTS",
+    "PNG_COMPRESS_LEVEL",
+    "Plot",
+    "draw",
+    "savefig_options",
+]
+
+#: zlib level of the PNG files: 1 writes the same pixels as the default 6 about five times
+#: faster, in files about 10 % larger (the report's 100 figures: 20.6 MB instead of 18.7 MB).
+PNG_COMPRESS_LEVEL = 1
+
+
+def savefig_options(fmt: str, png_dpi: int) -> dict:
+    """``savefig`` keyword arguments for format ``fmt``: PNG at ``png_dpi`` and
+    :data:`PNG_COMPRESS_LEVEL`; vector formats as matplotlib writes them."""
+    if fmt == "png":
+        return {"dpi": png_dpi, "pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}}
+    return {}
 
 
 def save_figure_files(
@@ -503,7 +537,7 @@ def save_figure_files(
             path = fig_dir / f"{stem}.{f}"
             tmp = fig_dir / f".{stem}.{f}.tmp"
             try:
-                fig.savefig(tmp, format=f, dpi=png_dpi if f == "png" else None)
+                fig.savefig(tmp, format=f, **savefig_options(f, png_dpi))
                 tmp.replace(path)
             finally:
                 tmp.unlink(missing_ok=True)

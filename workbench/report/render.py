@@ -21,7 +21,7 @@ import pandas as pd
 
 from workbench.report.figure_cache import FigureCache, figure_key, frame_digest
 from workbench.report.figure_specs import FAMILIES, REPORT_FIGURES, FigureSpec
-from workbench.report.plots import draw
+from workbench.report.plots import FIGURE_DPI, draw, savefig_options
 
 #: ``map(fn, items) -> list`` in item order (``Executor.map``, ``StageContext.map``).
 MapFn = Callable[[Callable, list], list]
@@ -179,7 +179,7 @@ def _save(fig, stem: str, formats: tuple[str, ...]) -> dict[str, bytes]:
     try:
         for f in formats:
             buf = io.BytesIO()
-            fig.savefig(buf, format=f, dpi=120 if f == "png" else None)
+            fig.savefig(buf, format=f, **savefig_options(f, FIGURE_DPI))
             files[f"{stem}.{f}"] = buf.getvalue()
     finally:
         plt.close(fig)
