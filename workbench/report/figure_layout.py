@@ -10,17 +10,21 @@ by ``savefig`` (once without output, to lay it out): about 40 % of a figure's ti
 pads, every axes as tall as the others, their left and right edges aligned), from the
 extents of the decorations alone, so the figure is then drawn once.
 
-Two passes, because the decorations depend on the axes' size: the number of ticks (and so
-which tick labels there are) follows the axes' height and width, and a legend anchored at
-``bbox_to_anchor=(x, 1)`` in axes coordinates moves with the axes' width (solved exactly).
-The second pass measures at the final height, so the y tick labels it reserves room for are
-the ones drawn.
+The decorations depend on the axes' size (the number of ticks, and so which tick labels
+there are, follows the axes' height and width; a legend anchored at ``bbox_to_anchor=(x, 1)``
+in axes coordinates moves with the axes' width, which is solved exactly), so the column is
+solved in two steps, each measuring what does not change in the other: the rows' heights
+from what is above and below each axes (the x axis's tick labels and label, whose height
+does not depend on the width; the title; the legend), then the common left and right edges
+from what is beside them (the y axes' tick labels and labels, measured at the final height,
+so they are the ones drawn; the legend; the secondary axes). When a y axis reaches higher or
+lower than its row left room for (a tick label at an untitled axes' top), the rows are
+solved again with that room and the y axes measured again.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
@@ -34,82 +38,87 @@ __all__ = ["PAD_IN", "place_column"]
 PAD_IN = 3 / 72
 
 
-@dataclass(frozen=True)
-class _Margins:
-    """What one axes' decorations take around its box, pixels: ``left``, ``top``,
-    ``bottom``, and on the right the constraints ``(beyond, per_width)``: a decoration ends
-    ``beyond + per_width * width`` right of the box (``per_width`` > 0 for a legend anchored
-    in axes coordinates, which moves right as the axes grows)."""
-
-    left: float
-    top: float
-    bottom: float
-    right: tuple[tuple[float, float], ...]
-
-
-def _decorations(ax: Axes, renderer) -> list[Bbox]:
-    """The extents of what ``ax`` draws outside its box, but its legend (pixels)."""
-    boxes = [
-        ax.xaxis.get_tightbbox(renderer, for_layout_only=True),
-        ax.yaxis.get_tightbbox(renderer, for_layout_only=True),
-    ]
-    if ax.title.get_text():
-        boxes.append(ax.title.get_window_extent(renderer))
-    for child in ax.child_axes:  # the secondary axes, placed on their parent first
-        locator = child.get_axes_locator()
-        child.apply_aspect(locator(child, renderer) if locator else None)
-        boxes += [
-            child.xaxis.get_tightbbox(renderer, for_layout_only=True),
-            child.yaxis.get_tightbbox(renderer, for_layout_only=True),
-        ]
+def _boxes(boxes) -> list[Bbox]:
     return [b for b in boxes if b is not None]
 
 
-def _margins(ax: Axes, renderer) -> _Margins:
+def _x_axes(ax: Axes, renderer) -> list[Bbox]:
+    """The extents of ``ax``'s x axes (its own and its secondary axes'), pixels."""
+    boxes = [ax.xaxis.get_tightbbox(renderer, for_layout_only=True)]
+    boxes += [c.xaxis.get_tightbbox(renderer, for_layout_only=True) for c in ax.child_axes]
+    return _boxes(boxes)
+
+
+def _title_and_legend(ax: Axes, renderer) -> list[Bbox]:
+    boxes = [ax.title.get_window_extent(renderer)] if ax.title.get_text() else []
+    if ax.get_legend() is not None:
+        boxes.append(ax.get_legend().get_window_extent(renderer))
+    return boxes
+
+
+def _beside(ax: Axes, renderer) -> list[Bbox]:
+    """The extents of ``ax``'s y axes (its own and its secondary axes', these placed on
+    their parent first), pixels."""
+    boxes = [ax.yaxis.get_tightbbox(renderer, for_layout_only=True)]
+    for child in ax.child_axes:
+        locator = child.get_axes_locator()
+        child.apply_aspect(locator(child, renderer) if locator else None)
+        boxes.append(child.yaxis.get_tightbbox(renderer, for_layout_only=True))
+    return _boxes(boxes)
+
+
+def _reach(ax: Axes, boxes: list[Bbox], renderer) -> tuple[float, float, float, float]:
+    """How far ``boxes`` reach beyond ``ax``'s box: (left, right, top, bottom), pixels."""
     box = ax.get_window_extent(renderer)
-    found = _decorations(ax, renderer)
-    right = [(max([b.x1 - box.x1 for b in found], default=0.0), 0.0)]
-    legend = ax.get_legend()
-    if legend is not None:
-        extent = legend.get_window_extent(renderer)
-        found.append(extent)
-        anchor_x = legend.get_bbox_to_anchor().x0
-        fraction = (anchor_x - box.x0) / box.width  # the anchor, in axes coordinates
-        right.append((extent.x1 - anchor_x, max(fraction - 1.0, 0.0)))
-    return _Margins(
-        left=max(0.0, *(box.x0 - b.x0 for b in found)),
-        top=max(0.0, *(b.y1 - box.y1 for b in found)),
-        bottom=max(0.0, *(box.y0 - b.y0 for b in found)),
-        right=tuple(right),
+    return (
+        max([0.0, *(box.x0 - b.x0 for b in boxes)]),
+        max([0.0, *(b.x1 - box.x1 for b in boxes)]),
+        max([0.0, *(b.y1 - box.y1 for b in boxes)]),
+        max([0.0, *(box.y0 - b.y0 for b in boxes)]),
     )
 
 
-def _place(fig: Figure, axes: Sequence[Axes], title: Text | None, renderer) -> None:
-    width_px, height_px = fig.bbox.width, fig.bbox.height
+def _place_rows(fig: Figure, axes: Sequence[Axes], top: float, room: list[tuple[float, float]]):
+    """Give every axes the same height between the figure title's bottom ``top`` and the
+    figure's bottom, each row keeping ``room[i]`` (above, below) pixels for its decorations
+    and two pads from the next; the left and right edges are kept."""
+    height_px = fig.bbox.height
     pad = PAD_IN * fig.dpi
-    margins = [_margins(ax, renderer) for ax in axes]
-    top = height_px - pad  # below the figure title, two pads from the first row's decorations
-    if title is not None and title.get_text():
-        title.set_y(1.0 - pad / height_px)
-        title.set_verticalalignment("top")
-        top -= title.get_window_extent(renderer).height + 2 * pad
-    # rows of equal height, each between its own decorations, two pads apart
-    used = sum(m.top + m.bottom for m in margins) + 2 * pad * (len(axes) - 1)
+    used = sum(a + b for a, b in room) + 2 * pad * (len(axes) - 1)
     row = max((top - pad - used) / len(axes), 1.0)
-    left = max(m.left for m in margins) + pad
-    # the widest axes whose every right-hand decoration ends a pad inside the figure
-    room = width_px - left - pad
-    width = min(
-        (room - beyond) / (1.0 + per_width) for m in margins for beyond, per_width in m.right
-    )
-    width = max(width, 1.0)
     y1 = top
-    for ax, m in zip(axes, margins, strict=True):
-        y1 -= m.top
-        ax.set_position(
-            [left / width_px, (y1 - row) / height_px, width / width_px, row / height_px]
-        )
-        y1 -= row + m.bottom + 2 * pad
+    for ax, (above, below) in zip(axes, room, strict=True):
+        y1 -= above
+        x0, _, w, _ = ax.get_position().bounds
+        ax.set_position([x0, (y1 - row) / height_px, w, row / height_px])
+        y1 -= row + below + 2 * pad
+
+
+def _place_edges(fig: Figure, axes: Sequence[Axes], renderer, x_reach) -> list:
+    """The common left and right edges: the widest axes whose every decoration beside it
+    (``x_reach``: the x axes' (left, right) reach, measured before) ends a pad inside the
+    figure. Returns how far each axes' y axes reach (above, below) its box."""
+    width_px = fig.bbox.width
+    pad = PAD_IN * fig.dpi
+    left, ends, y_room = 0.0, [], []  # ends: (beyond, per_width) right of the box
+    for ax, (x_left, x_right) in zip(axes, x_reach, strict=True):
+        r_left, r_right, r_top, r_bottom = _reach(ax, _beside(ax, renderer), renderer)
+        y_room.append((r_top, r_bottom))
+        left = max(left, r_left, x_left)
+        ends.append((max(r_right, x_right), 0.0))
+        legend = ax.get_legend()
+        if legend is not None:
+            box = ax.get_window_extent(renderer)
+            anchor = legend.get_bbox_to_anchor().x0
+            extent = legend.get_window_extent(renderer)
+            ends.append((extent.x1 - anchor, max((anchor - box.x0) / box.width - 1.0, 0.0)))
+    left += pad
+    room = width_px - left - pad
+    width = max(min((room - beyond) / (1.0 + per) for beyond, per in ends), 1.0)
+    for ax in axes:
+        _, y0, _, h = ax.get_position().bounds
+        ax.set_position([left / width_px, y0, width / width_px, h])
+    return y_room
 
 
 def place_column(fig: Figure, axes: Sequence[Axes], title: Text | None = None) -> None:
@@ -120,5 +129,24 @@ def place_column(fig: Figure, axes: Sequence[Axes], title: Text | None = None) -
         raise ValueError("axes: give at least one axes to place")
     fig.set_layout_engine("none")
     renderer = fig.canvas.get_renderer()
+    pad = PAD_IN * fig.dpi
+    top = fig.bbox.height - pad  # the figure title's bottom, two pads above the first row
+    if title is not None and title.get_text():
+        title.set_y(1.0 - pad / fig.bbox.height)
+        title.set_verticalalignment("top")
+        top -= title.get_window_extent(renderer).height + 2 * pad
+    # above and below each axes: its x axes, its title, its legend (their heights do not
+    # depend on the axes' width); beside it, the x axes' end tick labels
+    x_boxes = [_x_axes(ax, renderer) for ax in axes]
+    room = [
+        _reach(ax, x + _title_and_legend(ax, renderer), renderer)[2:]
+        for ax, x in zip(axes, x_boxes, strict=True)
+    ]
+    x_reach = [_reach(ax, x, renderer)[:2] for ax, x in zip(axes, x_boxes, strict=True)]
     for _ in range(2):
-        _place(fig, axes, title, renderer)
+        _place_rows(fig, axes, top, room)
+        y_room = _place_edges(fig, axes, renderer, x_reach)
+        grown = [(max(a, ya), max(b, yb)) for (a, b), (ya, yb) in zip(room, y_room, strict=True)]
+        if grown == room:
+            return
+        room = grown
