@@ -10,6 +10,7 @@ Table 6.1 and the compute-time table are the metrics stage's.
 from __future__ import annotations
 
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -199,12 +200,29 @@ def write_report(
     rd = Path(run_dir)
     data = inputs.figure_data()
     cache = FigureCache(options.figure_cache) if options.figure_cache is not None else None
-    figures = write_figures(
-        rd / "figures", data, formats=options.formats, map_fn=map_fn, cache=cache
-    )
-    tables = write_tables(inputs, rd / "tables")
-    claims = report_claims(inputs)
-    parameters = run_parameters(inputs, options.settings)
+    name = options.run_name or rd.name
+    prov = options.provenance
+    # The figures are drawn (by map_fn's workers) while this process writes the tables, the
+    # claims and the recording, which need no figure; the sections draw with matplotlib here,
+    # so they wait for the figures (pyplot is not thread-safe, and map_fn may draw here).
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-figures") as drawing:
+        drawn = drawing.submit(
+            write_figures,
+            rd / "figures",
+            data,
+            formats=options.formats,
+            map_fn=map_fn,
+            cache=cache,
+        )
+        tables = write_tables(inputs, rd / "tables")
+        claims = report_claims(inputs)
+        parameters = run_parameters(inputs, options.settings)
+        recording = None
+        if options.recording:
+            recording = _write_recording(
+                rd / RECORDING_NAME, inputs, data.trials, parameters, prov, name
+            )
+        figures = drawn.result()  # (an error here leaves the block after the figures)
     sections = []
     if options.conclusion_map is not None:
         sections.append(
@@ -220,13 +238,6 @@ def write_report(
         sections.append(monte_carlo_section(mc, rd, options.formats)[0])
     facts = caption_facts(inputs)
     captions = {w.spec.number: figure_caption(w.spec, facts) for w in figures.written}
-    name = options.run_name or rd.name
-    prov = options.provenance
-    recording = None
-    if options.recording:
-        recording = _write_recording(
-            rd / RECORDING_NAME, inputs, data.trials, parameters, prov, name
-        )
     record = write_run_record(rd / RUN_RECORD_NAME, prov) if prov is not None else None
     md, ht = write_index(
         rd,
