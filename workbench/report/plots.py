@@ -39,6 +39,7 @@ from workbench.controllers.mrac import ESTIMATE_UNITS as MRAC_ESTIMATE_UNITS  # 
 from workbench.reference.catalogue import REFERENCES  # noqa: E402
 from workbench.report.figure_layout import place_column  # noqa: E402
 from workbench.report.figure_specs import FigureSpec  # noqa: E402
+from workbench.report.png import PNG_COMPRESS_LEVEL  # noqa: E402
 from workbench.report.vocabulary import reference_label, variant_label  # noqa: E402
 from workbench.trace.columns import model_columns  # noqa: E402
 
@@ -504,20 +505,16 @@ __all__ = [
     "ESTIMATED_PARAMETERS",
     "FIGURE_DPI",
     "PLOTS",
-    "PNG_COMPRESS_LEVEL",
     "Plot",
     "draw",
     "savefig_options",
 ]
 
-#: zlib level of the PNG files: 1 writes the same pixels as the default 6 about five times
-#: faster, in files about 10 % larger (the report's 100 figures: 20.6 MB instead of 18.7 MB).
-PNG_COMPRESS_LEVEL = 1
-
 
 def savefig_options(fmt: str, png_dpi: int) -> dict:
     """``savefig`` keyword arguments for format ``fmt``: PNG at ``png_dpi`` and
-    :data:`PNG_COMPRESS_LEVEL`; vector formats as matplotlib writes them."""
+    :data:`~workbench.report.png.PNG_COMPRESS_LEVEL` (the same pixels as zlib's default
+    level, faster); vector formats as matplotlib writes them."""
     if fmt == "png":
         return {"dpi": png_dpi, "pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}}
     return {}

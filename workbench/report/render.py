@@ -22,6 +22,7 @@ import pandas as pd
 from workbench.report.figure_cache import FigureCache, figure_key, frame_digest
 from workbench.report.figure_specs import FAMILIES, REPORT_FIGURES, FigureSpec
 from workbench.report.plots import FIGURE_DPI, draw, savefig_options
+from workbench.report.png import figure_png
 
 #: ``map(fn, items) -> list`` in item order (``Executor.map``, ``StageContext.map``).
 MapFn = Callable[[Callable, list], list]
@@ -175,9 +176,14 @@ def figure_tasks(
 
 
 def _save(fig, stem: str, formats: tuple[str, ...]) -> dict[str, bytes]:
+    """The figure's files by name: PNG from its canvas at its dpi (:data:`FIGURE_DPI`,
+    :func:`~workbench.report.png.figure_png`), the vector formats by ``savefig``."""
     files = {}
     try:
         for f in formats:
+            if f == "png":
+                files[f"{stem}.png"] = figure_png(fig)
+                continue
             buf = io.BytesIO()
             fig.savefig(buf, format=f, **savefig_options(f, FIGURE_DPI))
             files[f"{stem}.{f}"] = buf.getvalue()
