@@ -21,7 +21,7 @@ def _trials(scale_mpc_yd2: float = 1.0) -> dict:
         for r in ("yd1", "yd2", "yd3", "yd4"):
             df = make_trace(r, 800)
             if (c, r) == ("mpc", "yd2"):
-                df = df.assign(y_um=df["y_um"] * scale_mpc_yd2)
+                df = df.assign(y_um=df["y_um"] * scale_mpc_yd2, u_V=df["u_V"] * scale_mpc_yd2)
             out[(c, r)] = df
     return out
 
@@ -121,3 +121,36 @@ def test_a_figure_without_data_is_reported_missing_through_the_cache(tmp_path):
     assert missing == {
         s.number for s in REPORT_FIGURES if (s.controller, s.reference) == ("mpc", "yd3")
     }
+
+
+def test_a_change_in_a_column_no_figure_reads_redraws_nothing(tmp_path):
+    cache = FigureCache(tmp_path / "cache")
+    _render(tmp_path / "a", cache, _trials())
+    trials = {k: v.assign(v_abs_V=v["v_abs_V"] + 1.0) for k, v in _trials().items()}
+    _, drawn = _render(tmp_path / "b", cache, trials)
+    assert drawn == []
+
+
+def test_every_trial_kind_draws_the_same_from_the_columns_it_reads():
+    """What a task sends its worker (plots.drawn_frame) draws what the whole trace draws."""
+    import matplotlib.pyplot as plt
+
+    from workbench.report.plots import PLOTS, draw, drawn_frame
+    from workbench.report.png import figure_png
+
+    kinds = {s.kind: s for s in REPORT_FIGURES if s.source == "trial" and s.controller != "mrac"}
+    assert {"input", "error", "tracking", "estimates", "compute"} <= set(kinds)
+    full = make_trace("yd2", 4000, est=("a1", "a2", "b1", "b2", "saturated"))
+    full.loc[100:140, "clipped"] = True
+    full = full.assign(est_degenerate=(full["k"] % 500 < 50).astype(float))
+    for kind, spec in kinds.items():
+        read = drawn_frame(spec, full)
+        assert PLOTS[kind].reads is not None and len(read.columns) < len(full.columns)
+        pngs = []
+        for df in (full, read):
+            fig = draw(spec, df)
+            try:
+                pngs.append(figure_png(fig))
+            finally:
+                plt.close(fig)
+        assert pngs[0] == pngs[1], kind

@@ -5,7 +5,9 @@ A figure's key hashes everything its file depends on:
 
 - its registry entry (:class:`~workbench.report.figure_specs.FigureSpec`: number, kind,
   source, caption, controller, reference, note) and the file formats;
-- the **data**: the frame it draws (every column's name, dtype and values, and the index);
+- the **data**: the columns of its frame that it reads (:func:`workbench.report.plots.
+  drawn_frame`: every column's name, dtype and values, and the index), so a change in a
+  column it does not read draws nothing again;
 - the **code**: the source of the import closure of :mod:`workbench.report.render` (which
   holds :mod:`workbench.report.plots`, the figure registry and everything they import), by
   the pipeline engine's scanner (:func:`workbench.code_closure.closure_hash`);

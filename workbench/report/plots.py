@@ -440,6 +440,17 @@ class Plot:
 
     columns: tuple[str, ...]
     draw: PlotFn
+    #: Every column the function may read (``"est_*"``: every column of that prefix), for
+    #: the trial kinds, whose frames are long and wide; None: any column (the small frames).
+    reads: tuple[str, ...] | None = None
+
+    def read_columns(self, columns) -> list[str]:
+        """Those of ``columns`` (in their order) the function may read."""
+        if self.reads is None:
+            return list(columns)
+        exact = {c for c in self.reads if not c.endswith("*")}
+        prefixes = tuple(c[:-1] for c in self.reads if c.endswith("*"))
+        return [c for c in columns if c in exact or (prefixes and str(c).startswith(prefixes))]
 
 
 #: Every figure kind of :data:`~workbench.report.figure_specs.REPORT_FIGURES`.
@@ -476,16 +487,25 @@ PLOTS: dict[str, Plot] = {
     "model_loop": Plot((), plot_model_loop),
     "sim_error_input": Plot(("t_s", "e_um", "u_V"), plot_sim_error_input),
     "lyapunov": Plot(("t_s", "lyapunov_thesis", "lyapunov_orthogonal"), plot_lyapunov),
-    "input": Plot(("t_s", "u_V"), plot_input),
-    "error": Plot(("t_s", "e_um"), plot_error),
-    "tracking": Plot(("t_s", "yd_um", "y_um"), plot_tracking),
-    "estimates": Plot(("t_s",), plot_estimates),
-    "compute": Plot(("t_s", "compute_ns"), plot_compute),
+    "input": Plot(("t_s", "u_V"), plot_input, ("t_s", "u_V", "clipped")),
+    "error": Plot(("t_s", "e_um"), plot_error, ("t_s", "e_um", "yd_um")),
+    "tracking": Plot(("t_s", "yd_um", "y_um"), plot_tracking, ("t_s", "yd_um", "y_um")),
+    "estimates": Plot(("t_s",), plot_estimates, ("t_s", "est_*")),
+    "compute": Plot(("t_s", "compute_ns"), plot_compute, ("t_s", "compute_ns")),
     "learning_convergence": Plot(
         ("reference", "iteration", "max_error_percent", "sensor_floor_percent"),
         plot_learning_convergence,
     ),
 }
+
+
+def drawn_frame(spec: FigureSpec, df: pd.DataFrame) -> pd.DataFrame:
+    """The columns of ``df`` that figure ``spec`` may read (shared with ``df``, not copied):
+    what is sent to the worker that draws it, and what its cache key hashes."""
+    plot = PLOTS.get(spec.kind)
+    if plot is None or plot.reads is None:
+        return df
+    return df[plot.read_columns(df.columns)]
 
 
 def draw(spec: FigureSpec, df: pd.DataFrame) -> Figure:
@@ -507,6 +527,7 @@ __all__ = [
     "PLOTS",
     "Plot",
     "draw",
+    "drawn_frame",
     "savefig_options",
 ]
 

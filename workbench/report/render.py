@@ -21,7 +21,7 @@ import pandas as pd
 
 from workbench.report.figure_cache import FigureCache, figure_key, frame_digest
 from workbench.report.figure_specs import FAMILIES, REPORT_FIGURES, FigureSpec
-from workbench.report.plots import FIGURE_DPI, draw, savefig_options
+from workbench.report.plots import FIGURE_DPI, draw, drawn_frame, savefig_options
 from workbench.report.png import figure_png
 
 #: ``map(fn, items) -> list`` in item order (``Executor.map``, ``StageContext.map``).
@@ -74,17 +74,26 @@ class FigureData:
         return df, (f"no {where}[{name!r}]" if df is None else "")
 
     def subset(self, specs: Iterable[FigureSpec]) -> FigureData:
-        """Only the frames ``specs`` draw."""
-        t_keys: set = set()
+        """Only the frames ``specs`` draw, a trial's with only the columns they read
+        (:func:`~workbench.report.plots.drawn_frame`; a task sends no more to its worker)."""
+        t_cols: dict[tuple[str, str], set] = {}
         keys: dict[str, set] = {"ident": set(), "sim": set(), "learning": set()}
         for s in specs:
             if s.source == "trial":
-                t_keys.add((s.controller or "", s.reference or ""))
+                key = (s.controller or "", s.reference or "")
+                if key in self.trials:
+                    read = drawn_frame(s, self.trials[key]).columns
+                    t_cols.setdefault(key, set()).update(read)
             else:
                 kind, _, name = s.source.partition(":")
                 keys[kind if kind in keys else "sim"].add(name)
+        trials = {
+            k: v[[c for c in v.columns if c in t_cols[k]]]
+            for k, v in self.trials.items()
+            if k in t_cols
+        }
         return FigureData(
-            {k: v for k, v in self.trials.items() if k in t_keys},
+            trials,
             {k: v for k, v in self.identification.items() if k in keys["ident"]},
             {k: v for k, v in self.simulations.items() if k in keys["sim"]},
             {k: v for k, v in self.learning.items() if k in keys["learning"]},
@@ -238,7 +247,7 @@ def _from_cache(
     """Split ``tasks``: the figures ``cache`` holds become :class:`RenderedFigures` (their
     stored bytes), the rest stay tasks (``numbers`` = what is left to draw). Also returns
     each figure's cache key (figure number -> key) for storing what gets drawn."""
-    digests: dict[int, str] = {}
+    digests: dict[tuple, str] = {}
     keys: dict[str, str] = {}
     left: list[FigureTask] = []
     hits: list[RenderedFigures] = []
@@ -250,9 +259,11 @@ def _from_cache(
             if df is None:  # drawn by the task, which records why it is missing
                 todo.append(spec.number)
                 continue
-            if id(df) not in digests:
-                digests[id(df)] = frame_digest(df)
-            key = keys[spec.number] = figure_key(spec, digests[id(df)], task.formats)
+            drawn = drawn_frame(spec, df)  # the key hashes what the figure reads
+            memo = (id(df), tuple(drawn.columns))
+            if memo not in digests:
+                digests[memo] = frame_digest(drawn)
+            key = keys[spec.number] = figure_key(spec, digests[memo], task.formats)
             stored = cache.load(key, task.formats)
             if stored is None:
                 todo.append(spec.number)
