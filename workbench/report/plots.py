@@ -2,8 +2,10 @@
 
 Every function takes a figure's :class:`~workbench.report.figure_specs.FigureSpec` and its
 DataFrame, and returns the matplotlib figure with the axes
-that get a grid and a legend. :func:`draw` checks the kind's columns, calls the function and
-finishes the axes; :mod:`workbench.report.render` saves the result.
+that get a grid and a legend. :func:`draw` checks the kind's columns, calls the function,
+finishes the axes and lays the column of axes out
+(:func:`workbench.report.figure_layout.place_column`: no layout engine, so the figure is drawn
+once when saved); :mod:`workbench.report.render` saves the result.
 
 Inputs are DataFrames with the documented columns (docs/CONTRACTS.md):
 
