@@ -8,17 +8,16 @@ From a built run's artifacts (``<data>/<stage>/*.parquet``, the report stage's i
 every registry figure in this process ``--repeats`` times and prints the median CPU seconds
 (``time.process_time``: the figures' cost whatever else the machine runs) of all of them and
 of each phase: the plot (artists), the layout (:mod:`workbench.report.figure_layout`), the
-draw and the PNG encoding (``savefig`` minus the draw). Then writes the whole report
-(:func:`workbench.report.write.write_report`, serial map, no figure cache, the recording
-included) into a temporary directory ``--repeats`` times and prints its median wall and CPU
-seconds. A pool of ``n`` workers draws the figures in about 1/n of their CPU time, with the
-rest of the report written meanwhile (:func:`~workbench.report.write.write_report`).
+draw and the PNG encoding (:func:`workbench.report.png.figure_png` minus the draw). Then
+writes the whole report (:func:`workbench.report.write.write_report`, serial map, no figure
+cache, the recording included) into a temporary directory ``--repeats`` times and prints its
+median wall and CPU seconds. A pool of ``n`` workers draws the figures in about 1/n of their
+CPU time, with the rest of the report written meanwhile.
 """
 
 from __future__ import annotations
 
 import argparse
-import io
 import statistics
 import tempfile
 import time
@@ -30,7 +29,7 @@ import matplotlib.pyplot as plt
 from workbench.pipeline import read_artifact
 from workbench.report.figure_specs import REPORT_FIGURES
 from workbench.report.inputs import ReportInputs
-from workbench.report.plots import FIGURE_DPI, savefig_options
+from workbench.report.png import figure_png
 from workbench.report.write import ReportOptions, write_report
 from workbench.stages.report import mrac_settings_frame
 
@@ -63,10 +62,10 @@ def _figure_phases(inputs: ReportInputs) -> dict[str, float]:
         t2 = time.process_time()
         fig.canvas.draw()
         t3 = time.process_time()
-        fig.savefig(io.BytesIO(), format="png", **savefig_options("png", FIGURE_DPI))
+        figure_png(fig)
         t4 = time.process_time()
         plt.close(fig)
-        # savefig draws again: its encoding is its time less one draw
+        # figure_png draws again: its encoding is its time less one draw
         spent = (t1 - t0, t2 - t1, t3 - t2, (t4 - t3) - (t3 - t2))
         for phase, s in zip(PHASES, spent, strict=True):
             total[phase] += s
