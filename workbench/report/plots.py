@@ -2,8 +2,10 @@
 
 Every function takes a figure's :class:`~workbench.report.figure_specs.FigureSpec` and its
 DataFrame, and returns the matplotlib figure with the axes
-that get a grid and a legend. :func:`draw` checks the kind's columns, calls the function and
-finishes the axes; :mod:`workbench.report.render` saves the result.
+that get a grid and a legend. :func:`draw` checks the kind's columns, calls the function,
+finishes the axes and lays the column of axes out
+(:func:`workbench.report.figure_layout.place_column`: no layout engine, so the figure is drawn
+once when saved); :mod:`workbench.report.render` saves the result.
 
 Inputs are DataFrames with the documented columns (docs/CONTRACTS.md):
 
@@ -20,6 +22,7 @@ plots; axes carry units.
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,11 +34,14 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
+from matplotlib.text import Text  # noqa: E402
 
 from workbench.controllers.ampc import ESTIMATE_UNITS as AMPC_ESTIMATE_UNITS  # noqa: E402
 from workbench.controllers.mrac import ESTIMATE_UNITS as MRAC_ESTIMATE_UNITS  # noqa: E402
 from workbench.reference.catalogue import REFERENCES  # noqa: E402
+from workbench.report.figure_layout import place_column  # noqa: E402
 from workbench.report.figure_specs import FigureSpec  # noqa: E402
+from workbench.report.png import PNG_COMPRESS_LEVEL  # noqa: E402
 from workbench.report.vocabulary import reference_label, variant_label  # noqa: E402
 from workbench.trace.columns import model_columns  # noqa: E402
 
@@ -95,17 +101,31 @@ def _where(spec: FigureSpec) -> str:
     return f"{spec.source} (Fig. {spec.number})"
 
 
+#: Resolution of the registry figures, dots per inch (10 in wide: 1200 px). The figures are
+#: made at it (so the layout measures the text that is drawn) and saved at it.
+FIGURE_DPI = 120
+
+#: The figure title of every figure :func:`_new_figure` made, for its layout.
+_TITLES: weakref.WeakKeyDictionary[Figure, Text] = weakref.WeakKeyDictionary()
+
+
 def _new_figure(spec: FigureSpec, subtitle: str, nrows: int = 1, height: float = 4.2):
     fig, axes = plt.subplots(
         nrows,
         1,
         figsize=(10.0, height if nrows == 1 else 2.6 * nrows + 1.0),
+        dpi=FIGURE_DPI,
         squeeze=False,
-        layout="constrained",
     )
-    fig.suptitle(spec.title, fontsize=11.5, fontweight="bold")
-    axes[0, 0].set_title(subtitle, fontsize=9, color="0.25")
+    _TITLES[fig] = fig.suptitle(spec.title, fontsize=11.5, fontweight="bold")
+    _axes_title(axes[0, 0], subtitle)
     return fig, [a[0] for a in axes]
+
+
+def _axes_title(ax, text: str) -> None:
+    """The grey title above ``ax``, at its top (``y`` given: matplotlib does not move it
+    up at every draw for ticks on top, which these axes have not)."""
+    ax.set_title(text, fontsize=9, color="0.25", y=1.0)
 
 
 def _finish(axes) -> None:
@@ -302,7 +322,7 @@ def _trial_axes(spec: FigureSpec, t: np.ndarray):
     zoom = zooms_input_and_error(spec.reference) and (hi - lo) < 0.5 * (float(t[-1]) - float(t[0]))
     fig, axes = _new_figure(spec, _trial_subtitle(spec), 2 if zoom else 1)
     if zoom:
-        axes[1].set_title(f"zoom: last {hi - lo:.3g} s", fontsize=9, color="0.25")
+        _axes_title(axes[1], f"zoom: last {hi - lo:.3g} s")
     return fig, axes, (lo, hi)
 
 
@@ -357,7 +377,7 @@ def plot_tracking(spec: FigureSpec, df: pd.DataFrame):
     m = (t >= lo) & (t <= hi)
     a2.plot(t[m], yd[m], color="0.35", lw=1.4, label="reference y_d")
     a2.plot(t[m], y[m], color="tab:blue", lw=1.0, ls="--", label="measured y")
-    a2.set_title(f"zoom: last {hi - lo:.3g} s", fontsize=9, color="0.25")
+    _axes_title(a2, f"zoom: last {hi - lo:.3g} s")
     a2.set_ylabel("displacement (µm)")
     a2.set_xlabel("time t (s)")
     return fig, [a1, a2]
@@ -400,11 +420,7 @@ def plot_compute(spec: FigureSpec, df: pd.DataFrame):
     top = max(p99 * 3.0, med * 2.0)
     if float(us.max()) > top:
         ax.set_ylim(0.0, top)
-        ax.set_title(
-            ax.get_title() + f"\n(axis cut at {top:.3g} µs; max {us.max():.3g} µs)",
-            fontsize=9,
-            color="0.25",
-        )
+        _axes_title(ax, ax.get_title() + f"\n(axis cut at {top:.3g} µs; max {us.max():.3g} µs)")
     else:
         ax.set_ylim(bottom=0.0)
     ax.set_xlabel("time t (s)")
@@ -426,6 +442,17 @@ class Plot:
 
     columns: tuple[str, ...]
     draw: PlotFn
+    #: Every column the function may read (``"est_*"``: every column of that prefix), for
+    #: the trial kinds, whose frames are long and wide; None: any column (the small frames).
+    reads: tuple[str, ...] | None = None
+
+    def read_columns(self, columns) -> list[str]:
+        """Those of ``columns`` (in their order) the function may read."""
+        if self.reads is None:
+            return list(columns)
+        exact = {c for c in self.reads if not c.endswith("*")}
+        prefixes = tuple(c[:-1] for c in self.reads if c.endswith("*"))
+        return [c for c in columns if c in exact or (prefixes and str(c).startswith(prefixes))]
 
 
 #: Every figure kind of :data:`~workbench.report.figure_specs.REPORT_FIGURES`.
@@ -462,16 +489,25 @@ PLOTS: dict[str, Plot] = {
     "model_loop": Plot((), plot_model_loop),
     "sim_error_input": Plot(("t_s", "e_um", "u_V"), plot_sim_error_input),
     "lyapunov": Plot(("t_s", "lyapunov_thesis", "lyapunov_orthogonal"), plot_lyapunov),
-    "input": Plot(("t_s", "u_V"), plot_input),
-    "error": Plot(("t_s", "e_um"), plot_error),
-    "tracking": Plot(("t_s", "yd_um", "y_um"), plot_tracking),
-    "estimates": Plot(("t_s",), plot_estimates),
-    "compute": Plot(("t_s", "compute_ns"), plot_compute),
+    "input": Plot(("t_s", "u_V"), plot_input, ("t_s", "u_V", "clipped")),
+    "error": Plot(("t_s", "e_um"), plot_error, ("t_s", "e_um", "yd_um")),
+    "tracking": Plot(("t_s", "yd_um", "y_um"), plot_tracking, ("t_s", "yd_um", "y_um")),
+    "estimates": Plot(("t_s",), plot_estimates, ("t_s", "est_*")),
+    "compute": Plot(("t_s", "compute_ns"), plot_compute, ("t_s", "compute_ns")),
     "learning_convergence": Plot(
         ("reference", "iteration", "max_error_percent", "sensor_floor_percent"),
         plot_learning_convergence,
     ),
 }
+
+
+def drawn_frame(spec: FigureSpec, df: pd.DataFrame) -> pd.DataFrame:
+    """The columns of ``df`` that figure ``spec`` may read (shared with ``df``, not copied):
+    what is sent to the worker that draws it, and what its cache key hashes."""
+    plot = PLOTS.get(spec.kind)
+    if plot is None or plot.reads is None:
+        return df
+    return df[plot.read_columns(df.columns)]
 
 
 def draw(spec: FigureSpec, df: pd.DataFrame) -> Figure:
@@ -483,10 +519,28 @@ def draw(spec: FigureSpec, df: pd.DataFrame) -> Figure:
     _require(df, plot.columns, _where(spec))
     fig, axes = plot.draw(spec, df)
     _finish(axes)
+    place_column(fig, fig.axes, _TITLES.get(fig))
     return fig
 
 
-__all__ = ["ESTIMATED_PARAMETERS", "PLOTS", "Plot", "draw"]
+__all__ = [
+    "ESTIMATED_PARAMETERS",
+    "FIGURE_DPI",
+    "PLOTS",
+    "Plot",
+    "draw",
+    "drawn_frame",
+    "savefig_options",
+]
+
+
+def savefig_options(fmt: str, png_dpi: int) -> dict:
+    """``savefig`` keyword arguments for format ``fmt``: PNG at ``png_dpi`` and
+    :data:`~workbench.report.png.PNG_COMPRESS_LEVEL` (the same pixels as zlib's default
+    level, faster); vector formats as matplotlib writes them."""
+    if fmt == "png":
+        return {"dpi": png_dpi, "pil_kwargs": {"compress_level": PNG_COMPRESS_LEVEL}}
+    return {}
 
 
 def save_figure_files(
@@ -503,7 +557,7 @@ def save_figure_files(
             path = fig_dir / f"{stem}.{f}"
             tmp = fig_dir / f".{stem}.{f}.tmp"
             try:
-                fig.savefig(tmp, format=f, dpi=png_dpi if f == "png" else None)
+                fig.savefig(tmp, format=f, **savefig_options(f, png_dpi))
                 tmp.replace(path)
             finally:
                 tmp.unlink(missing_ok=True)
