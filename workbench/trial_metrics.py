@@ -51,6 +51,7 @@ import math
 import numpy as np
 import pandas as pd
 
+from workbench.fused_loop import NOT_TIMED
 from workbench.validation import as_1d_finite, check_positive
 
 __all__ = [
@@ -309,7 +310,10 @@ def trial_metrics(
     Parameters
     ----------
     trace : pandas.DataFrame
-        Columns ``t_s``, ``e_um`` and ``compute_ns`` (``run_trial`` output).
+        Columns ``t_s``, ``e_um`` and, where the trial was timed, ``compute_ns``
+        (``run_trial`` output). Without ``compute_ns``, or where it is
+        :data:`~workbench.fused_loop.NOT_TIMED` (a fused run without the timing pass), the
+        compute-time figures are "not measured" (NaN; :func:`compute_time_stats` of nothing).
     amplitude_um : float
         Reference amplitude, µm (10 µm for y_d1..y_d4, §2.4); the percentages divide by it.
     steady_state_start_s : float or None
@@ -334,7 +338,7 @@ def trial_metrics(
     """
     if not isinstance(trace, pd.DataFrame):
         raise ValueError("trace: must be a pandas DataFrame")
-    for col in ("t_s", "e_um", "compute_ns"):
+    for col in ("t_s", "e_um"):
         if col not in trace.columns:
             raise ValueError(f"trace: missing column {col!r}")
     amp = check_positive(amplitude_um, "amplitude_um")
@@ -364,5 +368,6 @@ def trial_metrics(
         "n_ss_samples": int(np.count_nonzero(mask)),
         "duration_s": float(t[-1] - t[0] + dt) if t.size and math.isfinite(dt) else math.nan,
     }
-    out.update(compute_time_stats(trace["compute_ns"].to_numpy(), deadline_ns))
+    ns = trace["compute_ns"].to_numpy() if "compute_ns" in trace.columns else np.zeros(0)
+    out.update(compute_time_stats(ns[ns != NOT_TIMED], deadline_ns))
     return out

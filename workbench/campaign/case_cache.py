@@ -14,7 +14,8 @@ it, a case whose key is already stored is not run again (issue 15, item 3). The 
 - the **rig**: kind, source, overrides and resolved parameters (a model rig: its file's
   bytes);
 - the **models** the case takes (their pickled bytes) and the **reference**, duration,
-  sampling period, seed, stop rule, steady-state window and label;
+  sampling period, seed, stop rule, steady-state window, label and whether the case is timed
+  (a timed case's trace carries measured ``compute_ns``, an untimed one's none);
 - the **environment**: the Python, numpy, numba and pyarrow versions and the CPU
   architecture (:func:`workbench.pipeline.environment.environment`), as in every stage key,
   since a trace's numbers depend on them.
@@ -41,6 +42,7 @@ import pyarrow.parquet as pq
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.variants import BuildContext, build_controller, merge_options
 from workbench.code_closure import closure_files
+from workbench.controllers.base import CommandLimits
 from workbench.trials import command_limits
 
 __all__ = ["CaseCache", "case_key"]
@@ -65,21 +67,31 @@ def _rig_part(case: CampaignCase) -> dict:
     return part
 
 
-def case_key(case: CampaignCase) -> str:
-    """The hex key of ``case`` (module docstring); builds the case's rig and controller."""
-    v = case.variant
-    options = merge_options(v, case.options)
-    rig = case.rig.build() if case.rig is not None else None
-    if rig is None:
+def _limits(case: CampaignCase) -> CommandLimits:
+    """The case's command limits: a simulated bench's from its parameters (no bench built:
+    building one discretises its plant), another rig's from the rig itself."""
+    if case.rig is not None and case.rig.kind == "simulated":
+        lim = case.rig.params.limits
+        return CommandLimits(lim.u_min_V, lim.u_max_V)
+    if case.rig is not None:
+        rig = case.rig.build()
+    else:
         from workbench.rigs.loader import load_rig
         from workbench.rigs.sim import DEFAULT_RIG_FILE
 
         rig = load_rig(DEFAULT_RIG_FILE)
     try:
-        ctx = BuildContext(v, case.reference, command_limits(rig), case.models, options, case.knobs)
-        describe = build_controller(ctx).describe()
+        return command_limits(rig)
     finally:
         rig.close()
+
+
+def case_key(case: CampaignCase) -> str:
+    """The hex key of ``case`` (module docstring); builds the case's controller."""
+    v = case.variant
+    options = merge_options(v, case.options)
+    ctx = BuildContext(v, case.reference, _limits(case), case.models, options, case.knobs)
+    describe = build_controller(ctx).describe()
     from workbench.pipeline.environment import environment  # the one list, as code_closure
 
     build_module = v.build.partition(":")[0]
@@ -98,6 +110,7 @@ def case_key(case: CampaignCase) -> str:
         "stop_on_saturation_s": case.stop_on_saturation_s,
         "steady_state_start_s": case.steady_state_start_s,
         "label": case.label,
+        "timed": case.timed,
         "environment": environment(),
     }
     return hashlib.sha256(_json(parts).encode()).hexdigest()[:32]

@@ -59,6 +59,12 @@ class CampaignCase:
         Passed to :func:`workbench.trial_metrics.trial_metrics`.
     label : str
         Extra tag for the case id (e.g. "unstable").
+    timed : bool
+        Whether the trial gets the §4.4 timing pass (``compute_ns`` around
+        ``controller.step``; :func:`workbench.trials.run_trial`'s ``timing``). The trials stage
+        times one case per variant and the cases the thesis's compute-time figures show
+        (:func:`workbench.campaign.timing.select_timed`); the others run the fused loop alone
+        and their compute time is "not measured". Default True.
     """
 
     controller: str
@@ -75,6 +81,7 @@ class CampaignCase:
     stop_on_saturation_s: float = 0.5
     steady_state_start_s: float = DEFAULT_STEADY_STATE_START_S
     label: str = ""
+    timed: bool = True
 
     def __post_init__(self) -> None:
         if self.reference not in REFERENCES:
@@ -86,6 +93,8 @@ class CampaignCase:
         check_int(self.seed, "seed", minimum=0)
         check_positive(self.stop_on_saturation_s, "stop_on_saturation_s")
         check_positive(self.steady_state_start_s, "steady_state_start_s", allow_zero=True)
+        if not isinstance(self.timed, bool):
+            raise ValueError(f"timed: must be a bool, got {type(self.timed).__name__}")
         for name in ("options", "models"):
             value = getattr(self, name)
             if not isinstance(value, dict):
@@ -129,6 +138,7 @@ class CampaignCase:
             "stop_on_saturation_s": self.stop_on_saturation_s,
             "steady_state_start_s": self.steady_state_start_s,
             "label": self.label,
+            "timed": self.timed,
         }
         return d
 

@@ -78,7 +78,7 @@ def run_case(
     case: CampaignCase,
     rig_factory: Callable[[CampaignCase], Rig] | None = None,
     *,
-    timing: bool = True,
+    timing: bool | None = None,
 ) -> tuple[pd.DataFrame, dict]:
     """Run one case: build rig and controller, close the loop, compute the metrics.
 
@@ -94,9 +94,10 @@ def run_case(
     rig_factory : callable, optional
         ``rig_factory(case) -> Rig`` (module-level, so it pickles); default :func:`case_rig`.
     timing : bool, optional
-        Measure ``compute_ns`` per step (default True; §4.4). The loop itself is the fused
-        compiled one wherever rig and controller have kernels
-        (:func:`workbench.trials.run_trial`); False skips the timing pass (sweeps, benchmarks).
+        Measure ``compute_ns`` per step (§4.4; default the case's ``timed``). The loop itself
+        is the fused compiled one wherever rig and controller have kernels
+        (:func:`workbench.trials.run_trial`); False skips the timing pass (sweeps, benchmarks,
+        the campaign's untimed cases: :mod:`workbench.campaign.timing`).
 
     Returns
     -------
@@ -136,7 +137,7 @@ def run_case(
             sig,
             seed=case.seed,
             stop_on_saturation_s=case.stop_on_saturation_s,
-            timing=timing,
+            timing=case.timed if timing is None else bool(timing),
         )
     except Exception as exc:  # noqa: BLE001 - e.g. a rig whose dt_s does not match
         return _failed(case, row, f"run_trial raised {type(exc).__name__}: {exc}", t0)

@@ -158,7 +158,9 @@ def compute_time_table(compute_time: pd.DataFrame, out_dir: str | Path) -> Table
     compute_time : pandas.DataFrame
         The metrics stage's ``compute_time`` artifact
         (:func:`workbench.comparison.compute_time_table`): ``controller, reference,
-        mean_us, thesis_mean_us, ratio_mean, median_us, p99_us, max_us, deadline_misses``.
+        mean_us, thesis_mean_us, ratio_mean, median_us, p99_us, max_us, deadline_misses``,
+        one row per timed case; ``attrs["meta"]["not_measured"]`` lists the case ids that
+        were not timed (a note says so: no row is left silently out).
     """
     require_frame(compute_time, _COMPUTE_TIME_VIEW, "compute_time")
     # deadline_misses is printed like the other timing columns (as a float).
@@ -166,7 +168,17 @@ def compute_time_table(compute_time: pd.DataFrame, out_dir: str | Path) -> Table
     notes = (
         "Per-step controller compute time in µs (the thesis quotes ms on its 2015 PC, §4.4); "
         "the thesis's sampling period is 500 µs.",
-    ) + _measured_on(compute_time)
+    )
+    untimed = compute_time.attrs.get("meta", {}).get("not_measured", [])
+    if untimed:
+        notes += (
+            f"Not measured: the {len(untimed)} other trials of the campaign, run in the fused "
+            "compiled loop without the timing pass (the trials stage times every variant on "
+            "trials.timing_reference and trials.timing_controllers on every reference): "
+            + ", ".join(untimed)
+            + ".",
+        )
+    notes += _measured_on(compute_time)
     return write_table(
         frame.reset_index(drop=True),
         out_dir,

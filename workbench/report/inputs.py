@@ -122,7 +122,9 @@ def trials_from_artifacts(
         (docs/CONTRACTS.md); ``est_*`` NaN where a controller has no such estimate.
     compute_times : pandas.DataFrame, optional
         ``case_id, k, compute_ns`` (kept apart because it is not deterministic); merged back
-        on ``(case_id, k)``.
+        on ``(case_id, k)``. It holds the timed cases only (the trials stage's
+        ``timing_reference`` and ``timing_controllers``, :mod:`workbench.campaign.timing`):
+        a trace of another case gets no ``compute_ns`` column (not measured).
     trial_status : pandas.DataFrame, optional
         ``case_id, label, ...``; with it only cases whose ``label`` equals ``label`` are kept
         (``""`` = the main campaign, not the sensitivity extras).
@@ -174,8 +176,8 @@ def trials_from_artifacts(
                 f"traces: two cases for ({c}, {r}); pass trial_status to keep one label"
             )
         df = df.drop(columns=["case_id", "controller", "reference"]).reset_index(drop=True)
-        if compute_times is not None and "compute_ns" not in df.columns:
-            ct = times.get(case_id, compute_times.iloc[:0])[["k", "compute_ns"]]
+        if case_id in times and "compute_ns" not in df.columns:  # a timed case
+            ct = times[case_id][["k", "compute_ns"]]
             df = df.merge(ct, on="k", how="left", validate="one_to_one")
         dead = [
             col

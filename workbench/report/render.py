@@ -66,7 +66,15 @@ class FigureData:
         """The frame figure ``spec`` draws, or None with the reason."""
         if spec.source == "trial":
             df = self.trials.get((spec.controller or "", spec.reference or ""))
-            return df, (f"no trial ({spec.controller}, {spec.reference})" if df is None else "")
+            if df is None:
+                return None, f"no trial ({spec.controller}, {spec.reference})"
+            if spec.kind == "compute" and "compute_ns" not in df.columns:
+                return None, (
+                    f"compute time not measured for ({spec.controller}, {spec.reference}): "
+                    "not among the trials stage's timed cases (trials.timing_reference, "
+                    "trials.timing_controllers)"
+                )
+            return df, ""
         kind, _, name = spec.source.partition(":")
         pool, where = self._pool(kind)
         df = pool.get(name)

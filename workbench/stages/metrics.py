@@ -21,7 +21,6 @@ def _per_case(
     by_case = dict(tuple(traces.groupby("case_id", sort=False)))
     # one pass over the 1.2 M rows, not one comparison of every case_id per case
     ns_by_case = {c: g.to_numpy() for c, g in times.groupby("case_id", sort=False)["compute_ns"]}
-    no_ns = times["compute_ns"].to_numpy()[:0]
     for st in status.itertuples(index=False):
         row = {
             "case_id": st.case_id,
@@ -38,7 +37,8 @@ def _per_case(
             rows.append(row)
             continue
         trace = tr.reset_index(drop=True)  # a new frame (copy-on-write): tr stays as it is
-        trace["compute_ns"] = ns_by_case.get(st.case_id, no_ns)
+        if st.case_id in ns_by_case:  # a timed case (workbench.campaign.timing)
+            trace["compute_ns"] = ns_by_case[st.case_id]
         trace.attrs["dt_s"] = dt_s
         m = trial_metrics(trace, row["amplitude_um"], float(params["steady_state_start_s"]))
         rows.append(row | m)
@@ -48,7 +48,10 @@ def _per_case(
 def metrics(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """Max steady-state error as % of the reference amplitude (Table 6.1; the steady-state
     window starts at ``steady_state_start_s``), RMS error and settling time per case, and the
-    per-step compute-time statistics (§4.4) against the 0.5 ms sample period.
+    per-step compute-time statistics (§4.4) against the 0.5 ms sample period, one row per
+    timed case (the trials stage's ``timing_reference`` and ``timing_controllers``,
+    :mod:`workbench.campaign.timing`; a case without ``compute_times`` rows is not measured
+    and has no row).
     """
     from workbench.comparison import compute_time_table, table_6_1
     from workbench.reference.catalogue import main_campaign
@@ -76,7 +79,9 @@ def metrics(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             "amplitude_um": "um",
         },
     )
-    ct = compute_time_table(main)
+    require_columns(main, "case_metrics", ["compute_mean_ns"])
+    timed = main["compute_mean_ns"].notna()
+    ct = compute_time_table(main[timed])  # the timed cases only: the others are not measured
     with_units(
         ct,
         {
@@ -87,6 +92,7 @@ def metrics(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
             "thesis_mean_us": "us",
             "ratio_mean": "-",
         },
+        not_measured=[str(c) for c in main.loc[~timed, "case_id"]],
     )
     return {
         "table_6_1": t61,

@@ -7,13 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pyarrow as pa
 
 from workbench.artifact_models import decode_artifacts, plain_settings
 from workbench.campaign.case_cache import CaseCache, case_key
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.runner import run_case, use_python_path
+from workbench.campaign.timing import select_timed
 from workbench.campaign.variants import Knobs
 from workbench.frames import TRACE_UNITS, with_units
+from workbench.fused_loop import NOT_TIMED
 from workbench.reference.catalogue import Variant, external_variant, variant
 from workbench.rigs.loader import RigSpec, load_rig_spec
 from workbench.validation import check_positive
@@ -115,6 +118,21 @@ def build_cases(
             )
         )
     return cases
+
+
+def timed_cases(cases: list[CampaignCase], params: dict) -> list[CampaignCase]:
+    """``cases`` with the §4.4 timing pass where ``timing_reference`` and
+    ``timing_controllers`` ask for it (:func:`workbench.campaign.timing.select_timed`);
+    every case timed when the parameters give neither."""
+    if "timing_reference" not in params and "timing_controllers" not in params:
+        return cases
+    return select_timed(
+        cases,
+        params.get("timing_reference", ""),
+        params.get("timing_controllers", []),
+        references=params["references"],
+        variants=list(resolve_variants(params)),
+    )
 
 
 def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
@@ -242,29 +260,72 @@ def _external(cases: list[CampaignCase]) -> dict[str, dict]:
     return {c.controller: c.variant.to_dict() for c in cases if c.variant.origin == "external"}
 
 
-def _tidy(trace: pd.DataFrame, case: CampaignCase) -> pd.DataFrame:
-    df = trace.copy(deep=False)  # copy-on-write: the columns below replace, never write into
-    for col in df.columns:
-        if col.startswith("est_") and df[col].dtype == bool:
-            df[col] = df[col].astype(np.float64)
-    df.insert(0, "case_id", case.case_id)
-    df.insert(1, "controller", case.controller)
-    df.insert(2, "reference", case.reference)
-    return df
+def _columns(trace: pd.DataFrame) -> dict[str, np.ndarray]:
+    """The trace's columns as arrays (without touching ``attrs``: pandas deep-copies them on
+    every column access); a boolean ``est_*`` column as float64 (NaN where another
+    controller has no such estimate)."""
+    plain = trace.copy(deep=False)
+    plain.attrs = {}
+    out = {}
+    for col in plain.columns:
+        a = plain[col].to_numpy()
+        out[col] = a.astype(np.float64) if col.startswith("est_") and a.dtype == bool else a
+    return out
+
+
+def _strings(values: list[str], lengths: list[int]) -> pd.Series:
+    """``values[i]`` repeated ``lengths[i]`` times, as pandas' default string column (built in
+    Arrow: a million Python strings would take a third of a second)."""
+    taken = pa.array(values, type=pa.large_string()).take(
+        pa.array(np.repeat(np.arange(len(values)), lengths))
+    )
+    return pd.Series(pd.arrays.ArrowStringArray(taken), copy=False).astype("str")
+
+
+def long_frame(ids: dict[str, list[str]], parts: list[dict[str, np.ndarray]]) -> pd.DataFrame:
+    """One long frame of the ``parts`` (columns by name, each part its own length) under the
+    string columns ``ids`` (one value per part), columns in order of first appearance.
+
+    The frame ``pd.concat`` of the parts would give (a column a part lacks is NaN there; it
+    must then be floating-point), assembled with numpy: ``pd.concat`` of 63 traces with
+    differing ``est_*`` columns took seconds.
+    """
+    lengths = [len(next(iter(p.values()))) if p else 0 for p in parts]
+    names: dict[str, None] = {}
+    for p in parts:
+        names.update(dict.fromkeys(p))
+    data: dict[str, object] = {k: _strings(v, lengths) for k, v in ids.items()}
+    for name in names:
+        chunks = [p.get(name) for p in parts]
+        kinds = {c.dtype for c in chunks if c is not None}
+        if len(kinds) != 1:
+            raise ValueError(f"traces: column {name!r} has the dtypes {sorted(map(str, kinds))}")
+        (dtype,) = kinds
+        if any(c is None for c in chunks) and dtype.kind != "f":
+            raise ValueError(f"traces: column {name!r} ({dtype}) is missing from some cases")
+        filled = zip(chunks, lengths, strict=True)
+        data[name] = np.concatenate(
+            [np.full(n, np.nan, dtype) if c is None else c for c, n in filled]
+        )
+    return pd.DataFrame(data, copy=False)
 
 
 def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     """Run the campaign through the executor and split the results.
 
     Outputs: ``traces`` (every sample of every case; ``est_*`` columns NaN where a controller
-    has no such estimate), ``compute_times`` (the measured ``compute_ns`` per step: not
-    deterministic) and ``trial_status`` (one row per case: status and reason of a diverged or
+    has no such estimate), ``compute_times`` (the measured ``compute_ns`` per step of the
+    timed cases, :mod:`workbench.campaign.timing`; an untimed case has no rows: not measured;
+    not deterministic) and ``trial_status`` (one row per case: status and reason of a diverged or
     failed trial, ARCHITECTURE: a diverging trial does not crash the run).
 
     Parameters beside the knobs (``[stages.trials.params]``): ``rig`` (resolved once against
     the project root, :func:`workbench.rigs.load_rig_spec`) and ``rig_overrides``;
     ``controllers`` (workbench keys, keys of ``[[external]]`` tables or
-    ``package.module:Factory``); ``external`` (tables ``build``, ``key``, ``label``,
+    ``package.module:Factory``); ``timing_reference`` and ``timing_controllers`` (which
+    cases get the §4.4 timing pass: every variant on the one reference, the given variants on
+    every reference; :mod:`workbench.campaign.timing`; neither given = every case);
+    ``external`` (tables ``build``, ``key``, ``label``,
     ``needs``, ``options``: :mod:`workbench.campaign.variants`); ``python_path``
     (directories, relative to the project root, where external modules are found; also in
     the workers); ``options`` (variant key -> user options).
@@ -287,11 +348,12 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
     python_path = tuple(str(root / p) for p in params.get("python_path", []))
     use_python_path(python_path)
     rig = resolve_rig(params, root)
-    cases = build_cases(inputs, params, rig, python_path)
+    cases = timed_cases(build_cases(inputs, params, rig, python_path), params)
     results = (
         _on_bench(inputs, params, ctx, cases, rig) if rig.is_hardware else _cached_run(ctx, cases)
     )
     traces, times, status = [], [], []
+    traced, timed = [], []
     for case, (trace, row) in zip(cases, results, strict=True):
         status.append(
             {
@@ -308,27 +370,26 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
         )
         if trace.empty:
             continue
-        traces.append(_tidy(trace.drop(columns=["compute_ns"]), case))
-        times.append(
-            pd.DataFrame(
-                {
-                    "case_id": case.case_id,
-                    "k": trace["k"].to_numpy(),
-                    "compute_ns": trace["compute_ns"].to_numpy(),
-                }
-            )
-        )
+        cols = _columns(trace)
+        ns = cols.pop("compute_ns")
+        traces.append(cols)
+        traced.append(case)
+        if np.all(ns != NOT_TIMED):  # measured (a timed case, or the step loop's)
+            times.append({"k": cols["k"], "compute_ns": ns})
+            timed.append(case.case_id)
     if not traces:
         raise ValueError("trials: no case produced a trace")
-    units = TRACE_UNITS | {
-        c: "see controller" for t in traces for c in t.columns if c.startswith("est_")
+    units = TRACE_UNITS | {c: "see controller" for t in traces for c in t if c.startswith("est_")}
+    ids = {
+        "case_id": [c.case_id for c in traced],
+        "controller": [c.controller for c in traced],
+        "reference": [c.reference for c in traced],
     }
-    out_traces = with_units(
-        pd.concat(traces, ignore_index=True),
-        units,
-        dt_s=float(cases[0].dt_s),
+    out_traces = with_units(long_frame(ids, traces), units, dt_s=float(cases[0].dt_s))
+    none = {"k": np.zeros(0, np.int64), "compute_ns": np.zeros(0, np.int64)}  # none timed
+    out_times = with_units(
+        long_frame({"case_id": timed or [""]}, times or [none]), {"k": "-", "compute_ns": "ns"}
     )
-    out_times = with_units(pd.concat(times, ignore_index=True), {"k": "-", "compute_ns": "ns"})
     meta = {"external_variants": ext} if (ext := _external(cases)) else {}
     if rig.is_hardware:  # the rig file's settings and the bench's HELLO reply
         hellos = (t.attrs.get("rig", {}).get("hello") for t, _ in results if not t.empty)
