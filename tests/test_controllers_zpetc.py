@@ -18,6 +18,7 @@ from workbench.controllers.zpetc import (
     ZPETCFeedforwardPI,
     ZPETCInverseLoopPI,
     ZPETCParams,
+    ZPETCStepper,
     zpetc_filter,
     zpetc_sequence,
 )
@@ -256,3 +257,17 @@ def test_the_single_trial_controller_beats_the_thesis_best_at_every_reference_on
         assert 100.0 * np.max(np.abs(e)) / 10.0 <= best[name], name
         u = tr["u_V"].to_numpy()
         assert lim.u_min_V <= u.min() and u.max() <= lim.u_max_V
+
+
+@pytest.mark.parametrize("future", ["hold", "zero"])
+def test_the_compiled_sequence_is_bitwise_the_stepper(future):
+    # zpetc_sequence runs the stepper's kernel in one compiled loop (the learning stage's
+    # ILC filters a whole trial per iteration): the same outputs, bit for bit.
+    for model in (LAG, NMP):
+        f = zpetc_filter(model)
+        x = np.cumsum(np.random.default_rng(7).standard_normal(500)) * 0.1
+        tail = x[-1] if future == "hold" else 0.0
+        xp = np.concatenate([x, np.full(f.preview, tail)])
+        stepper = ZPETCStepper(f)
+        stepped = np.array([stepper.step(xp[k : k + f.preview + 1]) for k in range(x.size)])
+        assert zpetc_sequence(f, x, future=future).tobytes() == stepped.tobytes()

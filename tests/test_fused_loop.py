@@ -68,9 +68,8 @@ def _assert_bitwise(step, fused):
 
 
 def test_every_workbench_variant_has_a_kernel():
-    # The thesis's six and every beyond-the-thesis variant but the AMPC-fed ZPETC (it runs
-    # in the step loop).
-    assert set(VARIANTS) - set(KERNEL_VARIANTS) == {"zpetc_ff_ampc"}
+    # The thesis's six and every beyond-the-thesis variant (the AMPC-fed ZPETC included).
+    assert set(VARIANTS) - set(KERNEL_VARIANTS) == set()
     rig = SimulatedBench()
     assert callable(getattr(rig, "fused_kernel", None))
     for key in KERNEL_VARIANTS:

@@ -52,6 +52,7 @@ import numba
 import numpy as np
 from numpy.typing import ArrayLike
 
+from workbench.controllers.ampc import _ampc_fused
 from workbench.controllers.base import CommandLimits
 from workbench.controllers.ff_feedback import FeedforwardFeedbackComposite
 from workbench.controllers.pi import PIController, PIParams, pi_biased_kernel
@@ -151,8 +152,17 @@ def zpetc_sequence(filt: ZPETCFilter, x: ArrayLike, *, future: str = "hold") -> 
         raise ValueError(f"future: must be 'hold' or 'zero', got {future!r}")
     p = filt.preview
     xp = np.concatenate([x, np.full(p, x[-1] if future == "hold" else 0.0)])
-    st = ZPETCStepper(filt)
-    return np.array([st.step(xp[k : k + p + 1]) for k in range(x.size)])
+    return _zpetc_sequence_kernel(xp, x.size, p, *ZPETCStepper(filt).kernel_state())
+
+
+@numba.njit(cache=True)
+def _zpetc_sequence_kernel(xp, n, p, c, a, bs, v_hist, u_hist, zs):  # pragma: no cover - numba
+    """:meth:`ZPETCStepper.step` over ``xp[k : k + p + 1]`` for k < n, compiled (the same
+    kernel per sample: bitwise the stepper's outputs)."""
+    out = np.empty(n)
+    for k in range(n):
+        out[k] = zpetc_started_step(xp[k : k + p + 1], c, a, bs, v_hist, u_hist, zs)
+    return out
 
 
 @numba.njit(cache=True)
@@ -591,10 +601,40 @@ class ZPETCFeedforwardAMPC(FeedforwardFeedbackComposite):
         self._v = self._fb.step(float(y_um) - float(yd_preview_um[0]), self._zeros, k)
         return saturate(self._u_ff + self._v, self._u_min, self._u_max)[0]
 
+    def fused_kernel(self):
+        """The compiled step for :mod:`workbench.fused_loop` (from the current state)."""
+        from workbench.controllers.ampc import AMPC_DIAGNOSTICS
+        from workbench.fused_loop import ControllerKernel
+
+        state = self._ff.kernel_state() + (
+            self._ff.preview,
+            self._zeros,
+            np.array([self._u_min, self._u_max]),
+            self._fb.fused_kernel().state,
+        )
+        names = ("u_ff_V", "v_V") + AMPC_DIAGNOSTICS
+        return ControllerKernel(_zpetc_ff_ampc_fused, state, names)
+
     @property
     def diagnostics(self) -> dict[str, float]:
         """``u_ff_V``, ``v_V`` (the AMPC's correction) and the AMPC's diagnostics."""
         return {"u_ff_V": self._u_ff, "v_V": self._v} | dict(self._fb.diagnostics)
+
+
+@numba.njit(cache=True)
+def _zpetc_ff_ampc_fused(state, y, window, k, diag):  # pragma: no cover - numba
+    """:meth:`ZPETCFeedforwardAMPC.step` compiled: the feedforward on its own preview, the
+    AMPC on the deviation with a zero reference, then the limited total (same operations,
+    same order); the AMPC's diagnostics follow ``u_ff_V`` and ``v_V``."""
+    c, a, bs, vh, uh, zs, r, mu, hp, w, ff_preview, zeros, lim, ampc = state
+    u_ff = zpetc_started_step(window[: ff_preview + 1], c, a, bs, vh, uh, zs)
+    if hp[1] > 0.5:
+        u_ff = pi_step_kernel(u_ff, r, mu, hp[0], w)
+    v = _ampc_fused(ampc, y - window[0], zeros, k, diag[2:])
+    diag[0] = u_ff
+    diag[1] = v
+    u, _flag = saturate_nb(u_ff + v, lim[0], lim[1])
+    return u
 
 
 __all__ = [
