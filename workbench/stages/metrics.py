@@ -5,9 +5,27 @@ The one owner of both tables (:mod:`workbench.comparison`); the report renders t
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
+import pyarrow as pa
+import pyarrow.compute as pc
 
 from workbench.frames import require_columns, with_units
+
+
+def _blocks(frame: pd.DataFrame, ids: list[str], lengths: list[int]) -> dict[str, slice]:
+    """Each case's rows of ``frame``: ``ids[i]``'s are the next ``lengths[i]`` rows when the
+    frame is the cases' blocks in that order (as the trials stage writes ``traces`` and
+    ``compute_times``; checked row by row in Arrow), else found by grouping."""
+    if len(frame) == sum(lengths):
+        got = pa.array(frame["case_id"])
+        want = pa.array(ids, type=got.type).take(pa.array(np.repeat(np.arange(len(ids)), lengths)))
+        if pc.all(pc.equal(got, want)).as_py() in (True, None):  # None: no rows
+            ends = np.cumsum(lengths)
+            return {
+                c: slice(int(e - n), int(e)) for c, n, e in zip(ids, lengths, ends, strict=True)
+            }
+    return dict(frame.groupby("case_id", sort=False).indices)  # positions, in row order
 
 
 def _per_case(
@@ -18,9 +36,20 @@ def _per_case(
 
     rows = []
     dt_s = float(traces.attrs.get("meta", {}).get("dt_s", 0.0005))
-    by_case = dict(tuple(traces.groupby("case_id", sort=False)))
-    # one pass over the 1.2 M rows, not one comparison of every case_id per case
-    ns_by_case = {c: g.to_numpy() for c, g in times.groupby("case_id", sort=False)["compute_ns"]}
+    # plain copies: pandas deep-copies a frame's attrs (here the provenance) on every access
+    traces, times = (f.copy(deep=False) for f in (traces, times))
+    traces.attrs = times.attrs = {}
+    ran = status[status["n_steps"] > 0] if "n_steps" in status else status.iloc[:0]
+    ids, lengths = list(ran["case_id"]), [int(n) for n in ran["n_steps"]]
+    in_traces = _blocks(traces, ids, lengths)
+    timed = set(times["case_id"].unique())
+    in_times = _blocks(
+        times,
+        [c for c in ids if c in timed],
+        [n for c, n in zip(ids, lengths, strict=True) if c in timed],
+    )
+    t_s, e_um = traces["t_s"].to_numpy(), traces["e_um"].to_numpy()
+    ns = times["compute_ns"].to_numpy()
     for st in status.itertuples(index=False):
         row = {
             "case_id": st.case_id,
@@ -32,13 +61,13 @@ def _per_case(
             "amplitude_um": reference_amplitude_um(st.reference),
         }
         row |= {k: v for k, v in st._asdict().items() if k.startswith("bench_")}  # a bench run
-        tr = by_case.get(st.case_id)
-        if tr is None:  # a case that failed before its first sample: a row with no numbers
+        rows_of = in_traces.get(st.case_id)
+        if rows_of is None:  # a case that failed before its first sample: a row with no numbers
             rows.append(row)
             continue
-        trace = tr.reset_index(drop=True)  # a new frame (copy-on-write): tr stays as it is
-        if st.case_id in ns_by_case:  # a timed case (workbench.campaign.timing)
-            trace["compute_ns"] = ns_by_case[st.case_id]
+        trace = pd.DataFrame({"t_s": t_s[rows_of], "e_um": e_um[rows_of]})
+        if st.case_id in in_times:  # a timed case (workbench.campaign.timing)
+            trace["compute_ns"] = ns[in_times[st.case_id]]
         trace.attrs["dt_s"] = dt_s
         m = trial_metrics(trace, row["amplitude_um"], float(params["steady_state_start_s"]))
         rows.append(row | m)
