@@ -90,23 +90,41 @@ def _limits(case: CampaignCase) -> CommandLimits:
         rig.close()
 
 
+#: ``describe()`` of the controllers built for keys in this process, by what the build takes
+#: (the seeds stage keys each controller once per seed: built once).
+_DESCRIBED: dict[str, dict] = {}
+
+
+def _describe(case: CampaignCase, options: dict, models_sha: str) -> dict:
+    """The case's controller's ``describe()`` (built once per build context and process)."""
+    v, limits = case.variant, _limits(case)
+    what = _json(
+        [v.to_dict(), case.reference, [limits.u_min_V, limits.u_max_V], models_sha, options,
+         dataclasses.asdict(case.knobs)]
+    )  # fmt: skip
+    if what not in _DESCRIBED:
+        ctx = BuildContext(v, case.reference, limits, case.models, options, case.knobs)
+        _DESCRIBED[what] = build_controller(ctx).describe()
+    return _DESCRIBED[what]
+
+
 def case_key(case: CampaignCase) -> str:
-    """The hex key of ``case`` (module docstring); builds the case's controller."""
+    """The hex key of ``case`` (module docstring); builds the case's controller (once per
+    build context and process)."""
     v = case.variant
     options = merge_options(v, case.options)
-    ctx = BuildContext(v, case.reference, _limits(case), case.models, options, case.knobs)
-    describe = build_controller(ctx).describe()
+    models_sha = hashlib.sha256(pickle.dumps(case.models, protocol=5)).hexdigest()
     from workbench.pipeline.environment import environment  # the one list, as code_closure
 
     build_module = v.build.partition(":")[0]
     parts = {
         "variant": v.to_dict(),
         "options": options,
-        "describe": describe,
+        "describe": _describe(case, options, models_sha),
         "knobs": dataclasses.asdict(case.knobs) if v.origin == "external" else None,
         "code": closure_files((build_module,) + _LOOP_MODULES),
         "rig": _rig_part(case),
-        "models": hashlib.sha256(pickle.dumps(case.models, protocol=5)).hexdigest(),
+        "models": models_sha,
         "reference": case.reference,
         "duration_s": case.duration_s,
         "dt_s": case.dt_s,

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from workbench.campaign.batches import by_variant
 from workbench.campaign.case_cache import CaseCache, case_key
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.runner import run_case, use_python_path
@@ -51,9 +52,10 @@ KEPT_UNITS = {
 }
 
 
-def _row(case: CampaignCase) -> dict:
-    """Worker: one case's runner row, without the timing pass (module level: it pickles)."""
-    return run_case(case, timing=False)[1]
+def _rows(cases: list[CampaignCase]) -> list[dict]:
+    """Worker: one variant's cases' runner rows, without the timing pass (module level: it
+    pickles; one variant per task, :func:`workbench.campaign.batches.by_variant`)."""
+    return [run_case(case, timing=False)[1] for case in cases]
 
 
 def _stage_params(artifact: pd.DataFrame, what: str) -> dict:
@@ -72,7 +74,11 @@ def seed_cases(inputs: dict, trials_params: dict, seeds: list[int], root: Path, 
     params = dict(trials_params, controllers=ran, extra=[])
     rig = resolve_rig(params, root)
     base = build_cases(inputs, params, rig, python_path) if ran else []
-    cases = [dataclasses.replace(c, seed=s, steady_state_start_s=ss_s) for s in seeds for c in base]
+    cases = [
+        dataclasses.replace(c, seed=s, steady_state_start_s=ss_s, timed=False)
+        for s in seeds
+        for c in base
+    ]
     return cases, rig
 
 
@@ -83,8 +89,12 @@ def _cached_rows(ctx, cases: list[CampaignCase]) -> list[dict]:
     rows: list = [cache.load(k) if cache is not None else None for k in keys]
     rows = [r[1] if r is not None else None for r in rows]
     todo = [i for i, r in enumerate(rows) if r is None]
-    fresh = ctx.map(_row, [cases[i] for i in todo], "seeds") if todo else []
-    for i, row in zip(todo, fresh, strict=True):
+    groups = by_variant([cases[i] for i in todo])
+    done = ctx.map(_rows, [[cases[todo[j]] for j in g] for g in groups], "variants") if todo else []
+    fresh: dict[int, dict] = {}
+    for g, batch in zip(groups, done, strict=True):
+        fresh |= {todo[j]: row for j, row in zip(g, batch, strict=True)}
+    for i, row in sorted(fresh.items()):
         rows[i] = row
         if cache is not None:
             cache.store(keys[i], pd.DataFrame(), row)

@@ -10,6 +10,7 @@ import pandas as pd
 import pyarrow as pa
 
 from workbench.artifact_models import decode_artifacts, plain_settings
+from workbench.campaign.batches import by_variant
 from workbench.campaign.case_cache import CaseCache, case_key
 from workbench.campaign.cases import CampaignCase
 from workbench.campaign.runner import run_case, use_python_path
@@ -140,13 +141,29 @@ def _run(case: CampaignCase) -> tuple[pd.DataFrame, dict]:
     return run_case(case)
 
 
-def _run_and_store(job: tuple[CampaignCase, str, str]) -> tuple[pd.DataFrame, dict]:
-    """Worker: one case, then its entry in the case cache (``job`` = case, key, cache
-    directory), written by the worker so that the stage's process does not encode them."""
-    case, key, directory = job
-    result = run_case(case)
-    CaseCache(directory).store(key, *result)
-    return result
+def _run_batch(jobs: list[tuple[CampaignCase, str | None, str | None]]) -> list:
+    """Worker: one variant's cases (:func:`workbench.campaign.batches.by_variant`), each
+    ``(case, key, cache directory)``; a case with a key is stored in the case cache by the
+    worker, so that the stage's process does not encode it."""
+    out = []
+    for case, key, directory in jobs:
+        result = run_case(case)
+        if key is not None:
+            CaseCache(directory).store(key, *result)
+        out.append(result)
+    return out
+
+
+def _run_by_variant(ctx, cases: list[CampaignCase], keys: list, directory: str | None) -> list:
+    """Results of ``cases`` (item order), run through the executor one batch per variant."""
+    groups = by_variant(cases)
+    jobs = [[(cases[i], keys[i], directory) for i in g] for g in groups]
+    done = ctx.map(_run_batch, jobs, f"variants ({len(cases)} trials)")
+    results: list = [None] * len(cases)
+    for g, batch in zip(groups, done, strict=True):
+        for i, res in zip(g, batch, strict=True):
+            results[i] = res
+    return results
 
 
 def _log_trial(sink, case: CampaignCase, trace: pd.DataFrame) -> None:
@@ -195,11 +212,9 @@ def _cached_run(ctx, cases: list[CampaignCase]) -> list:
     if address:
         hits = [(c, r[0]) for c, r in zip(cases, results, strict=True) if r is not None]
         fresh = _run_streaming(ctx, run, address, hits)
-    elif cache is not None:
-        jobs = [(cases[i], keys[i], str(cache.dir)) for i in todo]
-        fresh, stored = ctx.map(_run_and_store, jobs, "trials"), True
     else:
-        fresh = ctx.map(_run, run, "trials")
+        directory = str(cache.dir) if cache is not None else None
+        fresh, stored = _run_by_variant(ctx, run, [keys[i] for i in todo], directory), True
     for i, res in zip(todo, fresh, strict=True):
         results[i] = res
         if cache is not None and not stored:
