@@ -162,8 +162,14 @@ class CaseCache:
     def store(self, key: str, trace: pd.DataFrame, row: dict) -> None:
         """Write ``(trace, row)`` under ``key`` atomically (temporary file, then rename)."""
         self.dir.mkdir(parents=True, exist_ok=True)
-        table = pa.Table.from_pandas(trace, preserve_index=False)
+        plain = trace.copy(deep=False)  # converted without attrs: pandas would deep-copy them
+        plain.attrs = {}  # for every column; they are stored as pyarrow stores them
+        table = pa.Table.from_pandas(plain, preserve_index=False)
         meta = dict(table.schema.metadata or {})
+        if trace.attrs and b"pandas" in meta:
+            pandas_meta = json.loads(meta[b"pandas"])
+            pandas_meta["attributes"] = trace.attrs
+            meta[b"pandas"] = json.dumps(pandas_meta).encode()
         meta[_ROW_KEY] = json.dumps(row, default=repr).encode()
         table = table.replace_schema_metadata(meta)
         fd, tmp = tempfile.mkstemp(dir=self.dir, prefix=f".{key}.tmp-")  # store.tidy removes
