@@ -394,23 +394,23 @@ def run_trial(
     y_used = y_arr[:done]
     data: dict[str, np.ndarray] = {
         "k": np.arange(done, dtype=np.int64),
-        "t_s": t_ref[:done].copy(),
-        "yd_um": yd_used.copy(),
-        "y_um": y_used.copy(),
+        "t_s": t_ref[:done],
+        "yd_um": yd_used,
+        "y_um": y_used,
         "e_um": yd_used - y_used,
-        "u_V": u_arr[:done].copy(),
-        "v_abs_V": v_arr[:done].copy(),
-        "clipped": clip_arr[:done].copy(),
-        "compute_ns": cns_arr[:done].copy(),
+        "u_V": u_arr[:done],
+        "v_abs_V": v_arr[:done],
+        "clipped": clip_arr[:done],
+        "compute_ns": cns_arr[:done],
     }
     units = dict(TRACE_UNITS)
     for key, col in diag.items():
         cname = _diag_column(key)
         if cname in data:
             continue
-        data[cname] = col[:done].copy()
+        data[cname] = col[:done]
         units[cname] = "controller diagnostic"
-    trace = pd.DataFrame(data)
+    trace = pd.DataFrame(data, copy=True)  # the one copy of the loop's arrays (views above)
     try:
         rig_info = rig.describe()
     except Exception as exc:  # noqa: BLE001
