@@ -21,9 +21,11 @@ What the fused loop does not do, by design:
   Python: :func:`workbench.trials.run_trial` follows a fused run with a replay pass that
   calls ``controller.step`` from ``reset`` on the recorded measurements and reference
   windows (the inputs it had in the loop), times each call, and checks that its commands
-  equal the fused trace's. So ``compute_times`` keeps its meaning, per case and per step;
-  without the pass (``timing=False``, sweeps and benchmarks) a fused trace's ``compute_ns``
-  is :data:`NOT_TIMED` (−1).
+  equal the fused trace's. So ``compute_times`` keeps its meaning, per step, for the cases
+  the campaign times (one per variant and those of the thesis's compute-time figures:
+  :mod:`workbench.campaign.timing`); without the pass (``timing=False``: the campaign's
+  other cases, sweeps and benchmarks) a fused trace's ``compute_ns`` is :data:`NOT_TIMED`
+  (−1), "not measured".
 - **No exceptions inside the kernel.** When the controller's kernel returns a non-finite
   command (where its Python ``step`` would raise or the step loop would stop), the fused run
   is discarded and the trial is re-run by the step loop from ``reset``, so the status and
