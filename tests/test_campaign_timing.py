@@ -79,8 +79,8 @@ def test_no_timing_parameters_times_every_case():
 @pytest.mark.parametrize(
     ("reference", "controllers", "message"),
     [
-        ("yd9", [], "trials.timing_reference: 'yd9' is not one of trials.references"),
-        ("yd1", ["mpc"], "trials.timing_controllers: ['mpc'] not among trials.controllers"),
+        ("yd9", [], "trials.timing_reference: 'yd9' is not a reference"),
+        ("yd1", ["ampc_np4"], "trials.timing_controllers: ['ampc_np4'] are not variant keys"),
         ("yd1", "ampc_np3", "trials.timing_controllers: must be a list of variant keys"),
     ],
 )
@@ -90,6 +90,14 @@ def test_bad_timing_parameters_name_the_problem(reference, controllers, message)
         select_timed(
             cases, reference, controllers, references=["yd1", "yd2"], variants=["pi", "ampc_np3"]
         )
+
+
+def test_a_run_without_the_timing_reference_times_each_variant_on_its_first_reference():
+    # --set trials.references=["yd2"] and controllers without AMPC: the §4.4 table still
+    # gets one row per controller, and naming a variant the run lacks times nothing
+    params = PARAMS | {"references": ["yd2"], "controllers": ["pi", "mrac"], "extra": []}
+    params["timing_controllers"] = ["ampc_np3", "ampc_np5"]
+    assert {c.case_id for c in _cases(params) if c.timed} == {"pi-yd2", "mrac-yd2"}
 
 
 def test_is_timed_leaves_labelled_cases_out():
