@@ -169,8 +169,11 @@ def _run_by_variant(ctx, cases: list[CampaignCase], keys: list, directory: str |
 def _log_trial(sink, case: CampaignCase, trace: pd.DataFrame) -> None:
     from workbench.trace.columns import trial_controller_part
 
-    if not trace.empty:
-        sink.log_trial(trial_controller_part(case.controller, case.label), case.reference, trace)
+    if trace.empty:
+        return
+    if (trace["compute_ns"] == NOT_TIMED).all():  # an untimed case: its compute time is not
+        trace = trace.drop(columns=["compute_ns"])  # measured (workbench.campaign.timing)
+    sink.log_trial(trial_controller_part(case.controller, case.label), case.reference, trace)
 
 
 def _run_streaming(ctx, cases: list[CampaignCase], address: str, cached: list) -> list:
