@@ -95,14 +95,6 @@ def delay_base(ck, thr):
 
 
 def mech_zoh(resonance_Hz: float, zeta: float, h_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`_mech_zoh`, computed once per process and arguments (a campaign builds a bench
-    per trial; ``expm`` took up to 15 ms under load), returned as fresh arrays."""
-    phi, gam = _mech_zoh(float(resonance_Hz), float(zeta), float(h_s))
-    return phi.copy(), gam.copy()
-
-
-@functools.lru_cache(maxsize=64)
-def _mech_zoh(resonance_Hz: float, zeta: float, h_s: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH discretisation of x'' + 2ζω x' + ω² x = ω² x_h over one sub-step.
 
     Memoised by its arguments (every rig a campaign builds has the same mechanics); each
