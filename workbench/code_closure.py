@@ -15,19 +15,14 @@ import hashlib
 __all__ = ["closure_files", "closure_hash"]
 
 
-@functools.cache
-def _scanner():
-    """One scanner per process, so that each source file is parsed once however many
-    closures are asked for (a worker that builds a dozen fused drivers parsed for 2 s)."""
-    from workbench.pipeline.closure import ImportClosure
-
-    return ImportClosure()
-
-
 @functools.lru_cache(maxsize=64)
 def closure_files(modules: tuple[str, ...]) -> tuple[tuple[str, str], ...]:
     """``(module, sha256 of its source)`` over the import closure of ``modules``, sorted."""
-    found = _scanner().modules(modules, stage_top=modules[0].partition(".")[0])
+    from workbench.pipeline.closure import ImportClosure
+
+    # A fresh scanner per closure (module paths found anew); a file's parse is shared by
+    # every scanner of the process, keyed by its content (workbench.pipeline.closure).
+    found = ImportClosure().modules(modules, stage_top=modules[0].partition(".")[0])
     return tuple((n, hashlib.sha256(p.read_bytes()).hexdigest()) for n, p in found.items())
 
 

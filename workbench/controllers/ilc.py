@@ -82,12 +82,14 @@ History of the defaults (which rig calibrated what):
    from this choice but not unseen.
 
    Outcome (docs/learning.md): the slow rig (held out) passes, 1.05-1.26 × the floor at
-   iteration 20. The default rig reaches 1.28 / 1.51 / 1.36 / 1.33 × (seeds 1-20): y_d3 is
-   fixed, and the rest is the 16-bit DAC (2.29 mV, about 0.9 nm RMS of quantisation error at
-   the hysteresis's gain; the floor, measured at rest, has the DAC code fixed): without DAC
-   quantisation the same law gives 1.10-1.19 ×. Noise accumulation is not the limit: a
-   constant γ would leave σ² · 2/(2 - γ r G/Ĝ), 1.43-1.52 × the noise RMS on the default rig
-   (r up to 2.4), and the gain decay brings it to 1.06-1.08 ×.
+   iteration 20. The default rig reaches 1.28 / 1.51 / 1.36 / 1.33 × (seeds 1-20), so issue 13's
+   1.5 × target is NOT met there at y_d2 (nor at y_d2 and y_d3 by the learning stage's own 12
+   iterations: 1.63 / 1.52 ×): y_d3 is fixed, and the rest is the 16-bit DAC (2.29 mV, about 0.9
+   nm RMS of quantisation error at the hysteresis's gain; the floor, measured at rest, has the
+   DAC code fixed): without DAC quantisation the same law gives 1.08-1.27 × (y_d2 1.17 ×;
+   `bench_learning.py --mechanism`). Noise accumulation is not the limit: a constant γ would
+   leave an error RMS of √(2/(2 - γ r G/Ĝ)) × the noise RMS, 1.45-1.51 × measured on the default
+   rig with the DAC off (r up to 2.4), and the gain decay brings it to 1.06-1.07 ×.
 """
 
 from __future__ import annotations

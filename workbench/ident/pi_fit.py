@@ -30,7 +30,8 @@ solvers:
   ``||y - Q Q^T y||``, N + 2 rows instead of one per sample. Their sum of squares, the
   Jacobian's normal matrix ``J^T J``, its gradient ``J^T f`` and its column norms are those
   of the full problem, so MINPACK takes the same steps and applies the same stopping tests;
-  only rounding differs (the fitted weights agree to solver tolerance), at a small fraction
+  only rounding differs (LM stops at ``max_nfev`` unconverged either way on the thesis data, so
+  its weights move by rounding: A by ~4e-5 relative), at a small fraction
   of the cost (each iteration factorised the n x (N+1) Jacobian before).
 
 - ``method="ls"``: plain (unconstrained) least squares, weights of any sign; the fit may

@@ -29,6 +29,7 @@ import hashlib
 import json
 import os
 import tempfile
+import zlib
 from collections.abc import Iterable
 from importlib import metadata
 from pathlib import Path
@@ -74,6 +75,7 @@ def _code_and_environment() -> str:
             versions[dist] = metadata.version(dist)
         except metadata.PackageNotFoundError:  # pragma: no cover - matplotlib needs both
             versions[dist] = "absent"
+    versions["zlib"] = zlib.ZLIB_RUNTIME_VERSION  # the registry PNGs' encoder (report.png)
     env = dict(environment()) | versions
     return json.dumps({"code": closure_hash(RENDER_MODULES), "env": env}, sort_keys=True)
 

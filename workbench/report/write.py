@@ -205,7 +205,8 @@ def write_report(
     # The figures are drawn (by map_fn's workers) while this process writes the tables, the
     # claims and the recording, which need no figure; the sections draw with matplotlib here,
     # so they wait for the figures (pyplot is not thread-safe, and map_fn may draw here).
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-figures") as drawing:
+    drawing = ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-figures")
+    try:
         drawn = drawing.submit(
             write_figures,
             rd / "figures",
@@ -222,7 +223,13 @@ def write_report(
             recording = _write_recording(
                 rd / RECORDING_NAME, inputs, data.trials, parameters, prov, name
             )
-        figures = drawn.result()  # (an error here leaves the block after the figures)
+        figures = drawn.result()
+    except BaseException:
+        # An error or Ctrl-C/SIGTERM: return at once, without joining the drawing thread
+        # (it waits on the pool's workers, which the runner's abort then stops).
+        drawing.shutdown(wait=False, cancel_futures=True)
+        raise
+    drawing.shutdown()
     sections = []
     if options.conclusion_map is not None:
         sections.append(

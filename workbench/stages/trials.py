@@ -392,7 +392,7 @@ def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
         ns = cols.pop("compute_ns")
         traces.append(cols)
         traced.append(case)
-        if np.all(ns != NOT_TIMED):  # measured (a timed case, or the step loop's)
+        if case.timed and np.all(ns != NOT_TIMED):  # measured, and asked for
             times.append({"k": cols["k"], "compute_ns": ns})
             timed.append(case.case_id)
     if not traces:
