@@ -298,7 +298,26 @@ def shared_frame(df: pd.DataFrame) -> pd.DataFrame:
     return out
 
 
-class FrozenRecord(dict):
+class _ReadOnly:
+    """What :class:`FrozenRecord` and :class:`FrozenList` share: every mutator refuses, a
+    copy is the object itself, and a pickle rebuilds it from its plain contents."""
+
+    __slots__ = ()
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("attrs['workbench'] (an artifact's provenance) is read-only")
+
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo: dict):
+        return self
+
+    def __reduce__(self):
+        return (type(self), (_thawed(self),))
+
+
+class FrozenRecord(_ReadOnly, dict):
     """A read-only dict (nested dicts and lists read-only too) that copies as itself.
 
     ``attrs["workbench"]``, an artifact's provenance, is one: pandas deep-copies a frame's
@@ -312,23 +331,11 @@ class FrozenRecord(dict):
     def __init__(self, data: dict = ()) -> None:
         super().__init__((k, _frozen(v)) for k, v in dict(data).items())
 
-    def _refuse(self, *args, **kwargs):
-        raise TypeError("attrs['workbench'] (an artifact's provenance) is read-only")
-
-    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _refuse
-    __ior__ = _refuse
-
-    def __copy__(self) -> FrozenRecord:
-        return self
-
-    def __deepcopy__(self, memo: dict) -> FrozenRecord:
-        return self
-
-    def __reduce__(self):
-        return (FrozenRecord, (_thawed(self),))
+    __setitem__ = __delitem__ = clear = pop = popitem = setdefault = update = _ReadOnly._refuse
+    __ior__ = _ReadOnly._refuse
 
 
-class FrozenList(list):
+class FrozenList(_ReadOnly, list):
     """The read-only list inside a :class:`FrozenRecord`."""
 
     __slots__ = ()
@@ -336,20 +343,8 @@ class FrozenList(list):
     def __init__(self, data=()) -> None:
         super().__init__(_frozen(v) for v in data)
 
-    def _refuse(self, *args, **kwargs):
-        raise TypeError("attrs['workbench'] (an artifact's provenance) is read-only")
-
-    __setitem__ = __delitem__ = append = extend = insert = pop = remove = clear = _refuse
-    sort = reverse = __iadd__ = __imul__ = _refuse
-
-    def __copy__(self) -> FrozenList:
-        return self
-
-    def __deepcopy__(self, memo: dict) -> FrozenList:
-        return self
-
-    def __reduce__(self):
-        return (FrozenList, (_thawed(self),))
+    __setitem__ = __delitem__ = append = extend = insert = pop = remove = clear = _ReadOnly._refuse
+    sort = reverse = __iadd__ = __imul__ = _ReadOnly._refuse
 
 
 def _frozen(value: Any) -> Any:
