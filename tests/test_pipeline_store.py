@@ -237,6 +237,55 @@ def test_an_artifact_read_from_memory_is_the_frame_read_from_its_file(tmp_path):
     assert held.loc[10, "y_um"] == 1.5 and held.attrs["meta"]["A"] == 1.2
 
 
+@pytest.mark.parametrize(
+    "extra, trips",
+    [
+        ({}, True),  # str, int64, float64 with NaN and -0.0, bool, int32: the trial traces' kinds
+        ({"obj": [b"a", None, b"c"]}, False),  # object (bytes): not a numpy or str dtype
+        ({"cat": pd.Categorical(["x", "y", "x"])}, False),
+        ({"nullable": pd.array([1, None, 3], dtype="Int64")}, False),
+        ({"when": pd.to_datetime(["2026-01-01", "2026-01-02", "2026-01-03"])}, False),
+    ],
+)
+def test_the_held_frame_is_the_frame_read_from_the_file(tmp_path, extra, trips):
+    """``_Held.frame()`` (what a later stage of the run gets) equals ``read_artifact`` of the
+    bytes written, attrs included: the stage's own frame where ``round_trips`` says it comes
+    back unchanged, else the table converted; a write into it leaves the stage's frame."""
+    from workbench.pipeline.runner import _Held
+    from workbench.pipeline.store import round_trips, table_bytes
+
+    df = pd.DataFrame(
+        {
+            "case_id": pd.Series(["a/b", "a/b", "c/d"], dtype="str"),
+            "k": np.array([0, 1, 2], dtype=np.int64),
+            "y_um": [1.5, np.nan, -0.0],
+            "flag": [True, False, True],
+            "n": np.array([1, 2, 3], dtype=np.int32),
+        }
+        | extra
+    )
+    df.attrs = {"units": {"y_um": "um"}, "meta": {"A": 1.2}}
+    assert round_trips(df) is trips
+    table = frame_to_table(df, {"stage": "s"})
+    path = tmp_path / "x.parquet"
+    path.write_bytes(table_bytes(table))
+    held = _Held(table, df).frame()
+    from_file = read_artifact(path)
+    pd.testing.assert_frame_equal(held, from_file, check_exact=True)
+    assert held.attrs == from_file.attrs and list(held.dtypes) == list(from_file.dtypes)
+    assert (held is not df) and held.attrs is not df.attrs
+    held.loc[0, "y_um"] = 99.0
+    assert df.loc[0, "y_um"] == 1.5
+
+
+def test_a_frame_with_an_index_does_not_round_trip():
+    from workbench.pipeline.store import round_trips
+
+    assert not round_trips(pd.DataFrame({"x": [1.0, 2.0]}, index=[5, 6]))
+    assert not round_trips(pd.DataFrame([[1.0, 2.0]], columns=["x", "x"]))
+    assert round_trips(pd.DataFrame({"x": [1.0, 2.0]}))
+
+
 def test_a_later_stage_gets_the_written_frame_without_reading_the_file(tmp_path, monkeypatch):
     """On the toy pipeline: stages after ``make`` read nothing from Parquet in a cold run, and
     the artifacts are the bytes of a run that reads every input from its file."""

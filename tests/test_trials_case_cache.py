@@ -113,3 +113,31 @@ def test_an_unreadable_stored_case_is_a_miss(tmp_path):
     cache = CaseCache(tmp_path)
     (tmp_path / "abc.parquet").write_bytes(b"not parquet")
     assert cache.load("abc") is None and cache.load("absent") is None
+
+
+def test_long_frame_is_the_concatenation_of_the_parts_with_nan_where_a_part_lacks_a_column():
+    """``long_frame`` gives the frame ``pd.concat`` of the parts would (a missing float
+    column NaN there, columns in order of first appearance), and refuses a missing integer
+    column or a column whose dtype differs between parts, naming it."""
+    import numpy as np
+    import pandas as pd
+    import pytest
+
+    from workbench.stages.trials import long_frame
+
+    parts = [
+        {"k": np.arange(3), "y_um": np.array([0.1, 0.2, 0.3]), "est_a1": np.ones(3)},
+        {"k": np.arange(2), "y_um": np.array([1.0, -0.0]), "est_alpha": np.full(2, 2.0)},
+    ]
+    got = long_frame({"case_id": ["a", "b"]}, parts)
+    frames = [
+        pd.DataFrame({"case_id": pd.Series([c] * len(p["k"]), dtype="str")} | p)
+        for c, p in zip("ab", parts, strict=True)
+    ]
+    want = pd.concat(frames, ignore_index=True)
+    pd.testing.assert_frame_equal(got, want, check_exact=True)
+    assert list(got.columns) == ["case_id", "k", "y_um", "est_a1", "est_alpha"]
+    with pytest.raises(ValueError, match="'n' .* missing from some cases"):
+        long_frame({"case_id": ["a", "b"]}, [{"n": np.arange(2)}, {"x": np.zeros(2)}])
+    with pytest.raises(ValueError, match="'x' has the dtypes"):
+        long_frame({"case_id": ["a", "b"]}, [{"x": np.arange(2)}, {"x": np.zeros(2)}])

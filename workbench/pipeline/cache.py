@@ -35,7 +35,8 @@ if TYPE_CHECKING:
 #: Bump when the engine changes how artifacts are written: every stage then rebuilds.
 #: 2: a non-deterministic artifact's metadata names the machine that measured it.
 #: 3: float columns byte-stream-split and the others dictionary-encoded (store.column_encodings).
-ENGINE_VERSION = 3
+#: 4: LZ4 instead of zstd (store.WRITE_OPTIONS).
+ENGINE_VERSION = 4
 #: Suffix of the code-hash key of a declared data package (``"workbench.reference[data]"``).
 DATA_SUFFIX = "[data]"
 #: The hash recorded for an ``optional_path_params`` file that does not exist (a sha256, as

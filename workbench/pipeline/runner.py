@@ -46,13 +46,16 @@ from .store import (
     atomic_write_bytes,
     frame_from_table,
     read_artifact,
+    round_trips,
     shared_frame,
     synced_once,
+    table_attrs,
     writing,
 )
 
 if TYPE_CHECKING:
     import pandas as pd
+    import pyarrow as pa
 
 #: The local run cache's directory inside a pipeline's data directory.
 RUN_CACHE_DIR = ".store"
@@ -134,10 +137,10 @@ class Runner:
         self.measurements = measurements or MeasurementPolicy()
         self.hashes = FileHashCache(self.store.hash_memo_path)
         self._keys = KeyBuilder(pipeline.root, self.hashes, self.store.scan_memo_path)
-        #: sha256 -> the Arrow table of an artifact this runner wrote (then, once a stage has
-        #: read it, its frame): a later stage of the same run gets a copy-on-write copy of the
-        #: frame :func:`read_artifact` would give, without decoding the Parquet file again.
-        self._written: dict[str, object] = {}
+        #: sha256 -> an artifact this runner wrote (:class:`_Held`): a later stage of the same
+        #: run gets a copy-on-write copy of the frame :func:`read_artifact` would give,
+        #: without decoding the Parquet file again.
+        self._written: dict[str, _Held] = {}
 
     # ------------------------------------------------------------------ helpers
     def lock(self) -> RunLock:
@@ -560,13 +563,11 @@ class Runner:
 
     def _read_input(self, path: Path, sha: str) -> pd.DataFrame:
         """The input artifact at ``path`` (content ``sha``): from memory when this runner
-        wrote it (converted once, then shared copy-on-write), else read from its file."""
+        wrote it (the frame, shared copy-on-write), else read from its file."""
         held = self._written.get(sha)
         if held is None:
             return read_artifact(path)
-        if not isinstance(held, _Frame):
-            held = self._written[sha] = _Frame(frame_from_table(held))
-        return shared_frame(held.df)
+        return shared_frame(held.frame())
 
     def _execute(
         self,
@@ -630,7 +631,7 @@ class Runner:
                     outputs[o.name] = OutputRecord(
                         self._rel(path), sha, rows, tuple(cols), o.deterministic
                     )
-                    self._written[sha] = table
+                    self._written[sha] = _Held(table, result[o.name])
                 tracked: dict[str, str] = {}
                 for f in files:
                     dst = fdir / f.relative_to(staging)
@@ -659,13 +660,29 @@ class Runner:
         )
 
 
-class _Frame:
-    """A frame converted from an Arrow table the runner holds (see ``Runner._written``)."""
+class _Held:
+    """An artifact this runner wrote (see ``Runner._written``): its Arrow table and the frame
+    the stage returned. :meth:`frame` is the frame :func:`read_artifact` would give: the
+    stage's own frame with the table's ``attrs`` where that frame round-trips through Arrow
+    unchanged (:func:`~.store.round_trips`: no conversion, no copy of the 1.2 M-row traces),
+    else the table converted (once)."""
 
-    __slots__ = ("df",)
+    __slots__ = ("_df", "_returned", "table")
 
-    def __init__(self, df: pd.DataFrame) -> None:
-        self.df = df
+    def __init__(self, table: pa.Table, returned: pd.DataFrame) -> None:
+        self.table = table
+        self._returned: pd.DataFrame | None = returned
+        self._df: pd.DataFrame | None = None
+
+    def frame(self) -> pd.DataFrame:
+        if self._df is None:
+            returned, self._returned = self._returned, None
+            if returned is not None and round_trips(returned):
+                self._df = returned.copy(deep=False)
+                self._df.attrs = table_attrs(self.table)
+            else:
+                self._df = frame_from_table(self.table)
+        return self._df
 
 
 def run_pipeline(

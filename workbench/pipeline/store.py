@@ -47,10 +47,12 @@ if TYPE_CHECKING:  # pandas and pyarrow load on first use: a cached run needs ne
 META_KEY = b"workbench"
 
 #: pyarrow.parquet.write_table options (fixed for byte-identical output). The per-column
-#: encodings come from :func:`column_encodings`.
+#: encodings come from :func:`column_encodings`. LZ4 (LZ4_RAW in the file): for the 1.2 M-row
+#: trial traces it wrote in about two thirds and read in about a third of zstd level 3's time,
+#: in a file 7 % larger (64.1 against 60.1 MB; ``benchmarks/bench_pipeline.py`` measures the
+#: stages that write and read it).
 WRITE_OPTIONS: dict[str, Any] = {
-    "compression": "zstd",
-    "compression_level": 3,
+    "compression": "lz4",
     "write_statistics": True,
     "version": "2.6",
     "data_page_version": "1.0",
@@ -161,8 +163,8 @@ def writing(path: Path, root: Path) -> Iterator[None]:
         ) from exc
 
 
-def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """:func:`atomic_write` of a bytes object."""
+def atomic_write_bytes(path: str | os.PathLike, data: bytes | memoryview) -> None:
+    """:func:`atomic_write` of a bytes-like object."""
     atomic_write(path, lambda f: f.write(data))
 
 
@@ -245,18 +247,21 @@ def frame_to_table(df: pd.DataFrame, metadata: dict[str, Any]) -> pa.Table:
     return table.replace_schema_metadata(ordered)
 
 
-def table_bytes(table: pa.Table) -> bytes:
-    """The Parquet file for ``table`` as bytes, with the fixed writer options."""
+def table_bytes(table: pa.Table) -> memoryview:
+    """The Parquet file for ``table``, with the fixed writer options: a read-only bytes-like
+    view of the writer's buffer (``bytes(...)`` copies it; the trial traces' 64 MB copy took
+    as long as encoding them)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, **WRITE_OPTIONS, **column_encodings(table))
-    return sink.getvalue().to_pybytes()
+    return memoryview(sink.getvalue()).cast("B")
 
 
-def write_frame(path: str | os.PathLike, df: pd.DataFrame, metadata: dict[str, Any]) -> bytes:
-    """Write ``df`` to Parquet at ``path`` atomically; returns the bytes written."""
+def write_frame(path: str | os.PathLike, df: pd.DataFrame, metadata: dict[str, Any]) -> memoryview:
+    """Write ``df`` to Parquet at ``path`` atomically; returns the bytes written
+    (:func:`table_bytes`)."""
     data = table_bytes(frame_to_table(df, metadata))
     atomic_write_bytes(path, data)
     return data
@@ -364,19 +369,42 @@ def _thawed(value: Any) -> Any:
     return value
 
 
-def frame_from_table(table: pa.Table) -> pd.DataFrame:
-    """The frame :func:`read_artifact` returns for ``table`` (a table :func:`frame_to_table`
-    built, or one read from its Parquet file: the same frame either way). Its
-    ``attrs["workbench"]`` is a :class:`FrozenRecord`."""
+def table_attrs(table: pa.Table) -> dict[str, Any]:
+    """The ``attrs`` of the frame :func:`frame_from_table` returns for ``table``: ``units``,
+    ``meta`` and ``workbench`` (a :class:`FrozenRecord`) from its ``workbench`` metadata."""
     raw = (table.schema.metadata or {}).get(META_KEY)
     meta = json.loads(raw) if raw else {}
-    df = table.to_pandas()
-    df.attrs = {
+    return {
         "units": dict(meta.get("units", {})),
         "meta": dict(meta.get("meta", {})),
         "workbench": FrozenRecord(meta),
     }
+
+
+def frame_from_table(table: pa.Table) -> pd.DataFrame:
+    """The frame :func:`read_artifact` returns for ``table`` (a table :func:`frame_to_table`
+    built, or one read from its Parquet file: the same frame either way). Its
+    ``attrs["workbench"]`` is a :class:`FrozenRecord`. (Not ``split_blocks``: its columns
+    would be Arrow's read-only memory, and a stage writing into its frame would fail.)
+    """
+    df = table.to_pandas()
+    df.attrs = table_attrs(table)
     return df
+
+
+def round_trips(df: pd.DataFrame) -> bool:
+    """Whether :func:`frame_from_table` of :func:`frame_to_table` of ``df`` is ``df`` again
+    (values, dtypes, columns and index; the ``attrs`` aside): a default index, unique column
+    names, and only columns of numpy bool, integer or float dtype or of pandas' default
+    string dtype. Other dtypes (object, categorical, nullable, datetime) may come back as
+    another dtype, so a frame with one is not known to round-trip."""
+    import numpy as np
+    import pandas as pd
+
+    if not _has_default_index(df) or not df.columns.is_unique:
+        return False
+    text = pd.Series([], dtype="str").dtype
+    return all((isinstance(t, np.dtype) and t.kind in "biuf") or t == text for t in df.dtypes)
 
 
 class ArtifactStore:

@@ -294,6 +294,43 @@ def _store(cache: FigureCache, keys: dict[str, str], rendered: RenderedFigures) 
         cache.store(keys[spec.number], {n.rpartition(".")[2]: rendered.files[n] for n in names})
 
 
+@dataclass(frozen=True)
+class FigurePlan:
+    """What :func:`plan_figures` found: the tasks left to draw, the figures the cache holds
+    (as :class:`RenderedFigures`) and each figure's cache key (figure number -> key; empty
+    without a cache)."""
+
+    tasks: list[FigureTask]
+    hits: list[RenderedFigures]
+    keys: dict[str, str]
+    cache: FigureCache | None
+
+
+def plan_figures(
+    data: FigureData,
+    *,
+    formats: str | Sequence[str] = ("png",),
+    families: Iterable[str] | None = None,
+    skip_missing: bool = True,
+    cache: FigureCache | None = None,
+) -> FigurePlan:
+    """The figure tasks of :func:`write_figures`, those the ``cache`` holds split off."""
+    tasks = figure_tasks(data, formats=formats, families=families, skip_missing=skip_missing)
+    if cache is None:
+        return FigurePlan(tasks, [], {}, None)
+    return FigurePlan(*_from_cache(tasks, cache), cache)
+
+
+def draw_planned(out_dir: str | Path, plan: FigurePlan, map_fn: MapFn = serial_map) -> FigureReport:
+    """Draw ``plan``'s tasks through ``map_fn``, store them in its cache, and write every
+    figure (drawn or from the cache) into ``out_dir``."""
+    drawn = map_fn(render_figure_task, plan.tasks) if plan.tasks else []
+    if plan.cache is not None:
+        for r in drawn:
+            _store(plan.cache, plan.keys, r)
+    return write_rendered(out_dir, [*plan.hits, *drawn])
+
+
 def write_figures(
     out_dir: str | Path,
     data: FigureData,
@@ -311,25 +348,25 @@ def write_figures(
     With a ``cache`` (:class:`~workbench.report.figure_cache.FigureCache`), a figure whose
     key (its data, its registry entry, the drawing code, the formats) is stored is taken
     from it, and only the others are drawn (and then stored): the same files either way.
+    :func:`plan_figures` then :func:`draw_planned`.
     """
-    tasks = figure_tasks(data, formats=formats, families=families, skip_missing=skip_missing)
-    if cache is None:
-        return write_rendered(out_dir, map_fn(render_figure_task, tasks))
-    tasks, hits, keys = _from_cache(tasks, cache)
-    drawn = map_fn(render_figure_task, tasks) if tasks else []
-    for r in drawn:
-        _store(cache, keys, r)
-    return write_rendered(out_dir, [*hits, *drawn])
+    plan = plan_figures(
+        data, formats=formats, families=families, skip_missing=skip_missing, cache=cache
+    )
+    return draw_planned(out_dir, plan, map_fn)
 
 
 __all__ = [
     "FORMATS",
     "FigureData",
+    "FigurePlan",
     "FigureReport",
     "FigureTask",
     "RenderedFigures",
     "WrittenFigure",
+    "draw_planned",
     "figure_tasks",
+    "plan_figures",
     "render_figure_task",
     "serial_map",
     "write_figures",

@@ -26,7 +26,7 @@ from workbench.report.index import RECORDING_NAME, flatten_parameters, write_ind
 from workbench.report.inputs import ReportInputs, trials_from_artifacts
 from workbench.report.monte_carlo import monte_carlo_section, read_monte_carlo
 from workbench.report.provenance import RUN_RECORD_NAME, RunRecord, write_run_record
-from workbench.report.render import FigureReport, MapFn, serial_map, write_figures
+from workbench.report.render import FigureReport, MapFn, draw_planned, plan_figures, serial_map
 from workbench.report.seed_medians import table_6_1_by_median
 from workbench.report.seed_spread import seed_spread_section
 from workbench.report.table_files import TableOutput
@@ -202,19 +202,15 @@ def write_report(
     cache = FigureCache(options.figure_cache) if options.figure_cache is not None else None
     name = options.run_name or rd.name
     prov = options.provenance
-    # The figures are drawn (by map_fn's workers) while this process writes the tables, the
-    # claims and the recording, which need no figure; the sections draw with matplotlib here,
-    # so they wait for the figures (pyplot is not thread-safe, and map_fn may draw here).
+    # The figure tasks are made here first (their data, their cache keys), before anything
+    # else holds the interpreter; then drawn (by map_fn's workers) while this process writes
+    # the tables, the claims and the recording, which need no figure. The sections draw with
+    # matplotlib here, so they wait for the figures (pyplot is not thread-safe, and map_fn
+    # may draw here).
+    plan = plan_figures(data, formats=options.formats, cache=cache)
     drawing = ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-figures")
     try:
-        drawn = drawing.submit(
-            write_figures,
-            rd / "figures",
-            data,
-            formats=options.formats,
-            map_fn=map_fn,
-            cache=cache,
-        )
+        drawn = drawing.submit(draw_planned, rd / "figures", plan, map_fn)
         tables = write_tables(inputs, rd / "tables")
         claims = report_claims(inputs)
         parameters = run_parameters(inputs, options.settings)

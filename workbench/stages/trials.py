@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -313,19 +314,30 @@ def long_frame(ids: dict[str, list[str]], parts: list[dict[str, np.ndarray]]) ->
     for p in parts:
         names.update(dict.fromkeys(p))
     data: dict[str, object] = {k: _strings(v, lengths) for k, v in ids.items()}
-    for name in names:
-        chunks = [p.get(name) for p in parts]
-        kinds = {c.dtype for c in chunks if c is not None}
-        if len(kinds) != 1:
-            raise ValueError(f"traces: column {name!r} has the dtypes {sorted(map(str, kinds))}")
-        (dtype,) = kinds
-        if any(c is None for c in chunks) and dtype.kind != "f":
-            raise ValueError(f"traces: column {name!r} ({dtype}) is missing from some cases")
-        filled = zip(chunks, lengths, strict=True)
-        data[name] = np.concatenate(
-            [np.full(n, np.nan, dtype) if c is None else c for c, n in filled]
-        )
+    # two threads (numpy copies without the GIL): most of the time is the kernel's first
+    # touch of the new columns' pages (350 MB for the trial traces), which both cores share
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        columns = pool.map(lambda name: _long_column(name, parts, lengths), names)
+        data.update(zip(names, columns, strict=True))
     return pd.DataFrame(data, copy=False)
+
+
+def _long_column(name: str, parts: list[dict[str, np.ndarray]], lengths: list[int]) -> np.ndarray:
+    """Column ``name`` of :func:`long_frame`: the parts' chunks end to end, NaN where a part
+    has none (then it must be floating-point)."""
+    chunks = [p.get(name) for p in parts]
+    kinds = {c.dtype for c in chunks if c is not None}
+    if len(kinds) != 1:
+        raise ValueError(f"traces: column {name!r} has the dtypes {sorted(map(str, kinds))}")
+    (dtype,) = kinds
+    if any(c is None for c in chunks) and dtype.kind != "f":
+        raise ValueError(f"traces: column {name!r} ({dtype}) is missing from some cases")
+    out = np.empty(sum(lengths), dtype)
+    start = 0
+    for chunk, n in zip(chunks, lengths, strict=True):
+        out[start : start + n] = np.nan if chunk is None else chunk
+        start += n
+    return out
 
 
 def trials(inputs: dict, params: dict, ctx) -> dict[str, pd.DataFrame]:
