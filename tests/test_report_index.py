@@ -491,3 +491,32 @@ def test_no_negative_zero_is_printed_anywhere(report):
     for p in pages:
         bad = re.findall(r"-0(?:\.0+)?(?![0-9.])", p.read_text(encoding="utf-8"))
         assert bad == [], (p.name, bad)
+
+
+def test_traces_split_per_case_whether_or_not_each_case_is_one_block():
+    """``trials_from_artifacts`` gives the same trials when a case's rows are one block (the
+    trials stage's artifact: each trial a slice) and when they are interleaved (grouped)."""
+    from workbench.report.inputs import trials_from_artifacts
+
+    def case(cid, c, r, n, est):
+        return pd.DataFrame(
+            {
+                "case_id": cid,
+                "controller": c,
+                "reference": r,
+                "k": np.arange(n),
+                "t_s": np.arange(n) * 5e-4,
+                "y_um": np.linspace(0.0, 1.0, n),
+                "est_a1": np.full(n, est),
+            }
+        )
+
+    parts = [case("a/1", "a", "yd1", 4, 0.5), case("b/1", "b", "yd1", 3, np.nan)]
+    block = pd.concat(parts, ignore_index=True).astype({"case_id": "str"})
+    mixed = block.iloc[[0, 4, 1, 5, 2, 6, 3]].reset_index(drop=True)
+    one, two = trials_from_artifacts(block), trials_from_artifacts(mixed)
+    assert list(one) == [("a", "yd1"), ("b", "yd1")] == list(two)
+    for key in one:
+        pd.testing.assert_frame_equal(one[key], two[key], check_exact=True)
+    assert "est_a1" in one[("a", "yd1")] and "est_a1" not in one[("b", "yd1")]
+    assert len(one[("a", "yd1")]) == 4 and one[("b", "yd1")]["k"].tolist() == [0, 1, 2]

@@ -64,6 +64,22 @@ def one_blas_thread() -> None:
         os.environ.setdefault(name, "1")
 
 
+#: Arrow's allocator setting (read when Arrow first allocates).
+ARROW_POOL_VARIABLE = "ARROW_DEFAULT_MEMORY_POOL"
+
+
+def system_arrow_allocator() -> None:
+    """Have Arrow (Parquet encoding and decoding, the pandas conversions) allocate with the C
+    library's malloc in ``wb`` and the worker processes it starts, where the user chose no
+    allocator. pyarrow's default, mimalloc, hands freed memory back to the kernel within
+    milliseconds, and the next allocation faults every page in again: on this project's
+    2-core virtual machine, where a first touch of a page is slow, encoding the trial traces
+    (64 MB of Parquet) took 1.5-1.6 s with mimalloc and 0.4 s with the system allocator (or
+    jemalloc), and the trials stage 6.8-7.8 s against 4.0-4.2 s, in the same session
+    (``benchmarks/bench_pipeline.py`` measures the pipeline it gives)."""
+    os.environ.setdefault(ARROW_POOL_VARIABLE, "system")
+
+
 class _LazyGroup(click.Group):
     """A click group whose subcommands are imported only when they are used, that suggests a
     close command name for a mistyped one, and prints every error with :data:`ERROR_PREFIX`."""
@@ -95,9 +111,10 @@ class _LazyGroup(click.Group):
 
     def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
         """As click's, with errors shown by :func:`show_error` (one prefix for every path),
-        and one BLAS thread per process unless the environment says otherwise
-        (:func:`one_blas_thread`)."""
+        one BLAS thread per process and Arrow on the system allocator unless the environment
+        says otherwise (:func:`one_blas_thread`, :func:`system_arrow_allocator`)."""
         one_blas_thread()
+        system_arrow_allocator()
         if not standalone_mode:
             return super().main(args, prog_name, complete_var, False, **extra)
         try:

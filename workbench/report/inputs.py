@@ -176,7 +176,7 @@ def trials_from_artifacts(
         else {}
     )
     out: dict[tuple[str, str], pd.DataFrame] = {}
-    for case_id, tr in traces.groupby("case_id", sort=False):
+    for case_id, tr in _cases(traces):
         if keep is not None and case_id not in keep:
             continue
         # a trace written in k order (every trials stage trace) needs no sort: the same rows
@@ -199,6 +199,21 @@ def trials_from_artifacts(
         ]
         out[(c, r)] = df.drop(columns=dead)
     return out
+
+
+def _cases(traces: pd.DataFrame):
+    """``(case_id, rows)`` of each case in ``traces``, in order of first appearance (as
+    ``groupby("case_id", sort=False)``). Each case's rows are one block in every trials-stage
+    artifact, and then each is a slice of ``traces`` (no copy of the 1.2 M rows); rows of a
+    case that are not one block are grouped."""
+    codes, uniques = pd.factorize(traces["case_id"], sort=False)
+    starts = np.flatnonzero(np.diff(codes)) + 1 if len(codes) else np.zeros(0, dtype=np.int64)
+    if len(starts) + 1 != len(uniques) or (len(codes) and codes.min() < 0):
+        yield from traces.groupby("case_id", sort=False)  # not one block per case, or NaN
+        return
+    bounds = [0, *starts.tolist(), len(codes)]
+    for i, case_id in enumerate(uniques):
+        yield case_id, traces.iloc[bounds[i] : bounds[i + 1]]
 
 
 def _without_attrs(df: pd.DataFrame) -> pd.DataFrame:

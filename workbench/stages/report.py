@@ -6,10 +6,6 @@ from pathlib import Path
 
 import pandas as pd
 
-# imported here, not only where it is used, so that the pool's forkserver (which imports the
-# modules of the stages still to run, executors.LocalPoolExecutor.prestart) has matplotlib
-# and the figure code loaded before it forks the workers that draw the figures
-import workbench.report.render  # noqa: F401
 from workbench.reference.catalogue import REFERENCES
 
 

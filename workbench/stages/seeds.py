@@ -52,10 +52,18 @@ KEPT_UNITS = {
 }
 
 
-def _rows(cases: list[CampaignCase]) -> list[dict]:
+def _rows(jobs: list[tuple[CampaignCase, str | None, str | None]]) -> list[dict]:
     """Worker: one variant's cases' runner rows, without the timing pass (module level: it
-    pickles; one variant per task, :func:`workbench.campaign.batches.by_variant`)."""
-    return [run_case(case, timing=False)[1] for case in cases]
+    pickles; one variant per task, :func:`workbench.campaign.batches.by_variant`), each job
+    ``(case, key, cache directory)``; a case with a key is stored in the row cache by the
+    worker, so that the stage's process does not write a file per case."""
+    out = []
+    for case, key, directory in jobs:
+        row = run_case(case, timing=False)[1]
+        if key is not None:
+            CaseCache(directory).store(key, pd.DataFrame(), row)
+        out.append(row)
+    return out
 
 
 def _stage_params(artifact: pd.DataFrame, what: str) -> dict:
@@ -90,14 +98,12 @@ def _cached_rows(ctx, cases: list[CampaignCase]) -> list[dict]:
     rows = [r[1] if r is not None else None for r in rows]
     todo = [i for i, r in enumerate(rows) if r is None]
     groups = by_variant([cases[i] for i in todo])
-    done = ctx.map(_rows, [[cases[todo[j]] for j in g] for g in groups], "variants") if todo else []
-    fresh: dict[int, dict] = {}
+    directory = str(cache.dir) if cache is not None else None
+    jobs = [[(cases[todo[j]], keys[todo[j]], directory) for j in g] for g in groups]
+    done = ctx.map(_rows, jobs, "variants") if todo else []
     for g, batch in zip(groups, done, strict=True):
-        fresh |= {todo[j]: row for j, row in zip(g, batch, strict=True)}
-    for i, row in sorted(fresh.items()):
-        rows[i] = row
-        if cache is not None:
-            cache.store(keys[i], pd.DataFrame(), row)
+        for j, row in zip(g, batch, strict=True):
+            rows[todo[j]] = row
     if hasattr(ctx, "log"):
         ctx.log(f"{len(todo)} of {len(cases)} seed cases run, {len(cases) - len(todo)} cached")
     return rows
