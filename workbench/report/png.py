@@ -44,7 +44,8 @@ def encode_png(rgba: np.ndarray, dpi: float, software: str = SOFTWARE) -> bytes:
     if not dpi > 0:
         raise ValueError(f"dpi: must be > 0, got {dpi}")
     height, width = px.shape[:2]
-    raw = np.zeros((height, 1 + 4 * width), dtype=np.uint8)  # column 0: filter type 0
+    raw = np.empty((height, 1 + 4 * width), dtype=np.uint8)
+    raw[:, 0] = 0  # each row's filter type: 0 (none)
     raw[:, 1:] = px.reshape(height, 4 * width)
     per_metre = int(dpi / 0.0254 + 0.5)
     return b"".join(
@@ -53,7 +54,7 @@ def encode_png(rgba: np.ndarray, dpi: float, software: str = SOFTWARE) -> bytes:
             _chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 6, 0, 0, 0)),
             _chunk(b"tEXt", b"Software\0" + software.encode("latin-1")),
             _chunk(b"pHYs", struct.pack(">IIB", per_metre, per_metre, 1)),
-            _chunk(b"IDAT", zlib.compress(raw.tobytes(), PNG_COMPRESS_LEVEL)),
+            _chunk(b"IDAT", zlib.compress(raw, PNG_COMPRESS_LEVEL)),  # raw's buffer: no copy
             _chunk(b"IEND", b""),
         )
     )
