@@ -183,6 +183,13 @@ def test_tracked_files_missing_or_edited_make_stage_stale(proj):
     res = proj.run()[0]
     assert statuses(res)["report"] == ("ran", ["file missing: reports/toy/data/summary.csv"])
     assert csv.is_file()
+    csv.unlink()
+    md.unlink()  # two at once: one reason, the first file and how many more
+    res = proj.run()[0]
+    assert statuses(res)["report"] == (
+        "ran",
+        ["file missing: reports/toy/data/summary.csv and 1 more"],
+    )
 
 
 def test_nondeterministic_output_is_cached_and_flagged(proj):

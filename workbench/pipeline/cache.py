@@ -168,13 +168,24 @@ def decide(
                 reasons.append(f"output missing: {name}")
             elif h != entry.outputs[name].sha256:
                 reasons.append(f"output modified or corrupted: {name}")
+    missing, modified = [], []
     for rel, sha in sorted(entry.files.items()):
         h = hashes.get(root / rel)
         if h is None:
-            reasons.append(f"file missing: {rel}")
+            missing.append(rel)
         elif h != sha:
-            reasons.append(f"file modified: {rel}")
+            modified.append(rel)
+    reasons += _files_reason("file missing", missing) + _files_reason("file modified", modified)
     return Decision(bool(reasons), reasons)
+
+
+def _files_reason(what: str, rels: list[str]) -> list[str]:
+    """``["<what>: <first>"]``, with `` and N more`` when there are others (a deleted
+    ``reports/`` is one line, not a hundred); ``[]`` for none."""
+    if not rels:
+        return []
+    more = f" and {len(rels) - 1} more" if len(rels) > 1 else ""
+    return [f"{what}: {rels[0]}{more}"]
 
 
 def _diff(old: dict[str, str], new: dict[str, str]) -> list[str]:
