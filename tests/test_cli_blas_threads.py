@@ -50,7 +50,7 @@ def test_a_real_wb_process_and_its_workers_allocate_arrow_memory_with_the_system
     """``wb`` (and every worker it starts) uses Arrow's system allocator, not mimalloc
     (``system_arrow_allocator``), unless the user chose one: then that one."""
     env = {k: v for k, v in os.environ.items() if k != "ARROW_DEFAULT_MEMORY_POOL"}
-    for chosen, want in ((None, "system system"), ("jemalloc", "jemalloc jemalloc")):
+    for chosen, want in ((None, "system system"), ("mimalloc", "mimalloc mimalloc")):
         run_env = env if chosen is None else env | {"ARROW_DEFAULT_MEMORY_POOL": chosen}
         out = subprocess.run(
             [sys.executable, "-c", _ARROW_PROBE],

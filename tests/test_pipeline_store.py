@@ -209,9 +209,10 @@ def test_a_full_disk_during_an_artifact_write_is_one_line_and_keeps_the_old_stat
 
 
 def test_an_artifact_read_from_memory_is_the_frame_read_from_its_file(tmp_path):
-    """The runner hands a later stage the frame it wrote (``frame_from_table`` of the table it
-    encoded, shared copy-on-write), not a re-read of the file: the same frame, dtypes, index
-    and attrs, and a stage writing into its copy changes neither the held frame nor a file."""
+    """``frame_from_table`` of the table the runner encoded (what a later stage gets when the
+    stage's own frame does not round-trip, shared copy-on-write) is the frame the file gives:
+    the same frame, dtypes, index and attrs, and a stage writing into its copy changes neither
+    the held frame nor a file."""
     from workbench.pipeline.store import frame_from_table, shared_frame, table_bytes
 
     df = pd.DataFrame(
@@ -258,7 +259,7 @@ def test_the_held_frame_is_the_frame_read_from_the_file(tmp_path, extra, trips):
         {
             "case_id": pd.Series(["a/b", "a/b", "c/d"], dtype="str"),
             "k": np.array([0, 1, 2], dtype=np.int64),
-            "y_um": [1.5, np.nan, -0.0],
+            "y_um": np.array([1.5, np.inf - np.inf, -0.0]),  # x86's 0/0: the negative NaN
             "flag": [True, False, True],
             "n": np.array([1, 2, 3], dtype=np.int32),
         }
@@ -273,17 +274,30 @@ def test_the_held_frame_is_the_frame_read_from_the_file(tmp_path, extra, trips):
     from_file = read_artifact(path)
     pd.testing.assert_frame_equal(held, from_file, check_exact=True)
     assert held.attrs == from_file.attrs and list(held.dtypes) == list(from_file.dtypes)
+    for c in ("y_um", "k", "n"):  # bit for bit: the file's NaN, the sign of zero
+        got, want = held[c].to_numpy(), from_file[c].to_numpy()
+        assert got.view(f"u{got.itemsize}").tolist() == want.view(f"u{want.itemsize}").tolist()
+    # the stage's own column where the frame round-trips, not a conversion of the table
+    assert np.shares_memory(held["k"].to_numpy(), df["k"].to_numpy()) is trips
     assert (held is not df) and held.attrs is not df.attrs
     held.loc[0, "y_um"] = 99.0
     assert df.loc[0, "y_um"] == 1.5
 
 
-def test_a_frame_with_an_index_does_not_round_trip():
+def test_frames_whose_index_or_column_axis_would_come_back_otherwise_do_not_round_trip():
+    """An index, duplicate, named or non-string column labels, no column at all: each comes
+    back from the file as something else, so ``round_trips`` says no (and the runner
+    converts the table instead)."""
     from workbench.pipeline.store import round_trips
 
+    assert round_trips(pd.DataFrame({"x": [1.0, 2.0]}))
     assert not round_trips(pd.DataFrame({"x": [1.0, 2.0]}, index=[5, 6]))
     assert not round_trips(pd.DataFrame([[1.0, 2.0]], columns=["x", "x"]))
-    assert round_trips(pd.DataFrame({"x": [1.0, 2.0]}))
+    named = pd.DataFrame({"x": [1.0, 2.0]})
+    named.columns.name = "var"
+    assert not round_trips(named)
+    assert not round_trips(pd.DataFrame([[1.0]], columns=pd.Index(["x"], dtype=object)))
+    assert not round_trips(pd.DataFrame(index=range(3)))
 
 
 def test_a_later_stage_gets_the_written_frame_without_reading_the_file(tmp_path, monkeypatch):

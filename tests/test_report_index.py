@@ -520,3 +520,25 @@ def test_traces_split_per_case_whether_or_not_each_case_is_one_block():
         pd.testing.assert_frame_equal(one[key], two[key], check_exact=True)
     assert "est_a1" in one[("a", "yd1")] and "est_a1" not in one[("b", "yd1")]
     assert len(one[("a", "yd1")]) == 4 and one[("b", "yd1")]["k"].tolist() == [0, 1, 2]
+
+
+def test_a_case_that_is_one_block_is_a_slice_and_others_are_grouped():
+    """``_cases``: one block per case gives slices of the traces (no copy); a case whose rows
+    come back later (A A B A) or a missing case id is grouped, as ``groupby`` would."""
+    from workbench.report.inputs import _cases
+
+    traces = pd.DataFrame(
+        {"case_id": pd.Series(["a", "a", "b"], dtype="str"), "y_um": [1.0, 2.0, 3.0]}
+    )
+    split = dict(_cases(traces))
+    assert list(split) == ["a", "b"]
+    assert np.shares_memory(split["a"]["y_um"].to_numpy(), traces["y_um"].to_numpy())
+    again = pd.DataFrame(
+        {"case_id": pd.Series(["a", "a", "b", "a"], dtype="str"), "y_um": [1.0, 2.0, 3.0, 4.0]}
+    )
+    grouped = {c: g["y_um"].tolist() for c, g in _cases(again)}
+    assert grouped == {"a": [1.0, 2.0, 4.0], "b": [3.0]}
+    missing = pd.DataFrame(
+        {"case_id": pd.Series(["a", None, "b"], dtype="str"), "y_um": [1.0, 2.0, 3.0]}
+    )
+    assert {c: g["y_um"].tolist() for c, g in _cases(missing)} == {"a": [1.0], "b": [3.0]}

@@ -141,3 +141,5 @@ def test_long_frame_is_the_concatenation_of_the_parts_with_nan_where_a_part_lack
         long_frame({"case_id": ["a", "b"]}, [{"n": np.arange(2)}, {"x": np.zeros(2)}])
     with pytest.raises(ValueError, match="'x' has the dtypes"):
         long_frame({"case_id": ["a", "b"]}, [{"x": np.arange(2)}, {"x": np.zeros(2)}])
+    with pytest.raises(ValueError, match="'y' has 1 rows in a 3-row case"):
+        long_frame({"case_id": ["a"]}, [{"k": np.arange(3), "y": np.array([7.0])}])

@@ -56,7 +56,7 @@ def serialise_outputs(
     key: StageKey,
     result: Any,
     machine: dict[str, Any] | None = None,
-) -> dict[str, tuple[bytes, int, list[str], Any]]:
+) -> dict[str, tuple[memoryview, int, list[str], Any]]:
     """Validate a stage's return value and turn each output into Parquet bytes, in memory.
 
     ``machine`` (:func:`measured_on`) goes into the metadata of each non-deterministic output.
@@ -64,8 +64,9 @@ def serialise_outputs(
     Returns
     -------
     dict
-        Artifact name -> (Parquet bytes, row count, column names, the Arrow table the bytes
-        encode: the runner hands it to the stages that read the artifact in the same run).
+        Artifact name -> (Parquet bytes (:func:`~.store.table_bytes`), row count, column
+        names, the Arrow table the bytes encode: the runner holds it, with the stage's frame,
+        for the stages that read the artifact in the same run).
 
     Raises
     ------

@@ -44,6 +44,7 @@ from .store import (
     ArtifactStore,
     atomic_move,
     atomic_write_bytes,
+    canonical_nans,
     frame_from_table,
     read_artifact,
     round_trips,
@@ -661,27 +662,27 @@ class Runner:
 
 
 class _Held:
-    """An artifact this runner wrote (see ``Runner._written``): its Arrow table and the frame
-    the stage returned. :meth:`frame` is the frame :func:`read_artifact` would give: the
-    stage's own frame with the table's ``attrs`` where that frame round-trips through Arrow
-    unchanged (:func:`~.store.round_trips`: no conversion, no copy of the 1.2 M-row traces),
-    else the table converted (once)."""
+    """An artifact this runner wrote (see ``Runner._written``). :meth:`frame` is the frame
+    :func:`read_artifact` of its file would give: the frame the stage returned, with the
+    table's ``attrs`` and the file's NaN (:func:`~.store.canonical_nans`), where that frame
+    round-trips through Arrow (:func:`~.store.round_trips`: no conversion, no copy of the
+    1.2 M-row traces); else the Arrow table the runner encoded, converted (once)."""
 
-    __slots__ = ("_df", "_returned", "table")
+    __slots__ = ("_df", "_returned", "_table")
 
     def __init__(self, table: pa.Table, returned: pd.DataFrame) -> None:
-        self.table = table
-        self._returned: pd.DataFrame | None = returned
+        self._table: pa.Table | None = table
+        self._returned = returned if round_trips(returned) else None
         self._df: pd.DataFrame | None = None
 
     def frame(self) -> pd.DataFrame:
         if self._df is None:
-            returned, self._returned = self._returned, None
-            if returned is not None and round_trips(returned):
-                self._df = returned.copy(deep=False)
-                self._df.attrs = table_attrs(self.table)
+            if self._returned is not None:
+                df = canonical_nans(self._returned.copy(deep=False))
+                df.attrs = table_attrs(self._table)
             else:
-                self._df = frame_from_table(self.table)
+                df = frame_from_table(self._table)
+            self._df, self._returned, self._table = df, None, None
         return self._df
 
 

@@ -18,10 +18,10 @@ Writes are atomic: a temporary file in the same directory, ``fsync``, ``os.repla
 umask). A crash leaves either the old file or the new one, plus at worst a
 ``.*.tmp-*`` file that nothing reads and the next run deletes.
 
-Writer options are fixed so that equal data give byte-identical files: no timestamps, zstd
-level 3, dictionary encoding on, statistics on, format 2.6, sorted metadata keys, pandas
-``attrs`` stripped (they live in the ``workbench`` metadata instead), and the index written
-only when it is not the default ``RangeIndex``.
+Writer options are fixed so that equal data give byte-identical files: no timestamps, LZ4,
+float columns byte-stream-split and the others dictionary-encoded, statistics on, format 2.6,
+sorted metadata keys, pandas ``attrs`` stripped (they live in the ``workbench`` metadata
+instead), and the index written only when it is not the default ``RangeIndex``.
 """
 
 from __future__ import annotations
@@ -256,7 +256,7 @@ def table_bytes(table: pa.Table) -> memoryview:
 
     sink = pa.BufferOutputStream()
     pq.write_table(table, sink, **WRITE_OPTIONS, **column_encodings(table))
-    return memoryview(sink.getvalue()).cast("B")
+    return memoryview(sink.getvalue()).cast("B").toreadonly()
 
 
 def write_frame(path: str | os.PathLike, df: pd.DataFrame, metadata: dict[str, Any]) -> memoryview:
@@ -394,17 +394,53 @@ def frame_from_table(table: pa.Table) -> pd.DataFrame:
 
 def round_trips(df: pd.DataFrame) -> bool:
     """Whether :func:`frame_from_table` of :func:`frame_to_table` of ``df`` is ``df`` again
-    (values, dtypes, columns and index; the ``attrs`` aside): a default index, unique column
-    names, and only columns of numpy bool, integer or float dtype or of pandas' default
-    string dtype. Other dtypes (object, categorical, nullable, datetime) may come back as
-    another dtype, so a frame with one is not known to round-trip."""
+    (values, dtypes, columns and index, NaN bit patterns aside (:func:`canonical_nans`); the
+    ``attrs`` aside): a plain DataFrame with a default index, at least one column, unique
+    unnamed column labels of pandas' default string dtype, and only columns of numpy bool,
+    integer or float dtype or of that string dtype. Other dtypes (object, categorical,
+    nullable, datetime) and column axes may come back as others, so such a frame is not
+    known to round-trip."""
     import numpy as np
     import pandas as pd
 
-    if not _has_default_index(df) or not df.columns.is_unique:
+    text = pd.StringDtype(na_value=np.nan)
+    if type(df) is not pd.DataFrame or not _has_default_index(df) or len(df.columns) == 0:
         return False
-    text = pd.Series([], dtype="str").dtype
+    cols = df.columns
+    if not cols.is_unique or cols.name is not None or cols.dtype != text:
+        return False
+    if not df.flags.allows_duplicate_labels:
+        return False
     return all((isinstance(t, np.dtype) and t.kind in "biuf") or t == text for t in df.dtypes)
+
+
+def canonical_nans(df: pd.DataFrame) -> pd.DataFrame:
+    """``df`` with every NaN of its float columns the one NaN that reading a Parquet file
+    gives (the file stores NaN as null, and pandas fills a null with ``np.nan``): a NaN a
+    computation made (``0/0`` on x86 is the negative NaN) is another bit pattern, which
+    would reach anything that hashes or encodes the raw values. Only columns holding such a
+    NaN are copied; ``df`` itself is not changed."""
+    import numpy as np
+
+    out = df
+    for name in df.columns:
+        values = df[name].to_numpy()
+        if values.dtype.kind != "f":
+            continue
+        nan = np.isnan(values)
+        n_nan = np.count_nonzero(nan)
+        if n_nan == 0:
+            continue
+        bits = f"u{values.dtype.itemsize}"
+        canonical = np.array(np.nan, dtype=values.dtype).view(bits)
+        if np.count_nonzero(values.view(bits) == canonical) == n_nan:
+            continue
+        fixed = values.copy()
+        fixed[nan] = np.nan
+        if out is df:
+            out = df.copy(deep=False)
+        out[name] = fixed
+    return out
 
 
 class ArtifactStore:

@@ -348,7 +348,7 @@ def write_index(
     claims : iterable of Claim
         The "Does it reproduce?" rows (:mod:`workbench.report.claims`).
     figures : FigureReport, optional
-        From :func:`workbench.report.render.write_figures`.
+        From :func:`workbench.report.render.write_figures` (or ``draw_planned``).
     tables : sequence of TableOutput
         From :mod:`workbench.report.tables` and :mod:`workbench.report.campaign_tables`.
     recording : str or Path, optional

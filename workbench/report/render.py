@@ -5,8 +5,11 @@ family, each with only the data its figures draw (picklable, small);
 :func:`render_figure_task` draws a task's figures with :func:`workbench.report.plots.draw` and
 returns the files as bytes (so a worker in another process or machine writes nothing); and
 :func:`write_rendered` writes them and returns the :class:`FigureReport`, in registry order.
-:func:`write_figures` chains the three with any ``map`` (the report stage passes ``ctx.map``;
-tests and scripts the serial executor's).
+:func:`write_figures` chains the three with any ``map`` (tests and scripts pass the serial
+executor's), as :func:`plan_figures` (the tasks, those the figure cache holds split off) then
+:func:`draw_planned` (drawing through ``map``, storing in the cache, writing); the report
+(:func:`workbench.report.write.write_report`) calls the two apart, with ``ctx.map``, to plan
+in its own thread before its other work.
 """
 
 from __future__ import annotations
@@ -297,8 +300,8 @@ def _store(cache: FigureCache, keys: dict[str, str], rendered: RenderedFigures) 
 @dataclass(frozen=True)
 class FigurePlan:
     """What :func:`plan_figures` found: the tasks left to draw, the figures the cache holds
-    (as :class:`RenderedFigures`) and each figure's cache key (figure number -> key; empty
-    without a cache)."""
+    (as :class:`RenderedFigures`), each figure's cache key (figure number -> key; empty
+    without a cache) and the cache the drawn figures go to (None: none)."""
 
     tasks: list[FigureTask]
     hits: list[RenderedFigures]

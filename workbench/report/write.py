@@ -202,11 +202,11 @@ def write_report(
     cache = FigureCache(options.figure_cache) if options.figure_cache is not None else None
     name = options.run_name or rd.name
     prov = options.provenance
-    # The figure tasks are made here first (their data, their cache keys), before anything
-    # else holds the interpreter; then drawn (by map_fn's workers) while this process writes
-    # the tables, the claims and the recording, which need no figure. The sections draw with
-    # matplotlib here, so they wait for the figures (pyplot is not thread-safe, and map_fn
-    # may draw here).
+    # The figure tasks are made here first (their data, their cache keys), before the tables
+    # and the recording compete with it for the interpreter's lock; then drawn (by map_fn's
+    # workers) while this process writes the tables, the claims and the recording, which need
+    # no figure. The sections draw with matplotlib here, so they wait for the figures (pyplot
+    # is not thread-safe, and map_fn may draw here).
     plan = plan_figures(data, formats=options.formats, cache=cache)
     drawing = ThreadPoolExecutor(max_workers=1, thread_name_prefix="report-figures")
     try:

@@ -335,6 +335,8 @@ def _long_column(name: str, parts: list[dict[str, np.ndarray]], lengths: list[in
     out = np.empty(sum(lengths), dtype)
     start = 0
     for chunk, n in zip(chunks, lengths, strict=True):
+        if chunk is not None and len(chunk) != n:
+            raise ValueError(f"traces: column {name!r} has {len(chunk)} rows in a {n}-row case")
         out[start : start + n] = np.nan if chunk is None else chunk
         start += n
     return out
