@@ -75,8 +75,9 @@ def system_arrow_allocator() -> None:
     milliseconds, and the next allocation faults every page in again: on this project's
     2-core virtual machine, where a first touch of a page is slow, encoding the trial traces
     (64 MB of Parquet) took 1.5-1.6 s with mimalloc and 0.4 s with the system allocator (or
-    jemalloc), and the trials stage 6.8-7.8 s against 4.0-4.2 s, in the same session
-    (``benchmarks/bench_pipeline.py`` measures the pipeline it gives)."""
+    jemalloc); in alternating cold runs of ``wb pipeline all`` the trials stage took 5.9 s
+    against 3.3 s (medians of 3, the same session; ``benchmarks/bench_pipeline.py`` measures
+    the pipeline it gives)."""
     os.environ.setdefault(ARROW_POOL_VARIABLE, "system")
 
 
